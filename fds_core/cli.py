@@ -1,0 +1,153 @@
+"""The ``fds`` command: plan, reproduce, presets, schema.
+
+Exit status: 0 on success; 2 for invalid input (a one-line message on stderr
+naming the field, no traceback); 1 for an internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn
+
+from .scenario import PlannerSettings, Scenario, ScenarioError, load_scenario, preset_names, scenario_schema
+
+
+class UsageError(Exception):
+    """Bad input from the command line: exit 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message)
+
+
+def _add_plan_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="a preset name (see `fds presets`) or a scenario JSON file")
+    p.add_argument("--nodes", type=int, help="path nodes, start and goal included")
+    p.add_argument("--T", type=float, dest="T", help="temperature T of eqs. (2) and (4), map units")
+    p.add_argument("--step", type=float, help="fixed step λ, map units")
+    p.add_argument("--step-mode", choices=["fixed", "variable"], dest="step_mode")
+    p.add_argument("--l0", type=float, help="variable step l̂ = max(G)·l0, map units")
+    p.add_argument("--max-iterations", type=int, dest="max_iterations")
+    p.add_argument("--collision-weight", type=float, dest="collision_weight")
+    p.add_argument("--literal", action="store_true", help="use the paper's literal reading of every equation")
+    p.add_argument("--planner", choices=["fds", "reference"], default="fds", help="fds (default) or the literal loop")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    keys = ("nodes", "T", "step", "step_mode", "l0", "max_iterations", "collision_weight")
+    return {k: getattr(args, k) for k in keys if getattr(args, k) is not None}
+
+
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """The scenario named on the command line, with the flags' overrides applied (validated)."""
+    sc = load_scenario(args.scenario)
+    over = _overrides(args)
+    if getattr(args, "literal", False):
+        keep = sc.planner.model_dump(include={"nodes", "T", "step_mode", "step", "l0", "max_iterations"})
+        sc = sc.model_copy(update={"planner": PlannerSettings.paper(**{**keep, **over})})
+        return sc
+    return sc.with_planner(**over) if over else sc
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from .reference import reference_plan
+    from .search import plan
+
+    sc = scenario_from_args(args)
+    result = reference_plan(sc) if args.planner == "reference" else plan(sc)
+    if args.json:
+        print(json.dumps({"scenario": sc.name, **result.summary()}))
+        return 0
+    p = sc.planner
+    mode = f"fixed step λ = {result.step:g}" if p.step_mode == "fixed" else f"variable step l̂ = max(G)·{result.l0:g}"
+    last = result.history[-1]
+    clear = "collision-free" if result.collision_free else "IN COLLISION"
+    print(f"{sc.name}: {result.planner}, {mode}, T = {result.T:g}, {p.nodes} nodes")
+    print(f"  iterations     {result.iterations} ({result.stop_reason.replace('_', ' ')})")
+    print(
+        f"  energy         {result.initial_energy:.4f} -> {result.final_energy:.4f}"
+        f"  (path {last.path:.4f}, collision {last.collision:.4f})"
+    )
+    print(f"  path length    {result.path_length:.4f}")
+    print(f"  min clearance  {result.min_clearance:.4f} ({clear})")
+    print(f"  planning time  {result.elapsed_ms:.1f} ms")
+    return 0
+
+
+def cmd_presets(args: argparse.Namespace) -> int:
+    rows = []
+    for name in preset_names():
+        sc = load_scenario(name)
+        rows.append({"name": name, "description": sc.description, "obstacles": len(sc.obstacles)})
+    if args.json:
+        print(json.dumps(rows))
+    else:
+        width = max(len(r["name"]) for r in rows)
+        for r in rows:
+            print(f"{r['name']:<{width}}  {r['description']}")
+    return 0
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    print(json.dumps(scenario_schema(), indent=2))
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .reproduce import reproduce
+
+    reproduce(args.out, progress=None if args.quiet else _progress)
+    print(f"wrote {args.out}/report.md, results.json and figures")
+    return 0
+
+
+def _progress(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="fds", description="Mobile-robot path planning by four-direction search (FDS).")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = sub.add_parser("plan", help="plan once, headless")
+    _add_plan_flags(p)
+    p.set_defaults(func=cmd_plan)
+    p = sub.add_parser("reproduce", help="the paper's experiments: figures, report.md, results.json")
+    p.add_argument("--out", default="reproduction", help="output folder (default: ./reproduction)")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.set_defaults(func=cmd_reproduce)
+    p = sub.add_parser("presets", help="list the built-in scenarios")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_presets)
+    p = sub.add_parser("schema", help="print the JSON Schema of a scenario file")
+    p.set_defaults(func=cmd_schema)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        func: Callable[[argparse.Namespace], int] = args.func
+        return func(args)
+    except (UsageError, ScenarioError) as e:
+        print(f"fds: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        return 0
+    except Exception as e:  # an internal error: say what, not where
+        if os.environ.get("FDS_DEBUG"):
+            raise
+        print(f"fds: internal error: {type(e).__name__}: {e} (set FDS_DEBUG=1 for a traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

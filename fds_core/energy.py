@@ -1,0 +1,251 @@
+"""The paper's neural-network collision energy, eqs. (1)–(5), and the path energy, eq. (7).
+
+Collision energy of a point (per obstacle, always in (0, 1)):
+
+* a polygon (rectangles included) is ``k`` first-layer neurons, one per edge
+  ``w·p + σ_u >= 0`` (eq. 1), each ``u_k = 1 / (1 + exp(-(w·p + σ_u)/T))``
+  (eq. 2).  We take ``w`` as the edge's unit inward normal, so ``w·p + σ_u``
+  is the signed distance to the edge's line and ``T`` is a length: the width
+  of the energy's soft edge;
+* the second layer (eq. 4) is ``o = 1 / (1 + exp(-(Σ u_k - σ_o)/T))`` with
+  ``σ_o = k - 0.5``: about 1 inside, 0.5 on an edge, falling outside.  The
+  paper prints the exponent as ``-Σu - σ_o`` with ``/T`` outside it, which
+  would make ``o`` about 1 everywhere; we read the shifted, scaled sigmoid
+  (``second_layer="scaled"``).  ``second_layer="unit"`` drops the second
+  layer's temperature instead: ``o = σ(Σ u_k - σ_o)``;
+* a circle has one first-layer neuron (eq. 3) and ``σ_o = 0.5``.  Eq. (3) is
+  printed ``u = r - d²`` (``circle_form="literal"``): it mixes a length with
+  an area, and for ``r = 2`` puts the energy's 0.5-contour at ``d ≈ 1.22``,
+  well inside the obstacle.  ``"squared"`` reads ``u = r² - d²``.  The
+  default, ``"boundary"``, reads the circle like a polygon's edge:
+  ``u = σ((r - d)/T)``, so ``o = 0.5`` exactly on the circle;
+* the energy of a point is the sum over obstacles (eq. 5).
+
+Units (``energy_units``).  The second layer's argument is a pure number, so
+the same ``T`` cannot be a length there without making the field depend on
+the map's scale.  With ``"map"`` (default) every length inside the energy is
+measured in tenths of the map's longer side ``S`` — the paper's 10 x 10 map is
+left exactly as printed, and any map behaves like it: scaling a whole
+scenario (``T`` and steps included) scales the field and the path with it.
+``"raw"`` uses the scenario's coordinates as they are, as the paper does.
+
+Path energy, eq. (7): ``L = Σ |p_{i+1} - p_i|²``.  Raw, it weighs a 100 x 100
+map's length ten thousand times more than a 1 x 1 map's, so on a large map
+the cheapest path runs straight through the obstacle.  The default
+(``path_energy="normalized"``) divides by the map's diagonal squared and
+multiplies by the number of segments: ``L̃ = n_seg·Σ|Δp|² / D²``, which for an
+evenly spaced path is ``(length / D)²`` — 1 for the paper's diagonal,
+whatever the map's size or the number of nodes.
+
+Interior slope (not in the paper): inside an obstacle the energy above
+saturates — deep inside a large obstacle it is flat to the last digit — so
+a node there has nothing to follow.  The default adds
+``interior_slope · depth / T`` for every obstacle a point is inside, with
+``depth`` the exact distance to the obstacle's boundary: a slope that always
+points out, and zero outside, so the field the paper draws is unchanged
+where the path can legally be.  ``interior_slope = 0`` is the literal field.
+``max(G)`` for the variable step uses the paper's ``g`` alone.
+
+Collision energy of a path: the paper sums ``g_i`` over the nodes
+(``collision_energy="sum"``), which grows with the number of nodes and cannot
+see a segment that cuts a corner or jumps a thin wall between two nodes
+standing outside.  The default (``"line"``) is the mean of the density over
+the whole polyline, ``segment_samples`` points evenly spaced in each segment
+(midpoints of equal parts; automatic: spaced at most half of ``T`` and half
+of the thinnest obstacle on an evenly split straight path).  This is the
+paper's node sum refined onto the segments — ``Σ g(p_i)`` is a Riemann sum of
+``∫ g(p(t)) dt`` over the path's parameter — normalised so it does not grow
+with the number of nodes.  It is deliberately not weighted by arc length:
+that would charge a node's sideways move inside an obstacle for the length
+it adds there, and trap it; the path energy's springs keep the spacing even
+instead.
+``"mean"`` averages ``g`` over the nodes.  Whether start and goal count in
+``G`` (the node sum or mean, and ``max(G)``) is ``endpoints_in_G`` (default
+no: they never move).
+
+Total energy: ``E = L + collision_weight · C``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .geometry import Array, Shapes, compile_shapes, edge_values, min_width
+from .scenario import Bounds, PlannerSettings, Scenario
+
+#: The automatic number of samples per segment stops here; refinement may go further.
+MAX_AUTO_SAMPLES = 32
+
+
+def sigmoid(x: Array) -> Array:
+    """The logistic function, without overflow warnings for large ``|x|``."""
+    with np.errstate(over="ignore"):
+        return 1.0 / (1.0 + np.exp(-x))
+
+
+@dataclass(frozen=True)
+class Energies:
+    total: float
+    path: float
+    collision: float
+
+
+class EnergyField:
+    """The energy of one scenario's obstacles under one set of planner settings.
+
+    Compiled once (obstacle arrays, temperature, weights); evaluating it is a
+    pure function of the points or the path.
+    """
+
+    def __init__(self, scenario: Scenario, settings: PlannerSettings | None = None) -> None:
+        self.scenario = scenario
+        self.settings = settings if settings is not None else scenario.planner
+        self.bounds: Bounds = scenario.bounds
+        self.shapes: Shapes = compile_shapes(scenario.obstacles)
+        s = self.settings
+        resolved = s.resolved(self.bounds)
+        self.T = resolved.T
+        self.step = resolved.step
+        self.l0 = resolved.l0
+        self.unit = self.bounds.size / 10.0 if s.energy_units == "map" else 1.0
+        self.tau = self.T / self.unit if s.second_layer == "scaled" else 1.0
+        self.diagonal = self.bounds.diagonal
+        self._sigma_o_poly = self.shapes.normals.shape[1] - 0.5  # padded edges add exactly 1 each
+        self.samples = s.segment_samples if s.segment_samples is not None else self._auto_samples()
+
+    def _auto_samples(self) -> int:
+        """Samples per segment spaced at most half of ``T`` and of the thinnest obstacle."""
+        if self.shapes.count == 0:
+            return 1
+        spacing = 0.5 * min(self.T, float(min_width(self.shapes).min()))
+        sc = self.scenario
+        seg = (
+            1.5 * float(np.hypot(sc.goal[0] - sc.start[0], sc.goal[1] - sc.start[1])) / max(self.settings.nodes - 1, 1)
+        )
+        return int(np.clip(np.ceil(seg / spacing), 1, MAX_AUTO_SAMPLES))
+
+    def with_samples(self, samples: int) -> EnergyField:
+        """The same field, integrating each segment with ``samples`` points."""
+        return EnergyField(self.scenario, self.settings.model_copy(update={"segment_samples": samples}))
+
+    # -- per point -------------------------------------------------------------
+    def _layers(self, points: Array) -> tuple[Array, Array]:
+        """Each obstacle's ``o_j`` and exact interior depth at each point: two (n, M) arrays."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        sh = self.shapes
+        form = self.settings.circle_form
+        d2 = ((pts[:, None, :] - sh.centers[None]) ** 2).sum(axis=-1)  # (n, C)
+        d = np.sqrt(d2)
+        if form == "boundary":
+            u_c = sigmoid((sh.radii[None] - d) / self.T)
+        elif form == "literal":
+            u_c = sh.radii[None] / self.unit - d2 / self.unit**2
+        else:  # squared
+            u_c = (sh.radii[None] ** 2 - d2) / self.unit**2
+        o_c = sigmoid((u_c - 0.5) / self.tau)
+        depth_c = np.maximum(sh.radii[None] - d, 0.0)
+        if len(sh.edge_counts):
+            e = edge_values(sh, pts)  # (n, P, K): signed distance to each edge line
+            o_p = sigmoid((sigmoid(e / self.T).sum(axis=-1) - self._sigma_o_poly) / self.tau)
+            depth_p = np.maximum(e.min(axis=-1), 0.0)
+        else:
+            o_p = depth_p = np.zeros((len(pts), 0))
+        return sh.to_scenario_order(o_c, o_p), sh.to_scenario_order(depth_c, depth_p)
+
+    def obstacle_energy(self, points: Array) -> Array:
+        """Each obstacle's energy ``o_j`` (eqs. 2–4) at each point: (n, M), in scenario order."""
+        return self._layers(points)[0]
+
+    def node_energy(self, points: Array) -> Array:
+        """``g`` of eq. (5): the sum over obstacles, at each point: (n,)."""
+        return self.obstacle_energy(points).sum(axis=-1)
+
+    def density(self, points: Array) -> Array:
+        """What the planner integrates: ``g`` plus the interior slope: (n,)."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        if self.shapes.count == 0:
+            return np.zeros(len(pts))
+        o, depth = self._layers(pts)
+        g = o.sum(axis=-1)
+        if self.settings.interior_slope > 0:
+            g = g + (self.settings.interior_slope / self.T) * depth.sum(axis=-1)
+        return g
+
+    # -- path terms --------------------------------------------------------------
+    def path_coefficient(self, n_nodes: int) -> float:
+        """Factor on ``Σ|Δp|²``: 1 (eq. 7 raw) or ``n_seg / D²`` (normalised)."""
+        if self.settings.path_energy == "raw":
+            return 1.0
+        return (n_nodes - 1) / self.diagonal**2
+
+    def collision_coefficient(self, n_nodes: int) -> float:
+        """Factor on each counted node's ``g``: 1 (sum) or 1/count (mean)."""
+        if self.settings.collision_energy == "sum":
+            return 1.0
+        counted = n_nodes if self.settings.endpoints_in_G else max(n_nodes - 2, 1)
+        return 1.0 / counted
+
+    def _segment_collision(self, A: Array, B: Array, n_nodes: int) -> Array:
+        """Each segment's share of the polyline's mean density: mean over its samples / n_seg: (s,)."""
+        m = self.samples
+        t = (np.arange(m) + 0.5) / m
+        pts = A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]  # (s, m, 2)
+        return self.density(pts.reshape(-1, 2)).reshape(len(A), m).mean(axis=1) / max(n_nodes - 1, 1)
+
+    def energies(self, path: Array) -> Energies:
+        """Path and collision energies of a whole path, and their weighted total."""
+        path = np.asarray(path, dtype=np.float64)
+        n = len(path)
+        L = self.path_coefficient(n) * float((np.diff(path, axis=0) ** 2).sum())
+        if self.shapes.count == 0 or n < 2:
+            C = 0.0
+        elif self.settings.collision_energy == "line":
+            C = float(self._segment_collision(path[:-1], path[1:], n).sum())
+        else:
+            counted = path if self.settings.endpoints_in_G else path[1:-1]
+            C = self.collision_coefficient(n) * float(self.density(counted).sum()) if len(counted) else 0.0
+        return Energies(total=L + self.settings.collision_weight * C, path=L, collision=C)
+
+    def total(self, path: Array) -> float:
+        return self.energies(path).total
+
+    def max_G(self, path: Array) -> float:
+        """``max(G)`` for the variable step ``l̂ = max(G)·l0``."""
+        counted = path if self.settings.endpoints_in_G else path[1:-1]
+        if len(counted) == 0 or self.shapes.count == 0:
+            return 0.0
+        return float(self.node_energy(counted).max())
+
+    def local_energy(self, q: Array, prev: Array, nxt: Array, n_nodes: int) -> NDArray[np.float64]:
+        """The part of the total energy that depends on a free node at ``q``.
+
+        ``q``: (..., 2) candidate positions; ``prev``/``nxt``: the node's
+        neighbours, broadcast against ``q``.  Moving one node changes only its
+        two segments and its own ``g``, so comparing this is comparing totals.
+        """
+        s = self.settings
+        q, prev, nxt = np.broadcast_arrays(
+            np.asarray(q, dtype=np.float64), np.asarray(prev, dtype=np.float64), np.asarray(nxt, dtype=np.float64)
+        )
+        shape = q.shape[:-1]
+        qf, pf, nf = q.reshape(-1, 2), prev.reshape(-1, 2), nxt.reshape(-1, 2)
+        e = self.path_coefficient(n_nodes) * (((qf - pf) ** 2).sum(-1) + ((nf - qf) ** 2).sum(-1))
+        if self.shapes.count and s.collision_weight > 0:
+            if s.collision_energy == "line":
+                both = self._segment_collision(np.concatenate([pf, qf]), np.concatenate([qf, nf]), n_nodes)
+                m = len(qf)
+                c = both[:m] + both[m:]
+            else:
+                c = self.collision_coefficient(n_nodes) * self.density(qf)
+            e = e + s.collision_weight * c
+        return e.reshape(shape)
+
+    def field_grid(self, nx: int, ny: int) -> tuple[Array, Array, Array]:
+        """The collision energy ``g`` on a grid over the bounds: (X, Y, G), each (ny, nx)."""
+        b = self.bounds
+        X, Y = np.meshgrid(np.linspace(b.xmin, b.xmax, nx), np.linspace(b.ymin, b.ymax, ny))
+        G = self.node_energy(np.stack([X.ravel(), Y.ravel()], axis=1)).reshape(X.shape)
+        return X, Y, G

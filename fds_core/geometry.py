@@ -1,0 +1,284 @@
+"""Exact geometry of the obstacles: signed distances, clearance and penetration of a path.
+
+Obstacles are compiled once into arrays (:class:`Shapes`): circles as centres
+and radii, rectangles and convex polygons as padded arrays of half-planes
+``n·p + b >= 0`` (unit inward normals ``n``) and of their vertices.  Every
+function here is vectorised over points or segments and over obstacles, and is
+exact: the planner's ``min_clearance`` and ``collision_free`` come from here,
+never from the neural energy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .scenario import Circle, Obstacle, Polygon, Rectangle
+
+Array = NDArray[np.float64]
+
+#: Offset of the padding half-planes: always satisfied, never the nearest edge.
+_PAD_OFFSET = 1.0e300
+
+
+@dataclass(frozen=True)
+class Shapes:
+    """Obstacles as arrays, in two groups; ``order`` maps them back to scenario order."""
+
+    centers: Array  # (C, 2)
+    radii: Array  # (C,)
+    normals: Array  # (P, K, 2) unit inward normals, zero for padding
+    offsets: Array  # (P, K) so that n·p + b >= 0 inside; +huge for padding
+    vertices: Array  # (P, K, 2) counter-clockwise, padded with the last vertex
+    edge_counts: NDArray[np.int64]  # (P,)
+    circle_index: NDArray[np.int64]  # scenario position of each circle
+    polygon_index: NDArray[np.int64]  # scenario position of each polygon
+
+    @property
+    def count(self) -> int:
+        return len(self.radii) + len(self.edge_counts)
+
+    def to_scenario_order(self, circle_part: Array, polygon_part: Array) -> Array:
+        """Join per-circle and per-polygon columns (last axis) in scenario order."""
+        shape = (*circle_part.shape[:-1], self.count)
+        out = np.empty(shape, dtype=np.float64)
+        out[..., self.circle_index] = circle_part
+        out[..., self.polygon_index] = polygon_part
+        return out
+
+    def bounding_radius(self) -> Array:
+        """Per obstacle (scenario order): a centre and the radius of a disc holding it."""
+        rc = self.radii
+        if len(self.edge_counts):
+            centroid = self.polygon_centroids()
+            d = np.linalg.norm(self.vertices - centroid[:, None, :], axis=-1).max(axis=1)
+        else:
+            d = np.zeros(0)
+        return self.to_scenario_order(rc, d)
+
+    def polygon_centroids(self) -> Array:
+        out = np.zeros((len(self.edge_counts), 2))
+        for i, k in enumerate(self.edge_counts):
+            out[i] = self.vertices[i, :k].mean(axis=0)
+        return out
+
+
+def min_width(shapes: Shapes) -> Array:
+    """Each obstacle's thinnest extent (scenario order): a circle's diameter, a polygon's minimum width."""
+    widths = np.zeros(len(shapes.edge_counts))
+    for j, k in enumerate(shapes.edge_counts):
+        v = shapes.vertices[j, :k]
+        e = v @ shapes.normals[j, :k].T + shapes.offsets[j, :k][None]  # (vertex, edge) distances
+        widths[j] = e.max(axis=0).min()
+    return shapes.to_scenario_order(2 * shapes.radii, widths)
+
+
+def polygon_vertices(ob: Obstacle) -> list[tuple[float, float]]:
+    """Counter-clockwise vertices of a rectangle or polygon."""
+    if isinstance(ob, Rectangle):
+        return ob.corners()
+    if isinstance(ob, Polygon):
+        return ob.counter_clockwise()
+    raise TypeError(f"{type(ob).__name__} has no vertices")
+
+
+def compile_shapes(obstacles: Sequence[Obstacle]) -> Shapes:
+    circles = [(i, ob) for i, ob in enumerate(obstacles) if isinstance(ob, Circle)]
+    polys = [(i, polygon_vertices(ob)) for i, ob in enumerate(obstacles) if not isinstance(ob, Circle)]
+    k_max = max((len(v) for _, v in polys), default=3)
+    P = len(polys)
+    normals = np.zeros((P, k_max, 2))
+    offsets = np.full((P, k_max), _PAD_OFFSET)
+    verts = np.zeros((P, k_max, 2))
+    counts = np.zeros(P, dtype=np.int64)
+    for j, (_, v) in enumerate(polys):
+        V = np.asarray(v, dtype=np.float64)
+        k = len(V)
+        E = np.roll(V, -1, axis=0) - V  # edge vectors, counter-clockwise
+        n = np.stack([-E[:, 1], E[:, 0]], axis=1)  # left of each edge: inward
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        normals[j, :k] = n
+        offsets[j, :k] = -np.einsum("kd,kd->k", n, V)
+        verts[j, :k] = V
+        verts[j, k:] = V[-1]
+        counts[j] = k
+    return Shapes(
+        centers=np.array([ob.center for _, ob in circles], dtype=np.float64).reshape(-1, 2),
+        radii=np.array([ob.radius for _, ob in circles], dtype=np.float64),
+        normals=normals,
+        offsets=offsets,
+        vertices=verts,
+        edge_counts=counts,
+        circle_index=np.array([i for i, _ in circles], dtype=np.int64),
+        polygon_index=np.array([i for i, _ in polys], dtype=np.int64),
+    )
+
+
+def edge_values(shapes: Shapes, points: Array) -> Array:
+    """``n·p + b`` for every point, polygon and edge: (n, P, K); the signed distance to each edge line."""
+    return np.einsum("nd,pkd->npk", points, shapes.normals) + shapes.offsets[None]
+
+
+def _point_segment_distance(p: Array, a: Array, b: Array) -> Array:
+    """Distance from points ``p`` to segments ``a``–``b`` (broadcasting, last axis 2)."""
+    ab = b - a
+    denom = np.einsum("...d,...d->...", ab, ab)
+    t = np.einsum("...d,...d->...", p - a, ab) / np.where(denom > 0, denom, 1.0)
+    t = np.clip(t, 0.0, 1.0)
+    closest = a + t[..., None] * ab
+    return np.linalg.norm(p - closest, axis=-1)
+
+
+def signed_distance(shapes: Shapes, points: Array) -> Array:
+    """Exact signed distance from each point to each obstacle's boundary: (n, M), negative inside."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    dc = np.linalg.norm(points[:, None, :] - shapes.centers[None], axis=-1) - shapes.radii[None]
+    if len(shapes.edge_counts):
+        e = edge_values(shapes, points)  # (n, P, K)
+        inside_depth = e.min(axis=-1)  # >= 0 inside
+        a = shapes.vertices
+        b = np.roll(shapes.vertices, -1, axis=1)
+        # Padding edges repeat the last vertex; the wrap-around edge must close the outline.
+        for j, k in enumerate(shapes.edge_counts):
+            b[j, k - 1] = a[j, 0]
+            b[j, k:] = a[j, k - 1]
+        outside = _point_segment_distance(points[:, None, None, :], a[None], b[None]).min(axis=-1)
+        dp = np.where(inside_depth >= 0, -inside_depth, outside)
+    else:
+        dp = np.zeros((len(points), 0))
+    return shapes.to_scenario_order(dc, dp)
+
+
+def _polygon_edges(shapes: Shapes) -> tuple[Array, Array]:
+    a = shapes.vertices
+    b = np.roll(shapes.vertices, -1, axis=1)
+    for j, k in enumerate(shapes.edge_counts):
+        b[j, k - 1] = a[j, 0]
+        b[j, k:] = a[j, k - 1]
+    return a, b
+
+
+def penetration_length(shapes: Shapes, A: Array, B: Array) -> Array:
+    """Length of each segment ``A[s]``–``B[s]`` that lies inside each obstacle: (s, M).
+
+    Circles by the chord of the segment's line; polygons by Cyrus–Beck clipping
+    against their half-planes.  Zero exactly when the segment stays outside (it
+    may touch).
+    """
+    A = np.asarray(A, dtype=np.float64).reshape(-1, 2)
+    B = np.asarray(B, dtype=np.float64).reshape(-1, 2)
+    D = B - A
+    seg_len = np.linalg.norm(D, axis=-1)
+    # Circles: |A + tD - c|^2 = r^2.
+    F = A[:, None, :] - shapes.centers[None]  # (s, C, 2)
+    a = np.einsum("sd,sd->s", D, D)[:, None]
+    bq = 2 * np.einsum("scd,sd->sc", F, D)
+    c = np.einsum("scd,scd->sc", F, F) - shapes.radii[None] ** 2
+    disc = bq * bq - 4 * a * c
+    safe_a = np.where(a > 0, a, 1.0)
+    root = np.sqrt(np.maximum(disc, 0.0))
+    t0 = np.clip((-bq - root) / (2 * safe_a), 0.0, 1.0)
+    t1 = np.clip((-bq + root) / (2 * safe_a), 0.0, 1.0)
+    circ = np.where((disc > 0) & (a > 0), (t1 - t0), 0.0) * seg_len[:, None]
+    # A zero-length segment inside a circle has no length inside it either.
+    if len(shapes.edge_counts):
+        eA = edge_values(shapes, A)  # (s, P, K): value at t=0
+        slope = np.einsum("sd,pkd->spk", D, shapes.normals)  # d/dt of n·p + b
+        # Inside where eA + t*slope >= 0 for every edge.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_cross = -eA / slope
+        enter = np.where(slope > 0, t_cross, -np.inf)  # becomes inside after t_cross
+        leave = np.where(slope < 0, t_cross, np.inf)  # stops being inside after t_cross
+        parallel_out = (slope == 0) & (eA < 0)
+        t_in = np.maximum(enter.max(axis=-1), 0.0)
+        t_out = np.minimum(leave.min(axis=-1), 1.0)
+        blocked = parallel_out.any(axis=-1)
+        poly = np.where(blocked, 0.0, np.maximum(t_out - t_in, 0.0)) * seg_len[:, None]
+    else:
+        poly = np.zeros((len(A), 0))
+    return shapes.to_scenario_order(circ, poly)
+
+
+def _segment_segment_distance(a0: Array, a1: Array, b0: Array, b1: Array) -> Array:
+    """Distance between segments (broadcasting); zero when they cross."""
+    d = np.minimum(
+        np.minimum(_point_segment_distance(a0, b0, b1), _point_segment_distance(a1, b0, b1)),
+        np.minimum(_point_segment_distance(b0, a0, a1), _point_segment_distance(b1, a0, a1)),
+    )
+
+    def orient(p: Array, q: Array, r: Array) -> Array:
+        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+
+    o1, o2 = orient(a0, a1, b0), orient(a0, a1, b1)
+    o3, o4 = orient(b0, b1, a0), orient(b0, b1, a1)
+    crossing = (o1 * o2 < 0) & (o3 * o4 < 0)
+    return np.where(crossing, 0.0, d)
+
+
+def segment_clearance(shapes: Shapes, A: Array, B: Array) -> Array:
+    """Exact minimum signed distance over each segment to each obstacle: (s, M).
+
+    Positive: the distance between the segment and the obstacle.  Negative: the
+    segment enters the obstacle, and the value is minus the greatest depth it
+    reaches (signed distance is convex on a convex obstacle, so its minimum
+    over a segment is found at an end or where two edge distances tie).
+    """
+    A = np.asarray(A, dtype=np.float64).reshape(-1, 2)
+    B = np.asarray(B, dtype=np.float64).reshape(-1, 2)
+    dc = _point_segment_distance(shapes.centers[None], A[:, None], B[:, None]) - shapes.radii[None]
+    S = len(A)
+    if len(shapes.edge_counts):
+        a, b = _polygon_edges(shapes)
+        out = _segment_segment_distance(A[:, None, None], B[:, None, None], a[None], b[None]).min(axis=-1)
+        pen = penetration_length(shapes, A, B)[:, shapes.polygon_index]
+        dp = out.copy()
+        hit_s, hit_p = np.nonzero((pen > 0) | _end_inside(shapes, A, B))
+        for s, p in zip(hit_s.tolist(), hit_p.tolist(), strict=False):
+            dp[s, p] = -_max_depth_on_segment(shapes, p, A[s], B[s])
+    else:
+        dp = np.zeros((S, 0))
+    return shapes.to_scenario_order(dc, dp)
+
+
+def _end_inside(shapes: Shapes, A: Array, B: Array) -> Array:
+    """Whether an end of each segment lies strictly inside each polygon: (s, P)."""
+    eA = edge_values(shapes, A).min(axis=-1)
+    eB = edge_values(shapes, B).min(axis=-1)
+    return (eA > 0) | (eB > 0)
+
+
+def _max_depth_on_segment(shapes: Shapes, p: int, a: Array, b: Array) -> float:
+    """max over t in [0, 1] of min_k e_k(a + t(b - a)) for polygon ``p``: the deepest point's depth."""
+    k = int(shapes.edge_counts[p])
+    n = shapes.normals[p, :k]
+    off = shapes.offsets[p, :k]
+    e0 = n @ a + off
+    s = n @ (b - a)
+    ts = [0.0, 1.0]
+    for i in range(k):
+        for j in range(i + 1, k):
+            if s[i] != s[j]:
+                t = (e0[j] - e0[i]) / (s[i] - s[j])
+                if 0.0 < t < 1.0:
+                    ts.append(float(t))
+    t_arr = np.array(ts)
+    depth = (e0[None, :] + t_arr[:, None] * s[None, :]).min(axis=1)
+    return float(max(depth.max(), 0.0))
+
+
+def path_clearance(shapes: Shapes, path: Array) -> float:
+    """The path polyline's exact minimum signed distance to any obstacle (inf with none)."""
+    path = np.asarray(path, dtype=np.float64)
+    if shapes.count == 0:
+        return float("inf")
+    if len(path) == 1:
+        return float(signed_distance(shapes, path).min())
+    return float(segment_clearance(shapes, path[:-1], path[1:]).min())
+
+
+def path_length(path: Array) -> float:
+    path = np.asarray(path, dtype=np.float64)
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())

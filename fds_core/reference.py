@@ -1,0 +1,77 @@
+"""The paper's four-direction search, literally, in plain Python.
+
+This is the reference the default planner (:mod:`fds_core.search`) is tested
+against and timed against.  It reads top to bottom like §2.2 of the paper and
+does nothing clever:
+
+1. the initial path is the straight line from start to goal, cut into
+   ``nodes - 1`` equal segments;
+2. each iteration computes the step — ``λ``, or ``l̂ = max(G)·l0`` with ``G``
+   the node energies of eq. (5) — then visits the free nodes ``i = 1 .. N-2``
+   in order; for each it builds the four candidate paths of eq. (6)
+   (``j = 0..3``: +x, +y, -x, -y; first wins a tie), computes each whole
+   path's total energy, and keeps the lowest if it is lower than the current
+   path's and inside the bounds;
+3. it stops when an iteration moves no node, or after ``max_iterations``.
+
+The energy is whatever :class:`~fds_core.energy.EnergyField` the settings
+describe, so the reference and the default planner can be compared on the
+same energy; :meth:`PlannerSettings.paper` gives the literal reading.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .energy import EnergyField
+from .scenario import PlannerSettings, Scenario
+from .search import TIE_TOLERANCE, IterationRecord, PlanResult, PlanState, finish, straight_path
+
+
+def reference_plan(scenario: Scenario, settings: PlannerSettings | None = None) -> PlanResult:
+    t0 = time.perf_counter()
+    field = EnergyField(scenario, settings)
+    s = field.settings
+    b = field.bounds
+    path = straight_path(np.array(scenario.start), np.array(scenario.goal), s.nodes)
+    initial = path.copy()
+
+    def record(iteration: int, step: float, moved: int) -> PlanState:
+        e = field.energies(path)
+        rec = IterationRecord(iteration, e.total, e.path, e.collision, step, moved)
+        return PlanState(iteration, path.copy(), rec)
+
+    states = [record(0, 0.0, 0)]
+    tol = TIE_TOLERANCE * max(1.0, abs(states[0].record.total))
+    stop = "converged"
+    for iteration in range(1, s.max_iterations + 1):
+        step = field.step if s.step_mode == "fixed" else field.max_G(path) * field.l0
+        moved = 0
+        for i in range(1, len(path) - 1):
+            best_energy = field.total(path)
+            best_point = None
+            for j in range(4):
+                dx, dy = round(math.cos(j * math.pi / 2)), round(math.sin(j * math.pi / 2))
+                x, y = path[i, 0] + step * dx, path[i, 1] + step * dy
+                if not (b.xmin <= x <= b.xmax and b.ymin <= y <= b.ymax):
+                    continue
+                candidate = path.copy()
+                candidate[i] = (x, y)
+                energy = field.total(candidate)
+                if energy < best_energy - tol:
+                    best_energy, best_point = energy, (x, y)
+            if best_point is not None:
+                path[i] = best_point
+                moved += 1
+        states.append(record(iteration, step, moved))
+        if moved == 0:
+            break
+    else:
+        stop = "max_iterations"
+    states[-1].stop_reason = stop
+    result = finish(field, states, initial, (time.perf_counter() - t0) * 1000.0)
+    result.planner = "reference"
+    return result

@@ -1,0 +1,344 @@
+"""The scenario: a map, its obstacles, start and goal, and the planner's settings.
+
+A scenario is a validated, immutable pydantic model; changes are made with
+``model_copy(update=...)`` followed by :func:`revalidate`, so a half-valid
+scenario never exists. Every length is in the scenario's own map units.
+
+Planner lengths ``T``, ``step`` and ``l0`` may be left out (``null``): they then
+follow the map, as fractions of its longer side ``S`` (see
+:meth:`PlannerSettings.resolved`), so a 1 x 1 map and a 100 x 100 map plan
+alike.  On the paper's 10 x 10 map the automatic values are the paper's own
+(``step`` 0.05, ``l0`` 1).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+#: Caps that keep a scenario (from a file, a flag or a browser upload) cheap to plan.
+MAX_NODES = 5000
+MAX_OBSTACLES = 500
+MAX_POLYGON_VERTICES = 64
+MAX_ITERATIONS = 100_000
+MAX_COORDINATE = 1.0e6
+MAX_FILE_BYTES = 1_000_000
+
+Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
+Point = tuple[Coordinate, Coordinate]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class Bounds(_Model):
+    """The rectangle the robot and its path stay inside."""
+
+    xmin: Coordinate
+    xmax: Coordinate
+    ymin: Coordinate
+    ymax: Coordinate
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Bounds:
+        if not self.xmax > self.xmin:
+            raise ValueError("xmax must be greater than xmin")
+        if not self.ymax > self.ymin:
+            raise ValueError("ymax must be greater than ymin")
+        return self
+
+    @property
+    def width(self) -> float:
+        return self.xmax - self.xmin
+
+    @property
+    def height(self) -> float:
+        return self.ymax - self.ymin
+
+    @property
+    def size(self) -> float:
+        """The map's longer side ``S``: the scale every automatic setting follows."""
+        return max(self.width, self.height)
+
+    @property
+    def diagonal(self) -> float:
+        return math.hypot(self.width, self.height)
+
+    def contains(self, p: tuple[float, float]) -> bool:
+        return self.xmin <= p[0] <= self.xmax and self.ymin <= p[1] <= self.ymax
+
+
+class Circle(_Model):
+    type: Literal["circle"] = "circle"
+    center: Point
+    radius: float = Field(gt=0, le=MAX_COORDINATE)
+    velocity: Point = (0.0, 0.0)
+
+
+class Rectangle(_Model):
+    """A rectangle of ``size`` = (width, height), turned ``angle`` degrees counter-clockwise."""
+
+    type: Literal["rectangle"] = "rectangle"
+    center: Point
+    size: tuple[
+        Annotated[float, Field(gt=0, le=MAX_COORDINATE)],
+        Annotated[float, Field(gt=0, le=MAX_COORDINATE)],
+    ]
+    angle: float = Field(default=0.0, ge=-360_000, le=360_000)
+    velocity: Point = (0.0, 0.0)
+
+    def corners(self) -> list[tuple[float, float]]:
+        """Corners counter-clockwise, starting bottom-left before rotation."""
+        a = math.radians(self.angle)
+        c, s = math.cos(a), math.sin(a)
+        hw, hh = self.size[0] / 2, self.size[1] / 2
+        out = []
+        for dx, dy in ((-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)):
+            out.append((self.center[0] + c * dx - s * dy, self.center[1] + s * dx + c * dy))
+        return out
+
+
+class Polygon(_Model):
+    """A convex polygon, vertices in either winding."""
+
+    type: Literal["polygon"] = "polygon"
+    vertices: list[Point] = Field(min_length=3, max_length=MAX_POLYGON_VERTICES)
+    velocity: Point = (0.0, 0.0)
+
+    @field_validator("vertices")
+    @classmethod
+    def _convex(cls, v: list[Point]) -> list[Point]:
+        n = len(v)
+        scale = max(max(abs(x), abs(y)) for x, y in v) or 1.0
+        eps = 1e-12 * scale * scale
+        signs = set()
+        for i in range(n):
+            (x0, y0), (x1, y1), (x2, y2) = v[i], v[(i + 1) % n], v[(i + 2) % n]
+            cross = (x1 - x0) * (y2 - y1) - (y1 - y0) * (x2 - x1)
+            if abs(cross) <= eps:
+                raise ValueError(
+                    f"vertices {(i + 1) % n} is repeated or collinear with its neighbours; "
+                    "a polygon needs a strictly convex outline"
+                )
+            signs.add(cross > 0)
+        if len(signs) != 1:
+            raise ValueError("polygon must be convex (its vertices turn both ways)")
+        # A star outline turns one way at every vertex yet winds twice round.
+        turning = 0.0
+        for i in range(n):
+            (x0, y0), (x1, y1), (x2, y2) = v[i], v[(i + 1) % n], v[(i + 2) % n]
+            a0 = math.atan2(y1 - y0, x1 - x0)
+            a1 = math.atan2(y2 - y1, x2 - x1)
+            turning += (a1 - a0 + math.pi) % (2 * math.pi) - math.pi
+        if abs(abs(turning) - 2 * math.pi) > 1e-6:
+            raise ValueError("polygon must be convex (its outline crosses itself)")
+        return v
+
+    def counter_clockwise(self) -> list[tuple[float, float]]:
+        v = [(float(x), float(y)) for x, y in self.vertices]
+        area2 = sum(v[i][0] * v[(i + 1) % len(v)][1] - v[(i + 1) % len(v)][0] * v[i][1] for i in range(len(v)))
+        return v if area2 > 0 else v[::-1]
+
+
+Obstacle = Annotated[Circle | Rectangle | Polygon, Field(discriminator="type")]
+
+StepMode = Literal["fixed", "variable"]
+
+
+class PlannerSettings(_Model):
+    """Settings of the four-direction search and of the energy it minimises.
+
+    The first block is the paper's own; the second holds the readings of the
+    paper's ambiguous passages (documented in ``fds_core.energy`` and the
+    README), each with the alternative available.
+    """
+
+    nodes: int = Field(default=40, ge=2, le=MAX_NODES, description="path nodes, start and goal included")
+    T: float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="temperature (map units); null: S/50")
+    step_mode: StepMode = "variable"
+    step: float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="fixed step λ; null: S/200")
+    l0: float | None = Field(
+        default=None, gt=0, le=MAX_COORDINATE, description="variable step l̂ = max(G)·l0; null: S/10"
+    )
+    max_iterations: int = Field(default=2000, ge=1, le=MAX_ITERATIONS)
+    tolerance: float = Field(
+        default=1e-3, ge=0, lt=1, description="stop when 10 iterations gain less than this fraction"
+    )
+    collision_weight: float = Field(default=2.0, ge=0, le=1e6)
+
+    # Readings of the paper, and what the default planner adds to it.
+    circle_form: Literal["boundary", "literal", "squared"] = "boundary"
+    second_layer: Literal["scaled", "unit"] = "scaled"
+    energy_units: Literal["map", "raw"] = "map"
+    path_energy: Literal["normalized", "raw"] = "normalized"
+    collision_energy: Literal["line", "mean", "sum"] = "line"
+    endpoints_in_G: bool = False
+    interior_slope: float = Field(default=1.0, ge=0, le=1e6)
+    segment_samples: int | None = Field(
+        default=None, ge=1, le=256, description="samples per segment (line); null: auto"
+    )
+    adaptive_step: bool = True
+    symmetry_break: bool = True
+    order: Literal["sequential", "red-black"] = "red-black"
+
+    def resolved(self, bounds: Bounds) -> ResolvedSettings:
+        """The settings with every automatic length filled in from the map."""
+        s = bounds.size
+        return ResolvedSettings(
+            T=self.T if self.T is not None else s / 50.0,
+            step=self.step if self.step is not None else s / 200.0,
+            l0=self.l0 if self.l0 is not None else s / 10.0,
+        )
+
+    @classmethod
+    def paper(cls, **update: Any) -> PlannerSettings:
+        """The literal reading: eq. (7) raw, eq. (5) summed over nodes, no additions."""
+        base = dict(
+            circle_form="literal",
+            energy_units="raw",
+            path_energy="raw",
+            collision_energy="sum",
+            collision_weight=1.0,
+            interior_slope=0.0,
+            adaptive_step=False,
+            tolerance=0.0,
+            symmetry_break=False,
+            order="sequential",
+        )
+        base.update(update)
+        return cls(**base)
+
+
+@dataclass(frozen=True)
+class ResolvedSettings:
+    T: float
+    step: float
+    l0: float
+
+
+class Scenario(_Model):
+    name: str = Field(default="untitled", max_length=200)
+    description: str = Field(default="", max_length=2000)
+    bounds: Bounds
+    start: Point
+    goal: Point
+    obstacles: list[Obstacle] = Field(default_factory=list, max_length=MAX_OBSTACLES)
+    planner: PlannerSettings = Field(default_factory=PlannerSettings)
+
+    @model_validator(mode="after")
+    def _inside(self) -> Scenario:
+        for name in ("start", "goal"):
+            p = getattr(self, name)
+            if not self.bounds.contains(p):
+                raise ValueError(f"{name} {list(p)} lies outside bounds")
+        return self
+
+    def with_planner(self, **update: Any) -> Scenario:
+        """A copy with planner settings changed, validated."""
+        data = self.model_dump()
+        data["planner"] = {**data["planner"], **update}
+        return revalidate(data)
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; ``str()`` is one line naming the field."""
+
+
+def format_validation_error(err: ValidationError) -> str:
+    first = err.errors()[0]
+    loc = ""
+    for part in first["loc"]:
+        if isinstance(part, int):
+            loc += f"[{part}]"
+        elif part in ("circle", "rectangle", "polygon") and loc.endswith("]"):
+            continue  # the tagged-union branch pydantic adds to the path
+        else:
+            loc += f".{part}" if loc else str(part)
+    msg = first["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
+    if first["type"] == "extra_forbidden":
+        msg = "unknown field"
+    more = len(err.errors()) - 1
+    tail = f" (and {more} more)" if more else ""
+    return f"{loc or 'scenario'}: {msg}{tail}"
+
+
+def revalidate(data: Any) -> Scenario:
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as e:
+        raise ScenarioError(format_validation_error(e)) from None
+
+
+def parse_scenario_text(text: str | bytes, source: str = "scenario") -> Scenario:
+    """Parse and validate a scenario from JSON text."""
+    if len(text) > MAX_FILE_BYTES:
+        raise ScenarioError(f"{source}: file is larger than {MAX_FILE_BYTES // 1000} kB")
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ScenarioError(f"{source}: not UTF-8 text") from None
+    if not text.strip():
+        raise ScenarioError(f"{source}: empty file")
+    try:
+        data = json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as e:
+        raise ScenarioError(f"{source}: not valid JSON ({e.msg} at line {e.lineno})") from None
+    except ValueError as e:
+        raise ScenarioError(f"{source}: {e}") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: JSON nested too deeply") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: a scenario is a JSON object, not {type(data).__name__}")
+    return revalidate(data)
+
+
+def _reject_constant(name: str) -> float:
+    raise ValueError(f"{name} is not a finite number")
+
+
+PRESET_DIR = Path(__file__).resolve().parent.parent / "static" / "presets"
+
+
+def preset_names() -> list[str]:
+    return sorted(p.stem for p in PRESET_DIR.glob("*.json"))
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A preset by name (see ``fds presets``) or a scenario file by path."""
+    if name_or_path in preset_names():
+        path = PRESET_DIR / f"{name_or_path}.json"
+    else:
+        path = Path(name_or_path)
+        if not path.exists():
+            names = ", ".join(preset_names())
+            raise ScenarioError(f"scenario: no preset or file named {name_or_path!r} (presets: {names})")
+        if path.is_dir():
+            raise ScenarioError(f"scenario: {name_or_path!r} is a folder, not a file")
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ScenarioError(f"{path.name}: file is larger than {MAX_FILE_BYTES // 1000} kB")
+        raw = path.read_bytes()
+    except OSError as e:
+        raise ScenarioError(f"{path.name}: cannot read ({e.strerror})") from None
+    return parse_scenario_text(raw, source=path.name)
+
+
+def scenario_schema() -> dict[str, Any]:
+    return Scenario.model_json_schema()

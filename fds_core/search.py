@@ -1,0 +1,309 @@
+"""The four-direction search (FDS), the default planner.
+
+One iteration is one sweep over the free nodes (start and goal stay fixed).
+For a node ``p_i`` the four candidates of eq. (6) are ``p_i + l·(cos jπ/2,
+sin jπ/2)``, ``j = 0..3`` — eq. (6) prints the step as ``1``; it is the step
+``l`` — each linked to ``p_{i-1}`` and ``p_{i+1}``.  The candidate of lowest
+energy replaces the node only if it lowers the total energy and stays inside
+the bounds.  The step is either fixed (``λ``) or variable,
+``l̂ = max(G)·l0``, recomputed at the start of every iteration.
+
+Readings and additions (each an option of :class:`PlannerSettings`):
+
+* **order** — the paper moves node ``i`` against its neighbours, one after
+  another (``"sequential"``, Gauss–Seidel).  ``"red-black"`` moves every odd
+  node at once, then every even node: each node's energy depends only on its
+  neighbours, so within a colour the moves are independent and this is the
+  same sequential rule visiting the nodes in another order — in two array
+  operations instead of ``N``.
+* **stopping rule** — the paper does not give one.  An iteration that moves
+  no node has converged at that step; with a fixed step that ends the run,
+  as it would the paper's.  With the variable step the paper's method can
+  stall (``l̂`` too large for any move to lower the energy);
+  ``adaptive_step`` then halves the step's multiplier and goes on, and stops
+  once ``l̂`` falls below ``S·1e-5``.  Any run also stops once ten
+  iterations together lowered the energy by less than ``tolerance`` (a
+  fraction of it; 0 in the literal reading), and ``max_iterations`` caps it.
+* **symmetry** — on the paper's own scene the straight path runs through the
+  circle's centre: moves to either side are tied, and a node can sit on a
+  balanced energy for ever.  ``symmetry_break`` starts from the straight line
+  bent by a half-sine of amplitude ``1e-3·|goal − start|`` to whichever side
+  has the lower energy (left of start→goal on an exact tie), so every node
+  leaves the same way.
+* A decrease smaller than ``1e-12·max(1, E₀)`` counts as none, so decisions
+  do not hang on rounding.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .energy import Energies, EnergyField
+from .geometry import Array, path_clearance, path_length
+from .scenario import PlannerSettings, Scenario
+
+#: The four directions of eq. (6): j = 0, 1, 2, 3 -> +x, +y, -x, -y.
+DIRECTIONS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+MIN_STEP_FRACTION = 1e-5
+BUMP_FRACTION = 1e-3
+TIE_TOLERANCE = 1e-12
+STALL_WINDOW = 10
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    iteration: int  # 0 is the initial path
+    total: float
+    path: float
+    collision: float
+    step: float  # the step used in this iteration (0 for the initial path)
+    moved: int  # nodes moved in this iteration
+
+    def as_dict(self) -> dict[str, float | int]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class PlanState:
+    """What a planner publishes after each iteration."""
+
+    iteration: int
+    path: Array
+    record: IterationRecord
+    done: bool = False
+    stop_reason: str = ""
+
+
+@dataclass
+class PlanResult:
+    path: Array
+    initial_path: Array
+    history: list[IterationRecord]
+    stop_reason: str  # "converged", "max_iterations" or "cancelled"
+    elapsed_ms: float
+    path_length: float
+    min_clearance: float
+    collision_free: bool
+    T: float
+    step: float
+    l0: float
+    planner: str = "fds"
+    extras: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def iterations(self) -> int:
+        return len(self.history) - 1
+
+    @property
+    def initial_energy(self) -> float:
+        return self.history[0].total
+
+    @property
+    def final_energy(self) -> float:
+        return self.history[-1].total
+
+    @property
+    def energy_history(self) -> list[float]:
+        return [r.total for r in self.history]
+
+    def summary(self) -> dict[str, object]:
+        """The JSON object of ``fds plan --json``."""
+        last = self.history[-1]
+        return {
+            "planner": self.planner,
+            "iterations": self.iterations,
+            "stop_reason": self.stop_reason,
+            "initial_energy": self.initial_energy,
+            "final_energy": self.final_energy,
+            "final_path_energy": last.path,
+            "final_collision_energy": last.collision,
+            "energy_history": self.energy_history,
+            "step_history": [r.step for r in self.history],
+            "path": self.path.tolist(),
+            "path_length": self.path_length,
+            "min_clearance": _finite_or_none(self.min_clearance),
+            "collision_free": self.collision_free,
+            "elapsed_ms": self.elapsed_ms,
+            "T": self.T,
+            "step": self.step,
+            "l0": self.l0,
+        }
+
+
+def _finite_or_none(x: float) -> float | None:
+    return x if np.isfinite(x) else None
+
+
+def straight_path(start: Array, goal: Array, nodes: int) -> Array:
+    """The initial path: the straight line from start to goal in ``nodes - 1`` equal segments."""
+    t = np.linspace(0.0, 1.0, nodes)[:, None]
+    return (1 - t) * np.asarray(start, dtype=np.float64) + t * np.asarray(goal, dtype=np.float64)
+
+
+def _bumped(path: Array, side: float, amplitude: float) -> Array:
+    start, goal = path[0], path[-1]
+    d = goal - start
+    norm = np.linalg.norm(d)
+    if norm == 0:
+        return path.copy()
+    left = np.array([-d[1], d[0]]) / norm
+    t = np.linspace(0.0, 1.0, len(path))
+    return path + side * amplitude * np.sin(np.pi * t)[:, None] * left
+
+
+def initial_path(field: EnergyField, nodes: int) -> Array:
+    """The straight line, bent a hair to its cheaper side when ``symmetry_break`` is on."""
+    sc = field.scenario
+    path = straight_path(np.array(sc.start), np.array(sc.goal), nodes)
+    if not field.settings.symmetry_break or nodes < 3 or field.shapes.count == 0:
+        return path
+    amp = BUMP_FRACTION * float(np.linalg.norm(path[-1] - path[0]))
+    left, right = (_clip(field, _bumped(path, s, amp)) for s in (1.0, -1.0))
+    e_left, e_right = field.total(left), field.total(right)
+    tol = TIE_TOLERANCE * max(1.0, abs(e_left))
+    return right if e_right < e_left - tol else left
+
+
+def _clip(field: EnergyField, path: Array) -> Array:
+    b = field.bounds
+    out = path.copy()
+    out[1:-1, 0] = np.clip(out[1:-1, 0], b.xmin, b.xmax)
+    out[1:-1, 1] = np.clip(out[1:-1, 1], b.ymin, b.ymax)
+    return out
+
+
+def _record(field: EnergyField, path: Array, iteration: int, step: float, moved: int) -> IterationRecord:
+    e: Energies = field.energies(path)
+    return IterationRecord(iteration, e.total, e.path, e.collision, step, moved)
+
+
+def iterate(
+    field: EnergyField,
+    path: Array | None = None,
+    cancel: Callable[[], bool] | None = None,
+) -> Iterator[PlanState]:
+    """Run FDS, yielding the state after the initial path and after every iteration.
+
+    ``path`` warm-starts the search (its ends are the start and goal); by
+    default it is :func:`initial_path`.  ``cancel`` is asked before every
+    iteration; when it answers true the run ends with ``stop_reason ==
+    "cancelled"``.  The last state yielded has ``done`` set.
+    """
+    s = field.settings
+    if path is None:
+        path = initial_path(field, s.nodes)
+    path = np.array(path, dtype=np.float64)
+    n = len(path)
+    b = field.bounds
+    lo = np.array([b.xmin, b.ymin])
+    hi = np.array([b.xmax, b.ymax])
+    first = _record(field, path, 0, 0.0, 0)
+    tol = TIE_TOLERANCE * max(1.0, abs(first.total))
+    min_step = MIN_STEP_FRACTION * b.size
+    halvings = 0
+    groups = _groups(n, s.order)
+    totals = [first.total]
+    yield PlanState(0, path.copy(), first, done=n < 3, stop_reason="converged" if n < 3 else "")
+    if n < 3:
+        return
+    for it in range(1, s.max_iterations + 1):
+        if cancel is not None and cancel():
+            rec = _record(field, path, it - 1, 0.0, 0)
+            yield PlanState(it - 1, path.copy(), rec, done=True, stop_reason="cancelled")
+            return
+        if s.step_mode == "fixed":
+            step = field.step
+        else:
+            step = field.max_G(path) * field.l0 * 0.5**halvings
+        moved = 0
+        if step > 0:
+            for idx in groups:
+                moved += _move_group(field, path, idx, step, lo, hi, tol)
+        rec = _record(field, path, it, step, moved)
+        totals.append(rec.total)
+        stop = ""
+        if moved == 0:
+            if s.step_mode == "variable" and s.adaptive_step and step >= min_step:
+                halvings += 1
+            else:
+                stop = "converged"
+        if not stop and s.tolerance > 0 and len(totals) > STALL_WINDOW:
+            if totals[-STALL_WINDOW - 1] - totals[-1] < s.tolerance * abs(totals[-1]):
+                stop = "converged"
+        if not stop and it == s.max_iterations:
+            stop = "max_iterations"
+        yield PlanState(it, path.copy(), rec, done=bool(stop), stop_reason=stop)
+        if stop:
+            return
+
+
+def _groups(n: int, order: str) -> list[np.ndarray]:
+    free = np.arange(1, n - 1)
+    if order == "red-black":
+        return [g for g in (free[0::2], free[1::2]) if len(g)]
+    return [free[i : i + 1] for i in range(len(free))]
+
+
+def _move_group(field: EnergyField, path: Array, idx: np.ndarray, step: float, lo: Array, hi: Array, tol: float) -> int:
+    """Try the four moves on nodes ``idx`` (no two adjacent) at once; apply those that lower the energy."""
+    cur = path[idx]  # (g, 2)
+    cand = cur[:, None, :] + step * DIRECTIONS[None]  # (g, 4, 2)
+    allq = np.concatenate([cur[:, None, :], cand], axis=1)  # (g, 5, 2)
+    prev = path[idx - 1][:, None, :]
+    nxt = path[idx + 1][:, None, :]
+    e = field.local_energy(allq, prev, nxt, len(path))  # (g, 5)
+    inside = np.all((cand >= lo) & (cand <= hi), axis=-1)
+    e_c = np.where(inside, e[:, 1:], np.inf)
+    j = np.argmin(e_c, axis=1)
+    best = e_c[np.arange(len(idx)), j]
+    accept = best < e[:, 0] - tol
+    if accept.any():
+        path[idx[accept]] = cand[accept, j[accept]]
+    return int(accept.sum())
+
+
+def finish(field: EnergyField, states: list[PlanState], initial: Array, elapsed_ms: float) -> PlanResult:
+    """Measure the last state with exact geometry and package the run."""
+    history = [st.record for st in states]
+    last = states[-1]
+    clearance = path_clearance(field.shapes, last.path)
+    return PlanResult(
+        path=last.path,
+        initial_path=initial,
+        history=history,
+        stop_reason=last.stop_reason,
+        elapsed_ms=elapsed_ms,
+        path_length=path_length(last.path),
+        min_clearance=clearance,
+        collision_free=bool(clearance > 0),
+        T=field.T,
+        step=field.step,
+        l0=field.l0,
+    )
+
+
+def plan(
+    scenario: Scenario,
+    settings: PlannerSettings | None = None,
+    path: Array | None = None,
+    cancel: Callable[[], bool] | None = None,
+    on_iteration: Callable[[PlanState], None] | None = None,
+) -> PlanResult:
+    """Plan a path for ``scenario`` with the default FDS planner; ``elapsed_ms`` counts planning only."""
+    t0 = time.perf_counter()
+    field = EnergyField(scenario, settings)
+    states: list[PlanState] = []
+    initial: Array | None = None
+    for st in iterate(field, path, cancel):
+        if initial is None:
+            initial = st.path
+        states.append(st)
+        if on_iteration is not None:
+            on_iteration(st)
+    elapsed = (time.perf_counter() - t0) * 1000.0
+    assert initial is not None
+    return finish(field, states, initial, elapsed)
