@@ -39,11 +39,13 @@ whatever the map's size or the number of nodes.
 
 Interior slope (not in the paper): inside an obstacle the energy above
 saturates — deep inside a large obstacle it is flat to the last digit — so
-a node there has nothing to follow.  The default adds
-``interior_slope · depth / T`` for every obstacle a point is inside, with
-``depth`` the exact distance to the obstacle's boundary: a slope that always
-points out, and zero outside, so the field the paper draws is unchanged
-where the path can legally be.  ``interior_slope = 0`` is the literal field.
+a node there has nothing to follow, and the 0.5-contour of a polygon cuts
+inside its corners.  The default adds, for every obstacle,
+``interior_slope · max(0, 1 + depth / T)``: a ramp that starts at distance
+``T`` outside the boundary, is 1 on it and keeps rising inside, with
+``depth`` the exact distance to the boundary.  It always points out, keeps a
+margin of about ``T`` and leaves the paper's field untouched farther than
+``T`` from any obstacle.  ``interior_slope = 0`` is the literal field.
 ``max(G)`` for the variable step uses the paper's ``g`` alone.
 
 Collision energy of a path: the paper sums ``g_i`` over the nodes
@@ -127,13 +129,23 @@ class EnergyField:
         )
         return int(np.clip(np.ceil(seg / spacing), 1, MAX_AUTO_SAMPLES))
 
+    def with_temperature(self, T: float) -> EnergyField:
+        """The same field at another temperature (samples per segment kept)."""
+        update = {"T": T, "segment_samples": self.samples}
+        return EnergyField(self.scenario, self.settings.model_copy(update=update))
+
     def with_samples(self, samples: int) -> EnergyField:
         """The same field, integrating each segment with ``samples`` points."""
         return EnergyField(self.scenario, self.settings.model_copy(update={"segment_samples": samples}))
 
     # -- per point -------------------------------------------------------------
     def _layers(self, points: Array) -> tuple[Array, Array]:
-        """Each obstacle's ``o_j`` and exact interior depth at each point: two (n, M) arrays."""
+        """Each obstacle's ``o_j`` and signed depth at each point: two (n, M) arrays.
+
+        The depth is exact inside (the distance to the boundary) and, outside a
+        polygon, the distance beyond its farthest edge line — a lower bound of
+        the true distance, exact off the edges and short of it near a corner.
+        """
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         sh = self.shapes
         form = self.settings.circle_form
@@ -146,11 +158,11 @@ class EnergyField:
         else:  # squared
             u_c = (sh.radii[None] ** 2 - d2) / self.unit**2
         o_c = sigmoid((u_c - 0.5) / self.tau)
-        depth_c = np.maximum(sh.radii[None] - d, 0.0)
+        depth_c = sh.radii[None] - d
         if len(sh.edge_counts):
             e = edge_values(sh, pts)  # (n, P, K): signed distance to each edge line
             o_p = sigmoid((sigmoid(e / self.T).sum(axis=-1) - self._sigma_o_poly) / self.tau)
-            depth_p = np.maximum(e.min(axis=-1), 0.0)
+            depth_p = e.min(axis=-1)
         else:
             o_p = depth_p = np.zeros((len(pts), 0))
         return sh.to_scenario_order(o_c, o_p), sh.to_scenario_order(depth_c, depth_p)
@@ -171,7 +183,8 @@ class EnergyField:
         o, depth = self._layers(pts)
         g = o.sum(axis=-1)
         if self.settings.interior_slope > 0:
-            g = g + (self.settings.interior_slope / self.T) * depth.sum(axis=-1)
+            ramp = np.maximum(1.0 + depth / self.T, 0.0)
+            g = g + self.settings.interior_slope * ramp.sum(axis=-1)
         return g
 
     # -- path terms --------------------------------------------------------------

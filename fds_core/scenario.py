@@ -193,6 +193,7 @@ class PlannerSettings(_Model):
     adaptive_step: bool = True
     symmetry_break: bool = True
     order: Literal["sequential", "red-black"] = "red-black"
+    continuation: int = Field(default=2, ge=0, le=6, description="coarse-to-fine stages: T·2^k, k = n..0")
 
     def resolved(self, bounds: Bounds) -> ResolvedSettings:
         """The settings with every automatic length filled in from the map."""
@@ -217,6 +218,7 @@ class PlannerSettings(_Model):
             tolerance=0.0,
             symmetry_break=False,
             order="sequential",
+            continuation=0,
         )
         base.update(update)
         return cls(**base)

@@ -42,14 +42,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .energy import Energies, EnergyField
+from .energy import EnergyField
 from .geometry import Array, path_clearance, path_length
 from .scenario import PlannerSettings, Scenario
 
 #: The four directions of eq. (6): j = 0, 1, 2, 3 -> +x, +y, -x, -y.
 DIRECTIONS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 MIN_STEP_FRACTION = 1e-5
-BUMP_FRACTION = 1e-3
+BUMP_FRACTION = 0.05
 TIE_TOLERANCE = 1e-12
 STALL_WINDOW = 10
 
@@ -177,7 +177,7 @@ def _clip(field: EnergyField, path: Array) -> Array:
 
 
 def _record(field: EnergyField, path: Array, iteration: int, step: float, moved: int) -> IterationRecord:
-    e: Energies = field.energies(path)
+    e = field.energies(path)
     return IterationRecord(iteration, e.total, e.path, e.collision, step, moved)
 
 
@@ -204,35 +204,46 @@ def iterate(
     first = _record(field, path, 0, 0.0, 0)
     tol = TIE_TOLERANCE * max(1.0, abs(first.total))
     min_step = MIN_STEP_FRACTION * b.size
-    halvings = 0
     groups = _groups(n, s.order)
     totals = [first.total]
     yield PlanState(0, path.copy(), first, done=n < 3, stop_reason="converged" if n < 3 else "")
     if n < 3:
         return
+    stages = [field.with_temperature(field.T * 2.0**k) for k in range(s.continuation, 0, -1)] + [field]
+    stage = 0
+    search = stages[0]
+    halvings = 0
     for it in range(1, s.max_iterations + 1):
         if cancel is not None and cancel():
             rec = _record(field, path, it - 1, 0.0, 0)
             yield PlanState(it - 1, path.copy(), rec, done=True, stop_reason="cancelled")
             return
         if s.step_mode == "fixed":
-            step = field.step
+            step = search.step
         else:
-            step = field.max_G(path) * field.l0 * 0.5**halvings
+            step = search.max_G(path) * search.l0 * 0.5**halvings
         moved = 0
         if step > 0:
             for idx in groups:
-                moved += _move_group(field, path, idx, step, lo, hi, tol)
+                moved += _move_group(search, path, idx, step, lo, hi, tol)
         rec = _record(field, path, it, step, moved)
-        totals.append(rec.total)
-        stop = ""
+        totals.append(rec.total if search is field else search.total(path))
+        converged = False
         if moved == 0:
             if s.step_mode == "variable" and s.adaptive_step and step >= min_step:
                 halvings += 1
             else:
-                stop = "converged"
-        if not stop and s.tolerance > 0 and len(totals) > STALL_WINDOW:
-            if totals[-STALL_WINDOW - 1] - totals[-1] < s.tolerance * abs(totals[-1]):
+                converged = True
+        if not converged and s.tolerance > 0 and len(totals) > STALL_WINDOW:
+            converged = totals[-STALL_WINDOW - 1] - totals[-1] < s.tolerance * abs(totals[-1])
+        stop = ""
+        if converged:
+            if stage + 1 < len(stages):
+                stage += 1
+                search = stages[stage]
+                halvings = 0
+                totals = [search.total(path)]
+            else:
                 stop = "converged"
         if not stop and it == s.max_iterations:
             stop = "max_iterations"
