@@ -81,7 +81,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_presets(args: argparse.Namespace) -> int:
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name in preset_names():
         sc = load_scenario(name)
         rows.append({"name": name, "description": sc.description, "obstacles": len(sc.obstacles)})

@@ -139,12 +139,7 @@ def signed_distance(shapes: Shapes, points: Array) -> Array:
     if len(shapes.edge_counts):
         e = edge_values(shapes, points)  # (n, P, K)
         inside_depth = e.min(axis=-1)  # >= 0 inside
-        a = shapes.vertices
-        b = np.roll(shapes.vertices, -1, axis=1)
-        # Padding edges repeat the last vertex; the wrap-around edge must close the outline.
-        for j, k in enumerate(shapes.edge_counts):
-            b[j, k - 1] = a[j, 0]
-            b[j, k:] = a[j, k - 1]
+        a, b = _polygon_edges(shapes)
         outside = _point_segment_distance(points[:, None, None, :], a[None], b[None]).min(axis=-1)
         dp = np.where(inside_depth >= 0, -inside_depth, outside)
     else:
@@ -153,6 +148,7 @@ def signed_distance(shapes: Shapes, points: Array) -> Array:
 
 
 def _polygon_edges(shapes: Shapes) -> tuple[Array, Array]:
+    """Each polygon's edges as segments ``a[k]``–``b[k]``; padding edges have zero length."""
     a = shapes.vertices
     b = np.roll(shapes.vertices, -1, axis=1)
     for j, k in enumerate(shapes.edge_counts):
@@ -243,7 +239,7 @@ def segment_clearance(shapes: Shapes, A: Array, B: Array) -> Array:
     return shapes.to_scenario_order(dc, dp)
 
 
-def _end_inside(shapes: Shapes, A: Array, B: Array) -> Array:
+def _end_inside(shapes: Shapes, A: Array, B: Array) -> NDArray[np.bool_]:
     """Whether an end of each segment lies strictly inside each polygon: (s, P)."""
     eA = edge_values(shapes, A).min(axis=-1)
     eB = edge_values(shapes, B).min(axis=-1)

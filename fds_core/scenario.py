@@ -207,7 +207,7 @@ class PlannerSettings(_Model):
     @classmethod
     def paper(cls, **update: Any) -> PlannerSettings:
         """The literal reading: eq. (7) raw, eq. (5) summed over nodes, no additions."""
-        base = dict(
+        base: dict[str, Any] = dict(
             circle_form="literal",
             energy_units="raw",
             path_energy="raw",
@@ -221,7 +221,7 @@ class PlannerSettings(_Model):
             continuation=0,
         )
         base.update(update)
-        return cls(**base)
+        return cls.model_validate(base)
 
 
 @dataclass(frozen=True)

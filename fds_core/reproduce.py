@@ -1,0 +1,394 @@
+"""``fds reproduce``: the paper's experiments, figures, ``report.md`` and ``results.json``.
+
+Each section of the paper is a function that runs its experiments, draws its
+figures into the output folder and returns a :class:`Section` (markdown and
+JSON-ready results).  §3.1–3.2 (static, fixed and variable step) is here;
+further sections (§3.3, the dynamic environment) append to ``SECTIONS``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .energy import EnergyField
+from .geometry import polygon_vertices
+from .scenario import Circle, PlannerSettings, Scenario, load_scenario
+from .search import PlanResult, plan, straight_path
+
+Progress = Callable[[str], None] | None
+
+#: The paper's numbers for §3.1–3.2 (static scene, Figs. 3–5).
+PAPER_STATIC = {
+    "initial_energy": 15.51,
+    "fixed_0.05": {"iterations": 74, "final_energy": 0.7424},
+    "fixed_0.03": {"iterations": 118, "final_energy": 0.6015, "milestone": (97, 0.7346)},
+    "variable": {"iterations": 79, "final_energy": 0.5595, "milestone": (26, 0.7408)},
+}
+
+RUNS = {
+    "fixed_0.05": {"step_mode": "fixed", "step": 0.05},
+    "fixed_0.03": {"step_mode": "fixed", "step": 0.03},
+    "variable": {"step_mode": "variable", "l0": 1.0},
+}
+LABELS = {"fixed_0.05": "λ = 0.05", "fixed_0.03": "λ = 0.03", "variable": "l̂ = max(G)·1"}
+
+
+@dataclass
+class Section:
+    title: str
+    markdown: str
+    results: dict[str, Any]
+    figures: list[str] = field(default_factory=list)
+
+
+def _say(progress: Progress, msg: str) -> None:
+    if progress is not None:
+        progress(msg)
+
+
+def run_summary(r: PlanResult) -> dict[str, Any]:
+    return {
+        "iterations": r.iterations,
+        "stop_reason": r.stop_reason,
+        "initial_energy": r.initial_energy,
+        "final_energy": r.final_energy,
+        "energy_history": r.energy_history,
+        "path": r.path.tolist(),
+        "path_length": r.path_length,
+        "min_clearance": r.min_clearance,
+        "collision_free": r.collision_free,
+        "elapsed_ms": r.elapsed_ms,
+        "T": r.T,
+    }
+
+
+def calibrate_literal(sc: Scenario, target: float) -> dict[str, Any]:
+    """Under the literal reading, which (nodes, T) give the paper's initial energy?
+
+    Returns, per T, the node counts whose straight initial path comes nearest
+    the target, and the lower bound ``200/(N-1)`` every path's eq. (7) energy
+    obeys on the paper's diagonal (Cauchy–Schwarz: ``Σ|Δ|² >= length²/n_seg``).
+    """
+    temps = [0.25, 0.5, 1.0, 2.0]
+    nodes = list(range(10, 161))
+    table: dict[str, list[float]] = {}
+    best: list[dict[str, float]] = []
+    for T in temps:
+        row = []
+        for n in nodes:
+            f = EnergyField(sc, PlannerSettings.paper(nodes=n, T=T))
+            row.append(f.total(straight_path(np.array(sc.start), np.array(sc.goal), n)))
+        table[str(T)] = row
+        arr = np.abs(np.array(row) - target)
+        n_star = nodes[int(arr.argmin())]
+        best.append({"T": T, "nodes": n_star, "initial_energy": row[nodes.index(n_star)]})
+    length2 = (sc.goal[0] - sc.start[0]) ** 2 + (sc.goal[1] - sc.start[1]) ** 2
+    return {"temperatures": temps, "nodes": nodes, "initial_energy": table, "best": best, "length2": length2}
+
+
+def static_section(out: Path, progress: Progress = None) -> Section:
+    """§3.1–3.2 on ``paper-static``: λ = 0.05, λ = 0.03 and the variable step with l0 = 1."""
+    sc = load_scenario("paper-static")
+    target = PAPER_STATIC["initial_energy"]
+    _say(progress, "§3.1–3.2: calibrating the literal reading against the initial energy 15.51")
+    cal = calibrate_literal(sc, float(target))  # type: ignore[arg-type]
+    lit_pick = next(b for b in cal["best"] if b["T"] == 0.5)
+    lit_nodes, lit_T = int(lit_pick["nodes"]), float(lit_pick["T"])
+
+    readings: dict[str, dict[str, PlanResult]] = {"default": {}, "literal": {}}
+    for name, over in RUNS.items():
+        _say(progress, f"§3.1–3.2: default reading, {LABELS[name]}")
+        readings["default"][name] = plan(sc.with_planner(**over))
+        _say(progress, f"§3.1–3.2: literal reading, {LABELS[name]}")
+        readings["literal"][name] = plan(sc, PlannerSettings.paper(nodes=lit_nodes, T=lit_T, **over))
+    _say(progress, "§3.1–3.2: literal reading, variable step with halving")
+    literal_halving = plan(
+        sc, PlannerSettings.paper(nodes=lit_nodes, T=lit_T, adaptive_step=True, tolerance=1e-3, **RUNS["variable"])
+    )
+
+    claims = {reading: check_static_claims(runs) for reading, runs in readings.items()}
+    figures = draw_static_figures(out, sc, readings, cal, lit_T)
+    results = {
+        "paper": PAPER_STATIC,
+        "default": {
+            "settings": sc.planner.model_dump(),
+            "runs": {k: run_summary(v) for k, v in readings["default"].items()},
+            "claims": claims["default"],
+        },
+        "literal": {
+            "settings": PlannerSettings.paper(nodes=lit_nodes, T=lit_T).model_dump(),
+            "runs": {k: run_summary(v) for k, v in readings["literal"].items()},
+            "variable_with_halving": run_summary(literal_halving),
+            "claims": claims["literal"],
+        },
+        "calibration": {"best": cal["best"], "path_energy_lower_bound": cal["length2"]},
+    }
+    md = static_markdown(readings, claims, cal, lit_nodes, lit_T, literal_halving, figures)
+    return Section("§3.1–3.2 Static environment", md, results, figures)
+
+
+def _energy_at(r: PlanResult, iteration: int) -> float | None:
+    h = r.energy_history
+    return h[iteration] if iteration < len(h) else None
+
+
+def _first_below(r: PlanResult, level: float) -> int | None:
+    for i, e in enumerate(r.energy_history):
+        if e <= level:
+            return i
+    return None
+
+
+def check_static_claims(runs: dict[str, PlanResult]) -> list[dict[str, Any]]:
+    a, b, v = runs["fixed_0.05"], runs["fixed_0.03"], runs["variable"]
+    reach = _first_below(v, a.final_energy)
+    claims = [
+        (
+            "a smaller step ends lower: E(λ=0.03) < E(λ=0.05)",
+            b.final_energy < a.final_energy,
+            f"{b.final_energy:.4f} vs {a.final_energy:.4f}",
+        ),
+        (
+            "a smaller step takes more iterations: it(λ=0.03) > it(λ=0.05)",
+            b.iterations > a.iterations,
+            f"{b.iterations} vs {a.iterations}",
+        ),
+        (
+            "the variable step ends lower than λ = 0.05",
+            v.final_energy < a.final_energy,
+            f"{v.final_energy:.4f} vs {a.final_energy:.4f}",
+        ),
+        (
+            "the variable step takes fewer iterations than λ = 0.03",
+            v.iterations < b.iterations,
+            f"{v.iterations} vs {b.iterations}",
+        ),
+        (
+            "the variable step reaches λ = 0.05's final energy sooner than λ = 0.05 does",
+            reach is not None and reach < a.iterations,
+            f"iteration {reach} vs {a.iterations}" if reach is not None else "never",
+        ),
+        (
+            "every final path avoids the obstacle (exact geometry)",
+            all(r.collision_free for r in runs.values()),
+            ", ".join(f"{LABELS[k]}: {r.min_clearance:+.3f}" for k, r in runs.items()),
+        ),
+    ]
+    return [{"claim": c, "holds": bool(ok), "evidence": ev} for c, ok, ev in claims]
+
+
+def _fmt(x: float | None, digits: int = 4) -> str:
+    return "—" if x is None else f"{x:.{digits}f}"
+
+
+def static_markdown(
+    readings: dict[str, dict[str, PlanResult]],
+    claims: dict[str, list[dict[str, Any]]],
+    cal: dict[str, Any],
+    lit_nodes: int,
+    lit_T: float,
+    literal_halving: PlanResult,
+    figures: list[str],
+) -> str:
+    P = PAPER_STATIC
+    d, lit = readings["default"], readings["literal"]
+    lines = [
+        "Scene `paper-static`: x, y in [0, 10], a circle of radius 2 at (5, 5), from (0, 0) to (10, 10).",
+        "The paper gives neither T nor the number of nodes for this test.",
+        "",
+        "Two readings are run with the same search:",
+        "",
+        f"* **default** — the project's reading (see the README): T = {d['variable'].T:g} (S/50), 40 nodes, circle"
+        " energy 0.5 on the circle, path energy normalised by the map's diagonal, collision energy averaged along"
+        " the polyline, interior ramp, coarse-to-fine T, halving of a stalled variable step;",
+        f"* **literal** — every equation as printed (eq. 3 `u = r − d²`, eq. 7 raw, eq. 5 summed over nodes),"
+        f" with N = {lit_nodes} nodes and T = {lit_T:g}, the calibration below that makes the initial energy"
+        " 15.51.",
+        "",
+        "| | paper | default | literal |",
+        "| --- | --- | --- | --- |",
+        f"| initial energy | {P['initial_energy']} | {d['variable'].initial_energy:.4f}"
+        f" | {lit['variable'].initial_energy:.4f} |",
+    ]
+    for key in RUNS:
+        p = P[key]
+        lines.append(
+            f"| {LABELS[key]}: iterations | {p['iterations']} | {d[key].iterations} | {lit[key].iterations} |"  # type: ignore[index]
+        )
+        lines.append(
+            f"| {LABELS[key]}: final energy | {p['final_energy']} | {d[key].final_energy:.4f}"  # type: ignore[index]
+            f" | {lit[key].final_energy:.4f} |"
+        )
+        if "milestone" in p:  # type: ignore[operator]
+            it, e = p["milestone"]  # type: ignore[index]
+            lines.append(
+                f"| {LABELS[key]}: energy at iteration {it} | {e} | {_fmt(_energy_at(d[key], it))}"
+                f" | {_fmt(_energy_at(lit[key], it))} |"
+            )
+        lines.append(
+            f"| {LABELS[key]}: min clearance | (avoids) | {d[key].min_clearance:+.3f} | {lit[key].min_clearance:+.3f} |"
+        )
+    lines += ["", "### The paper's claims, one by one", ""]
+    lines += ["| claim | default | literal |", "| --- | --- | --- |"]
+    for cd, cl in zip(claims["default"], claims["literal"], strict=False):
+        mark = lambda c: ("holds" if c["holds"] else "**fails**") + f" ({c['evidence']})"  # noqa: E731
+        lines.append(f"| {cd['claim']} | {mark(cd)} | {mark(cl)} |")
+    lb = cal["length2"]
+    best = ", ".join(f"T = {b['T']:g}: N = {b['nodes']} ({b['initial_energy']:.2f})" for b in cal["best"])
+    lines += [
+        "",
+        "### Why the paper's numbers cannot all hold under one reading",
+        "",
+        f"Under eq. (7) as printed, any path from (0, 0) to (10, 10) with N nodes has path energy at least"
+        f" {lb:g}/(N − 1) (Cauchy–Schwarz: Σ|Δp|² ≥ length²/segments), so final energies below 1 need more than"
+        f" {int(lb) + 1} nodes. But the straight initial path's energy at that many nodes is far above 15.51:"
+        " every node within 1.22 of the centre carries at least 0.5 of collision energy, whatever T.",
+        f"Calibration (`fig_calibration.png`): the node count whose initial energy is nearest 15.51 — {best}."
+        f" At N = {lit_nodes} the floor on the final energy is {lb / (lit_nodes - 1):.3f},"
+        f" {lb / (lit_nodes - 1) / P['variable']['final_energy']:.1f} times the paper's 0.5595.",  # type: ignore[index]
+        "",
+        "The literal reading has two more problems the runs show. Its circle energy is 0.5 at d = 1.22, well"
+        " inside the radius-2 obstacle, so its final paths pass through the obstacle (negative clearance)."
+        " And its variable step l̂ = max(G)·1 starts near 1: no move of that size lowers the energy, so the"
+        f" literal method stops after {lit['variable'].iterations} iteration(s) with the straight path. Halving"
+        f" the stalled step (the default planner's addition, with its stopping tolerance) lets it go on:"
+        f" {literal_halving.iterations}"
+        f" iterations, final energy {literal_halving.final_energy:.4f}.",
+        "",
+        "The default reading keeps the paper's qualitative story where the mechanisms are the paper's own"
+        " (step size against final energy and iterations) and reports honestly where its own additions change"
+        " it: coarse-to-fine stages and step halving cost iterations that the paper's single pass does not"
+        " spend.",
+        "",
+    ]
+    lines += [f"![{Path(f).stem}]({f})" for f in figures]
+    return "\n".join(lines)
+
+
+def _obstacle_outline(ob: Any) -> np.ndarray:
+    if isinstance(ob, Circle):
+        t = np.linspace(0, 2 * math.pi, 100)
+        return np.stack([ob.center[0] + ob.radius * np.cos(t), ob.center[1] + ob.radius * np.sin(t)], 1)
+    v = np.array(polygon_vertices(ob))
+    return np.vstack([v, v[:1]])
+
+
+def draw_static_figures(
+    out: Path,
+    sc: Scenario,
+    readings: dict[str, dict[str, PlanResult]],
+    cal: dict[str, Any],
+    lit_T: float,
+) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = []
+    field_default = EnergyField(sc)
+    X, Y, G = field_default.field_grid(160, 160)
+    fig = plt.figure(figsize=(12, 4.2))
+    ax = fig.add_subplot(1, 3, 1)
+    for ob in sc.obstacles:
+        o = _obstacle_outline(ob)
+        ax.fill(o[:, 0], o[:, 1], color="0.6")
+    ax.plot(*sc.start, "go")
+    ax.plot(*sc.goal, "r*", ms=12)
+    ax.set(title="(a) the obstacle", xlim=(0, 10), ylim=(0, 10), aspect="equal")
+    ax = fig.add_subplot(1, 3, 2, projection="3d")
+    ax.plot_surface(X, Y, G, cmap="viridis", linewidth=0)
+    ax.set(title=f"(b) collision energy g, T = {field_default.T:g}")
+    lit_field = EnergyField(sc, PlannerSettings.paper(T=lit_T))
+    _, _, GL = lit_field.field_grid(160, 160)
+    ax = fig.add_subplot(1, 3, 3, projection="3d")
+    ax.plot_surface(X, Y, GL, cmap="viridis", linewidth=0)
+    ax.set(title=f"(c) literal eq. (3), T = {lit_T:g}")
+    fig.tight_layout()
+    fig.savefig(out / "fig2_field.png", dpi=90)
+    plt.close(fig)
+    names.append("fig2_field.png")
+
+    for num, key in zip((3, 4, 5), RUNS, strict=False):
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4.4))
+        for ax, reading in zip(axes, ("default", "literal"), strict=False):
+            r = readings[reading][key]
+            f = field_default if reading == "default" else lit_field
+            _, _, Gr = f.field_grid(160, 160)
+            ax.contourf(X, Y, Gr, 20, cmap="viridis")
+            for ob in sc.obstacles:
+                o = _obstacle_outline(ob)
+                ax.plot(o[:, 0], o[:, 1], "w-", lw=1.5)
+            ax.plot(r.initial_path[:, 0], r.initial_path[:, 1], "w--", lw=1, label="initial")
+            ax.plot(r.path[:, 0], r.path[:, 1], "r.-", ms=4, label="final")
+            ax.set(title=f"{reading}: {LABELS[key]}, {r.iterations} it., E = {r.final_energy:.3f}", aspect="equal")
+            ax.legend(loc="upper left", fontsize=8)
+        fig.tight_layout()
+        name = f"fig{num}_{key}.png"
+        fig.savefig(out / name, dpi=90)
+        plt.close(fig)
+        names.append(name)
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, reading in zip(axes, ("default", "literal"), strict=False):
+        for key in RUNS:
+            ax.plot(readings[reading][key].energy_history, label=LABELS[key])
+        ax.set(title=f"{reading} reading: total energy", xlabel="iteration", ylabel="energy", yscale="log")
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "fig_energy.png", dpi=90)
+    plt.close(fig)
+    names.append("fig_energy.png")
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    nodes = np.array(cal["nodes"])
+    for T in cal["temperatures"]:
+        ax.plot(nodes, cal["initial_energy"][str(T)], label=f"literal E₀, T = {T:g}")
+    ax.plot(nodes, cal["length2"] / (nodes - 1), "k:", label="floor of any final energy, 200/(N−1)")
+    ax.axhline(PAPER_STATIC["initial_energy"], color="r", ls="--", label="paper E₀ = 15.51")  # type: ignore[arg-type]
+    ax.axhline(PAPER_STATIC["variable"]["final_energy"], color="m", ls="--", label="paper final 0.5595")  # type: ignore[index]
+    ax.set(xlabel="nodes N", ylabel="energy", yscale="log", title="Calibrating the literal reading")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "fig_calibration.png", dpi=90)
+    plt.close(fig)
+    names.append("fig_calibration.png")
+    return names
+
+
+SECTIONS: list[Callable[[Path, Progress], Section]] = [static_section]
+
+
+def reproduce(out: str | Path, progress: Progress = None) -> dict[str, Any]:
+    """Run every section, write ``report.md``, ``results.json`` and the figures into ``out``."""
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        raise RuntimeError("fds reproduce draws with matplotlib: pip install 'fds-planner[report]'") from None
+    outdir = Path(out)
+    outdir.mkdir(parents=True, exist_ok=True)
+    sections = [make(outdir, progress) for make in SECTIONS]
+    report = ["# Reproduction of the FDS paper", ""]
+    for s in sections:
+        report += [f"## {s.title}", "", s.markdown, ""]
+    (outdir / "report.md").write_text("\n".join(report), encoding="utf-8")
+    results = {s.title: s.results for s in sections}
+    (outdir / "results.json").write_text(json.dumps(results, indent=1, default=_json_default), encoding="utf-8")
+    return results
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, tuple):
+        return list(x)
+    raise TypeError(type(x).__name__)

@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# The project's test command: makes its own virtual environment, installs the
+# project with its test extras, then runs the linters, the type checker and pytest.
+# Usage: bash scripts/test.sh [pytest args...]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+VENV="${FDS_VENV:-.venv}"
+if [ ! -x "$VENV/bin/python" ]; then
+    echo "== creating $VENV"
+    python3 -m venv "$VENV"
+fi
+PY="$VENV/bin/python"
+echo "== installing fds-planner[test]"
+"$PY" -m pip install -q --disable-pip-version-check -e ".[test]"
+
+echo "== ruff"
+"$VENV/bin/ruff" check .
+"$VENV/bin/ruff" format --check .
+echo "== mypy"
+"$VENV/bin/mypy"
+echo "== pytest"
+"$PY" -m pytest -q "$@"
