@@ -37,7 +37,7 @@ Readings and additions (each an option of :class:`PlannerSettings`):
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -52,6 +52,7 @@ MIN_STEP_FRACTION = 1e-5
 BUMP_FRACTION = 0.05
 TIE_TOLERANCE = 1e-12
 STALL_WINDOW = 10
+RESCUE_BEND = 0.25
 
 
 @dataclass(frozen=True)
@@ -191,65 +192,106 @@ def iterate(
     ``path`` warm-starts the search (its ends are the start and goal); by
     default it is :func:`initial_path`.  ``cancel`` is asked before every
     iteration; when it answers true the run ends with ``stop_reason ==
-    "cancelled"``.  The last state yielded has ``done`` set.
+    "cancelled"``.  The last state yielded has ``done`` set and holds the
+    best path found.
+
+    The search runs at ``T`` first.  If that converges on a path that enters
+    an obstacle (exact geometry) and ``continuation > 0``, it tries again
+    from the initial path bent by a half-sine of a quarter of the start–goal
+    distance, to the left and then (if still in collision) to the right, each
+    time coarse to fine: stages at ``T·2^k`` for ``k = continuation .. 1``,
+    then ``T``.  It ends on the best path found: collision-free first, then
+    lowest energy.  The energies recorded are always those at ``T``.
     """
     s = field.settings
-    if path is None:
-        path = initial_path(field, s.nodes)
-    path = np.array(path, dtype=np.float64)
-    n = len(path)
-    b = field.bounds
-    lo = np.array([b.xmin, b.ymin])
-    hi = np.array([b.xmax, b.ymax])
-    first = _record(field, path, 0, 0.0, 0)
-    tol = TIE_TOLERANCE * max(1.0, abs(first.total))
-    min_step = MIN_STEP_FRACTION * b.size
-    groups = _groups(n, s.order)
-    totals = [first.total]
-    yield PlanState(0, path.copy(), first, done=n < 3, stop_reason="converged" if n < 3 else "")
-    if n < 3:
+    start_path = np.array(initial_path(field, s.nodes) if path is None else path, dtype=np.float64)
+    first = _record(field, start_path, 0, 0.0, 0)
+    if len(start_path) < 3:
+        yield PlanState(0, start_path, first, done=True, stop_reason="converged")
         return
-    stages = [field.with_temperature(field.T * 2.0**k) for k in range(s.continuation, 0, -1)] + [field]
-    stage = 0
-    search = stages[0]
-    halvings = 0
-    for it in range(1, s.max_iterations + 1):
-        if cancel is not None and cancel():
-            rec = _record(field, path, it - 1, 0.0, 0)
-            yield PlanState(it - 1, path.copy(), rec, done=True, stop_reason="cancelled")
-            return
-        if s.step_mode == "fixed":
-            step = search.step
-        else:
-            step = search.max_G(path) * search.l0 * 0.5**halvings
-        moved = 0
-        if step > 0:
-            for idx in groups:
-                moved += _move_group(search, path, idx, step, lo, hi, tol)
-        rec = _record(field, path, it, step, moved)
-        totals.append(rec.total if search is field else search.total(path))
-        converged = False
-        if moved == 0:
-            if s.step_mode == "variable" and s.adaptive_step and step >= min_step:
-                halvings += 1
+    yield PlanState(0, start_path.copy(), first)
+    run = _Descent(field, cancel, tol=TIE_TOLERANCE * max(1.0, abs(first.total)))
+    passes = [([field], start_path)]
+    if s.continuation > 0:
+        coarse = [field.with_temperature(field.T * 2.0**k) for k in range(s.continuation, 0, -1)] + [field]
+        amp = RESCUE_BEND * float(np.linalg.norm(start_path[-1] - start_path[0]))
+        passes += [(coarse, _clip(field, _bumped(start_path, side, amp))) for side in (1.0, -1.0)]
+    best: tuple[Array, IterationRecord] | None = None
+    reason = "converged"
+    for stages, begin in passes:
+        current = begin.copy()
+        reason = yield from run.descend(stages, current)
+        rec = _record(field, current, run.iteration, 0.0, 0)
+        if best is None or _better(field, (current, rec), best):
+            best = (current, rec)
+        if reason != "converged" or path_clearance(field.shapes, best[0]) > 0:
+            break
+    assert best is not None
+    yield PlanState(run.iteration, best[0].copy(), best[1], done=True, stop_reason=reason)
+
+
+def _better(field: EnergyField, a: tuple[Array, IterationRecord], b: tuple[Array, IterationRecord]) -> bool:
+    """Collision-free first, then lower energy."""
+    safe_a = path_clearance(field.shapes, a[0]) > 0
+    safe_b = path_clearance(field.shapes, b[0]) > 0
+    if safe_a != safe_b:
+        return safe_a
+    return a[1].total < b[1].total
+
+
+class _Descent:
+    """The FDS iterations proper, over one or more temperature stages; counts iterations across passes."""
+
+    def __init__(self, field: EnergyField, cancel: Callable[[], bool] | None, tol: float) -> None:
+        self.field = field
+        self.cancel = cancel
+        self.tol = tol
+        self.iteration = 0
+        b = field.bounds
+        self.lo = np.array([b.xmin, b.ymin])
+        self.hi = np.array([b.xmax, b.ymax])
+        self.min_step = MIN_STEP_FRACTION * b.size
+
+    def descend(self, stages: list[EnergyField], path: Array) -> Generator[PlanState, None, str]:
+        """Move ``path`` in place, yielding after every iteration; return why it stopped."""
+        field, s = self.field, self.field.settings
+        groups = _groups(len(path), s.order)
+        stage = 0
+        search = stages[0]
+        halvings = 0
+        totals = [search.total(path)]
+        while True:
+            if self.cancel is not None and self.cancel():
+                return "cancelled"
+            if self.iteration >= s.max_iterations:
+                return "max_iterations"
+            self.iteration += 1
+            if s.step_mode == "fixed":
+                step = search.step
             else:
-                converged = True
-        if not converged and s.tolerance > 0 and len(totals) > STALL_WINDOW:
-            converged = totals[-STALL_WINDOW - 1] - totals[-1] < s.tolerance * abs(totals[-1])
-        stop = ""
-        if converged:
-            if stage + 1 < len(stages):
+                step = search.max_G(path) * search.l0 * 0.5**halvings
+            moved = 0
+            if step > 0:
+                for idx in groups:
+                    moved += _move_group(search, path, idx, step, self.lo, self.hi, self.tol)
+            rec = _record(field, path, self.iteration, step, moved)
+            yield PlanState(self.iteration, path.copy(), rec)
+            totals.append(rec.total if search is field else search.total(path))
+            converged = False
+            if moved == 0:
+                if s.step_mode == "variable" and s.adaptive_step and step >= self.min_step:
+                    halvings += 1
+                else:
+                    converged = True
+            if not converged and s.tolerance > 0 and len(totals) > STALL_WINDOW:
+                converged = totals[-STALL_WINDOW - 1] - totals[-1] < s.tolerance * abs(totals[-1])
+            if converged:
+                if stage + 1 == len(stages):
+                    return "converged"
                 stage += 1
                 search = stages[stage]
                 halvings = 0
                 totals = [search.total(path)]
-            else:
-                stop = "converged"
-        if not stop and it == s.max_iterations:
-            stop = "max_iterations"
-        yield PlanState(it, path.copy(), rec, done=bool(stop), stop_reason=stop)
-        if stop:
-            return
 
 
 def _groups(n: int, order: str) -> list[np.ndarray]:
@@ -312,6 +354,8 @@ def plan(
     for st in iterate(field, path, cancel):
         if initial is None:
             initial = st.path
+        if st.done and len(states) > 1 and states[-1].iteration == st.iteration:
+            states.pop()  # the final state restates the last iteration, with the best path found
         states.append(st)
         if on_iteration is not None:
             on_iteration(st)

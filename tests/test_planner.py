@@ -73,7 +73,8 @@ def _polyline_only_failure(name: str, nodes: int | None = None) -> None:
     shapes = compile_shapes(sc.obstacles)
     # Node energies alone (no segment samples, no interior ramp) let a segment cross
     # between two nodes that both stand outside.
-    nodes_only = plan(sc, sc.planner.model_copy(update={"collision_energy": "mean", "interior_slope": 0.0}))
+    update = {"collision_energy": "mean", "interior_slope": 0.0, "continuation": 0}
+    nodes_only = plan(sc, sc.planner.model_copy(update=update))
     assert signed_distance(shapes, nodes_only.path[1:-1]).min() > 0, "every node is outside"
     assert path_clearance(shapes, nodes_only.path) < 0, "yet the polyline enters the obstacle"
     # The default planner keeps the whole polyline out.
