@@ -107,6 +107,16 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_serve(args: argparse.Namespace) -> int:
+    try:
+        from app.server import serve
+    except ImportError as e:  # viser is a core dependency; say so rather than trace back
+        print(f"fds: internal error: the visualiser cannot start ({e})", file=sys.stderr)
+        return 1
+    sc = load_scenario(args.scenario)
+    return serve(sc, host=args.host, port=args.port)
+
+
 def _progress(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
@@ -114,6 +124,11 @@ def _progress(message: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="fds", description="Mobile-robot path planning by four-direction search (FDS).")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = sub.add_parser("serve", help="the interactive visualiser in the browser")
+    p.add_argument("--host", help="address to bind (default 127.0.0.1, env FDS_HOST)")
+    p.add_argument("--port", type=int, help="port (default 8080, env FDS_PORT)")
+    p.add_argument("--scenario", default="paper-static", help="a preset name or a scenario file")
+    p.set_defaults(func=cmd_serve)
     p = sub.add_parser("plan", help="plan once, headless")
     _add_plan_flags(p)
     p.set_defaults(func=cmd_plan)

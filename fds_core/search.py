@@ -221,7 +221,7 @@ def iterate(
     for stages, begin in passes:
         current = begin.copy()
         reason = yield from run.descend(stages, current)
-        rec = _record(field, current, run.iteration, 0.0, 0)
+        rec = run.last_record or _record(field, current, run.iteration, 0.0, 0)
         if best is None or _better(field, (current, rec), best):
             best = (current, rec)
         if reason != "converged" or path_clearance(field.shapes, best[0]) > 0:
@@ -251,10 +251,12 @@ class _Descent:
         self.lo = np.array([b.xmin, b.ymin])
         self.hi = np.array([b.xmax, b.ymax])
         self.min_step = MIN_STEP_FRACTION * b.size
+        self.last_record: IterationRecord | None = None
 
     def descend(self, stages: list[EnergyField], path: Array) -> Generator[PlanState, None, str]:
         """Move ``path`` in place, yielding after every iteration; return why it stopped."""
         field, s = self.field, self.field.settings
+        self.last_record = None
         groups = _groups(len(path), s.order)
         stage = 0
         search = stages[0]
@@ -274,7 +276,7 @@ class _Descent:
             if step > 0:
                 for idx in groups:
                     moved += _move_group(search, path, idx, step, self.lo, self.hi, self.tol)
-            rec = _record(field, path, self.iteration, step, moved)
+            rec = self.last_record = _record(field, path, self.iteration, step, moved)
             yield PlanState(self.iteration, path.copy(), rec)
             totals.append(rec.total if search is field else search.total(path))
             converged = False

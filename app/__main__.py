@@ -1,0 +1,8 @@
+"""``python -m app``: the same as ``fds serve``."""
+
+import sys
+
+from fds_core.cli import main
+
+if __name__ == "__main__":
+    sys.exit(main(["serve", *sys.argv[1:]]))

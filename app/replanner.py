@@ -1,0 +1,222 @@
+"""A session's background planner: the newest scenario wins, stale runs stop within one iteration.
+
+The GUI thread calls :meth:`Replanner.submit` with an immutable scenario and
+returns at once.  One worker thread plans it with :func:`fds_core.iterate`;
+before every iteration the run asks whether a newer scenario is waiting and,
+if so, stops.  Snapshots go to ``publish`` at most ``rate_hz`` times a
+second while a run streams, and always for the first and the last state of
+a run, so the view watches the path settle and always ends on the converged
+plan.  Play / pause / step gate the iterations, as in PathFinding.js.
+
+Nothing here knows about viser: the session turns snapshots into handle
+updates.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from fds_core.energy import EnergyField
+from fds_core.geometry import path_clearance, path_length
+from fds_core.scenario import Scenario
+from fds_core.search import IterationRecord, iterate
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """One published state of one run."""
+
+    run: int  # increases with every submitted scenario
+    scenario: Scenario
+    field: EnergyField
+    iteration: int
+    path: np.ndarray
+    initial_path: np.ndarray
+    record: IterationRecord
+    history: tuple[IterationRecord, ...]
+    done: bool
+    stop_reason: str
+    elapsed_ms: float  # planning time of this run so far (excludes time paused and time publishing)
+    path_length: float
+    min_clearance: float
+    collision_free: bool
+
+
+@dataclass(frozen=True)
+class Failure:
+    run: int
+    scenario: Scenario
+    message: str
+
+
+class Replanner:
+    """Plans the newest submitted scenario in a background thread."""
+
+    def __init__(
+        self,
+        publish: Callable[[Snapshot], None],
+        on_error: Callable[[Failure], None] | None = None,
+        rate_hz: float = 30.0,
+        name: str = "replanner",
+    ) -> None:
+        self._publish = publish
+        self._on_error = on_error
+        self._interval = 1.0 / rate_hz
+        self._cond = threading.Condition()
+        self._pending: Scenario | None = None
+        self._run = 0
+        self._closed = False
+        self._paused = False
+        self._steps = 0  # iterations allowed while paused
+        self._busy = False
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._thread.start()
+
+    # -- called from GUI threads ------------------------------------------------
+    def submit(self, scenario: Scenario) -> int:
+        """Plan ``scenario`` next; any run in progress stops within one iteration. Returns its run number."""
+        with self._cond:
+            self._run += 1
+            self._pending = scenario
+            self._cond.notify_all()
+            return self._run
+
+    def pause(self) -> None:
+        with self._cond:
+            self._paused = True
+
+    def resume(self) -> None:
+        with self._cond:
+            self._paused = False
+            self._cond.notify_all()
+
+    def step(self) -> None:
+        """While paused, let the current run make one more iteration."""
+        with self._cond:
+            self._steps += 1
+            self._cond.notify_all()
+
+    @property
+    def paused(self) -> bool:
+        return self._paused
+
+    def close(self, timeout: float = 2.0) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+        if threading.current_thread() is not self._thread:
+            self._thread.join(timeout)
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    def wait_idle(self, timeout: float = 10.0) -> bool:
+        """Block until no run is in progress or waiting (for tests and benchmarks)."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while self._busy or self._pending is not None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cond.wait(left)
+        return True
+
+    # -- the worker -------------------------------------------------------------------
+    def _loop(self) -> None:
+        while True:
+            with self._cond:
+                while self._pending is None and not self._closed:
+                    self._cond.wait()
+                if self._closed:
+                    return
+                scenario, run = self._pending, self._run
+                self._pending = None
+                self._busy = True
+            assert scenario is not None
+            try:
+                self._plan(scenario, run)
+            except Exception as e:  # a failing run is reported to its session, never fatal
+                if self._on_error is not None:
+                    detail = traceback.format_exception_only(type(e), e)[-1].strip()
+                    self._on_error(Failure(run, scenario, detail))
+            finally:
+                with self._cond:
+                    self._busy = False
+                    self._cond.notify_all()
+
+    def _stale(self, run: int) -> bool:
+        return self._closed or self._run != run
+
+    def _gate(self, run: int) -> bool:
+        """Wait while paused; return False if the run should stop."""
+        with self._cond:
+            while self._paused and self._steps == 0 and not self._stale(run):
+                self._cond.wait()
+            if self._stale(run):
+                return False
+            if self._paused:
+                self._steps -= 1
+            return True
+
+    def _plan(self, scenario: Scenario, run: int) -> None:
+        t0 = time.perf_counter()
+        field = EnergyField(scenario)
+        paused_time = 0.0
+        publish_time = 0.0  # the view's time, not the planner's
+        history: list[IterationRecord] = []
+        initial: np.ndarray | None = None
+        last_sent = 0.0
+        first = True
+
+        def cancel() -> bool:
+            nonlocal paused_time
+            if self._stale(run):
+                return True
+            if self._paused:
+                t = time.perf_counter()
+                ok = self._gate(run)
+                paused_time += time.perf_counter() - t
+                return not ok
+            return False
+
+        for state in iterate(field, cancel=cancel):
+            if initial is None:
+                initial = state.path
+            if state.done and history and history[-1].iteration == state.iteration:
+                history.pop()
+            history.append(state.record)
+            if state.stop_reason == "cancelled" and self._stale(run):
+                return  # superseded: a newer run will publish
+            now = time.perf_counter()
+            if not (first or state.done or self._paused or now - last_sent >= self._interval):
+                continue
+            first = False
+            last_sent = now
+            clearance = path_clearance(field.shapes, state.path)
+            snap = Snapshot(
+                run=run,
+                scenario=scenario,
+                field=field,
+                iteration=state.iteration,
+                path=state.path,
+                initial_path=initial,
+                record=state.record,
+                history=tuple(history),
+                done=state.done,
+                stop_reason=state.stop_reason,
+                elapsed_ms=(now - t0 - paused_time - publish_time) * 1000.0,
+                path_length=path_length(state.path),
+                min_clearance=clearance,
+                collision_free=bool(clearance > 0),
+            )
+            if self._stale(run):
+                return
+            self._publish(snap)
+            publish_time += time.perf_counter() - now

@@ -1,0 +1,154 @@
+"""``fds serve``: the viser server, one :class:`~app.session.Session` per browser tab.
+
+Binds 127.0.0.1:8080 by default (``--host``/``--port``, env ``FDS_HOST``/
+``FDS_PORT``).  viser would silently move to the next port when the port is
+taken; we check first and refuse instead, so the URL printed is the URL
+served.  No share button, no share URL, no outgoing connection.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import sys
+import threading
+import time
+from typing import Any
+
+from fds_core.scenario import Scenario
+
+from .session import Session
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8080
+DEFAULT_MAX_SESSIONS = 16
+
+
+class PortInUse(Exception):
+    pass
+
+
+def check_port_free(host: str, port: int) -> None:
+    """Raise :class:`PortInUse` if ``host:port`` cannot be bound right now."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError as e:
+            raise PortInUse(f"port {port} on {host} is in use ({e.strerror}); pick another with --port") from None
+
+
+class App:
+    """The running visualiser: a viser server and its sessions."""
+
+    def __init__(self, scenario: Scenario, host: str, port: int, max_sessions: int = DEFAULT_MAX_SESSIONS) -> None:
+        import viser
+
+        check_port_free(host, port)
+        self.scenario = scenario
+        self.max_sessions = max_sessions
+        self.server = viser.ViserServer(host=host, port=port, label="FDS Planner", verbose=False)
+        if self.server.get_port() != port:  # lost a race for the port after our check
+            self.server.stop()
+            raise PortInUse(f"port {port} on {host} is in use; pick another with --port")
+        self.host, self.port = host, port
+        self.server.gui.configure_theme(show_share_button=False, dark_mode=False, control_width="large")
+        self.server.scene.set_up_direction("+z")
+        self.sessions: dict[int, Session] = {}
+        self._starting: set[int] = set()  # clients whose session is being built
+        self._gone: set[int] = set()  # ... and who left meanwhile
+        self._lock = threading.Lock()
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+
+    @property
+    def url(self) -> str:
+        host = "localhost" if self.host in ("127.0.0.1", "::1") else self.host
+        return f"http://{host}:{self.port}"
+
+    def _connect(self, client: Any) -> None:
+        cid = client.client_id
+        with self._lock:
+            full = len(self.sessions) + len(self._starting) >= self.max_sessions
+            if not full:
+                self._starting.add(cid)
+        if full:
+            client.gui.add_markdown(
+                f"**This server is full** ({self.max_sessions} sessions). Close another tab or try again later."
+            )
+            return
+        try:
+            session = Session(client, self.scenario)
+        except Exception:
+            with self._lock:
+                self._starting.discard(cid)
+            raise
+        with self._lock:
+            self._starting.discard(cid)
+            gone = cid in self._gone
+            self._gone.discard(cid)
+            if not gone:
+                self.sessions[cid] = session
+        if gone:  # the tab closed while its session was being built
+            session.close()
+
+    def _disconnect(self, client: Any) -> None:
+        cid = client.client_id
+        with self._lock:
+            session = self.sessions.pop(cid, None)
+            if session is None and cid in self._starting:
+                self._gone.add(cid)
+        if session is not None:
+            session.close()
+
+    def stop(self) -> None:
+        with self._lock:
+            sessions = list(self.sessions.values())
+            self.sessions.clear()
+        for s in sessions:
+            s.close()
+        self.server.stop()
+
+
+def serve(scenario: Scenario, host: str | None = None, port: int | None = None) -> int:
+    """Run until interrupted (Ctrl-C or SIGTERM). Returns the exit status."""
+    host = host or os.environ.get("FDS_HOST") or DEFAULT_HOST
+    if port is None:
+        env = os.environ.get("FDS_PORT")
+        try:
+            port = int(env) if env else DEFAULT_PORT
+        except ValueError:
+            print(f"fds: error: FDS_PORT: not a port number: {env!r}", file=sys.stderr)
+            return 2
+    if not 0 < port < 65536:
+        print(f"fds: error: port: must be between 1 and 65535, not {port}", file=sys.stderr)
+        return 2
+    max_sessions = int(os.environ.get("FDS_MAX_SESSIONS", DEFAULT_MAX_SESSIONS))
+    try:
+        app = App(scenario, host, port, max_sessions=max_sessions)
+    except PortInUse as e:
+        print(f"fds: error: {e}", file=sys.stderr)
+        return 2
+    if host in ("0.0.0.0", "::"):
+        print(
+            f"fds: warning: listening on all interfaces ({host}); anyone who can reach this machine can use it",
+            file=sys.stderr,
+        )
+    print(f"FDS Planner: {scenario.name} at {app.url}  (Ctrl-C to stop)", flush=True)
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: Any) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    try:
+        while not stop.wait(0.5):
+            pass
+    finally:
+        t = time.monotonic()
+        app.stop()
+        print(f"FDS Planner stopped ({time.monotonic() - t:.1f} s)", flush=True)
+    return 0

@@ -1,0 +1,446 @@
+"""One browser tab: its scenario, its replanner, its scene and its GUI.
+
+Data flow, one way::
+
+    GUI / gizmo event -> edit (pure: old scenario -> new, validated)
+                      -> Session.scenario, GUI synced to it
+                      -> Replanner.submit (latest wins)
+                      -> Snapshot -> SceneView (surface, obstacles, path) and readouts
+
+A bad edit (a file that does not validate, an impossible value) shows its
+message in the GUI and changes nothing.  Values set by the session itself
+(syncing a slider to a dragged gizmo) come back as events with no client,
+and are ignored.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from fds_core.scenario import (
+    Circle,
+    Polygon,
+    Rectangle,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    parse_scenario_text,
+    preset_names,
+)
+
+from . import edits
+from .replanner import Failure, Replanner, Snapshot
+from .scene import SceneView, frame_camera
+
+Edit = Callable[[Scenario], Scenario]
+
+
+def _is_user(event: Any) -> bool:
+    """True for an event a person caused in the browser; False for one the server caused."""
+    return getattr(event, "client", None) is not None
+
+
+class Session:
+    """Everything one client sees and does."""
+
+    def __init__(self, client: Any, scenario: Scenario, rate_hz: float = 30.0) -> None:
+        self.client = client
+        self.gui = client.gui
+        self._lock = threading.RLock()
+        self.scenario = scenario
+        self.preset = scenario.name
+        self.initial = scenario
+        self.latest: Snapshot | None = None
+        self.error = ""
+        self._closed = False
+        self.view = SceneView(client.scene)
+        self._obstacle_controls: list[dict[str, Any]] = []
+        self._gizmos: dict[str, Any] = {}
+        self._structure: Any = None
+        self.replanner = Replanner(
+            self._on_snapshot, self._on_failure, rate_hz=rate_hz, name=f"replanner-{client.client_id}"
+        )
+        self._build_gui()
+        self._rebuild_structure(scenario)
+        frame_camera(client.camera, scenario)
+        self.replanner.submit(scenario)
+
+    # -- edits ------------------------------------------------------------------------
+    def edit(self, change: Edit) -> bool:
+        """Apply ``change`` to the current scenario; on a bad edit show the error and keep the scenario."""
+        with self._lock:
+            try:
+                new = change(self.scenario)
+            except (ScenarioError, ValueError) as e:
+                self._show_error(str(e))
+                return False
+            return self._apply(new)
+
+    def replace(self, new: Scenario, reframe: bool = False) -> None:
+        """A whole new scenario (preset, upload, reset)."""
+        with self._lock:
+            old = self.scenario
+            self._apply(new, force=True)
+            if reframe or old.bounds != new.bounds:
+                frame_camera(self.client.camera, new)
+
+    def _apply(self, new: Scenario, force: bool = False) -> bool:
+        if new == self.scenario and not force:
+            return False
+        self.scenario = new
+        self._clear_error()
+        if self._structure_key(new) != self._structure:
+            self._rebuild_structure(new)
+        self._sync_controls(new)
+        self.replanner.submit(new)
+        return True
+
+    # -- replanner -> view --------------------------------------------------------------
+    def _on_snapshot(self, snap: Snapshot) -> None:
+        if self._closed:
+            return
+        self.latest = snap
+        self.view.show_scenario(snap.scenario, snap.field, force_surface=snap.done)
+        self.view.show_path(snap.field, snap.path, snap.initial_path)
+        self._show_readouts(snap)
+
+    def _on_failure(self, failure: Failure) -> None:
+        self._show_error(f"planning failed: {failure.message}")
+
+    def close(self) -> None:
+        self._closed = True
+        self.replanner.close()
+
+    # -- GUI --------------------------------------------------------------------------
+    def _build_gui(self) -> None:
+        gui = self.gui
+        sc = self.scenario
+        with gui.add_folder("Scenario"):
+            names = preset_names()
+            self.preset_dropdown = gui.add_dropdown(
+                "Preset", names, initial_value=sc.name if sc.name in names else names[0]
+            )
+            self.preset_dropdown.on_update(self._on_preset)
+            reset = gui.add_button("Reset")
+            reset.on_click(lambda _: self.replace(self.initial, reframe=True))
+            save = gui.add_button("Save scenario")
+            save.on_click(self._on_save)
+            self.upload = gui.add_upload_button("Load scenario", mime_type="application/json")
+            self.upload.on_upload(self._on_upload)
+            self.error_md = gui.add_markdown("")
+        with gui.add_folder("Planner"):
+            self.planner_controls = self._build_planner_controls(sc)
+        with gui.add_folder("Run"):
+            self.play = gui.add_button("Pause")
+            self.play.on_click(self._on_play)
+            step = gui.add_button("Step one iteration")
+            step.on_click(lambda _: self.replanner.step())
+            self.readout_md = gui.add_markdown("planning…")
+            self.chart = gui.add_uplot(
+                data=(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1)),
+                series=(
+                    {"label": "iteration"},
+                    {"label": "total", "stroke": "#e8590c", "width": 2},
+                    {"label": "path", "stroke": "#1c7ed6"},
+                    {"label": "collision", "stroke": "#2f9e44"},
+                ),
+                title="energy vs iteration",
+                aspect=1.6,
+            )
+        with gui.add_folder("Obstacles"):
+            row = gui.add_button_group("Add", ("circle", "rectangle", "polygon"))
+            row.on_click(lambda e: self.edit(lambda s: edits.add_obstacle(s, e.target.value)))
+            self.obstacle_folder = gui.add_folder("Each obstacle", expand_by_default=True)
+
+    def _build_planner_controls(self, sc: Scenario) -> dict[str, Any]:
+        gui = self.gui
+        p = sc.planner
+        r = p.resolved(sc.bounds)
+        S = sc.bounds.size
+        c: dict[str, Any] = {}
+        c["T"] = gui.add_slider("T", min=S / 1000, max=S / 5, step=S / 1000, initial_value=_fit(r.T, S / 1000, S / 5))
+        c["step_mode"] = gui.add_dropdown("Step mode", ("fixed", "variable"), initial_value=p.step_mode)
+        c["step"] = gui.add_slider(
+            "λ", min=S / 2000, max=S / 20, step=S / 2000, initial_value=_fit(r.step, S / 2000, S / 20)
+        )
+        c["l0"] = gui.add_slider("l0", min=S / 200, max=S / 2, step=S / 200, initial_value=_fit(r.l0, S / 200, S / 2))
+        c["nodes"] = gui.add_slider("Nodes", min=3, max=400, step=1, initial_value=int(_fit(p.nodes, 3, 400)))
+        c["collision_weight"] = gui.add_slider(
+            "Collision weight", min=0.0, max=20.0, step=0.1, initial_value=_fit(p.collision_weight, 0, 20)
+        )
+        for key, handle in c.items():
+            handle.on_update(self._planner_callback(key))
+        return c
+
+    def _planner_callback(self, key: str) -> Callable[[Any], Any]:
+        async def cb(event: Any) -> None:
+            if not _is_user(event):
+                return
+            value = event.target.value
+            if key == "nodes":
+                value = int(value)
+            self.edit(lambda s: edits.set_planner(s, **{key: value}))
+
+        return cb
+
+    def _structure_key(self, sc: Scenario) -> Any:
+        return (tuple(type(ob).__name__ for ob in sc.obstacles), sc.bounds)
+
+    def _rebuild_structure(self, sc: Scenario) -> None:
+        """(Re)create the per-obstacle controls and every gizmo: when obstacles come or go, or the map changes."""
+        self._structure = self._structure_key(sc)
+        for controls in self._obstacle_controls:
+            controls["folder"].remove()
+        self._obstacle_controls = []
+        for g in self._gizmos.values():
+            g.remove()
+        self._gizmos = {}
+        b = sc.bounds
+        S = b.size
+        limits = ((b.xmin, b.xmax), (b.ymin, b.ymax), (0.0, 0.0))
+        for i, ob in enumerate(sc.obstacles):
+            x, y = edits.obstacle_position(ob)
+            with self.obstacle_folder:
+                folder = self.gui.add_folder(f"{i + 1}: {type(ob).__name__.lower()}")
+            with folder:
+                ctl: dict[str, Any] = {"folder": folder}
+                ctl["x"] = self.gui.add_slider("x", min=b.xmin, max=b.xmax, step=S / 500, initial_value=x)
+                ctl["y"] = self.gui.add_slider("y", min=b.ymin, max=b.ymax, step=S / 500, initial_value=y)
+                if isinstance(ob, Circle):
+                    ctl["radius"] = self.gui.add_slider(
+                        "radius", min=S / 200, max=S / 2, step=S / 500, initial_value=_fit(ob.radius, S / 200, S / 2)
+                    )
+                elif isinstance(ob, Rectangle):
+                    ctl["width"] = self.gui.add_slider(
+                        "width", min=S / 200, max=S, step=S / 500, initial_value=_fit(ob.size[0], S / 200, S)
+                    )
+                    ctl["height"] = self.gui.add_slider(
+                        "height", min=S / 200, max=S, step=S / 500, initial_value=_fit(ob.size[1], S / 200, S)
+                    )
+                    ctl["angle"] = self.gui.add_slider(
+                        "angle", min=-180.0, max=180.0, step=1.0, initial_value=_angle(ob.angle)
+                    )
+                elif isinstance(ob, Polygon):
+                    ctl["extent"] = self.gui.add_slider(
+                        "size",
+                        min=S / 200,
+                        max=S / 2,
+                        step=S / 500,
+                        initial_value=_fit(edits.polygon_extent(ob), S / 200, S / 2),
+                    )
+                remove = self.gui.add_button("Remove")
+                remove.on_click(self._remove_callback(i))
+            for key in ("x", "y", "radius", "width", "height", "angle", "extent"):
+                if key in ctl:
+                    ctl[key].on_update(self._obstacle_callback(i, key))
+            self._obstacle_controls.append(ctl)
+            self._gizmos[f"obstacle-{i}"] = self._gizmo(f"/gizmos/obstacle-{i}", (x, y), limits, self._move_obstacle(i))
+        self._gizmos["start"] = self._gizmo("/gizmos/start", sc.start, limits, self._move_endpoint("start"))
+        self._gizmos["goal"] = self._gizmo("/gizmos/goal", sc.goal, limits, self._move_endpoint("goal"))
+
+    def _gizmo(self, name: str, xy: Any, limits: Any, on_move: Callable[[float, float], None]) -> Any:
+        S = self.scenario.bounds.size
+        g = self.client.scene.add_transform_controls(
+            name,
+            scale=0.12 * S,
+            active_axes=(True, True, False),
+            disable_rotations=True,
+            translation_limits=limits,
+            depth_test=False,
+            position=(float(xy[0]), float(xy[1]), 0.0),
+        )
+
+        async def cb(event: Any) -> None:
+            if not _is_user(event):
+                return
+            pos = event.target.position
+            on_move(float(pos[0]), float(pos[1]))
+            if getattr(event, "phase", "") == "end":
+                self.view.flush_surface()
+
+        g.on_update(cb)
+        return g
+
+    def _move_obstacle(self, i: int) -> Callable[[float, float], None]:
+        return lambda x, y: self._edit_index(i, lambda s: edits.move_obstacle(s, i, x, y))
+
+    def _move_endpoint(self, which: str) -> Callable[[float, float], None]:
+        def move(x: float, y: float) -> None:
+            self.edit(lambda s: edits.move_endpoint(s, which, x, y))
+
+        return move
+
+    def _edit_index(self, i: int, change: Edit) -> None:
+        with self._lock:
+            if i < len(self.scenario.obstacles):
+                self.edit(change)
+
+    def _obstacle_callback(self, i: int, key: str) -> Callable[[Any], Any]:
+        async def cb(event: Any) -> None:
+            if not _is_user(event):
+                return
+            v = float(event.target.value)
+            if key in ("x", "y"):
+                with self._lock:
+                    if i >= len(self.scenario.obstacles):
+                        return
+                    x, y = edits.obstacle_position(self.scenario.obstacles[i])
+                x, y = (v, y) if key == "x" else (x, v)
+                self._edit_index(i, lambda s: edits.move_obstacle(s, i, x, y))
+            elif key == "extent":
+
+                def scale(s: Scenario) -> Scenario:
+                    return edits.resize_obstacle(s, i, scale=v / edits.polygon_extent(s.obstacles[i]))
+
+                self._edit_index(i, scale)
+            else:
+                self._edit_index(i, lambda s: edits.resize_obstacle(s, i, **{key: v}))
+
+        return cb
+
+    def _remove_callback(self, i: int) -> Callable[[Any], None]:
+        def cb(_: Any) -> None:
+            self._edit_index(i, lambda s: edits.remove_obstacle(s, i))
+
+        return cb
+
+    def _sync_controls(self, sc: Scenario) -> None:
+        """Make every control show ``sc`` (values set here fire callbacks with no client: ignored)."""
+        p = sc.planner
+        r = p.resolved(sc.bounds)
+        c = self.planner_controls
+        values = {
+            "T": r.T,
+            "step_mode": p.step_mode,
+            "step": r.step,
+            "l0": r.l0,
+            "nodes": p.nodes,
+            "collision_weight": p.collision_weight,
+        }
+        for key, v in values.items():
+            handle = c[key]
+            if isinstance(v, str):
+                handle.value = v
+            else:
+                handle.value = _fit(v, handle.min, handle.max)
+        for i, ob in enumerate(sc.obstacles):
+            ctl = self._obstacle_controls[i]
+            x, y = edits.obstacle_position(ob)
+            ctl["x"].value, ctl["y"].value = x, y
+            if isinstance(ob, Circle):
+                ctl["radius"].value = _fit(ob.radius, ctl["radius"].min, ctl["radius"].max)
+            elif isinstance(ob, Rectangle):
+                ctl["width"].value = _fit(ob.size[0], ctl["width"].min, ctl["width"].max)
+                ctl["height"].value = _fit(ob.size[1], ctl["height"].min, ctl["height"].max)
+                ctl["angle"].value = _angle(ob.angle)
+            elif isinstance(ob, Polygon):
+                ctl["extent"].value = _fit(edits.polygon_extent(ob), ctl["extent"].min, ctl["extent"].max)
+            _place(self._gizmos[f"obstacle-{i}"], x, y)
+        _place(self._gizmos["start"], *sc.start)
+        _place(self._gizmos["goal"], *sc.goal)
+
+    # -- scenario files --------------------------------------------------------------
+    def _on_preset(self, event: Any) -> None:
+        if not _is_user(event):
+            return
+        try:
+            sc = load_scenario(event.target.value)
+        except ScenarioError as e:
+            self._show_error(str(e))
+            return
+        self.initial = sc
+        self.replace(sc, reframe=True)
+
+    def _on_save(self, event: Any) -> None:
+        with self._lock:
+            sc = self.scenario
+        name = "".join(ch if ch.isalnum() or ch in "-_" else "-" for ch in sc.name) or "scenario"
+        body = json.dumps(sc.model_dump(mode="json", exclude_defaults=False), indent=2).encode()
+        self.client.send_file_download(f"{name}.json", body, save_immediately=True)
+
+    def _on_upload(self, event: Any) -> None:
+        f = event.target.value
+        try:
+            sc = parse_scenario_text(f.content, source=_safe_name(f.name))
+        except ScenarioError as e:
+            self._show_error(f"not loaded: {e}")
+            return
+        self.initial = sc
+        self.replace(sc, reframe=True)
+
+    def _on_play(self, event: Any) -> None:
+        if self.replanner.paused:
+            self.replanner.resume()
+            self.play.label = "Pause"
+        else:
+            self.replanner.pause()
+            self.play.label = "Play"
+
+    # -- messages --------------------------------------------------------------------
+    def _show_error(self, message: str) -> None:
+        self.error = message
+        self.error_md.content = f"**Error:** {_escape(message)}"
+
+    def _clear_error(self) -> None:
+        if self.error:
+            self.error = ""
+            self.error_md.content = ""
+
+    def _show_readouts(self, snap: Snapshot) -> None:
+        rec = snap.record
+        state = "converged" if snap.stop_reason == "converged" else (snap.stop_reason or "planning")
+        if self.replanner.paused and not snap.done:
+            state = "paused"
+        safe = "yes" if snap.collision_free else "**no**"
+        self.readout_md.content = "\n".join(
+            [
+                "| | |\n|---|---|",
+                f"| status | {state.replace('_', ' ')} |",
+                f"| iteration | {snap.iteration} |",
+                f"| energy | {rec.total:.4f} |",
+                f"| path energy | {rec.path:.4f} |",
+                f"| collision energy | {rec.collision:.4f} |",
+                f"| step | {rec.step:.4g} |",
+                f"| path length | {snap.path_length:.4f} |",
+                f"| clearance | {snap.min_clearance:.4f} |",
+                f"| collision-free | {safe} |",
+                f"| planning ms | {snap.elapsed_ms:.1f} |",
+            ]
+        )
+        h = snap.history
+        it = np.array([r.iteration for r in h], dtype=np.float64)
+        it = np.arange(len(h), dtype=np.float64) if len(set(it.tolist())) != len(it) else it
+        self.chart.data = (
+            it,
+            np.array([r.total for r in h]),
+            np.array([r.path for r in h]),
+            np.array([r.collision for r in h]),
+        )
+
+
+def _fit(v: float, lo: float, hi: float) -> float:
+    return float(min(max(v, lo), hi))
+
+
+def _angle(a: float) -> float:
+    return float((a + 180.0) % 360.0 - 180.0)
+
+
+def _place(gizmo: Any, x: float, y: float) -> None:
+    p = gizmo.position
+    if abs(p[0] - x) > 1e-12 or abs(p[1] - y) > 1e-12:
+        gizmo.position = (float(x), float(y), 0.0)
+
+
+def _safe_name(name: str) -> str:
+    """An uploaded file's own name, never a path."""
+    return (name or "upload").replace("\\", "/").rsplit("/", 1)[-1][:80] or "upload"
+
+
+def _escape(text: str) -> str:
+    return "".join("\\" + ch if ch in "\\`*_{}[]<>#|" else ch for ch in text)

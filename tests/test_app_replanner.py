@@ -1,0 +1,142 @@
+"""The session's background replanner, without a browser: latest wins, stale runs stop, play/pause/step."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+from app.replanner import Replanner, Snapshot
+from fds_core.scenario import load_scenario
+from fds_core.search import plan
+
+
+class Recorder:
+    def __init__(self) -> None:
+        self.snaps: list[Snapshot] = []
+        self.lock = threading.Lock()
+
+    def __call__(self, snap: Snapshot) -> None:
+        with self.lock:
+            self.snaps.append(snap)
+
+    def done(self) -> list[Snapshot]:
+        with self.lock:
+            return [s for s in self.snaps if s.done]
+
+
+def wait_for(cond, timeout: float = 20.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_a_run_streams_and_ends_on_the_same_plan_as_plan() -> None:
+    rec = Recorder()
+    r = Replanner(rec)
+    sc = load_scenario("two-obstacles").with_planner(nodes=20)
+    try:
+        r.submit(sc)
+        assert wait_for(lambda: rec.done())
+        final = rec.done()[-1]
+        expected = plan(sc)
+        np.testing.assert_allclose(final.path, expected.path, atol=1e-12)
+        assert final.iteration == expected.iterations
+        assert final.collision_free == expected.collision_free
+        assert final.history[-1].total == expected.final_energy
+        # Streamed before it finished, the first state (iteration 0) included.
+        assert rec.snaps[0].iteration == 0 and len(rec.snaps) >= 2
+    finally:
+        r.close()
+    assert not r.alive
+
+
+def test_latest_wins_and_stale_runs_stop() -> None:
+    rec = Recorder()
+    r = Replanner(rec)
+    base = load_scenario("paper-static")
+    # Twenty quick changes: only the last must be planned to the end.
+    scenarios = [base.with_planner(nodes=20 + i) for i in range(20)]
+    try:
+        runs = [r.submit(sc) for sc in scenarios]
+        assert wait_for(lambda: any(s.run == runs[-1] for s in rec.done()))
+        assert r.wait_idle()
+        done = rec.done()
+        assert [s.run for s in done] == [runs[-1]], "only the newest scenario finishes"
+        assert len(done[0].path) == 39
+        # Nothing from a superseded run arrives after the newest run began publishing.
+        first_new = next(i for i, s in enumerate(rec.snaps) if s.run == runs[-1])
+        assert all(s.run == runs[-1] for s in rec.snaps[first_new:])
+    finally:
+        r.close()
+
+
+def test_a_stale_run_stops_within_one_iteration() -> None:
+    rec = Recorder()
+    r = Replanner(rec, rate_hz=1000.0)
+    slow = load_scenario("narrow-passage").with_planner(nodes=120)
+    quick = load_scenario("paper-static").with_planner(nodes=10)
+    try:
+        r.pause()
+        run_slow = r.submit(slow)
+        assert wait_for(lambda: any(s.run == run_slow for s in rec.snaps))
+        r.step()
+        assert wait_for(lambda: any(s.run == run_slow and s.iteration == 1 for s in rec.snaps))
+        r.resume()
+        run_quick = r.submit(quick)
+        assert wait_for(lambda: any(s.run == run_quick and s.done for s in rec.snaps))
+        slow_iters = [s.iteration for s in rec.snaps if s.run == run_slow]
+        # The slow run never finished, and stopped long before its natural end.
+        assert not any(s.done for s in rec.snaps if s.run == run_slow)
+        assert max(slow_iters) < plan(slow).iterations
+    finally:
+        r.close()
+
+
+def test_pause_holds_and_step_advances_one_iteration() -> None:
+    rec = Recorder()
+    r = Replanner(rec, rate_hz=1000.0)
+    sc = load_scenario("paper-static")
+    try:
+        r.pause()
+        run = r.submit(sc)
+        assert wait_for(lambda: any(s.run == run for s in rec.snaps))
+        time.sleep(0.3)
+        assert max(s.iteration for s in rec.snaps) == 0, "paused: no iteration runs"
+        for k in (1, 2, 3):
+            r.step()
+            assert wait_for(lambda k=k: max(s.iteration for s in rec.snaps) == k)
+        time.sleep(0.2)
+        assert max(s.iteration for s in rec.snaps) == 3
+        r.resume()
+        assert wait_for(lambda: rec.done())
+    finally:
+        r.close()
+
+
+def test_an_exception_in_a_run_is_reported_and_the_replanner_goes_on() -> None:
+    failures = []
+    calls = {"n": 0}
+    rec = Recorder()
+
+    def publish(snap: Snapshot) -> None:
+        calls["n"] += 1
+        if snap.scenario.name == "boom":
+            raise RuntimeError("view exploded")
+        rec(snap)
+
+    r = Replanner(publish, on_error=failures.append)
+    try:
+        bad = load_scenario("paper-static").model_copy(update={"name": "boom"})
+        r.submit(bad)
+        assert wait_for(lambda: failures)
+        assert "view exploded" in failures[0].message
+        r.submit(load_scenario("paper-static").with_planner(nodes=12))
+        assert wait_for(lambda: rec.done())
+        assert r.alive
+    finally:
+        r.close()

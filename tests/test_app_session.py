@@ -1,0 +1,181 @@
+"""Sessions on a real viser server, driven by real websocket clients (no browser)."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import threading
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from viser import UploadedFile
+from viser_client import RawClient
+
+from app import edits
+from app.server import App, PortInUse
+from fds_core.scenario import ScenarioError, load_scenario
+from fds_core.search import plan
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(cond, timeout: float = 20.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+@pytest.fixture
+def app():
+    a = App(load_scenario("paper-static"), "127.0.0.1", free_port(), max_sessions=3)
+    yield a
+    a.stop()
+
+
+def _replanner_threads() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name.startswith("replanner-") and t.is_alive()]
+
+
+def test_each_client_gets_a_session_that_plans_and_is_torn_down_on_disconnect(app) -> None:
+    before = len(_replanner_threads())
+    clients = [RawClient(app.port).connect() for _ in range(2)]
+    try:
+        assert wait_for(lambda: len(app.sessions) == 2)
+        sessions = list(app.sessions.values())
+        assert wait_for(lambda: all(s.latest is not None and s.latest.done for s in sessions))
+        expected = plan(load_scenario("paper-static"))
+        for s in sessions:
+            np.testing.assert_allclose(s.latest.path, expected.path, atol=1e-12)
+        assert len(_replanner_threads()) == before + 2
+        # Each session has its own scenario: editing one leaves the other alone.
+        sessions[0].edit(lambda sc: edits.move_obstacle(sc, 0, 3.0, 7.0))
+        assert sessions[0].scenario.obstacles[0].center == (3.0, 7.0)
+        assert sessions[1].scenario.obstacles[0].center == (5.0, 5.0)
+    finally:
+        for c in clients:
+            c.close()
+    assert wait_for(lambda: len(app.sessions) == 0)
+    assert wait_for(lambda: len(_replanner_threads()) == before), "every replanner thread ends with its client"
+
+
+def test_beyond_the_cap_a_client_gets_no_session(app) -> None:
+    clients = [RawClient(app.port).connect() for _ in range(4)]
+    try:
+        assert wait_for(lambda: len(app.sessions) == 3)
+        time.sleep(0.5)
+        assert len(app.sessions) == 3
+    finally:
+        for c in clients:
+            c.close()
+    assert wait_for(lambda: len(app.sessions) == 0)
+
+
+def test_moving_the_obstacle_replans_around_its_new_position(app) -> None:
+    c = RawClient(app.port).connect()
+    try:
+        assert wait_for(lambda: len(app.sessions) == 1)
+        s = next(iter(app.sessions.values()))
+        assert wait_for(lambda: s.latest is not None and s.latest.done)
+        s.edit(lambda sc: edits.move_obstacle(sc, 0, 6.5, 3.5))
+        assert wait_for(lambda: s.latest.done and s.latest.scenario.obstacles[0].center == (6.5, 3.5))
+        expected = plan(s.scenario)
+        np.testing.assert_allclose(s.latest.path, expected.path, atol=1e-12)
+        assert s.latest.collision_free
+        # The readouts show the new run's numbers.
+        assert f"{expected.path_length:.4f}" in s.readout_md.content
+    finally:
+        c.close()
+
+
+def test_a_bad_upload_shows_its_error_and_changes_nothing(app) -> None:
+    c = RawClient(app.port).connect()
+    try:
+        assert wait_for(lambda: len(app.sessions) == 1)
+        s = next(iter(app.sessions.values()))
+        before = s.scenario
+        for name, content, field in [
+            ("x.json", b"{not json", "not valid JSON"),
+            (
+                "/etc/secret/y.json",
+                b'{"bounds": {"xmin": 0, "xmax": 1, "ymin": 0, "ymax": 1}, "start": [0, 0]}',
+                "goal",
+            ),
+            (
+                "z.json",
+                b'{"bounds": {"xmin": 0, "xmax": 1, "ymin": 0, "ymax": 1}, "start": [0, 0], "goal": [1, 1],'
+                b' "obstacles": [{"type": "circle", "center": [0.5, 0.5], "radius": -1}]}',
+                "obstacles[0].radius",
+            ),
+        ]:
+            s._on_upload(SimpleNamespace(target=SimpleNamespace(value=UploadedFile(name, content))))
+            assert field in s.error and "not loaded" in s.error
+            assert "/etc/secret" not in s.error, "the browser never sees server-side paths"
+            assert s.scenario == before
+        # A good upload replaces the scenario and clears the error.
+        good = load_scenario("two-obstacles").model_dump_json().encode()
+        s._on_upload(SimpleNamespace(target=SimpleNamespace(value=UploadedFile("good.json", good))))
+        assert s.scenario.name == "two-obstacles" and s.error == ""
+    finally:
+        c.close()
+
+
+def test_a_bad_edit_keeps_the_scenario(app) -> None:
+    c = RawClient(app.port).connect()
+    try:
+        assert wait_for(lambda: len(app.sessions) == 1)
+        s = next(iter(app.sessions.values()))
+        before = s.scenario
+        assert not s.edit(lambda sc: edits.resize_obstacle(sc, 0, radius=-2.0))
+        assert "obstacles[0].radius" in s.error
+        assert s.scenario == before
+        assert not s.edit(lambda sc: edits.set_planner(sc, nodes=1))
+        assert "planner.nodes" in s.error and s.scenario == before
+    finally:
+        c.close()
+
+
+def test_port_taken_is_refused_not_moved(app) -> None:
+    with pytest.raises(PortInUse):
+        App(load_scenario("paper-static"), "127.0.0.1", app.port)
+    out = subprocess.run(
+        [sys.executable, "-m", "fds_core.cli", "serve", "--port", str(app.port)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 2
+    assert f"port {app.port}" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_edits_map_gui_values_onto_the_scenario() -> None:
+    sc = load_scenario("polygon")
+    moved = edits.move_obstacle(sc, 0, 5.0, 5.0)
+    x, y = edits.obstacle_position(moved.obstacles[0])
+    assert (x, y) == pytest.approx((5.0, 5.0))
+    # Moving a polygon translates it: its shape is kept.
+    a = np.array(sc.obstacles[0].vertices)
+    b = np.array(moved.obstacles[0].vertices)
+    np.testing.assert_allclose(b - b.mean(0), a - a.mean(0), atol=1e-12)
+    # Positions are clamped into the bounds.
+    far = edits.move_obstacle(load_scenario("paper-static"), 0, 50.0, -3.0)
+    assert far.obstacles[0].center == (10.0, 0.0)
+    scaled = edits.resize_obstacle(sc, 0, scale=2.0)
+    assert edits.polygon_extent(scaled.obstacles[0]) == pytest.approx(2 * edits.polygon_extent(sc.obstacles[0]))
+    rect = edits.resize_obstacle(load_scenario("rectangle"), 0, width=3.0, angle=45.0)
+    assert rect.obstacles[0].size[0] == 3.0 and rect.obstacles[0].angle == 45.0
+    grown = edits.add_obstacle(sc, "circle")
+    assert len(grown.obstacles) == len(sc.obstacles) + 1
+    assert edits.remove_obstacle(grown, len(sc.obstacles)) == sc
+    assert edits.move_endpoint(sc, "goal", 9.0, 8.0).goal == (9.0, 8.0)
+    with pytest.raises(ScenarioError, match=r"planner\.T"):
+        edits.set_planner(sc, T=0.0)
