@@ -154,14 +154,16 @@ class SceneView:
                 self.scene.add_label("/axes/origin", f"({b.xmin:g}, {b.ymin:g})", position=(b.xmin, b.ymin, 0.0))
                 self.scene.add_label("/axes/xmax", f"x = {b.xmax:g}", position=(b.xmax, b.ymin, 0.0))
                 self.scene.add_label("/axes/ymax", f"y = {b.ymax:g}", position=(b.xmin, b.ymax, 0.0))
-            okey = (tuple(sc.obstacles), b)
+            okey = (tuple(sc.obstacles), b, field.T, field.settings.circle_form)
             if self._obstacles_key != okey:
                 self._obstacles_key = okey
                 self.scene.remove_by_name("/obstacles")
-                z = 0.003 * b.size
+                lift = 0.004 * b.size
                 for i, ob in enumerate(sc.obstacles):
                     o = outline(ob)
-                    pts = np.concatenate([o, np.full((len(o), 1), z)], axis=1)
+                    # Drawn on the landscape, so the true outline shows through the energy it raises.
+                    z = field.node_energy(o) * height_scale(field) + lift
+                    pts = np.concatenate([o, z[:, None]], axis=1)
                     self.scene.add_line_segments(
                         f"/obstacles/{i}",
                         polyline_segments(pts),
@@ -232,5 +234,6 @@ def frame_camera(camera: Any, sc: Scenario) -> None:
     cx, cy = (b.xmin + b.xmax) / 2, (b.ymin + b.ymax) / 2
     s = b.size
     camera.up_direction = (0.0, 0.0, 1.0)
-    camera.position = (cx, cy - 0.95 * s, 0.8 * s)
-    camera.look_at = (cx, cy, 0.0)
+    # Aimed a little right of the centre: the map then sits left of the control panel.
+    camera.position = (cx + 0.12 * s, cy - 0.95 * s, 0.8 * s)
+    camera.look_at = (cx + 0.12 * s, cy, 0.0)

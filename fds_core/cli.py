@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
-from .scenario import PlannerSettings, Scenario, ScenarioError, load_scenario, preset_names, scenario_schema
+from .scenario import PAPER_READING, Scenario, ScenarioError, load_scenario, preset_names, scenario_schema
 
 
 class UsageError(Exception):
@@ -49,9 +49,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     sc = load_scenario(args.scenario)
     over = _overrides(args)
     if getattr(args, "literal", False):
-        keep = sc.planner.model_dump(include={"nodes", "T", "step_mode", "step", "l0", "max_iterations"})
-        sc = sc.model_copy(update={"planner": PlannerSettings.paper(**{**keep, **over})})
-        return sc
+        over = {**PAPER_READING, **over}
     return sc.with_planner(**over) if over else sc
 
 

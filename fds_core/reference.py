@@ -48,6 +48,8 @@ def reference_plan(scenario: Scenario, settings: PlannerSettings | None = None) 
     tol = TIE_TOLERANCE * max(1.0, abs(states[0].record.total))
     stop = "converged"
     for iteration in range(1, s.max_iterations + 1):
+        if len(path) < 3:
+            break  # no free node: the straight line is the path
         step = field.step if s.step_mode == "fixed" else field.max_G(path) * field.l0
         moved = 0
         for i in range(1, len(path) - 1):

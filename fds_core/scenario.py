@@ -207,21 +207,23 @@ class PlannerSettings(_Model):
     @classmethod
     def paper(cls, **update: Any) -> PlannerSettings:
         """The literal reading: eq. (7) raw, eq. (5) summed over nodes, no additions."""
-        base: dict[str, Any] = dict(
-            circle_form="literal",
-            energy_units="raw",
-            path_energy="raw",
-            collision_energy="sum",
-            collision_weight=1.0,
-            interior_slope=0.0,
-            adaptive_step=False,
-            tolerance=0.0,
-            symmetry_break=False,
-            order="sequential",
-            continuation=0,
-        )
-        base.update(update)
-        return cls.model_validate(base)
+        return cls.model_validate({**PAPER_READING, **update})
+
+
+#: Every reading setting at the paper's literal value (``fds plan --literal``).
+PAPER_READING: dict[str, Any] = dict(
+    circle_form="literal",
+    energy_units="raw",
+    path_energy="raw",
+    collision_energy="sum",
+    collision_weight=1.0,
+    interior_slope=0.0,
+    adaptive_step=False,
+    tolerance=0.0,
+    symmetry_break=False,
+    order="sequential",
+    continuation=0,
+)
 
 
 @dataclass(frozen=True)
@@ -298,20 +300,15 @@ def parse_scenario_text(text: str | bytes, source: str = "scenario") -> Scenario
     if not text.strip():
         raise ScenarioError(f"{source}: empty file")
     try:
-        data = json.loads(text, parse_constant=_reject_constant)
+        # NaN and Infinity parse as floats here so that validation can name their field.
+        data = json.loads(text)
     except json.JSONDecodeError as e:
-        raise ScenarioError(f"{source}: not valid JSON ({e.msg} at line {e.lineno})") from None
-    except ValueError as e:
-        raise ScenarioError(f"{source}: {e}") from None
+        raise ScenarioError(f"{source}: not valid JSON ({e.msg}, line {e.lineno} column {e.colno})") from None
     except RecursionError:
         raise ScenarioError(f"{source}: JSON nested too deeply") from None
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: a scenario is a JSON object, not {type(data).__name__}")
     return revalidate(data)
-
-
-def _reject_constant(name: str) -> float:
-    raise ValueError(f"{name} is not a finite number")
 
 
 PRESET_DIR = Path(__file__).resolve().parent.parent / "static" / "presets"

@@ -198,8 +198,8 @@ def iterate(
     The search runs at ``T`` first.  If that converges on a path that enters
     an obstacle (exact geometry) and ``continuation > 0``, it tries again
     from the initial path bent by a half-sine of a quarter of the start–goal
-    distance, to the left and then (if still in collision) to the right, each
-    time coarse to fine: stages at ``T·2^k`` for ``k = continuation .. 1``,
+    distance, to its cheaper side first and then (if still in collision) to
+    the other, each time coarse to fine: stages at ``T·2^k`` for ``k = continuation .. 1``,
     then ``T``.  It ends on the best path found: collision-free first, then
     lowest energy.  The energies recorded are always those at ``T``.
     """
@@ -215,7 +215,10 @@ def iterate(
     if s.continuation > 0:
         coarse = [field.with_temperature(field.T * 2.0**k) for k in range(s.continuation, 0, -1)] + [field]
         amp = RESCUE_BEND * float(np.linalg.norm(start_path[-1] - start_path[0]))
-        passes += [(coarse, _clip(field, _bumped(start_path, side, amp))) for side in (1.0, -1.0)]
+        bent = [_clip(field, _bumped(start_path, side, amp)) for side in (1.0, -1.0)]
+        # The cheaper side (at the coarsest stage) first, so a mirrored scene tries the mirrored side.
+        bent.sort(key=coarse[0].total)
+        passes += [(coarse, b) for b in bent]
     best: tuple[Array, IterationRecord] | None = None
     reason = "converged"
     for stages, begin in passes:
@@ -356,7 +359,7 @@ def plan(
     for st in iterate(field, path, cancel):
         if initial is None:
             initial = st.path
-        if st.done and len(states) > 1 and states[-1].iteration == st.iteration:
+        if st.done and states and states[-1].iteration == st.iteration:
             states.pop()  # the final state restates the last iteration, with the best path found
         states.append(st)
         if on_iteration is not None:

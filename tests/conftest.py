@@ -1,0 +1,74 @@
+"""Shared helpers: scenario builders and a runner for the ``fds`` command."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from hypothesis import HealthCheck, settings
+
+from fds_core.scenario import Scenario
+
+# Property tests: modest by default; FDS_HYPOTHESIS_PROFILE=stress runs many more examples.
+settings.register_profile("fds", max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("stress", max_examples=500, deadline=None, suppress_health_check=list(HealthCheck))
+settings.load_profile(os.environ.get("FDS_HYPOTHESIS_PROFILE", "fds"))
+
+TESTS = Path(__file__).resolve().parent
+BAD_DIR = TESTS / "bad_scenarios"
+
+
+def sig(x: float) -> float:
+    """The logistic function, written out independently of fds_core."""
+    if x >= 0:
+        return 1.0 / (1.0 + math.exp(-x))
+    z = math.exp(x)
+    return z / (1.0 + z)
+
+
+def scenario(
+    obstacles: Sequence[dict[str, Any]] = (),
+    bounds: tuple[float, float, float, float] = (0.0, 10.0, 0.0, 10.0),
+    start: tuple[float, float] | None = None,
+    goal: tuple[float, float] | None = None,
+    **extra: Any,
+) -> Scenario:
+    xmin, xmax, ymin, ymax = bounds
+    data: dict[str, Any] = {
+        "bounds": {"xmin": xmin, "xmax": xmax, "ymin": ymin, "ymax": ymax},
+        "start": list(start) if start is not None else [xmin, ymin],
+        "goal": list(goal) if goal is not None else [xmax, ymax],
+        "obstacles": list(obstacles),
+        **extra,
+    }
+    return Scenario.model_validate(data)
+
+
+def run_fds(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    """Run ``fds ARGS`` in a fresh interpreter (works in any venv)."""
+    return subprocess.run(
+        [sys.executable, "-m", "fds_core.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=str(TESTS),
+    )
+
+
+def assert_usage_error(proc: subprocess.CompletedProcess[str], *needles: str) -> str:
+    """Exit 2, exactly one line on stderr naming the field, nothing on stdout, no traceback."""
+    err = proc.stderr
+    assert proc.returncode == 2, f"exit {proc.returncode}, stderr={err!r}"
+    assert "Traceback" not in err and "Traceback" not in proc.stdout
+    assert proc.stdout == "", f"stdout should be empty, got {proc.stdout!r}"
+    lines = err.splitlines()
+    assert len(lines) == 1, f"expected one line on stderr, got {len(lines)}: {err!r}"
+    assert err.endswith("\n") and lines[0].strip()
+    for needle in needles:
+        assert needle in lines[0], f"{needle!r} not in {lines[0]!r}"
+    return lines[0]

@@ -1,0 +1,264 @@
+"""The visualiser in a real headless Chromium (Debian's), driven by Playwright.
+
+The server runs in this process, so each test checks the server's state
+(the session's scenario and its latest plan) as well as what the page shows.
+Screenshots go to ``test-artifacts/``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import socket
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from app.server import App
+from fds_core.scenario import load_scenario
+from fds_core.search import plan
+
+ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
+VIEWPORT = {"width": 1000, "height": 650}
+
+if CHROMIUM is None:
+    if os.environ.get("CI"):
+        raise RuntimeError("Chromium is missing in CI: scripts/test.sh installs Debian's chromium")
+    pytest.skip("no Chromium on this machine (scripts/test.sh installs Debian's chromium)", allow_module_level=True)
+
+from playwright.sync_api import Page, sync_playwright  # noqa: E402
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(cond: Any, timeout: float = 30.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def served() -> Iterator[App]:
+    app = App(load_scenario("paper-static"), "127.0.0.1", free_port())
+    yield app
+    app.stop()
+
+
+@pytest.fixture(scope="module")
+def tab(browser: Any, served: App) -> Iterator[Page]:
+    """One browser tab for the module (loading the page costs seconds in software WebGL)."""
+    ARTIFACTS.mkdir(exist_ok=True)
+    ctx = browser.new_context(viewport=VIEWPORT)
+    pg = ctx.new_page()
+    pg.goto(f"http://127.0.0.1:{served.port}/")
+    pg.wait_for_selector("text=collision-free", timeout=60_000)
+    wait_for(lambda: len(served.sessions) == 1, what="a session")
+    close = pg.locator(".mantine-Notification-closeButton")
+    if close.count():  # "software WebGL" notice: not part of our view
+        close.first.click()
+    yield pg
+    ctx.close()
+
+
+@pytest.fixture
+def page(tab: Page, served: App) -> Page:
+    """The tab, back on paper-static with its first plan converged and drawn."""
+    s = session(served)
+    paper = load_scenario("paper-static")
+    if s.scenario != paper:
+        s.replace(paper, reframe=True)
+    wait_for(lambda: s.latest is not None and s.latest.done and s.latest.scenario == paper, what="the plan")
+    wait_for(lambda: readout(tab, "iteration") == str(s.latest.iteration), what="the readouts")
+    settle(tab)
+    return tab
+
+
+def settle(page: Page, timeout: float = 15.0) -> None:
+    """Wait until two screenshots half a second apart agree (the scene has faded in and stopped moving)."""
+    from io import BytesIO
+
+    from PIL import Image
+
+    def shot() -> np.ndarray:
+        return np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB"), dtype=np.int16)
+
+    deadline = time.monotonic() + timeout
+    last = shot()
+    while time.monotonic() < deadline:
+        time.sleep(0.5)
+        now = shot()
+        if (np.abs(now - last).sum(axis=-1) > 30).mean() < 0.001:
+            return
+        last = now
+
+
+def session(app: App) -> Any:
+    return next(iter(app.sessions.values()))
+
+
+def readout(page: Page, name: str) -> str:
+    """The value shown in the readouts table for ``name``."""
+    text = page.inner_text("body")
+    m = re.search(rf"^{re.escape(name)}\s+(\S+)\s*$", text, flags=re.MULTILINE)
+    assert m, f"no readout {name!r} on the page"
+    return m.group(1)
+
+
+def number_input(page: Page, label: str, nth: int = 0) -> Any:
+    """The number box beside the slider labelled ``label``."""
+    xpath = (
+        f'//label[normalize-space(text())="{label}"]'
+        '/ancestor::div[contains(@class, "mantine-Flex-root")][1]'
+        '//input[contains(@class, "NumberInput-input")]'
+    )
+    return page.locator(f"xpath={xpath}").nth(nth)
+
+
+def set_number(page: Page, label: str, value: float, nth: int = 0) -> None:
+    box = number_input(page, label, nth)
+    box.click()
+    box.fill(str(value))
+    box.press("Enter")
+
+
+def canvas_shot(page: Page, path: Path) -> np.ndarray:
+    from PIL import Image
+
+    page.screenshot(path=str(path))
+    return np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
+
+
+def project(camera: Any, p: tuple[float, float, float]) -> tuple[float, float]:
+    """World point -> page pixel, with the client's own camera (three.js perspective, vertical fov)."""
+    pos, look, up = (np.asarray(v, dtype=np.float64) for v in (camera.position, camera.look_at, camera.up_direction))
+    f = look - pos
+    f /= np.linalg.norm(f)
+    r = np.cross(f, up)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    d = np.asarray(p) - pos
+    xc, yc, zc = d @ r, d @ u, d @ f
+    t = np.tan(camera.fov / 2)
+    w, h = VIEWPORT["width"], VIEWPORT["height"]
+    return (xc / (zc * t * w / h) + 1) / 2 * w, (1 - yc / (zc * t)) / 2 * h
+
+
+def test_the_page_renders_the_energy_surface(page: Page, served: App) -> None:
+    img = canvas_shot(page, ARTIFACTS / "page.png")
+    scene = img[:, :600]  # left of the control panel
+    colours = np.unique(scene.reshape(-1, 3) // 8, axis=0)
+    assert len(colours) > 100, "the 3-D view is not blank"
+    # viridis purple (the low-energy floor) and the bright yellow-green peak are both on screen.
+    r, g, b = scene[..., 0], scene[..., 1], scene[..., 2]
+    assert ((b > r + 20) & (r > g + 20)).sum() > 5000, "the purple floor of the surface is visible"
+    assert ((g > 180) & (r > 150) & (b < 170)).sum() > 500, "the obstacle's energy peak is visible"
+    s = session(served)
+    assert readout(page, "collision-free") == "yes"
+    assert readout(page, "iteration") == str(s.latest.iteration)
+    shutil.copy(ARTIFACTS / "page.png", ARTIFACTS / "readme.png")
+
+
+def test_moving_the_T_slider_changes_the_readouts_and_the_view(page: Page, served: App) -> None:
+    s = session(served)
+    before_energy = readout(page, "energy")
+    before = canvas_shot(page, ARTIFACTS / "T-before.png")
+    set_number(page, "T", 0.6)
+    wait_for(lambda: s.scenario.planner.T == pytest.approx(0.6), what="T reaching the server")
+    wait_for(lambda: s.latest.done and s.latest.field.T == pytest.approx(0.6), what="the replan at T = 0.6")
+    wait_for(lambda: readout(page, "energy") == f"{s.latest.record.total:.4f}", what="the readout")
+    assert readout(page, "energy") != before_energy
+    expected = plan(s.scenario)
+    np.testing.assert_allclose(s.latest.path, expected.path, atol=1e-12)
+    settle(page)
+    after = canvas_shot(page, ARTIFACTS / "T-after.png")
+    changed = (np.abs(after[:, :600] - before[:, :600]).sum(axis=-1) > 30).mean()
+    assert changed > 0.01, f"the view changed ({changed:.3%} of pixels)"
+
+
+def test_dragging_the_obstacle_gizmo_replans_around_it(page: Page, served: App) -> None:
+    s = session(served)
+    cam = s.client.camera
+    (cx, cy) = s.scenario.obstacles[0].center
+    arm = 0.6 * 0.12 * s.scenario.bounds.size  # a point on the gizmo's x arrow
+    x0, y0 = project(cam, (cx + arm, cy, 0.0))
+    x1, y1 = project(cam, (cx + arm + 2.0, cy, 0.0))
+    page.mouse.move(x0, y0)
+    page.mouse.down()
+    for k in range(1, 21):
+        page.mouse.move(x0 + (x1 - x0) * k / 20, y0 + (y1 - y0) * k / 20)
+        time.sleep(0.03)
+    page.mouse.up()
+    wait_for(lambda: s.scenario.obstacles[0].center[0] > cx + 1.0, what="the obstacle to move right")
+    moved = s.scenario.obstacles[0].center
+    assert moved[1] == pytest.approx(cy, abs=0.05), "the drag was along x only"
+    wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the replan")
+    expected = plan(s.scenario)
+    np.testing.assert_allclose(s.latest.path, expected.path, atol=1e-12)
+    assert s.latest.collision_free
+    wait_for(lambda: readout(page, "path length") == f"{expected.path_length:.4f}", what="the readout")
+    # The x slider followed the gizmo.
+    assert float(number_input(page, "x").input_value()) == pytest.approx(moved[0], abs=0.02)
+    canvas_shot(page, ARTIFACTS / "dragged.png")
+
+
+def test_the_x_slider_moves_the_obstacle_and_its_gizmo(page: Page, served: App) -> None:
+    s = session(served)
+    set_number(page, "x", 2.5)
+    wait_for(lambda: s.scenario.obstacles[0].center[0] == pytest.approx(2.5), what="x reaching the server")
+    wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the replan")
+    np.testing.assert_allclose(s.latest.path, plan(s.scenario).path, atol=1e-12)
+    assert s._gizmos["obstacle-0"].position[0] == pytest.approx(2.5)
+    assert readout(page, "collision-free") == "yes"
+
+
+def test_a_bad_upload_shows_an_error_and_keeps_the_scenario(page: Page, served: App, tmp_path: Path) -> None:
+    s = session(served)
+    before = s.scenario
+    bad = tmp_path / "bad.json"
+    data = load_scenario("paper-static").model_dump(mode="json")
+    data["obstacles"][0]["radius"] = -1
+    bad.write_text(json.dumps(data))
+    page.locator("input[type=file]").set_input_files(str(bad))
+    page.wait_for_selector("text=not loaded", timeout=30_000)
+    body = page.inner_text("body")
+    assert "obstacles[0].radius" in body
+    assert str(tmp_path) not in body, "no server or client path is shown"
+    assert s.scenario == before
+    canvas_shot(page, ARTIFACTS / "bad-upload.png")
+    # A good file then loads.
+    good = tmp_path / "good.json"
+    good.write_text(load_scenario("two-obstacles").model_dump_json())
+    page.locator("input[type=file]").set_input_files(str(good))
+    wait_for(lambda: s.scenario.name == "two-obstacles", what="the good upload")
+    wait_for(lambda: "not loaded" not in page.inner_text("body"), what="the error to clear")
