@@ -45,7 +45,7 @@ SURFACE_MAX_CELLS = 160
 #: The tallest energy peak stands this fraction of the map's longer side.
 HEIGHT_FRACTION = 0.15
 #: The surface is re-sent at most this often while an obstacle is dragged.
-SURFACE_MIN_INTERVAL = 0.1
+SURFACE_MIN_INTERVAL = 0.25
 
 
 def viridis(t: np.ndarray) -> np.ndarray:
@@ -131,6 +131,8 @@ class SceneView:
         self._obstacles_key: Any = None
         self._nodes_handle: Any = None
         self._node_count = -1
+        self._line_handle: Any = None
+        self._initial_key: np.ndarray | None = None
         self._field: EnergyField | None = None
         self.frames_sent = 0
 
@@ -218,22 +220,100 @@ class SceneView:
                 self._node_count = len(path)
             else:
                 self._nodes_handle.batched_positions = pts
-            self.scene.add_line_segments(
-                "/path/line", polyline_segments(pts), colors=(255, 150, 40), thickness=0.003 * b.size
-            )
-            floor = np.concatenate([initial, np.full((len(initial), 1), 0.002 * b.size)], axis=1)
-            self.scene.add_line_segments(
-                "/path/initial", polyline_segments(floor), colors=(180, 180, 200), thickness=0.002 * b.size
-            )
+            segs = polyline_segments(pts)
+            if self._line_handle is not None and self._line_handle.points.shape == segs.shape:
+                self._line_handle.points = segs
+            else:
+                self._line_handle = self.scene.add_line_segments(
+                    "/path/line", segs, colors=(255, 150, 40), thickness=0.003 * b.size
+                )
+            if self._initial_key is None or not np.array_equal(self._initial_key, initial):
+                self._initial_key = initial.copy()
+                floor = np.concatenate([initial, np.full((len(initial), 1), 0.002 * b.size)], axis=1)
+                self.scene.add_line_segments(
+                    "/path/initial", polyline_segments(floor), colors=(180, 180, 200), thickness=0.002 * b.size
+                )
             self.frames_sent += 1
 
 
-def frame_camera(camera: Any, sc: Scenario) -> None:
-    """Point a client's camera so the whole map is in view, whatever its size."""
+#: The control panel's width in pixels (viser's "large" panel), kept clear when framing the map.
+PANEL_PX = 400
+#: The camera looks down at this angle above the horizon.
+ELEVATION = math.radians(42)
+
+
+def project(
+    position: Any, look_at: Any, up: Any, fov: float, width: int, height: int, points: np.ndarray
+) -> np.ndarray:
+    """World points (n, 3) to pixel coordinates (n, 2) for a three.js perspective camera (vertical fov)."""
+    pos, look, upv = (np.asarray(v, dtype=np.float64) for v in (position, look_at, up))
+    f = look - pos
+    f /= np.linalg.norm(f)
+    r = np.cross(f, upv)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    d = np.asarray(points, dtype=np.float64) - pos
+    xc, yc, zc = d @ r, d @ u, d @ f
+    t = math.tan(fov / 2)
+    px = (xc / (zc * t * width / height) + 1) / 2 * width
+    py = (1 - yc / (zc * t)) / 2 * height
+    return np.stack([px, py], axis=1)
+
+
+def camera_pose(sc: Scenario, width: int, height: int, fov: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """A camera position and aim that show the whole map, its energy peaks included, left of the panel."""
     b = sc.bounds
-    cx, cy = (b.xmin + b.xmax) / 2, (b.ymin + b.ymax) / 2
     s = b.size
+    cx, cy = (b.xmin + b.xmax) / 2, (b.ymin + b.ymax) / 2
+    top = HEIGHT_FRACTION * s
+    corners = np.array([[x, y, z] for x in (b.xmin, b.xmax) for y in (b.ymin, b.ymax) for z in (0.0, top)])
+    free = max(width - PANEL_PX, 0.45 * width)
+    margin = 0.06 * min(free, height)
+    up = (0.0, 0.0, 1.0)
+
+    def pose(d: float, shift: float) -> tuple[np.ndarray, np.ndarray]:
+        look = np.array([cx + shift, cy, 0.0])
+        pos = look + d * np.array([0.0, -math.cos(ELEVATION), math.sin(ELEVATION)])
+        return pos, look
+
+    def fit(d: float) -> tuple[bool, float]:
+        shift = 0.0
+        for _ in range(6):  # centre the map in the free part of the view
+            pos, look = pose(d, shift)
+            px = project(pos, look, up, fov, width, height, corners)
+            centre = (px[:, 0].min() + px[:, 0].max()) / 2
+            per_unit = (
+                project(pos, look, up, fov, width, height, np.array([look, look + np.array([1.0, 0.0, 0.0])]))[1, 0]
+                - width / 2
+            )
+            shift += (centre - free / 2) / per_unit
+        pos, look = pose(d, shift)
+        px = project(pos, look, up, fov, width, height, corners)
+        ok = bool(
+            px[:, 0].min() >= margin
+            and px[:, 0].max() <= free - margin
+            and px[:, 1].min() >= margin
+            and px[:, 1].max() <= height - margin
+        )
+        return ok, shift
+
+    lo, hi = 0.3 * s, 20.0 * s
+    for _ in range(30):  # the nearest distance at which the map fits
+        mid = (lo + hi) / 2
+        if fit(mid)[0]:
+            hi = mid
+        else:
+            lo = mid
+    pos, look = pose(hi, fit(hi)[1])
+    return tuple(pos.tolist()), tuple(look.tolist())
+
+
+def frame_camera(camera: Any, sc: Scenario) -> None:
+    """Point a client's camera so the whole map is in view left of the control panel, whatever its size."""
+    w = int(getattr(camera, "image_width", 0) or 1280)
+    h = int(getattr(camera, "image_height", 0) or 720)
+    fov = float(getattr(camera, "fov", 0) or math.radians(75))
+    position, look_at = camera_pose(sc, w, h, fov)
     camera.up_direction = (0.0, 0.0, 1.0)
-    # Aimed a little right of the centre: the map then sits left of the control panel.
-    camera.position = (cx + 0.12 * s, cy - 0.95 * s, 0.8 * s)
-    camera.look_at = (cx + 0.12 * s, cy, 0.0)
+    camera.position = position
+    camera.look_at = look_at

@@ -14,6 +14,17 @@ PY="$VENV/bin/python"
 echo "== installing fds-planner[test]"
 "$PY" -m pip install -q --disable-pip-version-check -e ".[test]"
 
+# The browser tests drive Debian's Chromium (never a downloaded browser).
+if ! command -v chromium >/dev/null 2>&1; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+        echo "== installing Debian's chromium for the browser tests"
+        apt-get update -qq
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+    else
+        echo "== chromium is missing and cannot be installed here (needs root and apt): browser tests will skip"
+    fi
+fi
+
 echo "== ruff"
 "$VENV/bin/ruff" check .
 "$VENV/bin/ruff" format --check .

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from app.scene import project
 from app.server import App
 from fds_core.scenario import load_scenario
 from fds_core.search import plan
@@ -159,19 +160,18 @@ def canvas_shot(page: Page, path: Path) -> np.ndarray:
     return np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
 
 
-def project(camera: Any, p: tuple[float, float, float]) -> tuple[float, float]:
-    """World point -> page pixel, with the client's own camera (three.js perspective, vertical fov)."""
-    pos, look, up = (np.asarray(v, dtype=np.float64) for v in (camera.position, camera.look_at, camera.up_direction))
-    f = look - pos
-    f /= np.linalg.norm(f)
-    r = np.cross(f, up)
-    r /= np.linalg.norm(r)
-    u = np.cross(r, f)
-    d = np.asarray(p) - pos
-    xc, yc, zc = d @ r, d @ u, d @ f
-    t = np.tan(camera.fov / 2)
-    w, h = VIEWPORT["width"], VIEWPORT["height"]
-    return (xc / (zc * t * w / h) + 1) / 2 * w, (1 - yc / (zc * t)) / 2 * h
+def to_screen(camera: Any, p: tuple[float, float, float]) -> tuple[float, float]:
+    """World point -> page pixel, with the client's own camera as the browser reported it."""
+    px = project(
+        camera.position,
+        camera.look_at,
+        camera.up_direction,
+        camera.fov,
+        VIEWPORT["width"],
+        VIEWPORT["height"],
+        np.array([p]),
+    )
+    return float(px[0, 0]), float(px[0, 1])
 
 
 def test_the_page_renders_the_energy_surface(page: Page, served: App) -> None:
@@ -211,13 +211,13 @@ def test_dragging_the_obstacle_gizmo_replans_around_it(page: Page, served: App) 
     cam = s.client.camera
     (cx, cy) = s.scenario.obstacles[0].center
     arm = 0.6 * 0.12 * s.scenario.bounds.size  # a point on the gizmo's x arrow
-    x0, y0 = project(cam, (cx + arm, cy, 0.0))
-    x1, y1 = project(cam, (cx + arm + 2.0, cy, 0.0))
+    x0, y0 = to_screen(cam, (cx + arm, cy, 0.0))
+    x1, y1 = to_screen(cam, (cx + arm + 2.0, cy, 0.0))
     page.mouse.move(x0, y0)
     page.mouse.down()
-    for k in range(1, 21):
-        page.mouse.move(x0 + (x1 - x0) * k / 20, y0 + (y1 - y0) * k / 20)
-        time.sleep(0.03)
+    steps = 8  # each move waits for the page; software WebGL makes many steps slow
+    for k in range(1, steps + 1):
+        page.mouse.move(x0 + (x1 - x0) * k / steps, y0 + (y1 - y0) * k / steps)
     page.mouse.up()
     wait_for(lambda: s.scenario.obstacles[0].center[0] > cx + 1.0, what="the obstacle to move right")
     moved = s.scenario.obstacles[0].center
