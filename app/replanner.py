@@ -17,7 +17,7 @@ from __future__ import annotations
 import threading
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,7 +25,14 @@ import numpy as np
 from fds_core.energy import EnergyField
 from fds_core.geometry import path_clearance, path_length
 from fds_core.scenario import Scenario
-from fds_core.search import IterationRecord, iterate
+from fds_core.search import IterationRecord, PlanState, iterate
+
+#: A planner as the replanner runs it: states per iteration from a field, stopping when asked.
+Planner = Callable[[EnergyField, Callable[[], bool]], Iterator[PlanState]]
+
+
+def _fds(field: EnergyField, cancel: Callable[[], bool]) -> Iterator[PlanState]:
+    return iterate(field, cancel=cancel)
 
 
 @dataclass(frozen=True)
@@ -64,7 +71,9 @@ class Replanner:
         on_error: Callable[[Failure], None] | None = None,
         rate_hz: float = 30.0,
         name: str = "replanner",
+        planner: Planner = _fds,
     ) -> None:
+        self._planner = planner
         self._publish = publish
         self._on_error = on_error
         self._interval = 1.0 / rate_hz
@@ -186,7 +195,7 @@ class Replanner:
                 return not ok
             return False
 
-        for state in iterate(field, cancel=cancel):
+        for state in self._planner(field, cancel):
             if initial is None:
                 initial = state.path
             if state.done and history and history[-1].iteration == state.iteration:

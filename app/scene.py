@@ -235,6 +235,20 @@ class SceneView:
                 )
             self.frames_sent += 1
 
+    def show_compare(self, snap: Any) -> None:
+        """Another planner's path as a blue line over the surface (``None`` hides it)."""
+        with self._lock:
+            if snap is None:
+                self.scene.remove_by_name("/compare")
+                return
+            field = snap.field
+            r = 0.008 * field.bounds.size
+            z = field.node_energy(snap.path) * height_scale(field) + r
+            pts = np.concatenate([snap.path, z[:, None]], axis=1)
+            self.scene.add_line_segments(
+                "/compare/line", polyline_segments(pts), colors=(40, 110, 255), thickness=0.004 * field.bounds.size
+            )
+
 
 #: The control panel's width in pixels (viser's "large" panel), kept clear when framing the map.
 PANEL_PX = 400

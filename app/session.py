@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from fds_core.gradient import gradient_iterate
+from fds_core.reference import reference_iterate
 from fds_core.scenario import (
     Circle,
     Polygon,
@@ -34,10 +36,16 @@ from fds_core.scenario import (
 )
 
 from . import edits
-from .replanner import Failure, Replanner, Snapshot
+from .replanner import Failure, Planner, Replanner, Snapshot
 from .scene import SceneView, frame_camera
 
 Edit = Callable[[Scenario], Scenario]
+
+#: What the Compare folder can overlay: the literal loop of the paper, or gradient descent (refs. [6, 7]).
+COMPARE: dict[str, Planner] = {
+    "reference (literal loop)": lambda field, cancel: reference_iterate(field, cancel),
+    "gradient descent": lambda field, cancel: gradient_iterate(field, cancel=cancel),
+}
 
 
 def _is_user(event: Any) -> bool:
@@ -58,6 +66,9 @@ class Session:
         self.latest: Snapshot | None = None
         self.error = ""
         self._closed = False
+        self.compare: Replanner | None = None
+        self.compare_latest: Snapshot | None = None
+        self.compare_name = ""
         self.view = SceneView(client.scene)
         self._obstacle_controls: list[dict[str, Any]] = []
         self._gizmos: dict[str, Any] = {}
@@ -98,16 +109,18 @@ class Session:
             self._rebuild_structure(new)
         self._sync_controls(new)
         self.replanner.submit(new)
+        if self.compare is not None:
+            self.compare.submit(new)
         return True
 
     # -- replanner -> view --------------------------------------------------------------
     def _on_snapshot(self, snap: Snapshot) -> None:
         if self._closed:
             return
-        self.latest = snap
         self.view.show_scenario(snap.scenario, snap.field, force_surface=snap.done)
         self.view.show_path(snap.field, snap.path, snap.initial_path)
         self._show_readouts(snap)
+        self.latest = snap  # last: whoever sees it finds the view and readouts already showing it
 
     def _on_failure(self, failure: Failure) -> None:
         self._show_error(f"planning failed: {failure.message}")
@@ -115,6 +128,38 @@ class Session:
     def close(self) -> None:
         self._closed = True
         self.replanner.close()
+        if self.compare is not None:
+            self.compare.close()
+
+    # -- compare ----------------------------------------------------------------------
+    def set_compare(self, choice: str) -> None:
+        """Overlay another planner's path ("off", or a key of COMPARE), planned on every change too."""
+        with self._lock:
+            if self.compare is not None:
+                self.compare.close()
+                self.compare = None
+            self.compare_latest = None
+            self.view.show_compare(None)
+            if choice not in COMPARE:
+                self.compare_md.content = ""
+                return
+            self.compare_name = choice
+            self.compare_md.content = f"{choice}: planning…"
+            self.compare = Replanner(
+                self._on_compare_snapshot,
+                self._on_failure,
+                rate_hz=10.0,
+                name=f"replanner-{self.client.client_id}-compare",
+                planner=COMPARE[choice],
+            )
+            self.compare.submit(self.scenario)
+
+    def _on_compare_snapshot(self, snap: Snapshot) -> None:
+        if self._closed or self.compare is None:
+            return
+        self.view.show_compare(snap)
+        self.compare_md.content = _readout_table(snap, self.compare_name, paused=False)
+        self.compare_latest = snap
 
     # -- GUI --------------------------------------------------------------------------
     def _build_gui(self) -> None:
@@ -152,6 +197,10 @@ class Session:
                 title="energy vs iteration",
                 aspect=1.6,
             )
+        with gui.add_folder("Compare", expand_by_default=False):
+            self.compare_dropdown = gui.add_dropdown("Overlay", ("off", *COMPARE), initial_value="off")
+            self.compare_dropdown.on_update(lambda e: self.set_compare(e.target.value) if _is_user(e) else None)
+            self.compare_md = gui.add_markdown("")
         with gui.add_folder("Obstacles"):
             row = gui.add_button_group("Add", ("circle", "rectangle", "polygon"))
             row.on_click(lambda e: self.edit(lambda s: edits.add_obstacle(s, e.target.value)))
@@ -392,26 +441,7 @@ class Session:
             self.error_md.content = ""
 
     def _show_readouts(self, snap: Snapshot) -> None:
-        rec = snap.record
-        state = "converged" if snap.stop_reason == "converged" else (snap.stop_reason or "planning")
-        if self.replanner.paused and not snap.done:
-            state = "paused"
-        safe = "yes" if snap.collision_free else "**no**"
-        self.readout_md.content = "\n".join(
-            [
-                "| | |\n|---|---|",
-                f"| status | {state.replace('_', ' ')} |",
-                f"| iteration | {snap.iteration} |",
-                f"| energy | {rec.total:.4f} |",
-                f"| path energy | {rec.path:.4f} |",
-                f"| collision energy | {rec.collision:.4f} |",
-                f"| step | {rec.step:.4g} |",
-                f"| path length | {snap.path_length:.4f} |",
-                f"| clearance | {snap.min_clearance:.4f} |",
-                f"| collision-free | {safe} |",
-                f"| planning ms | {snap.elapsed_ms:.1f} |",
-            ]
-        )
+        self.readout_md.content = _readout_table(snap, "FDS", paused=self.replanner.paused)
         h = snap.history
         it = np.array([r.iteration for r in h], dtype=np.float64)
         it = np.arange(len(h), dtype=np.float64) if len(set(it.tolist())) != len(it) else it
@@ -421,6 +451,28 @@ class Session:
             np.array([r.path for r in h]),
             np.array([r.collision for r in h]),
         )
+
+
+def _readout_table(snap: Snapshot, planner: str, paused: bool) -> str:
+    rec = snap.record
+    state = snap.stop_reason or "planning"
+    if paused and not snap.done:
+        state = "paused"
+    safe = "yes" if snap.collision_free else "**no**"
+    rows = [
+        ("planner", planner),
+        ("status", state.replace("_", " ")),
+        ("iteration", str(snap.iteration)),
+        ("energy", f"{rec.total:.4f}"),
+        ("path energy", f"{rec.path:.4f}"),
+        ("collision energy", f"{rec.collision:.4f}"),
+        ("step", f"{rec.step:.4g}"),
+        ("path length", f"{snap.path_length:.4f}"),
+        ("clearance", f"{snap.min_clearance:.4f}"),
+        ("collision-free", safe),
+        ("planning ms", f"{snap.elapsed_ms:.1f}"),
+    ]
+    return "| | |\n|---|---|\n" + "\n".join(f"| {k} | {_escape(v) if k == 'planner' else v} |" for k, v in rows)
 
 
 def _fit(v: float, lo: float, hi: float) -> float:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
@@ -31,25 +32,27 @@ from .scenario import PlannerSettings, Scenario
 from .search import TIE_TOLERANCE, IterationRecord, PlanResult, PlanState, finish, straight_path
 
 
-def reference_plan(scenario: Scenario, settings: PlannerSettings | None = None) -> PlanResult:
-    t0 = time.perf_counter()
-    field = EnergyField(scenario, settings)
+def reference_iterate(field: EnergyField, cancel: Callable[[], bool] | None = None) -> Iterator[PlanState]:
+    """The literal loop, yielding the state after the initial path and after every iteration."""
     s = field.settings
     b = field.bounds
-    path = straight_path(np.array(scenario.start), np.array(scenario.goal), s.nodes)
-    initial = path.copy()
+    sc = field.scenario
+    path = straight_path(np.array(sc.start), np.array(sc.goal), s.nodes)
 
-    def record(iteration: int, step: float, moved: int) -> PlanState:
+    def state(iteration: int, step: float, moved: int, stop: str = "") -> PlanState:
         e = field.energies(path)
         rec = IterationRecord(iteration, e.total, e.path, e.collision, step, moved)
-        return PlanState(iteration, path.copy(), rec)
+        return PlanState(iteration, path.copy(), rec, done=bool(stop), stop_reason=stop)
 
-    states = [record(0, 0.0, 0)]
-    tol = TIE_TOLERANCE * max(1.0, abs(states[0].record.total))
-    stop = "converged"
+    first = state(0, 0.0, 0, "converged" if len(path) < 3 else "")
+    yield first
+    if len(path) < 3:
+        return  # no free node: the straight line is the path
+    tol = TIE_TOLERANCE * max(1.0, abs(first.record.total))
     for iteration in range(1, s.max_iterations + 1):
-        if len(path) < 3:
-            break  # no free node: the straight line is the path
+        if cancel is not None and cancel():
+            yield state(iteration - 1, 0.0, 0, "cancelled")
+            return
         step = field.step if s.step_mode == "fixed" else field.max_G(path) * field.l0
         moved = 0
         for i in range(1, len(path) - 1):
@@ -68,12 +71,16 @@ def reference_plan(scenario: Scenario, settings: PlannerSettings | None = None) 
             if best_point is not None:
                 path[i] = best_point
                 moved += 1
-        states.append(record(iteration, step, moved))
-        if moved == 0:
-            break
-    else:
-        stop = "max_iterations"
-    states[-1].stop_reason = stop
-    result = finish(field, states, initial, (time.perf_counter() - t0) * 1000.0)
+        stop = "converged" if moved == 0 else ("max_iterations" if iteration == s.max_iterations else "")
+        yield state(iteration, step, moved, stop)
+        if stop:
+            return
+
+
+def reference_plan(scenario: Scenario, settings: PlannerSettings | None = None) -> PlanResult:
+    t0 = time.perf_counter()
+    field = EnergyField(scenario, settings)
+    states = list(reference_iterate(field))
+    result = finish(field, states, states[0].path, (time.perf_counter() - t0) * 1000.0)
     result.planner = "reference"
     return result

@@ -92,7 +92,7 @@ def test_moving_the_obstacle_replans_around_its_new_position(app) -> None:
         np.testing.assert_allclose(s.latest.path, expected.path, atol=1e-12)
         assert s.latest.collision_free
         # The readouts show the new run's numbers.
-        assert f"{expected.path_length:.4f}" in s.readout_md.content
+        assert wait_for(lambda: f"{expected.path_length:.4f}" in s.readout_md.content)
     finally:
         c.close()
 
@@ -179,3 +179,30 @@ def test_edits_map_gui_values_onto_the_scenario() -> None:
     assert edits.move_endpoint(sc, "goal", 9.0, 8.0).goal == (9.0, 8.0)
     with pytest.raises(ScenarioError, match=r"planner\.T"):
         edits.set_planner(sc, T=0.0)
+
+
+def test_compare_overlays_another_planner_and_follows_edits(app) -> None:
+    from fds_core.gradient import gradient_plan
+    from fds_core.reference import reference_plan
+
+    c = RawClient(app.port).connect()
+    try:
+        assert wait_for(lambda: len(app.sessions) == 1)
+        s = next(iter(app.sessions.values()))
+        s.set_compare("gradient descent")
+        assert wait_for(lambda: s.compare_latest is not None and s.compare_latest.done)
+        np.testing.assert_allclose(s.compare_latest.path, gradient_plan(s.scenario).path, atol=1e-12)
+        assert "gradient descent" in s.compare_md.content
+        s.edit(lambda sc: edits.move_obstacle(sc, 0, 6.0, 4.0))
+        assert wait_for(lambda: s.compare_latest.done and s.compare_latest.scenario == s.scenario)
+        np.testing.assert_allclose(s.compare_latest.path, gradient_plan(s.scenario).path, atol=1e-12)
+        small = s.scenario.with_planner(nodes=12)
+        s.replace(small)
+        s.set_compare("reference (literal loop)")
+        assert wait_for(lambda: s.compare_latest is not None and s.compare_latest.done, timeout=60)
+        np.testing.assert_allclose(s.compare_latest.path, reference_plan(small).path, atol=1e-12)
+        s.set_compare("off")
+        assert s.compare is None and s.compare_md.content == ""
+        assert wait_for(lambda: not any(t.name.endswith("-compare") for t in threading.enumerate()))
+    finally:
+        c.close()
