@@ -4,9 +4,10 @@ The GUI thread calls :meth:`Replanner.submit` with an immutable scenario and
 returns at once.  One worker thread plans it with :func:`fds_core.iterate`;
 before every iteration the run asks whether a newer scenario is waiting and,
 if so, stops.  Snapshots go to ``publish`` at most ``rate_hz`` times a
-second while a run streams, and always for the first and the last state of
-a run, so the view watches the path settle and always ends on the converged
-plan.  Play / pause / step gate the iterations, as in PathFinding.js.
+second — one budget for the session, across runs, so a drag that starts a
+run per event still streams at that rate — and always for the last state of
+a run (and every state while paused), so the view watches the path settle
+and always ends on the converged plan.  Play / pause / step gate the iterations, as in PathFinding.js.
 
 Nothing here knows about viser: the session turns snapshots into handle
 updates.
@@ -84,6 +85,7 @@ class Replanner:
         self._paused = False
         self._steps = 0  # iterations allowed while paused
         self._busy = False
+        self._last_sent = 0.0
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
@@ -181,8 +183,6 @@ class Replanner:
         publish_time = 0.0  # the view's time, not the planner's
         history: list[IterationRecord] = []
         initial: np.ndarray | None = None
-        last_sent = 0.0
-        first = True
 
         def cancel() -> bool:
             nonlocal paused_time
@@ -204,10 +204,10 @@ class Replanner:
             if state.stop_reason == "cancelled" and self._stale(run):
                 return  # superseded: a newer run will publish
             now = time.perf_counter()
-            if not (first or state.done or self._paused or now - last_sent >= self._interval):
+            # One rate for the session, across runs: a drag that starts a run per event still streams ~30 Hz.
+            if not (state.done or self._paused or now - self._last_sent >= self._interval):
                 continue
-            first = False
-            last_sent = now
+            self._last_sent = now
             clearance = path_clearance(field.shapes, state.path)
             snap = Snapshot(
                 run=run,

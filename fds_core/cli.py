@@ -105,6 +105,29 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bench(args: argparse.Namespace) -> int:
+    from . import bench
+
+    progress = None if args.json else _progress
+    out: dict[str, Any] = {"planner": bench.run(progress)}
+    if not args.no_app:
+        from app import bench as app_bench
+
+        out["app"] = app_bench.run(progress)
+    md = "## Planners\n\n" + out["planner"]["markdown"]
+    if "app" in out:
+        md += "\n\n## Visualiser\n\n" + out["app"]["markdown"]
+    if args.out:
+        from pathlib import Path
+
+        d = Path(args.out)
+        d.mkdir(parents=True, exist_ok=True)
+        (d / "bench.md").write_text(md + "\n", encoding="utf-8")
+        (d / "bench.json").write_text(json.dumps(out, indent=1), encoding="utf-8")
+    print(json.dumps(out) if args.json else md)
+    return 0
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     try:
         from app.server import serve
@@ -134,6 +157,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="reproduction", help="output folder (default: ./reproduction)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=cmd_reproduce)
+    p = sub.add_parser("bench", help="the performance benchmark (figures, never pass/fail)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--no-app", action="store_true", help="planners only, not the visualiser")
+    p.add_argument("--out", help="also write bench.md and bench.json into this folder")
+    p.set_defaults(func=cmd_bench)
     p = sub.add_parser("presets", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_presets)

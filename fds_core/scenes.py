@@ -31,7 +31,9 @@ def random_scene(obstacles: int, nodes: int = 200, seed: int = 0, size: float = 
             obs.append({"type": "circle", "center": c.tolist(), "radius": r})
         else:
             w, h = r * rng.uniform(1.2, 2.2), r * rng.uniform(0.5, 1.1)
-            obs.append({"type": "rectangle", "center": c.tolist(), "size": [w, h], "angle": float(rng.uniform(-90, 90))})
+            obs.append(
+                {"type": "rectangle", "center": c.tolist(), "size": [w, h], "angle": float(rng.uniform(-90, 90))}
+            )
     return revalidate(
         {
             "name": f"random-{obstacles}-{nodes}-{seed}",

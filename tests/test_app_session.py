@@ -12,10 +12,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from viser import UploadedFile
-from viser_client import RawClient
 
 from app import edits
 from app.server import App, PortInUse
+from app.wsclient import RawClient
 from fds_core.scenario import ScenarioError, load_scenario
 from fds_core.search import plan
 

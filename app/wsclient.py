@@ -1,4 +1,4 @@
-"""A minimal real websocket client for a viser server, for tests that need sessions without a browser.
+"""A minimal real websocket client for a viser server: sessions without a browser (tests, bench, soak).
 
 It speaks viser's own protocol: the ``viser-v<version>`` subprotocol and
 msgpack messages.  viser creates a client's session only after that client's
@@ -13,6 +13,7 @@ import threading
 import msgspec
 import viser
 from websockets.sync.client import ClientConnection, connect
+from websockets.typing import Subprotocol
 
 
 def camera_message() -> bytes:
@@ -41,7 +42,9 @@ class RawClient:
         self._reader: threading.Thread | None = None
 
     def connect(self, send_camera: bool = True) -> RawClient:
-        self.ws = connect(self.url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None, open_timeout=10)
+        self.ws = connect(
+            self.url, subprotocols=[Subprotocol(f"viser-v{viser.__version__}")], max_size=None, open_timeout=10
+        )
         self._reader = threading.Thread(target=self._drain, daemon=True)
         self._reader.start()
         if send_camera:
