@@ -28,12 +28,13 @@ from fds_core.geometry import path_clearance, path_length
 from fds_core.scenario import Scenario
 from fds_core.search import IterationRecord, PlanState, iterate
 
-#: A planner as the replanner runs it: states per iteration from a field, stopping when asked.
-Planner = Callable[[EnergyField, Callable[[], bool]], Iterator[PlanState]]
+#: A planner as the replanner runs it: states per iteration from a field and an optional warm-start
+#: path (``None``: the planner's own initial path), stopping when ``cancel`` says so.
+Planner = Callable[[EnergyField, Callable[[], bool], "np.ndarray | None"], Iterator[PlanState]]
 
 
-def _fds(field: EnergyField, cancel: Callable[[], bool]) -> Iterator[PlanState]:
-    return iterate(field, cancel=cancel)
+def _fds(field: EnergyField, cancel: Callable[[], bool], path: np.ndarray | None) -> Iterator[PlanState]:
+    return iterate(field, path=path, cancel=cancel)
 
 
 @dataclass(frozen=True)
@@ -86,15 +87,23 @@ class Replanner:
         self._steps = 0  # iterations allowed while paused
         self._busy = False
         self._last_sent = 0.0
+        self._pending_warm = True
+        self._last_path: np.ndarray | None = None
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
     # -- called from GUI threads ------------------------------------------------
-    def submit(self, scenario: Scenario) -> int:
-        """Plan ``scenario`` next; any run in progress stops within one iteration. Returns its run number."""
+    def submit(self, scenario: Scenario, warm: bool = True) -> int:
+        """Plan ``scenario`` next; any run in progress stops within one iteration. Returns its run number.
+
+        ``warm``: start from the last path shown, when it still fits (same
+        node count, start and goal), so a dragged obstacle pushes the path it
+        meets instead of the plan starting over from the straight line.
+        """
         with self._cond:
             self._run += 1
             self._pending = scenario
+            self._pending_warm = warm
             self._cond.notify_all()
             return self._run
 
@@ -147,12 +156,12 @@ class Replanner:
                     self._cond.wait()
                 if self._closed:
                     return
-                scenario, run = self._pending, self._run
+                scenario, run, warm = self._pending, self._run, self._pending_warm
                 self._pending = None
                 self._busy = True
             assert scenario is not None
             try:
-                self._plan(scenario, run)
+                self._plan(scenario, run, self._warm_start(scenario) if warm else None)
             except Exception as e:  # a failing run is reported to its session, never fatal
                 if self._on_error is not None:
                     detail = traceback.format_exception_only(type(e), e)[-1].strip()
@@ -176,7 +185,17 @@ class Replanner:
                 self._steps -= 1
             return True
 
-    def _plan(self, scenario: Scenario, run: int) -> None:
+    def _warm_start(self, scenario: Scenario) -> np.ndarray | None:
+        p = self._last_path
+        if p is None or len(p) != scenario.planner.nodes:
+            return None
+        if tuple(p[0]) != tuple(map(float, scenario.start)) or tuple(p[-1]) != tuple(map(float, scenario.goal)):
+            return None
+        b = scenario.bounds
+        inside = (p[:, 0] >= b.xmin) & (p[:, 0] <= b.xmax) & (p[:, 1] >= b.ymin) & (p[:, 1] <= b.ymax)
+        return p.copy() if bool(inside.all()) else None
+
+    def _plan(self, scenario: Scenario, run: int, warm: np.ndarray | None = None) -> None:
         t0 = time.perf_counter()
         field = EnergyField(scenario)
         paused_time = 0.0
@@ -195,7 +214,7 @@ class Replanner:
                 return not ok
             return False
 
-        for state in self._planner(field, cancel):
+        for state in self._planner(field, cancel, warm):
             if initial is None:
                 initial = state.path
             if state.done and history and history[-1].iteration == state.iteration:
@@ -227,5 +246,6 @@ class Replanner:
             )
             if self._stale(run):
                 return
+            self._last_path = state.path
             self._publish(snap)
             publish_time += time.perf_counter() - now

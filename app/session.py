@@ -43,8 +43,9 @@ Edit = Callable[[Scenario], Scenario]
 
 #: What the Compare folder can overlay: the literal loop of the paper, or gradient descent (refs. [6, 7]).
 COMPARE: dict[str, Planner] = {
-    "reference (literal loop)": lambda field, cancel: reference_iterate(field, cancel),
-    "gradient descent": lambda field, cancel: gradient_iterate(field, cancel=cancel),
+    # The literal loop always starts from the straight line, as the paper's does.
+    "reference (literal loop)": lambda field, cancel, path: reference_iterate(field, cancel),
+    "gradient descent": lambda field, cancel, path: gradient_iterate(field, path=path, cancel=cancel),
 }
 
 
@@ -101,6 +102,7 @@ class Session:
                 frame_camera(self.client.camera, new)
 
     def _apply(self, new: Scenario, force: bool = False) -> bool:
+        """``force``: a whole new scenario (preset, upload, reset), planned from its straight line."""
         if new == self.scenario and not force:
             return False
         self.scenario = new
@@ -108,9 +110,9 @@ class Session:
         if self._structure_key(new) != self._structure:
             self._rebuild_structure(new)
         self._sync_controls(new)
-        self.replanner.submit(new)
+        self.replanner.submit(new, warm=not force)
         if self.compare is not None:
-            self.compare.submit(new)
+            self.compare.submit(new, warm=not force)
         return True
 
     # -- replanner -> view --------------------------------------------------------------
@@ -152,7 +154,7 @@ class Session:
                 name=f"replanner-{self.client.client_id}-compare",
                 planner=COMPARE[choice],
             )
-            self.compare.submit(self.scenario)
+            self.compare.submit(self.scenario, warm=False)
 
     def _on_compare_snapshot(self, snap: Snapshot) -> None:
         if self._closed or self.compare is None:

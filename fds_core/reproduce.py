@@ -149,6 +149,7 @@ def _first_below(r: PlanResult, level: float) -> int | None:
 def check_static_claims(runs: dict[str, PlanResult]) -> list[dict[str, Any]]:
     a, b, v = runs["fixed_0.05"], runs["fixed_0.03"], runs["variable"]
     reach = _first_below(v, a.final_energy)
+    reach_b = _first_below(v, b.final_energy)
     claims = [
         (
             "a smaller step ends lower: E(λ=0.03) < E(λ=0.05)",
@@ -168,7 +169,7 @@ def check_static_claims(runs: dict[str, PlanResult]) -> list[dict[str, Any]]:
         (
             "the variable step takes fewer iterations than λ = 0.03",
             v.iterations < b.iterations,
-            f"{v.iterations} vs {b.iterations}",
+            f"{v.iterations} vs {b.iterations}; it passes λ = 0.03's final energy at iteration {reach_b}",
         ),
         (
             "the variable step reaches λ = 0.05's final energy sooner than λ = 0.05 does",

@@ -140,3 +140,31 @@ def test_an_exception_in_a_run_is_reported_and_the_replanner_goes_on() -> None:
         assert r.alive
     finally:
         r.close()
+
+
+def test_a_change_warm_starts_from_the_last_path_shown_when_it_fits() -> None:
+    rec = Recorder()
+    r = Replanner(rec)
+    sc = load_scenario("paper-static")
+    try:
+        r.submit(sc)
+        assert wait_for(lambda: rec.done())
+        shown = rec.done()[-1].path
+        moved = sc.model_copy(update={"obstacles": [sc.obstacles[0].model_copy(update={"center": (5.5, 4.5)})]})
+        run = r.submit(moved)
+        assert wait_for(lambda: any(s.run == run and s.done for s in rec.snaps))
+        final = next(s for s in rec.snaps if s.run == run and s.done)
+        np.testing.assert_allclose(final.initial_path, shown, atol=0)
+        np.testing.assert_allclose(final.path, plan(moved, path=shown).path, atol=1e-12)
+        # A different node count cannot reuse the path: a cold start, as plan() makes it.
+        run = r.submit(moved.with_planner(nodes=25))
+        assert wait_for(lambda: any(s.run == run and s.done for s in rec.snaps))
+        final = next(s for s in rec.snaps if s.run == run and s.done)
+        np.testing.assert_allclose(final.path, plan(moved.with_planner(nodes=25)).path, atol=1e-12)
+        # warm=False starts over even when the path would fit.
+        run = r.submit(sc, warm=False)
+        assert wait_for(lambda: any(s.run == run and s.done for s in rec.snaps))
+        final = next(s for s in rec.snaps if s.run == run and s.done)
+        np.testing.assert_allclose(final.path, plan(sc).path, atol=1e-12)
+    finally:
+        r.close()

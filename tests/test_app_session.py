@@ -88,7 +88,10 @@ def test_moving_the_obstacle_replans_around_its_new_position(app) -> None:
         assert wait_for(lambda: s.latest is not None and s.latest.done)
         s.edit(lambda sc: edits.move_obstacle(sc, 0, 6.5, 3.5))
         assert wait_for(lambda: s.latest.done and s.latest.scenario.obstacles[0].center == (6.5, 3.5))
-        expected = plan(s.scenario)
+        # Warm-started from the path shown before the move: the same plan as from that path.
+        first_plan = plan(load_scenario("paper-static")).path
+        np.testing.assert_allclose(s.latest.initial_path, first_plan, atol=1e-12)
+        expected = plan(s.scenario, path=s.latest.initial_path)
         np.testing.assert_allclose(s.latest.path, expected.path, atol=1e-12)
         assert s.latest.collision_free
         # The readouts show the new run's numbers.
@@ -182,7 +185,8 @@ def test_edits_map_gui_values_onto_the_scenario() -> None:
 
 
 def test_compare_overlays_another_planner_and_follows_edits(app) -> None:
-    from fds_core.gradient import gradient_plan
+    from fds_core.energy import EnergyField
+    from fds_core.gradient import gradient_iterate, gradient_plan
     from fds_core.reference import reference_plan
 
     c = RawClient(app.port).connect()
@@ -195,7 +199,9 @@ def test_compare_overlays_another_planner_and_follows_edits(app) -> None:
         assert "gradient descent" in s.compare_md.content
         s.edit(lambda sc: edits.move_obstacle(sc, 0, 6.0, 4.0))
         assert wait_for(lambda: s.compare_latest.done and s.compare_latest.scenario == s.scenario)
-        np.testing.assert_allclose(s.compare_latest.path, gradient_plan(s.scenario).path, atol=1e-12)
+        warm = s.compare_latest.initial_path
+        expected = list(gradient_iterate(EnergyField(s.scenario), path=warm))[-1].path
+        np.testing.assert_allclose(s.compare_latest.path, expected, atol=1e-12)
         small = s.scenario.with_planner(nodes=12)
         s.replace(small)
         s.set_compare("reference (literal loop)")

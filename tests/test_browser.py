@@ -198,7 +198,7 @@ def test_moving_the_T_slider_changes_the_readouts_and_the_view(page: Page, serve
     wait_for(lambda: s.latest.done and s.latest.field.T == pytest.approx(0.6), what="the replan at T = 0.6")
     wait_for(lambda: readout(page, "energy") == f"{s.latest.record.total:.4f}", what="the readout")
     assert readout(page, "energy") != before_energy
-    expected = plan(s.scenario)
+    expected = plan(s.scenario, path=s.latest.initial_path)  # warm-started from the path shown before
     np.testing.assert_allclose(s.latest.path, expected.path, atol=1e-12)
     settle(page)
     after = canvas_shot(page, ARTIFACTS / "T-after.png")
@@ -223,7 +223,7 @@ def test_dragging_the_obstacle_gizmo_replans_around_it(page: Page, served: App) 
     moved = s.scenario.obstacles[0].center
     assert moved[1] == pytest.approx(cy, abs=0.05), "the drag was along x only"
     wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the replan")
-    expected = plan(s.scenario)
+    expected = plan(s.scenario, path=s.latest.initial_path)
     np.testing.assert_allclose(s.latest.path, expected.path, atol=1e-12)
     assert s.latest.collision_free
     wait_for(lambda: readout(page, "path length") == f"{expected.path_length:.4f}", what="the readout")
@@ -237,7 +237,7 @@ def test_the_x_slider_moves_the_obstacle_and_its_gizmo(page: Page, served: App) 
     set_number(page, "x", 2.5)
     wait_for(lambda: s.scenario.obstacles[0].center[0] == pytest.approx(2.5), what="x reaching the server")
     wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the replan")
-    np.testing.assert_allclose(s.latest.path, plan(s.scenario).path, atol=1e-12)
+    np.testing.assert_allclose(s.latest.path, plan(s.scenario, path=s.latest.initial_path).path, atol=1e-12)
     assert s._gizmos["obstacle-0"].position[0] == pytest.approx(2.5)
     assert readout(page, "collision-free") == "yes"
 
