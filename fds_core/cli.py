@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
-from .scenario import PAPER_READING, Scenario, ScenarioError, load_scenario, preset_names, scenario_schema
+from .scenario import PAPER_READING, Scenario, ScenarioError, load_scenario, preset_names, revalidate, scenario_schema
 
 
 class UsageError(Exception):
@@ -75,6 +75,40 @@ def cmd_plan(args: argparse.Namespace) -> int:
     print(f"  path length    {result.path_length:.4f}")
     print(f"  min clearance  {result.min_clearance:.4f} ({clear})")
     print(f"  planning time  {result.elapsed_ms:.1f} ms")
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from .dynamics import simulate
+
+    sc = load_scenario(args.scenario)
+    sim = {k: v for k, v in (("robot_speed", args.speed), ("max_steps", args.max_steps)) if v is not None}
+    if sim:
+        data = sc.model_dump()
+        data["simulation"] = {**data["simulation"], **sim}
+        sc = revalidate(data)
+    result = simulate(sc)
+    if args.json:
+        print(json.dumps(result.summary()))
+        return 0
+    print(f"{sc.name}: robot speed {result.robot_speed:g} per step, {len(sc.obstacles)} obstacle(s)")
+    print(
+        f"{'step':>4}  {'iterations':>10}  {'initial E':>9}  {'final E':>9}  {'robot x':>8}  {'robot y':>8}"
+        f"  {'clearance':>9}  note"
+    )
+    for st in result.steps:
+        note = "waited" if st.waited else ""
+        if not st.safe:
+            note = (note + " UNSAFE").strip()
+        print(
+            f"{st.step:>4}  {st.iterations:>10}  {st.initial_energy:>9.4f}  {st.final_energy:>9.4f}"
+            f"  {st.robot[0]:>8.4f}  {st.robot[1]:>8.4f}  {st.clearance:>9.4f}  {note}"
+        )
+    reached = "reached the goal" if result.reached_goal else "did NOT reach the goal"
+    print(
+        f"{reached} in {len(result.steps)} steps; min clearance {result.min_clearance:.4f};"
+        f" waited {result.waits} step(s); {result.elapsed_ms:.0f} ms"
+    )
     return 0
 
 
@@ -153,6 +187,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan once, headless")
     _add_plan_flags(p)
     p.set_defaults(func=cmd_plan)
+    p = sub.add_parser("simulate", help="the dynamic run: obstacles move, the robot advances and replans")
+    p.add_argument("scenario", help="a preset name (e.g. paper-dynamic) or a scenario JSON file")
+    p.add_argument("--speed", type=float, help="robot speed, map units per step")
+    p.add_argument("--max-steps", type=int, dest="max_steps", help="give up after this many steps")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=cmd_simulate)
     p = sub.add_parser("reproduce", help="the paper's experiments: figures, report.md, results.json")
     p.add_argument("--out", default="reproduction", help="output folder (default: ./reproduction)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")

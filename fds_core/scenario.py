@@ -81,14 +81,39 @@ class Bounds(_Model):
         return self.xmin <= p[0] <= self.xmax and self.ymin <= p[1] <= self.ymax
 
 
-class Circle(_Model):
+class _Moving(_Model):
+    """How an obstacle moves in ``fds simulate``: a constant ``velocity`` (units per time step), or
+    ``waypoints`` its reference point (centre, or a polygon's vertex mean) visits in order at ``speed``
+    units per step, stopping at the last (a waypoint repeated: it waits there one step).  Neither: it
+    stands still."""
+
+    velocity: Point = (0.0, 0.0)
+    waypoints: list[Point] | None = Field(default=None, min_length=1, max_length=1000)
+    speed: float | None = Field(default=None, gt=0, le=MAX_COORDINATE)
+
+    @model_validator(mode="after")
+    def _one_motion(self) -> _Moving:
+        if self.waypoints is not None:
+            if tuple(self.velocity) != (0.0, 0.0):
+                raise ValueError("give either velocity or waypoints, not both")
+            if self.speed is None:
+                raise ValueError("waypoints need a speed (units per time step)")
+        elif self.speed is not None:
+            raise ValueError("speed goes with waypoints")
+        return self
+
+    @property
+    def moving(self) -> bool:
+        return self.waypoints is not None or tuple(self.velocity) != (0.0, 0.0)
+
+
+class Circle(_Moving):
     type: Literal["circle"] = "circle"
     center: Point
     radius: float = Field(gt=0, le=MAX_COORDINATE)
-    velocity: Point = (0.0, 0.0)
 
 
-class Rectangle(_Model):
+class Rectangle(_Moving):
     """A rectangle of ``size`` = (width, height), turned ``angle`` degrees counter-clockwise."""
 
     type: Literal["rectangle"] = "rectangle"
@@ -98,7 +123,6 @@ class Rectangle(_Model):
         Annotated[float, Field(gt=0, le=MAX_COORDINATE)],
     ]
     angle: float = Field(default=0.0, ge=-360_000, le=360_000)
-    velocity: Point = (0.0, 0.0)
 
     def corners(self) -> list[tuple[float, float]]:
         """Corners counter-clockwise, starting bottom-left before rotation."""
@@ -111,12 +135,11 @@ class Rectangle(_Model):
         return out
 
 
-class Polygon(_Model):
+class Polygon(_Moving):
     """A convex polygon, vertices in either winding."""
 
     type: Literal["polygon"] = "polygon"
     vertices: list[Point] = Field(min_length=3, max_length=MAX_POLYGON_VERTICES)
-    velocity: Point = (0.0, 0.0)
 
     @field_validator("vertices")
     @classmethod
@@ -233,6 +256,14 @@ class ResolvedSettings:
     l0: float
 
 
+class Simulation(_Model):
+    """The dynamic run of ``fds simulate`` (paper §3.3)."""
+
+    robot_speed: float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="units per step; null: S/20")
+    max_steps: int = Field(default=200, ge=1, le=10_000)
+    substeps: int = Field(default=20, ge=1, le=1000, description="samples per step of the swept safety check")
+
+
 class Scenario(_Model):
     name: str = Field(default="untitled", max_length=200)
     description: str = Field(default="", max_length=2000)
@@ -241,6 +272,7 @@ class Scenario(_Model):
     goal: Point
     obstacles: list[Obstacle] = Field(default_factory=list, max_length=MAX_OBSTACLES)
     planner: PlannerSettings = Field(default_factory=PlannerSettings)
+    simulation: Simulation = Field(default_factory=Simulation)
 
     @model_validator(mode="after")
     def _inside(self) -> Scenario:

@@ -1,0 +1,274 @@
+"""Dynamic environments (paper §3.3): obstacles move, the robot advances and replans each time step.
+
+Time is counted in steps.  At step ``k`` (from 0) the obstacles stand where
+their motion puts them at time ``k`` (:func:`obstacle_at`).  The robot plans
+from where it stands to the goal — warm-started from the rest of its
+previous plan, re-spaced to the same number of nodes, so a step where little
+changed costs few iterations — then moves along the new plan by
+``robot_speed`` (arc length), or reaches the goal exactly if it is nearer
+than that, while the obstacles move on to where they are at time ``k + 1``.
+
+Safety is exact geometry, swept between steps: obstacles only translate, so
+in an obstacle's own frame the robot's motion during a step is a polyline
+(breaking where the robot turns a corner of its plan or the obstacle a
+corner of its waypoints), and its clearance is the exact clearance of that
+polyline.  If the full step would touch an obstacle the robot tries half and
+a quarter of it; if none is safe, or the new plan itself runs through an
+obstacle (no way through: one parked on the goal), the robot waits, and the
+step says so.  Cornered — no move along the plan and no wait is safe, an
+obstacle running into it — it steps aside, in whichever of eight directions
+keeps the largest clearance; a step that is still not clear is reported
+unsafe.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .geometry import Array, compile_shapes, segment_clearance
+from .scenario import Obstacle, Scenario, revalidate
+from .search import plan
+
+Progress = Callable[[str], None] | None
+
+
+def _reference_point(ob: Obstacle) -> np.ndarray:
+    if hasattr(ob, "center"):
+        return np.array(ob.center, dtype=np.float64)
+    return np.array(ob.vertices, dtype=np.float64).mean(axis=0)
+
+
+def displacement(ob: Obstacle, t: float) -> np.ndarray:
+    """How far the obstacle has moved at time ``t`` (steps): (2,)."""
+    if ob.waypoints is None:
+        return np.array(ob.velocity, dtype=np.float64) * t
+    assert ob.speed is not None
+    pts = np.vstack([_reference_point(ob), np.array(ob.waypoints, dtype=np.float64)])
+    for a, b in itertools.pairwise(pts):
+        leg = float(np.linalg.norm(b - a))
+        duration = leg / ob.speed if leg > 0 else 1.0  # a repeated waypoint: wait there one step
+        if t <= duration:
+            return (a + (b - a) * (t / duration)) - pts[0]
+        t -= duration
+    return pts[-1] - pts[0]
+
+
+def _breaks(ob: Obstacle, t0: float, t1: float) -> list[float]:
+    """Times in (t0, t1) where the obstacle's motion turns a waypoint."""
+    if ob.waypoints is None:
+        return []
+    assert ob.speed is not None
+    pts = np.vstack([_reference_point(ob), np.array(ob.waypoints, dtype=np.float64)])
+    legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    times = np.cumsum(np.where(legs > 0, legs / ob.speed, 1.0))
+    return [float(t) for t in times if t0 < t < t1]
+
+
+def obstacle_at(ob: Obstacle, t: float) -> Obstacle:
+    d = displacement(ob, t)
+    data = ob.model_dump()
+    if "center" in data:
+        data["center"] = [data["center"][0] + d[0], data["center"][1] + d[1]]
+    else:
+        data["vertices"] = [[x + d[0], y + d[1]] for x, y in data["vertices"]]
+    return type(ob).model_validate(data)
+
+
+def scenario_at(sc: Scenario, t: float, start: Array | None = None) -> Scenario:
+    """The scenario with every obstacle where it is at time ``t``, planning from ``start``."""
+    data = sc.model_dump()
+    data["obstacles"] = [obstacle_at(ob, t).model_dump() for ob in sc.obstacles]
+    if start is not None:
+        data["start"] = [float(start[0]), float(start[1])]
+    return revalidate(data)
+
+
+def respace(path: Array, nodes: int) -> Array:
+    """``nodes`` points evenly spaced by arc length along the polyline ``path`` (ends kept)."""
+    path = np.asarray(path, dtype=np.float64)
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] == 0:
+        return np.repeat(path[:1], nodes, axis=0)
+    target = np.linspace(0.0, s[-1], nodes)
+    out = np.stack([np.interp(target, s, path[:, 0]), np.interp(target, s, path[:, 1])], axis=1)
+    out[0], out[-1] = path[0], path[-1]
+    return out
+
+
+def advance(path: Array, distance: float) -> tuple[Array, Array]:
+    """Walk ``distance`` along ``path``: (the polyline walked, from path[0] to the end point; the rest of the path)."""
+    path = np.asarray(path, dtype=np.float64)
+    walked = [path[0]]
+    left = distance
+    for i in range(len(path) - 1):
+        a, b = path[i], path[i + 1]
+        leg = float(np.linalg.norm(b - a))
+        if left < leg:
+            end = a + (b - a) * (left / leg)
+            walked.append(end)
+            return np.array(walked), np.vstack([end, path[i + 1 :]])
+        left -= leg
+        walked.append(b)
+    return np.array(walked), path[-1:].copy()
+
+
+def swept_clearance(sc: Scenario, t0: float, walked: Array) -> float:
+    """Exact minimum clearance between the robot walking ``walked`` during [t0, t0 + 1] and every obstacle.
+
+    The robot moves at constant speed along ``walked`` (a single point: it waits).
+    """
+    walked = np.asarray(walked, dtype=np.float64)
+    seg = np.linalg.norm(np.diff(walked, axis=0), axis=1)
+    total = float(seg.sum())
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    robot_breaks = (cum[1:-1] / total).tolist() if total > 0 else []
+    best = math.inf
+    for ob in sc.obstacles:
+        taus = sorted({0.0, 1.0, *robot_breaks, *[t - t0 for t in _breaks(ob, t0, t0 + 1.0)]})
+        taus_arr = np.array(taus)
+        if total > 0:
+            rx = np.interp(taus_arr * total, cum, walked[:, 0])
+            ry = np.interp(taus_arr * total, cum, walked[:, 1])
+        else:
+            rx = np.full(len(taus), walked[0, 0])
+            ry = np.full(len(taus), walked[0, 1])
+        d0 = displacement(ob, t0)
+        rel = np.stack([rx, ry], axis=1) - np.array([displacement(ob, t0 + t) - d0 for t in taus])
+        shapes = compile_shapes([obstacle_at(ob, t0)])
+        if len(rel) == 1:
+            rel = np.vstack([rel, rel])
+        best = min(best, float(segment_clearance(shapes, rel[:-1], rel[1:]).min()))
+    return best
+
+
+@dataclass
+class StepRecord:
+    step: int  # from 1
+    iterations: int
+    initial_energy: float
+    final_energy: float
+    robot: list[float]  # after the step
+    obstacle_centers: list[list[float]]  # after the step
+    path: list[list[float]]  # the plan made at this step
+    walked: list[list[float]]  # the robot's motion during this step, a polyline
+    waited: bool
+    clearance: float  # swept, during this step
+    safe: bool
+    planning_ms: float
+
+
+@dataclass
+class SimulationResult:
+    scenario: str
+    robot_speed: float
+    steps: list[StepRecord] = field(default_factory=list)
+    reached_goal: bool = False
+    elapsed_ms: float = 0.0
+
+    @property
+    def min_clearance(self) -> float:
+        return min((s.clearance for s in self.steps), default=math.inf)
+
+    @property
+    def waits(self) -> int:
+        return sum(s.waited for s in self.steps)
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON object of ``fds simulate --json``."""
+        return {
+            "scenario": self.scenario,
+            "reached_goal": self.reached_goal,
+            "robot_speed": self.robot_speed,
+            "min_clearance": self.min_clearance if math.isfinite(self.min_clearance) else None,
+            "collision_free": all(s.safe for s in self.steps),
+            "waits": self.waits,
+            "elapsed_ms": self.elapsed_ms,
+            "steps": [s.__dict__ for s in self.steps],
+        }
+
+
+def _clamp(sc: Scenario, p: Array) -> Array:
+    b = sc.bounds
+    return np.array([min(max(p[0], b.xmin), b.xmax), min(max(p[1], b.ymin), b.ymax)])
+
+
+def robot_speed(sc: Scenario) -> float:
+    return sc.simulation.robot_speed if sc.simulation.robot_speed is not None else sc.bounds.size / 20.0
+
+
+def simulate(sc: Scenario, progress: Progress = None) -> SimulationResult:
+    """Run the robot from start to goal among the moving obstacles (see the module's docstring)."""
+    t_start = time.perf_counter()
+    speed = robot_speed(sc)
+    nodes = sc.planner.nodes
+    goal = np.array(sc.goal, dtype=np.float64)
+    robot = np.array(sc.start, dtype=np.float64)
+    ahead: Array | None = None  # the rest of the previous plan, from the robot on
+    out = SimulationResult(sc.name, speed)
+    for k in range(sc.simulation.max_steps):
+        if np.linalg.norm(goal - robot) == 0:
+            out.reached_goal = True
+            break
+        now = scenario_at(sc, float(k), start=robot)
+        warm = respace(ahead, nodes) if ahead is not None and len(ahead) >= 2 else None
+        result = plan(now, path=warm)
+        # The full step along the plan; if it would touch an obstacle, a shorter one; else wait.  Never
+        # follow a plan that has no way through (an obstacle parked on the goal): wait if that is safe.
+        options = [1.0, 0.5, 0.25] if result.collision_free else []
+        best: tuple[float, float, Array, Array] | None = None
+        for fraction in options:
+            w, r_ = advance(result.path, fraction * speed)
+            c = swept_clearance(sc, float(k), w)
+            if best is None or c > best[1]:
+                best = (fraction, c, w, r_)
+            if c > 0:
+                break
+        staying = swept_clearance(sc, float(k), robot[None, :])
+        if best is None or (best[1] <= 0 and staying > best[1]):
+            waited, clearance, walked, rest = True, staying, robot[None, :], result.path.copy()
+        else:
+            waited, clearance, walked, rest = False, best[1], best[2], best[3]
+        if clearance <= 0:  # cornered: step aside, in whichever of eight directions keeps clearest
+            for angle in np.arange(8) * np.pi / 4:
+                to = _clamp(sc, robot + speed * np.array([np.cos(angle), np.sin(angle)]))
+                w = np.array([robot, to])
+                c = swept_clearance(sc, float(k), w)
+                if c > clearance:
+                    waited, clearance, walked, rest = False, c, w, np.vstack([to, result.path[1:]])
+        if not waited:
+            robot = walked[-1].copy()
+            if len(rest) == 1:  # the plan's end: the goal, exactly
+                robot = goal.copy()
+        ahead = np.vstack([robot, rest[1:]]) if len(rest) > 1 else np.array([robot, goal])
+        centres = [(_reference_point(ob) + displacement(ob, k + 1.0)).tolist() for ob in sc.obstacles]
+        out.steps.append(
+            StepRecord(
+                step=k + 1,
+                iterations=result.iterations,
+                initial_energy=result.initial_energy,
+                final_energy=result.final_energy,
+                robot=robot.tolist(),
+                obstacle_centers=centres,
+                path=result.path.tolist(),
+                walked=np.asarray(walked).tolist(),
+                waited=waited,
+                clearance=clearance,
+                safe=clearance > 0,
+                planning_ms=result.elapsed_ms,
+            )
+        )
+        if progress is not None:
+            progress(f"simulate: step {k + 1}: {result.iterations} iterations, clearance {clearance:.3f}")
+        if np.linalg.norm(goal - robot) == 0:
+            out.reached_goal = True
+            break
+    out.elapsed_ms = (time.perf_counter() - t_start) * 1000.0
+    return out
