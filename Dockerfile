@@ -1,0 +1,49 @@
+# FDS Planner: the visualiser (`fds serve`) in an image.
+#   docker build -t fds-planner .
+#   docker run -p 8080:8080 fds-planner
+# then open http://localhost:8080.  See the README's "Docker" section.
+FROM python:3.11-slim-bookworm
+
+# No .pyc files written at run time (the code is read-only for the user below),
+# unbuffered logs, no pip cache or upgrade nag in the layers.
+ENV PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1
+
+# Install the project itself (not editable) from the pinned set in constraints.txt.
+# PIP_CONSTRAINT carries the pins into pip's isolated build of the wheel too, so
+# the build backend is pinned as well.  The sources are removed afterwards: the
+# installed package (static/presets/*.json included) is all that runs.
+WORKDIR /tmp/fds-src
+COPY constraints.txt pyproject.toml README.md ./
+COPY fds_core ./fds_core
+COPY app ./app
+COPY static ./static
+RUN PIP_CONSTRAINT=/tmp/fds-src/constraints.txt \
+        pip install --no-cache-dir -c constraints.txt . \
+    && fds presets \
+    && rm -rf /tmp/fds-src
+
+# Run as an unprivileged numeric user: no account needed, nothing owned by it in
+# the image, so it cannot modify the installed code.
+WORKDIR /
+ENV HOME=/tmp
+USER 10001:10001
+
+# Listen on every interface of the container, on 8080 (the port to publish).
+ENV FDS_HOST=0.0.0.0 \
+    FDS_PORT=8080
+EXPOSE 8080
+
+# Healthy when the server answers HTTP on its own port; python's standard
+# library only, no curl in the image.
+HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
+    CMD ["python", "-c", "import os, urllib.request; urllib.request.urlopen('http://127.0.0.1:' + os.environ.get('FDS_PORT', '8080') + '/', timeout=3)"]
+
+# `fds` is PID 1 and handles SIGTERM itself (docker stop returns at once).
+# Any other fds command runs in place of `serve`:
+#   docker run --rm fds-planner presets
+#   docker run --rm fds-planner plan paper-static
+ENTRYPOINT ["fds"]
+CMD ["serve"]
