@@ -1,0 +1,338 @@
+#!/usr/bin/env bash
+# The Docker image, built and run for real: the README's docker commands, run by
+# Debian's podman (these machines have no Docker engine and reach no container
+# registry).
+#
+#   bash tests/container/smoke.sh
+#
+# What it does:
+#   1. installs podman, runc, netavark, debootstrap and friends with apt when missing;
+#   2. points podman at a throw-away config and storage in a temp dir
+#      (CONTAINERS_CONF, CONTAINERS_STORAGE_CONF): runc, fixed ulimits;
+#   3. stands in the Dockerfile's base image (python:3.11-slim-bookworm) locally:
+#      debootstrap --variant=minbase bookworm with Debian's python3 and
+#      python3-venv, imported, plus tests/container/standin/Containerfile (a venv
+#      at /usr/local, the host's CA bundle for pip) -- test scaffolding, cached in
+#      $FDS_CONTAINER_CACHE (default /var/cache/fds-container) between runs;
+#   4. docker build -t fds-planner .   (podman build --pull=never --format docker)
+#   5. docker run -p 8080:8080 fds-planner   (detached, named), then checks: HTTP
+#      200, a websocket upgrade answered by viser, `podman healthcheck run`, the
+#      server's uid is not 0, the presets are installed, the installed versions
+#      are exactly constraints.txt, SIGTERM stops it within a few seconds;
+#   6. a scenario from a volume with --scenario, and `fds presets`, as the README says;
+#   7. removes every container, image and the temp storage it made.
+#
+# Skips (exit 0, reason printed) only without root or without apt; with CI=true
+# it never skips: it fails instead.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+ROOT=$PWD
+HERE=$ROOT/tests/container
+T_START=$(date +%s)
+
+say() { printf '== container: %s\n' "$*"; }
+die() {
+    printf 'FAIL container smoke test: %s\n' "$*" >&2
+    exit 1
+}
+skip() {
+    if [ "${CI:-}" = true ]; then
+        die "$1 (CI=true: the container test never skips)"
+    fi
+    printf 'SKIP container smoke test: %s\n' "$1"
+    exit 0
+}
+elapsed() { echo "$(($(date +%s) - $1)) s"; }
+
+[ "$(id -u)" = 0 ] || skip "needs root (rootful podman, debootstrap, apt-get), running as uid $(id -u)"
+command -v apt-get >/dev/null 2>&1 || skip "needs apt-get to install podman, runc and debootstrap"
+
+# ------------------------------------------- the README's docker commands
+# The README's lines, verbatim; the test runs each through `docker` below.
+README_BUILD='docker build -t fds-planner .'
+README_RUN='docker run -p 8080:8080 fds-planner'
+# shellcheck disable=SC2016  # the literal text, $PWD unexpanded
+README_SCENARIO='docker run -p 8080:8080 -v "$PWD/scenes:/scenes:ro" fds-planner serve --scenario /scenes/my-scene.json'
+README_PRESETS='docker run --rm fds-planner presets'
+# shellcheck disable=SC2016
+README_PLAN='docker run --rm -v "$PWD/scenes:/scenes:ro" fds-planner plan /scenes/my-scene.json --json'
+README_LINES=("$README_BUILD" "$README_RUN" "$README_SCENARIO" "$README_PRESETS" "$README_PLAN")
+for line in "${README_LINES[@]}"; do
+    grep -qxF "$line" README.md || die "README.md has no line: $line"
+done
+# ... and the README has no docker command that this test does not run.
+while IFS= read -r line; do
+    printf '%s\n' "${README_LINES[@]}" | grep -qxF "$line" || die "README.md's '$line' is not run by this test"
+done < <(grep -E '^docker ' README.md)
+
+# ---------------------------------------------------------------- the tools
+PKGS=(podman runc conmon netavark aardvark-dns iptables catatonit slirp4netns uidmap fuse-overlayfs
+    debootstrap debian-archive-keyring ca-certificates util-linux tar)
+missing=()
+for p in "${PKGS[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ "${#missing[@]}" -gt 0 ]; then
+    say "installing with apt: ${missing[*]}"
+    timeout 300 apt-get update -qq || die "apt-get update failed"
+    DEBIAN_FRONTEND=noninteractive timeout 600 apt-get install -y -qq --no-install-recommends "${missing[@]}" \
+        >/dev/null || die "apt-get install ${missing[*]} failed"
+fi
+PYTHON=${PYTHON:-python3}
+command -v "$PYTHON" >/dev/null 2>&1 || die "no $PYTHON for the probes"
+HOST_CA=/etc/ssl/certs/ca-certificates.crt
+[ -s "$HOST_CA" ] || die "no $HOST_CA to give the stand-in base"
+say "$(podman --version), $(runc --version | head -1)"
+
+# ------------------------------------------------- podman, all in a temp dir
+WORK=$(mktemp -d /var/tmp/fds-container.XXXXXX)
+export CONTAINERS_CONF=$WORK/containers.conf CONTAINERS_STORAGE_CONF=$WORK/storage.conf
+cat >"$CONTAINERS_CONF" <<EOF
+[containers]
+default_ulimits = ["nofile=20000:20000", "nproc=32768:32768"]
+
+[engine]
+runtime = "runc"
+cgroup_manager = "cgroupfs"
+events_logger = "file"
+tmp_dir = "$WORK/libpod"
+
+[network]
+network_config_dir = "$WORK/networks"
+EOF
+cat >"$CONTAINERS_STORAGE_CONF" <<EOF
+[storage]
+driver = "overlay"
+graphroot = "$WORK/storage"
+runroot = "$WORK/run"
+EOF
+
+# Every podman call is bounded: pm SECONDS ARGS...  Without systemd, podman
+# cannot manage a healthcheck's timer and says so on each run and rm; that line
+# is dropped (`podman healthcheck run` below runs the check itself).
+pm() {
+    local t=$1
+    shift
+    timeout --kill-after=10 "$t" podman "$@" 2> >(grep -v 'unable to get systemd connection' >&2)
+}
+cleanup() {
+    local rc=$?
+    set +e
+    if [ -d "$WORK" ]; then
+        pm 60 rm -a -f -t 2 >/dev/null 2>&1
+        pm 120 system reset -f >/dev/null 2>&1
+        # anything podman left mounted under the temp dir
+        findmnt -rn -o TARGET | grep "^$WORK" | sort -r | xargs -r -n1 umount -l 2>/dev/null
+        rm -rf "$WORK"
+    fi
+    if [ "$rc" = 0 ]; then
+        say "passed in $(elapsed "$T_START")"
+    else
+        echo "FAIL container smoke test (exit $rc) after $(elapsed "$T_START")" >&2
+    fi
+}
+trap cleanup EXIT
+
+# ------------------------------------------------- the stand-in base image
+# The Dockerfile's base, exactly as it names it, fully qualified the way podman
+# stores it, so `build --pull=never` finds it locally.
+BASE=$(awk 'toupper($1) == "FROM" { print $2; exit }' Dockerfile)
+case $BASE in
+*/*) BASE_REF=$BASE ;;
+*) BASE_REF=docker.io/library/$BASE ;;
+esac
+[[ $BASE == python:3.11-slim* ]] || die "Dockerfile's base is $BASE, the stand-in is made for python:3.11-slim*"
+
+CACHE=${FDS_CONTAINER_CACHE:-/var/cache/fds-container}
+MIRROR=${FDS_DEBIAN_MIRROR:-http://deb.debian.org/debian}
+mkdir -p "$CACHE"
+ROOTFS_RECIPE="debootstrap --variant=minbase --include=python3,python3-venv bookworm $MIRROR $(uname -m)"
+ROOTFS_KEY=$(printf '%s' "$ROOTFS_RECIPE" | sha256sum | cut -c1-16)
+STANDIN_KEY=$( (
+    echo "$ROOTFS_KEY $BASE_REF"
+    cat "$HERE/standin/Containerfile" "$HOST_CA"
+) | sha256sum | cut -c1-16)
+ROOTFS_TAR=$CACHE/rootfs-bookworm-$ROOTFS_KEY.tar
+STANDIN_TAR=$CACHE/standin-$STANDIN_KEY.tar
+
+T=$(date +%s)
+exec 9>"$CACHE/lock"
+timeout 1200 flock 9 || die "could not lock $CACHE"
+if [ -s "$STANDIN_TAR" ]; then
+    say "stand-in $BASE_REF from the cache ($STANDIN_TAR)"
+    pm 300 load -q -i "$STANDIN_TAR" >/dev/null || die "podman load $STANDIN_TAR failed"
+else
+    if [ ! -s "$ROOTFS_TAR" ]; then
+        say "debootstrap: $ROOTFS_RECIPE (once per machine, about a minute)"
+        timeout 900 debootstrap --variant=minbase --include=python3,python3-venv bookworm "$WORK/rootfs" "$MIRROR" \
+            >"$WORK/debootstrap.log" 2>&1 || {
+            tail -20 "$WORK/debootstrap.log" >&2
+            die "debootstrap failed"
+        }
+        rm -rf "$WORK"/rootfs/var/cache/apt/archives/*.deb "$WORK"/rootfs/var/lib/apt/lists/*
+        rm -f "$CACHE"/rootfs-bookworm-*.tar
+        tar -C "$WORK/rootfs" -cf "$ROOTFS_TAR.part" . && mv "$ROOTFS_TAR.part" "$ROOTFS_TAR"
+        rm -rf "$WORK/rootfs"
+    fi
+    say "stand-in $BASE_REF: import the debootstrap'd rootfs, then tests/container/standin/Containerfile"
+    pm 300 import -q "$ROOTFS_TAR" "localhost/fds-standin-rootfs:$ROOTFS_KEY" >/dev/null || die "podman import failed"
+    mkdir -p "$WORK/standin"
+    cp "$HERE/standin/Containerfile" "$HOST_CA" "$WORK/standin/"
+    pm 600 build -q --pull=never --format docker --build-arg "ROOTFS=localhost/fds-standin-rootfs:$ROOTFS_KEY" \
+        -t "$BASE_REF" "$WORK/standin" >/dev/null || die "building the stand-in base failed"
+    rm -f "$CACHE"/standin-*.tar
+    pm 300 save -q --format docker-archive -o "$STANDIN_TAR.part" "$BASE_REF" && mv "$STANDIN_TAR.part" "$STANDIN_TAR"
+    pm 60 rmi "localhost/fds-standin-rootfs:$ROOTFS_KEY" >/dev/null
+fi
+flock -u 9
+pm 30 image exists "$BASE_REF" || die "no $BASE_REF after setting up the stand-in"
+say "stand-in base ready in $(elapsed "$T")"
+
+# `docker` as the README uses it, on podman.  build: never pulls (the base is the
+# stand-in), docker image format (OCI would drop HEALTHCHECK).  run: a server
+# (-p given) runs detached under a name; host port 8080 if free, else another.
+HOST_PORT=8080
+if ! "$PYTHON" -c 'import socket,sys; s=socket.socket(); s.bind(("0.0.0.0", 8080))' 2>/dev/null; then
+    HOST_PORT=$("$PYTHON" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+    say "host port 8080 is taken here: publishing on $HOST_PORT instead"
+fi
+NAME=""
+docker() {
+    local sub=$1
+    shift
+    case $sub in
+    build) pm 900 build --pull=never --format docker "$@" ;;
+    run)
+        local args=()
+        for a in "$@"; do args+=("${a/#8080:8080/$HOST_PORT:8080}"); done
+        if [[ " $* " == *" -p "* ]]; then
+            pm 60 run -d --name "$NAME" "${args[@]}" >/dev/null || die "podman run failed"
+        else
+            pm 120 run "${args[@]}"
+        fi
+        ;;
+    *) die "docker $sub: not used by the README" ;;
+    esac
+}
+
+T=$(date +%s)
+say "$README_BUILD"
+docker build -t fds-planner . >"$WORK/build.log" 2>&1 || {
+    tail -40 "$WORK/build.log" >&2
+    die "docker build failed"
+}
+grep -q 'HEALTHCHECK' "$WORK/build.log" || die "the build log shows no HEALTHCHECK step"
+if grep -qi 'HEALTHCHECK is not supported' "$WORK/build.log"; then die "HEALTHCHECK dropped by the image format"; fi
+say "built in $(elapsed "$T")"
+
+mb() { awk -v b="$1" 'BEGIN { printf "%.0f MB", b / 1e6 }'; }
+IMG_SIZE=$(pm 30 image inspect fds-planner --format '{{.Size}}')
+BASE_SIZE=$(pm 30 image inspect "$BASE_REF" --format '{{.Size}}')
+say "image size: fds-planner $(mb "$IMG_SIZE"), of which the project's layers $(mb $((IMG_SIZE - BASE_SIZE))) over the base ($(mb "$BASE_SIZE"), the stand-in)"
+
+# The image's own settings, as the issue asks for them.
+cfg() { pm 30 image inspect fds-planner --format "$1"; }
+[ "$(cfg '{{.Config.User}}')" = "10001:10001" ] || die "image user is $(cfg '{{.Config.User}}'), not 10001:10001"
+cfg '{{json .Config.ExposedPorts}}' | grep -q '"8080/tcp"' || die "image does not expose 8080"
+cfg '{{json .Config.Env}}' | grep -q '"FDS_HOST=0.0.0.0"' || die "image does not set FDS_HOST=0.0.0.0"
+cfg '{{json .Config.Env}}' | grep -q '"FDS_PORT=8080"' || die "image does not set FDS_PORT=8080"
+cfg '{{json .Config.Healthcheck.Test}}' | grep -q '^\["CMD",' || die "no exec-form HEALTHCHECK in the image"
+
+wait_http() { "$PYTHON" "$HERE/probe.py" http "http://127.0.0.1:$HOST_PORT/" --wait 60; }
+stop_with_sigterm() {  # NAME: SIGTERM, then it must be gone within 5 s with status 0
+    local t0 t1 code
+    t0=$(date +%s%N)
+    pm 30 kill --signal TERM "$1" >/dev/null
+    code=$(pm 15 wait "$1") || die "$1 did not stop within 15 s of SIGTERM"
+    t1=$(date +%s%N)
+    local ms=$(((t1 - t0) / 1000000))
+    [ "$code" = 0 ] || die "$1 exited with status $code after SIGTERM"
+    [ "$ms" -le 5000 ] || die "$1 took $ms ms to stop after SIGTERM"
+    pm 30 logs "$1" 2>&1 | grep -q 'FDS Planner stopped' || die "$1 did not log its clean stop"
+    say "SIGTERM: $1 stopped in $ms ms, exit status 0"
+}
+
+# ------------------------------------------------------------ the server
+T=$(date +%s)
+NAME=fds-smoke-serve
+say "$README_RUN"
+docker run -p 8080:8080 fds-planner
+wait_http || {
+    pm 30 logs "$NAME" >&2
+    die "no HTTP 200"
+}
+VISER_VERSION=$(pm 60 exec "$NAME" python -c 'import viser; print(viser.__version__)')
+"$PYTHON" "$HERE/probe.py" ws 127.0.0.1 "$HOST_PORT" "$VISER_VERSION" || die "no websocket session with viser"
+pm 30 logs "$NAME" 2>&1 | grep -q 'FDS Planner: paper-static at http://0.0.0.0:8080' || die "unexpected startup log"
+
+health=$(pm 60 healthcheck run "$NAME" 2>&1) || die "podman healthcheck run: ${health:-unhealthy}"
+status=$(pm 30 inspect "$NAME" --format '{{.State.Health.Status}}')
+[ "$status" = healthy ] || die "health status is $status"
+say "healthcheck: $status"
+
+pid=$(pm 30 inspect "$NAME" --format '{{.State.Pid}}')
+uid=$(awk '/^Uid:/ { print $2 }' "/proc/$pid/status")
+{ [ -n "$uid" ] && [ "$uid" != 0 ]; } || die "the server runs as uid ${uid:-?} on the host"
+cuid=$(pm 30 exec "$NAME" id -u)
+[ "$cuid" = 10001 ] || die "the container's user is $cuid, not 10001"
+say "the server (pid $pid on the host) runs as uid $uid, not root"
+
+# The presets ship inside the installed package.
+want=$(for f in static/presets/*.json; do basename "$f" .json; done | sort)
+have=$(pm 60 exec "$NAME" fds presets | awk '{ print $1 }' | sort)
+[ "$want" = "$have" ] || die "fds presets in the image lists [$have], the repo has [$want]"
+pm 60 exec "$NAME" python -c 'import fds_core, sys; sys.exit("/site-packages/" not in fds_core.__file__)' ||
+    die "fds_core is not installed into site-packages (editable or from the source tree?)"
+
+# The installed distributions are exactly the pinned set (build backend aside).
+norm() { tr 'A-Z_' 'a-z-' | sed 's/[[:space:]]//g' | grep -v '^$' | sort; }
+pinned=$(grep -v '^#' constraints.txt | grep '==' | grep -viE '^(setuptools|wheel|pip)==' | norm)
+installed=$(pm 60 exec "$NAME" pip freeze --exclude fds-planner | norm)
+if [ "$pinned" != "$installed" ]; then
+    diff <(echo "$pinned") <(echo "$installed") >&2 || true
+    die "the image's packages differ from constraints.txt (< pinned, > installed)"
+fi
+say "installed packages match constraints.txt ($(echo "$installed" | wc -l) pins)"
+
+stop_with_sigterm "$NAME"
+pm 30 rm "$NAME" >/dev/null
+say "server checks passed in $(elapsed "$T")"
+
+# ------------------------------------------ a scenario from a volume
+T=$(date +%s)
+mkdir -p "$WORK/readme/scenes"
+"$PYTHON" - "$WORK/readme/scenes/my-scene.json" <<'EOF'
+import json, sys
+sc = json.load(open("static/presets/two-obstacles.json"))
+sc["name"] = "smoke-volume-scene"
+json.dump(sc, open(sys.argv[1], "w"))
+EOF
+chmod 755 "$WORK/readme/scenes" && chmod 644 "$WORK/readme/scenes/my-scene.json"
+NAME=fds-smoke-scenario
+say "$README_SCENARIO"
+(
+    cd "$WORK/readme"
+    docker run -p 8080:8080 -v "$PWD/scenes:/scenes:ro" fds-planner serve --scenario /scenes/my-scene.json
+)
+wait_http || {
+    pm 30 logs "$NAME" >&2
+    die "no HTTP 200 with the mounted scenario"
+}
+pm 30 logs "$NAME" 2>&1 | grep -q 'FDS Planner: smoke-volume-scene at' || {
+    pm 30 logs "$NAME" >&2
+    die "the server did not load the mounted scenario"
+}
+stop_with_sigterm "$NAME"
+pm 30 rm "$NAME" >/dev/null
+
+say "$README_PRESETS"
+out=$(docker run --rm fds-planner presets) || die "docker run --rm fds-planner presets failed"
+echo "$out" | grep -q '^paper-static' || die "fds presets printed no paper-static: $out"
+say "$README_PLAN"
+out=$(cd "$WORK/readme" && docker run --rm -v "$PWD/scenes:/scenes:ro" fds-planner plan /scenes/my-scene.json --json) ||
+    die "fds plan on the mounted scenario failed"
+echo "$out" | "$PYTHON" -c 'import json, sys; r = json.load(sys.stdin); print("plan:", r["scenario"], r["iterations"], "iterations, collision-free:", r["collision_free"]); sys.exit(r["scenario"] != "smoke-volume-scene")' ||
+    die "fds plan --json printed: $out"
+say "scenario, presets and plan checks passed in $(elapsed "$T")"
+
+pm 60 rmi -f fds-planner "$BASE_REF" >/dev/null
