@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The project's test command: makes its own virtual environment, installs the
-# project with its test extras, then runs the linters, the type checker and pytest.
+# project with its test extras, then runs the linters, the type checker, the
+# container smoke test and pytest.
 # Usage: bash scripts/test.sh [pytest args...]
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,5 +31,10 @@ echo "== ruff"
 "$VENV/bin/ruff" format --check .
 echo "== mypy"
 "$VENV/bin/mypy"
+echo "== hadolint"
+"$VENV/bin/hadolint" --failure-threshold warning Dockerfile tests/container/standin/Containerfile
+# The Docker image built and run for real (podman; needs root and apt, else it says why and skips).
+echo "== container smoke test"
+bash tests/container/smoke.sh
 echo "== pytest"
 "$PY" -m pytest -q "$@"
