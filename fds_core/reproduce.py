@@ -364,7 +364,213 @@ def draw_static_figures(
     return names
 
 
-SECTIONS: list[Callable[[Path, Progress], Section]] = [static_section]
+#: The paper's Table 1 (§3.3).  Its row for steps 1–5 prints only four final energies; the missing one
+#: is taken to be step 5's (the other four continue the rise the initial energies show).
+PAPER_TABLE1: dict[str, list[Any]] = {
+    "iterations": [1, 104, 160, 173, 116, 83, 33, 18, 12, 6, 5, 2, 1, 1, 1, 1, 1, 1, 1],
+    "initial_energy": [
+        0.0611,
+        0.0991,
+        0.1881,
+        0.3594,
+        0.6287,
+        0.9707,
+        1.3137,
+        1.568,
+        1.6637,
+        1.5746,
+        1.3246,
+        0.9807,
+        0.6329,
+        0.3541,
+        0.1727,
+        0.0753,
+        0.0309,
+        0.013,
+        0.0058,
+    ],
+    "final_energy": [
+        0.0611,
+        0.0724,
+        0.0813,
+        0.0961,
+        None,
+        0.2723,
+        0.5111,
+        0.8963,
+        1.2984,
+        1.2880,
+        1.1337,
+        0.9541,
+        0.6329,
+        0.3541,
+        0.1727,
+        0.0753,
+        0.0309,
+        0.0130,
+        0.0058,
+    ],
+}
+
+
+def _crossing_step(sc: Scenario, result: Any) -> int:
+    """The step after which the obstacle's centre is nearest the straight start–goal line."""
+    a, b = np.array(sc.start, dtype=np.float64), np.array(sc.goal, dtype=np.float64)
+    d = (b - a) / np.linalg.norm(b - a)
+    dist = [abs(float(np.cross(d, np.array(st.obstacle_centers[0]) - a))) for st in result.steps]
+    return int(np.argmin(dist)) + 1
+
+
+def dynamic_section(out: Path, progress: Progress = None) -> Section:
+    """§3.3 on ``paper-dynamic``: Table 1 paper vs ours, snapshots, the paper's claims checked."""
+    from .dynamics import simulate
+
+    sc = load_scenario("paper-dynamic")
+    _say(progress, "§3.3: simulating paper-dynamic")
+    r = simulate(sc)
+    steps = r.steps
+    crossing = _crossing_step(sc, r)
+    peak = max(steps, key=lambda st: st.iterations)
+    replanned = [st for st in steps if st.iterations > min(x.iterations for x in steps)]
+    claims = [
+        {
+            "claim": "the robot never touches the obstacle (exact, swept between steps)",
+            "holds": bool(all(st.safe for st in steps) and r.min_clearance > 0),
+            "evidence": f"min clearance {r.min_clearance:.4f} over {len(steps)} steps, {r.waits} wait(s)",
+        },
+        {
+            "claim": "iterations peak as the obstacle crosses the path",
+            "holds": bool(abs(peak.step - crossing) <= 4),
+            "evidence": f"peak {peak.iterations} at step {peak.step}; the obstacle crosses the start–goal line"
+            f" at step {crossing} (paper: peak 173 at step 4)",
+        },
+        {
+            "claim": "the energy falls at the critical moments (every step that replans)",
+            "holds": bool(replanned and all(st.final_energy < st.initial_energy for st in replanned)),
+            "evidence": f"{sum(st.final_energy < st.initial_energy for st in replanned)} of {len(replanned)}"
+            f" replanning steps end lower",
+        },
+        {
+            "claim": "the robot reaches the goal",
+            "holds": bool(r.reached_goal),
+            "evidence": f"in {len(steps)} steps (paper: 19)",
+        },
+    ]
+    figures = draw_dynamic_figures(out, sc, r, crossing)
+    P = PAPER_TABLE1
+    lines = [
+        "Scene `paper-dynamic`: x, y in [0, 2]; a circle of radius 0.2 starting at (2, 0) moves (−0.1, 0.1) per"
+        " step along the diagonal towards (0, 2); the robot goes from (0, 0) to (2, 2) at 0.16 per step;"
+        " T = 0.28 (the paper's raw units), l̂ = max(G)·0.02, 40 nodes. The paper gives neither the robot's"
+        " speed nor the obstacle's: these make the run take the paper's 19 steps with the crossing mid-run.",
+        "Each step the robot replans warm-started from the rest of its previous plan, moves, and the obstacle"
+        " moves; safety is checked with exact geometry swept over the step.",
+        "",
+        "| step | iterations (paper) | iterations (ours) | initial E (paper) | initial E (ours) |"
+        " final E (paper) | final E (ours) | robot | clearance |",
+        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: |",
+    ]
+    for i, st in enumerate(steps):
+        pi = P["iterations"][i] if i < 19 else None
+        pe0 = P["initial_energy"][i] if i < 19 else None
+        pe1 = P["final_energy"][i] if i < 19 else None
+        lines.append(
+            f"| {st.step} | {pi if pi is not None else '—'} | {st.iterations} | {_fmt(pe0)} | {st.initial_energy:.4f}"
+            f" | {_fmt(pe1)} | {st.final_energy:.4f} | ({st.robot[0]:.3f}, {st.robot[1]:.3f}) | {st.clearance:.4f} |"
+        )
+    floor = 2 * (1 / (1 + math.exp(0.5 / 0.28)))
+    lines += [
+        "",
+        "### The paper's claims, one by one",
+        "",
+        "| claim | ours |",
+        "| --- | --- |",
+        *[f"| {c['claim']} | {'holds' if c['holds'] else '**fails**'} ({c['evidence']}) |" for c in claims],
+        "",
+        "Energies are not comparable number for number. Ours are in our reading (path energy normalised by"
+        " the map's diagonal, collision energy a mean along the polyline, weight 2) and include a floor:"
+        f" far from the circle its energy is σ(−0.5/T) per point, {floor:.3f} with the weight, which is why"
+        " ours end near 0.29 where the paper's fall to 0.006 (its literal circle energy, r − d², vanishes far"
+        " away). The paper's energies rise to 1.66 while the obstacle crosses, so its collision energy is a"
+        " sum over nodes; ours is a mean along the path and moves less. The shape is the claim:"
+        " ours too replan hardest while the obstacle crosses, and every replanning step ends"
+        " lower than it began. The paper's quiet steps cost one iteration; ours cost about ten, because"
+        " re-spacing the warm start leaves small gains that the stopping rule (ten iterations under 0.1 %)"
+        " takes ten iterations to rule out.",
+        "",
+    ]
+    lines += [f"![{Path(f).stem}]({f})" for f in figures]
+    results = {
+        "paper": P,
+        "ours": r.summary(),
+        "crossing_step": crossing,
+        "claims": claims,
+    }
+    return Section("§3.3 Dynamic environment", "\n".join(lines), results, figures)
+
+
+def _reference_centre(ob: Any) -> list[float]:
+    """An obstacle's reference point: its centre, or a polygon's vertex mean."""
+    if hasattr(ob, "center"):
+        return [float(ob.center[0]), float(ob.center[1])]
+    v = np.array(ob.vertices, dtype=np.float64)
+    return v.mean(axis=0).tolist()
+
+
+def draw_dynamic_figures(out: Path, sc: Scenario, r: Any, crossing: int) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .dynamics import obstacle_at
+
+    steps = r.steps
+    picks = sorted({max(1, crossing - 3), crossing, min(len(steps), crossing + 3)})
+    fig, axes = plt.subplots(1, len(picks) + 1, figsize=(4 * (len(picks) + 1), 4.2))
+    trail = np.array([sc.start] + [st.robot for st in steps])
+    for ax, k in zip(axes, picks, strict=False):
+        st = steps[k - 1]
+        ob = obstacle_at(sc.obstacles[0], k - 1.0)
+        o = _obstacle_outline(ob)
+        ax.fill(o[:, 0], o[:, 1], color="0.6")
+        path = np.array(st.path)
+        ax.plot(path[:, 0], path[:, 1], "r.-", ms=3, label="plan")
+        ax.plot(trail[: k + 1, 0], trail[: k + 1, 1], "b-", lw=2, label="robot so far")
+        ax.set(title=f"step {k}: {st.iterations} iterations", xlim=(0, 2), ylim=(0, 2), aspect="equal")
+        ax.legend(loc="upper left", fontsize=7)
+    ax = axes[-1]
+    first = np.array(steps[0].path)
+    ax.plot(first[:, 0], first[:, 1], "k--", label="initial path")
+    ax.plot(trail[:, 0], trail[:, 1], "b.-", label="final path (robot)")
+    start_centre = _reference_centre(sc.obstacles[0])
+    centres = np.array([start_centre] + [st.obstacle_centers[0] for st in steps], dtype=np.float64)
+    ax.plot(centres[:, 0], centres[:, 1], "o", color="0.6", ms=3, label="obstacle centre")
+    ax.set(title="final vs initial path", xlim=(0, 2), ylim=(0, 2), aspect="equal")
+    ax.legend(loc="upper left", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "fig6_dynamic.png", dpi=90)
+    plt.close(fig)
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    x = [st.step for st in steps]
+    a1.plot(range(1, 20), PAPER_TABLE1["iterations"], "k--o", ms=3, label="paper")
+    a1.plot(x, [st.iterations for st in steps], "r-o", ms=3, label="ours")
+    a1.axvline(crossing, color="0.7", ls=":", label="obstacle crosses")
+    a1.set(xlabel="step", ylabel="iterations", title="Table 1: iterations")
+    a1.legend(fontsize=8)
+    a2.plot(range(1, 20), PAPER_TABLE1["initial_energy"], "k--", label="paper, initial")
+    a2.plot(x, [st.initial_energy for st in steps], "r--", label="ours, initial")
+    a2.plot(x, [st.final_energy for st in steps], "r-", label="ours, final")
+    a2.set(xlabel="step", ylabel="energy", title="Table 1: energies")
+    a2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "fig_table1.png", dpi=90)
+    plt.close(fig)
+    return ["fig6_dynamic.png", "fig_table1.png"]
+
+
+SECTIONS: list[Callable[[Path, Progress], Section]] = [static_section, dynamic_section]
 
 
 def reproduce(out: str | Path, progress: Progress = None) -> dict[str, Any]:
