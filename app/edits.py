@@ -118,3 +118,12 @@ def move_endpoint(sc: Scenario, which: str, x: float, y: float) -> Scenario:
 
 def set_planner(sc: Scenario, **fields: Any) -> Scenario:
     return sc.with_planner(**fields)
+
+
+def set_velocity(sc: Scenario, i: int, vx: float, vy: float) -> Scenario:
+    """An obstacle's constant velocity (units per time step) for the dynamic run; waypoints are dropped."""
+    d = sc.obstacles[i].model_dump()
+    d["velocity"] = [float(vx), float(vy)]
+    d["waypoints"] = None
+    d["speed"] = None
+    return _with_obstacle(sc, i, d)

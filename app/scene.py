@@ -131,6 +131,7 @@ class SceneView:
         self._obstacles_key: Any = None
         self._nodes_handle: Any = None
         self._node_count = -1
+        self._node_radius = 1.0
         self._line_handle: Any = None
         self._initial_key: np.ndarray | None = None
         self._field: EnergyField | None = None
@@ -204,9 +205,11 @@ class SceneView:
             b = field.bounds
             hs = height_scale(field)
             g = field.node_energy(path)
-            r = 0.008 * b.size
+            spacing = float(np.linalg.norm(np.diff(path, axis=0), axis=1).mean()) if len(path) > 1 else b.size
+            r = min(0.008 * b.size, 0.35 * spacing) or 0.008 * b.size  # neighbours never merge into a tube
             pts = np.concatenate([path, (g * hs + r)[:, None]], axis=1)
-            if self._node_count != len(path) or self._nodes_handle is None:
+            if self._node_count != len(path) or self._nodes_handle is None or not 0.8 < r / self._node_radius < 1.25:
+                self._node_radius = r
                 self._nodes_handle = self.scene.add_batched_meshes_simple(
                     "/path/nodes",
                     vertices=_SPHERE.vertices * r,
@@ -234,6 +237,44 @@ class SceneView:
                     "/path/initial", polyline_segments(floor), colors=(180, 180, 200), thickness=0.002 * b.size
                 )
             self.frames_sent += 1
+
+    def show_velocities(self, sc: Scenario) -> None:
+        """Each moving obstacle's velocity as an arrow from its centre, five steps long."""
+        with self._lock:
+            self.scene.remove_by_name("/velocities")
+            b = sc.bounds
+            starts, ends = [], []
+            for ob in sc.obstacles:
+                if tuple(ob.velocity) == (0.0, 0.0):
+                    continue
+                x, y = obstacle_center(ob)
+                starts.append((x, y, 0.01 * b.size))
+                ends.append((x + 5 * ob.velocity[0], y + 5 * ob.velocity[1], 0.01 * b.size))
+            if starts:
+                self.scene.add_arrows(
+                    "/velocities/arrows",
+                    points=np.stack([np.array(starts), np.array(ends)], axis=1),
+                    colors=(60, 60, 220),
+                    shaft_radius=0.004 * b.size,
+                    head_radius=0.012 * b.size,
+                    head_length=0.03 * b.size,
+                )
+
+    def show_robot(self, field: EnergyField, trail: np.ndarray | None) -> None:
+        """The robot of the dynamic run as a blue marker on the surface with its trail (``None`` hides both)."""
+        with self._lock:
+            if trail is None:
+                self.scene.remove_by_name("/dynamic")
+                return
+            s = field.bounds.size
+            r = 0.02 * s
+            z = field.node_energy(trail) * height_scale(field)
+            self.scene.add_icosphere("/dynamic/robot", radius=r, color=(30, 90, 230), position=(*trail[-1], z[-1] + r))
+            if len(trail) > 1:
+                pts = np.concatenate([trail, (z + 0.004 * s)[:, None]], axis=1)
+                self.scene.add_line_segments(
+                    "/dynamic/trail", polyline_segments(pts), colors=(30, 90, 230), thickness=0.005 * s
+                )
 
     def show_compare(self, snap: Any) -> None:
         """Another planner's path as a blue line over the surface (``None`` hides it)."""

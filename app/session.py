@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from fds_core.dynamics import Simulator, StepRecord, scenario_at, table1_csv
+from fds_core.energy import EnergyField
 from fds_core.gradient import gradient_iterate
 from fds_core.reference import reference_iterate
 from fds_core.scenario import (
@@ -36,6 +38,7 @@ from fds_core.scenario import (
 )
 
 from . import edits
+from .dynamic import DynamicPlayer
 from .replanner import Failure, Planner, Replanner, Snapshot
 from .scene import SceneView, frame_camera
 
@@ -77,9 +80,13 @@ class Session:
         self.replanner = Replanner(
             self._on_snapshot, self._on_failure, rate_hz=rate_hz, name=f"replanner-{client.client_id}"
         )
+        self.dynamic_active = False  # the view shows the dynamic run, not the static plan
+        self.player = DynamicPlayer(self._on_dynamic_step, self._show_error, name=f"dynamic-{client.client_id}")
         self._build_gui()
         self._rebuild_structure(scenario)
         frame_camera(client.camera, scenario)
+        self.player.reset(scenario)
+        self.view.show_velocities(scenario)
         self.replanner.submit(scenario)
 
     # -- edits ------------------------------------------------------------------------
@@ -110,6 +117,7 @@ class Session:
         if self._structure_key(new) != self._structure:
             self._rebuild_structure(new)
         self._sync_controls(new)
+        self._stop_dynamic(new)
         self.replanner.submit(new, warm=not force)
         if self.compare is not None:
             self.compare.submit(new, warm=not force)
@@ -118,6 +126,9 @@ class Session:
     # -- replanner -> view --------------------------------------------------------------
     def _on_snapshot(self, snap: Snapshot) -> None:
         if self._closed:
+            return
+        if self.dynamic_active:  # the dynamic run owns the view; keep the plan for when it stops
+            self.latest = snap
             return
         self.view.show_scenario(snap.scenario, snap.field, force_surface=snap.done)
         self.view.show_path(snap.field, snap.path, snap.initial_path)
@@ -130,8 +141,79 @@ class Session:
     def close(self) -> None:
         self._closed = True
         self.replanner.close()
+        self.player.close()
         if self.compare is not None:
             self.compare.close()
+
+    # -- dynamic mode -----------------------------------------------------------------
+    def _stop_dynamic(self, sc: Scenario) -> None:
+        """A changed scenario starts the dynamic run over, and gives the view back to the static plan."""
+        self.player.reset(sc)
+        self.dyn_play.label = "Play"
+        self.dyn_md.content = "Press Play or Step to run the robot among the moving obstacles."
+        self.view.show_velocities(sc)
+        if self.dynamic_active:
+            self.dynamic_active = False
+            self.view.show_robot(EnergyField(sc), None)
+            self.table_md.content = ""
+
+    def _on_dyn_play(self, event: Any) -> None:
+        if self.player.playing:
+            self.player.pause()
+            self.dyn_play.label = "Play"
+        else:
+            self.player.play()
+            self.dyn_play.label = "Pause"
+
+    def _on_dyn_reset(self, event: Any) -> None:
+        with self._lock:
+            sc = self.scenario
+        self._stop_dynamic(sc)
+        if self.latest is not None:
+            self._on_snapshot(self.latest)
+
+    def _on_dynamic_step(self, sim: Simulator, rec: StepRecord) -> None:
+        if self._closed:
+            return
+        self.dynamic_active = True
+        base = sim.scenario
+        now = scenario_at(base, float(sim.time))
+        field = EnergyField(now)
+        self.view.show_scenario(now, field, force_surface=True)
+        first = np.array(sim.result.steps[0].path)
+        self.view.show_path(field, np.array(rec.path), first)
+        trail = np.array([base.start] + [st.robot for st in sim.result.steps], dtype=np.float64)
+        self.view.show_robot(field, trail)
+        res = sim.result
+        status = "reached the goal" if res.reached_goal else ("waiting" if rec.waited else "moving")
+        if not rec.safe:
+            status = "**touching an obstacle**"
+        self.dyn_md.content = (
+            f"| | |\n|---|---|\n| step | {rec.step} |\n| status | {status} |\n"
+            f"| robot | ({rec.robot[0]:.3f}, {rec.robot[1]:.3f}) |\n| iterations | {rec.iterations} |\n"
+            f"| energy | {rec.initial_energy:.4f} → {rec.final_energy:.4f} |\n| clearance | {rec.clearance:.4f} |\n"
+            f"| waits | {res.waits} |"
+        )
+        rows = res.steps[-12:]
+        self.table_md.content = "| step | iterations | initial E | final E |\n|---:|---:|---:|---:|\n" + "\n".join(
+            f"| {st.step} | {st.iterations} | {st.initial_energy:.4f} | {st.final_energy:.4f} |" for st in rows
+        )
+        x = np.array([st.step for st in res.steps], dtype=np.float64)
+        self.dyn_chart.data = (
+            x,
+            np.array([st.iterations for st in res.steps], dtype=np.float64),
+            np.array([st.final_energy for st in res.steps]),
+        )
+        if res.reached_goal:
+            self.dyn_play.label = "Play"
+
+    def _on_download_table(self, event: Any) -> None:
+        sim = self.player.simulator
+        if sim is None or not sim.result.steps:
+            self._show_error("the dynamic run has no steps yet: press Play or Step")
+            return
+        name = "".join(ch if ch.isalnum() or ch in "-_" else "-" for ch in sim.scenario.name) or "scenario"
+        self.client.send_file_download(f"{name}-table1.csv", table1_csv(sim.result).encode(), save_immediately=True)
 
     # -- compare ----------------------------------------------------------------------
     def set_compare(self, choice: str) -> None:
@@ -196,9 +278,35 @@ class Session:
                     {"label": "path", "stroke": "#1c7ed6"},
                     {"label": "collision", "stroke": "#2f9e44"},
                 ),
+                scales={"x": {"time": False}},
                 title="energy vs iteration",
                 aspect=1.6,
             )
+        with gui.add_folder("Dynamic", expand_by_default=False):
+            self.dyn_play = gui.add_button("Play")
+            self.dyn_play.on_click(self._on_dyn_play)
+            dyn_step = gui.add_button("Step")
+            dyn_step.on_click(lambda _: self.player.step())
+            dyn_reset = gui.add_button("Reset run")
+            dyn_reset.on_click(self._on_dyn_reset)
+            rate = gui.add_slider("Steps per second", min=0.5, max=20.0, step=0.5, initial_value=2.0)
+            rate.on_update(lambda e: self.player.set_rate(e.target.value))
+            self.dyn_md = gui.add_markdown("Press Play or Step to run the robot among the moving obstacles.")
+            self.dyn_chart = gui.add_uplot(
+                data=(np.zeros(1), np.zeros(1), np.zeros(1)),
+                series=(
+                    {"label": "step"},
+                    {"label": "iterations", "stroke": "#e8590c", "width": 2, "scale": "it"},
+                    {"label": "final energy", "stroke": "#1c7ed6", "scale": "E"},
+                ),
+                scales={"x": {"time": False}, "it": {"auto": True}, "E": {"auto": True}},
+                axes=({}, {"scale": "it"}, {"scale": "E", "side": 1}),
+                title="per step",
+                aspect=1.6,
+            )
+            self.table_md = gui.add_markdown("")
+            table_csv = gui.add_button("Download Table 1 (CSV)")
+            table_csv.on_click(self._on_download_table)
         with gui.add_folder("Compare", expand_by_default=False):
             self.compare_dropdown = gui.add_dropdown("Overlay", ("off", *COMPARE), initial_value="off")
             self.compare_dropdown.on_update(lambda e: self.set_compare(e.target.value) if _is_user(e) else None)
@@ -284,9 +392,16 @@ class Session:
                         step=S / 500,
                         initial_value=_fit(edits.polygon_extent(ob), S / 200, S / 2),
                     )
+                vmax = S / 10
+                ctl["vx"] = self.gui.add_slider(
+                    "vx", min=-vmax, max=vmax, step=S / 1000, initial_value=_fit(ob.velocity[0], -vmax, vmax)
+                )
+                ctl["vy"] = self.gui.add_slider(
+                    "vy", min=-vmax, max=vmax, step=S / 1000, initial_value=_fit(ob.velocity[1], -vmax, vmax)
+                )
                 remove = self.gui.add_button("Remove")
                 remove.on_click(self._remove_callback(i))
-            for key in ("x", "y", "radius", "width", "height", "angle", "extent"):
+            for key in ("x", "y", "radius", "width", "height", "angle", "extent", "vx", "vy"):
                 if key in ctl:
                     ctl[key].on_update(self._obstacle_callback(i, key))
             self._obstacle_controls.append(ctl)
@@ -343,6 +458,13 @@ class Session:
                     x, y = edits.obstacle_position(self.scenario.obstacles[i])
                 x, y = (v, y) if key == "x" else (x, v)
                 self._edit_index(i, lambda s: edits.move_obstacle(s, i, x, y))
+            elif key in ("vx", "vy"):
+                with self._lock:
+                    if i >= len(self.scenario.obstacles):
+                        return
+                    vx, vy = self.scenario.obstacles[i].velocity
+                vx, vy = (v, vy) if key == "vx" else (vx, v)
+                self._edit_index(i, lambda s: edits.set_velocity(s, i, vx, vy))
             elif key == "extent":
 
                 def scale(s: Scenario) -> Scenario:
@@ -391,6 +513,8 @@ class Session:
                 ctl["angle"].value = _angle(ob.angle)
             elif isinstance(ob, Polygon):
                 ctl["extent"].value = _fit(edits.polygon_extent(ob), ctl["extent"].min, ctl["extent"].max)
+            ctl["vx"].value = _fit(ob.velocity[0], ctl["vx"].min, ctl["vx"].max)
+            ctl["vy"].value = _fit(ob.velocity[1], ctl["vy"].min, ctl["vy"].max)
             _place(self._gizmos[f"obstacle-{i}"], x, y)
         _place(self._gizmos["start"], *sc.start)
         _place(self._gizmos["goal"], *sc.goal)

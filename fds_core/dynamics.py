@@ -204,21 +204,34 @@ def robot_speed(sc: Scenario) -> float:
     return sc.simulation.robot_speed if sc.simulation.robot_speed is not None else sc.bounds.size / 20.0
 
 
-def simulate(sc: Scenario, progress: Progress = None) -> SimulationResult:
-    """Run the robot from start to goal among the moving obstacles (see the module's docstring)."""
-    t_start = time.perf_counter()
-    speed = robot_speed(sc)
-    nodes = sc.planner.nodes
-    goal = np.array(sc.goal, dtype=np.float64)
-    robot = np.array(sc.start, dtype=np.float64)
-    ahead: Array | None = None  # the rest of the previous plan, from the robot on
-    out = SimulationResult(sc.name, speed)
-    for k in range(sc.simulation.max_steps):
-        if np.linalg.norm(goal - robot) == 0:
-            out.reached_goal = True
-            break
+class Simulator:
+    """The dynamic run one step at a time (the visualiser plays it; :func:`simulate` runs it through)."""
+
+    def __init__(self, sc: Scenario) -> None:
+        self.scenario = sc
+        self.speed = robot_speed(sc)
+        self.goal = np.array(sc.goal, dtype=np.float64)
+        self.robot = np.array(sc.start, dtype=np.float64)
+        self.ahead: Array | None = None  # the rest of the previous plan, from the robot on
+        self.result = SimulationResult(sc.name, self.speed)
+
+    @property
+    def time(self) -> int:
+        """Steps taken so far: the obstacles stand where they are at this time."""
+        return len(self.result.steps)
+
+    @property
+    def done(self) -> bool:
+        return self.result.reached_goal or self.time >= self.scenario.simulation.max_steps
+
+    def step(self) -> StepRecord | None:
+        """Plan, move, record; ``None`` once the goal is reached or the steps run out."""
+        if self.done:
+            return None
+        t0 = time.perf_counter()
+        sc, speed, goal, robot, k = self.scenario, self.speed, self.goal, self.robot, self.time
         now = scenario_at(sc, float(k), start=robot)
-        warm = respace(ahead, nodes) if ahead is not None and len(ahead) >= 2 else None
+        warm = respace(self.ahead, sc.planner.nodes) if self.ahead is not None and len(self.ahead) >= 2 else None
         result = plan(now, path=warm)
         # The full step along the plan; if it would touch an obstacle, a shorter one; else wait.  Never
         # follow a plan that has no way through (an obstacle parked on the goal): wait if that is safe.
@@ -247,28 +260,46 @@ def simulate(sc: Scenario, progress: Progress = None) -> SimulationResult:
             robot = walked[-1].copy()
             if len(rest) == 1:  # the plan's end: the goal, exactly
                 robot = goal.copy()
-        ahead = np.vstack([robot, rest[1:]]) if len(rest) > 1 else np.array([robot, goal])
+        self.robot = robot
+        self.ahead = np.vstack([robot, rest[1:]]) if len(rest) > 1 else np.array([robot, goal])
         centres = [(_reference_point(ob) + displacement(ob, k + 1.0)).tolist() for ob in sc.obstacles]
-        out.steps.append(
-            StepRecord(
-                step=k + 1,
-                iterations=result.iterations,
-                initial_energy=result.initial_energy,
-                final_energy=result.final_energy,
-                robot=robot.tolist(),
-                obstacle_centers=centres,
-                path=result.path.tolist(),
-                walked=np.asarray(walked).tolist(),
-                waited=waited,
-                clearance=clearance,
-                safe=clearance > 0,
-                planning_ms=result.elapsed_ms,
-            )
+        record = StepRecord(
+            step=k + 1,
+            iterations=result.iterations,
+            initial_energy=result.initial_energy,
+            final_energy=result.final_energy,
+            robot=robot.tolist(),
+            obstacle_centers=centres,
+            path=result.path.tolist(),
+            walked=np.asarray(walked).tolist(),
+            waited=waited,
+            clearance=clearance,
+            safe=clearance > 0,
+            planning_ms=result.elapsed_ms,
         )
+        self.result.steps.append(record)
+        self.result.reached_goal = bool(np.linalg.norm(goal - robot) == 0)
+        self.result.elapsed_ms += (time.perf_counter() - t0) * 1000.0
+        return record
+
+
+def simulate(sc: Scenario, progress: Progress = None) -> SimulationResult:
+    """Run the robot from start to goal among the moving obstacles (see the module's docstring)."""
+    sim = Simulator(sc)
+    if np.linalg.norm(sim.goal - sim.robot) == 0:
+        sim.result.reached_goal = True
+    while (st := sim.step()) is not None:
         if progress is not None:
-            progress(f"simulate: step {k + 1}: {result.iterations} iterations, clearance {clearance:.3f}")
-        if np.linalg.norm(goal - robot) == 0:
-            out.reached_goal = True
-            break
-    out.elapsed_ms = (time.perf_counter() - t_start) * 1000.0
-    return out
+            progress(f"simulate: step {st.step}: {st.iterations} iterations, clearance {st.clearance:.3f}")
+    return sim.result
+
+
+def table1_csv(result: SimulationResult) -> str:
+    """The run as the paper's Table 1, plus where the robot was and how clear: CSV text."""
+    lines = ["step,iterations,initial_energy,final_energy,robot_x,robot_y,clearance,waited"]
+    for s in result.steps:
+        lines.append(
+            f"{s.step},{s.iterations},{s.initial_energy:.6f},{s.final_energy:.6f},"
+            f"{s.robot[0]:.6f},{s.robot[1]:.6f},{s.clearance:.6f},{int(s.waited)}"
+        )
+    return "\n".join(lines) + "\n"

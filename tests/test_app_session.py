@@ -212,3 +212,33 @@ def test_compare_overlays_another_planner_and_follows_edits(app) -> None:
         assert wait_for(lambda: not any(t.name.endswith("-compare") for t in threading.enumerate()))
     finally:
         c.close()
+
+
+def test_dynamic_mode_plays_the_simulation_and_offers_table1() -> None:
+    from fds_core.dynamics import simulate
+
+    a = App(load_scenario("paper-dynamic"), "127.0.0.1", free_port(), max_sessions=2)
+    c = RawClient(a.port).connect()
+    try:
+        assert wait_for(lambda: len(a.sessions) == 1)
+        s = next(iter(a.sessions.values()))
+        s.player.step()
+        assert wait_for(lambda: "| step | 1 |" in s.dyn_md.content)
+        assert s.dynamic_active
+        s.player.set_rate(50.0)
+        s.player.play()
+        assert wait_for(lambda: s.player.simulator.result.reached_goal, timeout=60)
+        expected = simulate(load_scenario("paper-dynamic"))
+        got = s.player.simulator.result
+        assert [st.iterations for st in got.steps] == [st.iterations for st in expected.steps]
+        np.testing.assert_allclose([st.robot for st in got.steps], [st.robot for st in expected.steps], atol=1e-12)
+        assert wait_for(lambda: "reached the goal" in s.dyn_md.content)
+        assert f"| {len(expected.steps)} |" in s.table_md.content
+        # Editing the scenario starts the run over and gives the view back to the static plan.
+        s.edit(lambda sc: edits.set_velocity(sc, 0, -0.05, 0.1))
+        assert not s.dynamic_active and s.player.simulator.time == 0
+        assert s.scenario.obstacles[0].velocity == (-0.05, 0.1)
+    finally:
+        c.close()
+        a.stop()
+    assert wait_for(lambda: not any(t.name.startswith("dynamic-") and t.is_alive() for t in threading.enumerate()))

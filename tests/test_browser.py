@@ -262,3 +262,20 @@ def test_a_bad_upload_shows_an_error_and_keeps_the_scenario(page: Page, served: 
     page.locator("input[type=file]").set_input_files(str(good))
     wait_for(lambda: s.scenario.name == "two-obstacles", what="the good upload")
     wait_for(lambda: "not loaded" not in page.inner_text("body"), what="the error to clear")
+
+
+def test_dynamic_mode_plays_the_robot_and_fills_the_table(page: Page, served: App) -> None:
+    s = session(served)
+    s.replace(load_scenario("paper-dynamic"), reframe=True)
+    wait_for(lambda: s.latest is not None and s.latest.done and s.latest.scenario.name == "paper-dynamic", what="plan")
+    page.get_by_text("Dynamic", exact=True).click()  # open the folder
+    page.get_by_role("button", name="Play", exact=True).last.click()
+    wait_for(lambda: s.player.simulator is not None and s.player.simulator.time >= 3, what="the robot to move")
+    wait_for(lambda: "initial E" in page.inner_text("body"), what="the table")
+    first = s.player.simulator.result.steps[0].robot
+    assert first != list(load_scenario("paper-dynamic").start), "the robot left the start"
+    body = page.inner_text("body")
+    assert re.search(r"^1\s+\d+\s+[\d.]+\s+[\d.]+\s*$", body, flags=re.MULTILINE), "step 1's row is in the table"
+    canvas_shot(page, ARTIFACTS / "dynamic.png")
+    wait_for(lambda: s.player.simulator.result.reached_goal, timeout=60, what="the goal")
+    assert all(st.safe for st in s.player.simulator.result.steps)
