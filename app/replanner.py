@@ -226,6 +226,18 @@ class Replanner:
             # One rate for the session, across runs: a drag that starts a run per event still streams ~30 Hz.
             if not (state.done or self._paused or now - self._last_sent >= self._interval):
                 continue
+            if state.done and not self._paused:
+                # Even converged plans keep to the rate: hold this one back for the rest of the
+                # interval, and drop it if a newer change arrives meanwhile.
+                hold = self._interval - (now - self._last_sent)
+                if hold > 0:
+                    with self._cond:
+                        self._cond.wait_for(lambda: self._stale(run), timeout=hold)
+                    if self._stale(run):
+                        return
+                    held = time.perf_counter() - now
+                    publish_time += held  # the view's wait, not planning
+                    now += held
             self._last_sent = now
             clearance = path_clearance(field.shapes, state.path)
             snap = Snapshot(
