@@ -62,7 +62,11 @@ def test_latest_wins_and_stale_runs_stop() -> None:
     # Twenty quick changes: only the last must be planned to the end.
     scenarios = [base.with_planner(nodes=20 + i) for i in range(20)]
     try:
+        # Paused while the burst arrives, so that a loaded machine cannot finish an early run between
+        # two submits; the replanner must still drop every superseded run.
+        r.pause()
         runs = [r.submit(sc) for sc in scenarios]
+        r.resume()
         assert wait_for(lambda: any(s.run == runs[-1] for s in rec.done()))
         assert r.wait_idle()
         done = rec.done()
