@@ -217,6 +217,12 @@ class PlannerSettings(_Model):
     symmetry_break: bool = True
     order: Literal["sequential", "red-black"] = "red-black"
     continuation: int = Field(default=2, ge=0, le=6, description="coarse-to-fine stages: T·2^k, k = n..0")
+    cutoff: float | None = Field(
+        default=None,
+        ge=1,
+        le=1000,
+        description="leave out of a node's comparison the obstacles saturated beyond cutoff·T there; null: none",
+    )
 
     def resolved(self, bounds: Bounds) -> ResolvedSettings:
         """The settings with every automatic length filled in from the map."""

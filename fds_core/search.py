@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernel
 from .energy import EnergyField
 from .geometry import Array, path_clearance, path_length
 from .scenario import PlannerSettings, Scenario
@@ -53,6 +54,9 @@ BUMP_FRACTION = 0.05
 TIE_TOLERANCE = 1e-12
 STALL_WINDOW = 10
 RESCUE_BEND = 0.25
+#: The kernel runs iterations in batches that take about this long (doubling from one), at most MAX_BATCH.
+BATCH_SECONDS = 0.004
+MAX_BATCH = 256
 
 
 @dataclass(frozen=True)
@@ -77,6 +81,7 @@ class PlanState:
     record: IterationRecord
     done: bool = False
     stop_reason: str = ""
+    clearance: float | None = None  # the path's exact clearance, when the planner already measured it
 
 
 @dataclass
@@ -164,7 +169,7 @@ def initial_path(field: EnergyField, nodes: int) -> Array:
         return path
     amp = BUMP_FRACTION * float(np.linalg.norm(path[-1] - path[0]))
     left, right = (_clip(field, _bumped(path, s, amp)) for s in (1.0, -1.0))
-    e_left, e_right = field.total(left), field.total(right)
+    e_left, e_right = _total(field, left), _total(field, right)
     tol = TIE_TOLERANCE * max(1.0, abs(e_left))
     return right if e_right < e_left - tol else left
 
@@ -177,7 +182,17 @@ def _clip(field: EnergyField, path: Array) -> Array:
     return out
 
 
+def _total(field: EnergyField, path: Array) -> float:
+    """The path's total energy, by the kernel when it is there (the same value, to rounding)."""
+    if kernel.ENABLED:
+        return kernel.energies(field, path)[2]
+    return field.total(path)
+
+
 def _record(field: EnergyField, path: Array, iteration: int, step: float, moved: int) -> IterationRecord:
+    if kernel.ENABLED:
+        L, C, E, _ = kernel.energies(field, path)
+        return IterationRecord(iteration, E, L, C, step, moved)
     e = field.energies(path)
     return IterationRecord(iteration, e.total, e.path, e.collision, step, moved)
 
@@ -211,32 +226,39 @@ def iterate(
         return
     yield PlanState(0, start_path.copy(), first)
     run = _Descent(field, cancel, tol=TIE_TOLERANCE * max(1.0, abs(first.total)))
-    passes = [([field], start_path)]
+    best: tuple[Array, IterationRecord, float] | None = None
+    reason = "converged"
+    for stages, begin in _passes(field, start_path):
+        current = begin.copy()
+        reason = yield from run.descend(stages, current)
+        rec = run.last_record or _record(field, current, run.iteration, 0.0, 0)
+        candidate = (current, rec, path_clearance(field.shapes, current))
+        if best is None or _better(candidate, best):
+            best = candidate
+        if reason != "converged" or best[2] > 0:
+            break
+    assert best is not None
+    yield PlanState(run.iteration, best[0].copy(), best[1], done=True, stop_reason=reason, clearance=best[2])
+
+
+def _passes(field: EnergyField, start_path: Array) -> Iterator[tuple[list[EnergyField], Array]]:
+    """The direct pass at ``T``; then, only if asked for, the two coarse-to-fine rescue passes."""
+    yield [field], start_path
+    s = field.settings
     if s.continuation > 0:
         coarse = [field.with_temperature(field.T * 2.0**k) for k in range(s.continuation, 0, -1)] + [field]
         amp = RESCUE_BEND * float(np.linalg.norm(start_path[-1] - start_path[0]))
         bent = [_clip(field, _bumped(start_path, side, amp)) for side in (1.0, -1.0)]
         # The cheaper side (at the coarsest stage) first, so a mirrored scene tries the mirrored side.
         bent.sort(key=coarse[0].total)
-        passes += [(coarse, b) for b in bent]
-    best: tuple[Array, IterationRecord] | None = None
-    reason = "converged"
-    for stages, begin in passes:
-        current = begin.copy()
-        reason = yield from run.descend(stages, current)
-        rec = run.last_record or _record(field, current, run.iteration, 0.0, 0)
-        if best is None or _better(field, (current, rec), best):
-            best = (current, rec)
-        if reason != "converged" or path_clearance(field.shapes, best[0]) > 0:
-            break
-    assert best is not None
-    yield PlanState(run.iteration, best[0].copy(), best[1], done=True, stop_reason=reason)
+        for b in bent:
+            yield coarse, b
 
 
-def _better(field: EnergyField, a: tuple[Array, IterationRecord], b: tuple[Array, IterationRecord]) -> bool:
-    """Collision-free first, then lower energy."""
-    safe_a = path_clearance(field.shapes, a[0]) > 0
-    safe_b = path_clearance(field.shapes, b[0]) > 0
+def _better(a: tuple[Array, IterationRecord, float], b: tuple[Array, IterationRecord, float]) -> bool:
+    """Collision-free first, then lower energy (each: path, record, exact clearance)."""
+    safe_a = a[2] > 0
+    safe_b = b[2] > 0
     if safe_a != safe_b:
         return safe_a
     return a[1].total < b[1].total
@@ -258,6 +280,8 @@ class _Descent:
 
     def descend(self, stages: list[EnergyField], path: Array) -> Generator[PlanState, None, str]:
         """Move ``path`` in place, yielding after every iteration; return why it stopped."""
+        if kernel.ENABLED:
+            return (yield from self._descend_kernel(stages, path))
         field, s = self.field, self.field.settings
         self.last_record = None
         groups = _groups(len(path), s.order)
@@ -298,6 +322,47 @@ class _Descent:
                 halvings = 0
                 totals = [search.total(path)]
 
+    def _descend_kernel(self, stages: list[EnergyField], path: Array) -> Generator[PlanState, None, str]:
+        """:meth:`descend` by the compiled kernel: the same iterations, computed a batch at a time.
+
+        A batch runs ahead of what has been yielded; ``cancel`` is still asked before every iteration is
+        yielded, and a cancelled run puts ``path`` back to the last iteration it yielded.  Batches grow
+        from one iteration while they take less than :data:`BATCH_SECONDS`.
+        """
+        field, s = self.field, self.field.settings
+        self.last_record = None
+        bounds = np.concatenate([self.lo, self.hi])
+        batch = 1
+        for stage, search in enumerate(stages):
+            ks = kernel.State(search, field, path, bounds, self.tol, self.min_step)
+            converged = False
+            while not converged:
+                budget = s.max_iterations - self.iteration
+                if budget <= 0:
+                    if self.cancel is not None and self.cancel():
+                        return "cancelled"
+                    return "max_iterations"
+                before = path.copy()
+                t0 = time.perf_counter()
+                snaps, recs, converged = ks.run(path, min(batch, budget))
+                spent = time.perf_counter() - t0
+                for k in range(len(snaps)):
+                    if self.cancel is not None and self.cancel():
+                        path[:] = snaps[k - 1] if k else before
+                        return "cancelled"
+                    self.iteration += 1
+                    r = recs[k]
+                    rec = IterationRecord(self.iteration, float(r[0]), float(r[1]), float(r[2]), float(r[3]), int(r[4]))
+                    self.last_record = rec
+                    yield PlanState(self.iteration, snaps[k], rec)
+                if spent < BATCH_SECONDS:
+                    batch = min(2 * batch, MAX_BATCH)
+                elif spent > 2 * BATCH_SECONDS and batch > 1:
+                    batch //= 2
+            if stage + 1 == len(stages):
+                return "converged"
+        return "converged"
+
 
 def _groups(n: int, order: str) -> list[np.ndarray]:
     free = np.arange(1, n - 1)
@@ -328,7 +393,7 @@ def finish(field: EnergyField, states: list[PlanState], initial: Array, elapsed_
     """Measure the last state with exact geometry and package the run."""
     history = [st.record for st in states]
     last = states[-1]
-    clearance = path_clearance(field.shapes, last.path)
+    clearance = last.clearance if last.clearance is not None else path_clearance(field.shapes, last.path)
     return PlanResult(
         path=last.path,
         initial_path=initial,

@@ -1,0 +1,1035 @@
+"""The compiled FDS kernel: one whole iteration of the four-direction search in machine code.
+
+This is the default planner's engine when numba is installed (``pip install
+.[fast]``); without numba, :mod:`fds_core.search` runs the same iteration in
+vectorised numpy, and ``FDS_KERNEL=numpy`` forces that fallback.  Both compute
+the same energy — :class:`~fds_core.energy.EnergyField`'s — and take the same
+decisions: the tests run the two side by side.
+
+What one call does (:func:`iteration`):
+
+1. visit the free nodes in the planner's order (red-black: odd nodes, then
+   even; sequential: one by one) and, for each, compute only what a move
+   changes: its two segments, sampled, for the current position and the four
+   candidates of eq. (6) — never the whole path;
+2. leave out of a node's comparison the obstacles whose energy is flat there
+   (the cutoff, below);
+3. then measure the path exactly (no cutoff): the energies at ``T`` that the
+   iteration record holds, the stage's total for the stall rule and, for the
+   variable step, ``max(G)`` at the stage's temperature.
+
+The cutoff (``PlannerSettings.cutoff = c``, a multiple of ``T``; ``None``: no
+cutoff).  Around each node take the box holding its neighbours and its four
+moves: every point any of its ten segments samples lies inside it.  An
+obstacle is left out of that node's comparison when each of its neurons is
+saturated beyond ``c`` over the whole box:
+
+* a circle (``boundary`` form) when the box lies farther than ``r + c·T``
+  from its centre: there ``u = σ((r − d)/T) < e^{−c}``, so its ``o`` is the
+  far-field constant ``σ(−0.5/τ)`` to within ``e^{−c}/(4τ)``; the literal and
+  squared forms when ``(u − 0.5)/τ < −c`` on the box, so ``o < e^{−c}``;
+* a polygon when the box lies farther than ``c·T`` from every one of its edge
+  lines and outside at least one of them.  The paper's polygon energy does
+  *not* vanish far away: beyond an edge, where that edge's neuron is ~0 and
+  the others ~1, it tends to ``σ(−0.5/τ)`` (≈ 0.076 at τ = 0.2), beyond a
+  corner to ``σ(−1.5/τ)``, and it changes across every edge's line however far
+  from the polygon.  What is constant is the band: with each ``|e_k| ≥ c·T``
+  on the box, ``Σu_k`` is an integer to within ``K·e^{−c}``, so ``o`` is its
+  band's value ``σ((0.5 − j)/τ)`` to within ``K·e^{−c}/(4τ)``;
+* the interior ramp is exactly zero farther than ``T`` outside, and an
+  obstacle is only left out where the box lies outside it (``c ≥ 1``).
+
+An obstacle left out contributes, to each of the five energies the node
+compares, the same constant to within ``ε_j = e^{−c}·K_j/(4τ)`` per sample
+(``K_j`` its first-layer neurons: 1 for a circle; ``e^{−c}`` for the literal
+and squared circle forms), so the constant cancels and each compared energy
+is off by at most ``2·w·Σ_j ε_j / n_seg`` (line) or ``w·coef·Σ_j ε_j``
+(mean, sum) — :func:`comparison_bound`.  Energies that are reported (records,
+``final_energy``) never use the cutoff.
+
+Numerics: ``exp`` is a vectorisable polynomial (range reduction by ``ln 2``,
+degree 13, within 1 ulp of ``numpy.exp``; arguments clamped to ±700 where
+the sigmoid is 0 or 1 to 1e-304).  Compiled with ``cache=True`` (the first
+run compiles, in a few seconds, and later processes load the cache) and
+``nogil=True`` so that the visualiser's planner thread does not hold the GIL.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .geometry import Array
+
+if TYPE_CHECKING:
+    from .energy import EnergyField
+
+numba: Any
+try:  # numba is optional: the `fast` extra
+    import numba
+    from numba import types
+    from numba.extending import intrinsic
+
+    HAVE_NUMBA = True
+    _config: Any = numba.config
+    if _config.CPU_FEATURES is None and os.environ.get("FDS_WIDE_VECTORS", "1") != "0":
+        # LLVM prefers 256-bit vectors even where AVX-512 exists; the kernel's loops run ~30 % faster at 512.
+        # Set before anything is compiled (the cache keys on these features, so caches never mix).
+        import llvmlite.binding as _ll
+
+        _features = _ll.get_host_cpu_features().flatten()
+        if "+avx512f" in _features.split(","):
+            _config.CPU_FEATURES = _features + ",-prefer-256-bit"
+except ImportError:  # pragma: no cover - exercised when numba is absent
+    numba = None
+    HAVE_NUMBA = False
+
+#: ``FDS_KERNEL=numpy`` forces the numpy fallback even with numba installed.
+ENABLED = HAVE_NUMBA and os.environ.get("FDS_KERNEL", "").lower() != "numpy"
+
+FORMS = {"boundary": 0, "literal": 1, "squared": 2}
+MODES = {"line": 0, "mean": 1, "sum": 2}
+
+# Parameter vector layout (float64), one per field.
+P_T, P_TAU, P_UNIT, P_FORM, P_SLOPE, P_WEIGHT, P_MODE, P_SAMPLES, P_ENDS, P_CUT, P_PATHRAW = range(11)
+N_PAR = 11
+
+
+def _jit(**kw: Any) -> Any:
+    def wrap(fn: Any) -> Any:
+        if not HAVE_NUMBA:
+            return fn
+        return numba.njit(cache=True, nogil=True, fastmath={"contract"}, error_model="numpy", **kw)(fn)
+
+    return wrap
+
+
+_i64_as_f64: Any
+if HAVE_NUMBA:
+
+    @intrinsic
+    def _i64_as_f64(typingctx: Any, x: Any) -> Any:
+        """The float64 whose bits are the int64 ``x`` (free: a register reinterpretation)."""
+        sig = types.float64(types.int64)
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return builder.bitcast(args[0], context.get_value_type(types.float64))
+
+        return sig, codegen
+
+else:  # pragma: no cover
+
+    def _i64_as_f64(x: int) -> float:
+        return float(np.array([x], dtype=np.int64).view(np.float64)[0])
+
+
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_C = [1.0 / math.factorial(i) for i in range(14)]
+_C2, _C3, _C4, _C5, _C6, _C7, _C8, _C9, _C10, _C11, _C12, _C13 = _C[2:14]
+
+
+@_jit(inline="always")
+def _exp(x: float) -> float:
+    """``e^x`` within 1 ulp, branch-free so that loops over it vectorise."""
+    x = min(max(x, -700.0), 700.0)
+    kf = math.floor(x * _LOG2E + 0.5)
+    r = (x - kf * _LN2_HI) - kf * _LN2_LO
+    p = _C13
+    p = p * r + _C12
+    p = p * r + _C11
+    p = p * r + _C10
+    p = p * r + _C9
+    p = p * r + _C8
+    p = p * r + _C7
+    p = p * r + _C6
+    p = p * r + _C5
+    p = p * r + _C4
+    p = p * r + _C3
+    p = p * r + _C2
+    p = p * r + 1.0
+    p = p * r + 1.0
+    return p * _i64_as_f64((np.int64(kf) + 1023) << 52)
+
+
+@_jit(inline="always")
+def _sig(x: float) -> float:
+    return 1.0 / (1.0 + _exp(-x))
+
+
+@_jit()
+def _acc_circle(px: Array, py: Array, circ: Array, c: int, par: Array, slope: float, out: Array) -> None:
+    """``out +=`` circle ``c``'s ``o`` (eqs. 3-4) plus ``slope`` times its interior ramp, at every point.
+
+    (Loops run over ``range(len)``: numba then knows the index is never negative, and they vectorise.)
+    """
+    inv_T = 1.0 / par[P_T]
+    inv_tau = 1.0 / par[P_TAU]
+    cx = circ[c, 0]
+    cy = circ[c, 1]
+    r = circ[c, 2]
+    form = int(par[P_FORM])
+    if form == 0:
+        for i in range(px.shape[0]):
+            dx = px[i] - cx
+            dy = py[i] - cy
+            depth = r - math.sqrt(dx * dx + dy * dy)
+            u = _sig(depth * inv_T)
+            out[i] += _sig((u - 0.5) * inv_tau) + slope * max(1.0 + depth * inv_T, 0.0)
+    else:
+        unit = par[P_UNIT]
+        a = r / unit if form == 1 else r * r / (unit * unit)
+        b = 1.0 / (unit * unit)
+        for i in range(px.shape[0]):
+            dx = px[i] - cx
+            dy = py[i] - cy
+            d2 = dx * dx + dy * dy
+            depth = r - math.sqrt(d2)
+            out[i] += _sig((a - d2 * b - 0.5) * inv_tau) + slope * max(1.0 + depth * inv_T, 0.0)
+
+
+@_jit()
+def _acc_poly(
+    px: Array,
+    py: Array,
+    pn: Array,
+    pb: Array,
+    pk: Any,
+    p: int,
+    par: Array,
+    slope: float,
+    out: Array,
+    su: Array,
+    dep: Array,
+) -> None:
+    """``out +=`` polygon ``p``'s ``o`` (eqs. 1, 2, 4) plus ``slope`` times its interior ramp, at every point."""
+    inv_T = 1.0 / par[P_T]
+    inv_tau = 1.0 / par[P_TAU]
+    K = pk[p]
+    for i in range(px.shape[0]):
+        su[i] = 0.0
+        dep[i] = np.inf
+    for k in range(K):
+        nx = pn[p, k, 0]
+        ny = pn[p, k, 1]
+        b0 = pb[p, k]
+        for i in range(px.shape[0]):
+            e = nx * px[i] + ny * py[i] + b0
+            su[i] += _sig(e * inv_T)
+            dep[i] = min(dep[i], e)
+    bias = K - 0.5
+    for i in range(px.shape[0]):
+        out[i] += _sig((su[i] - bias) * inv_tau) + slope * max(1.0 + dep[i] * inv_T, 0.0)
+
+
+@_jit()
+def _density(
+    px: Array,
+    py: Array,
+    npts: int,
+    circ: Array,
+    pn: Array,
+    pb: Array,
+    pk: Any,
+    par: Array,
+    slope: float,
+    out: Array,
+    su: Array,
+    dep: Array,
+) -> None:
+    """``out[:npts]`` = the density over every obstacle: ``g`` plus ``slope`` times the ramps."""
+    for i in range(npts):
+        out[i] = 0.0
+    for c in range(circ.shape[0]):
+        _acc_circle(px[:npts], py[:npts], circ, c, par, slope, out[:npts])
+    for p in range(pk.shape[0]):
+        _acc_poly(px[:npts], py[:npts], pn, pb, pk, p, par, slope, out[:npts], su[:npts], dep[:npts])
+
+
+@_jit(inline="always")
+def _diag2(par: Array) -> float:
+    return par[N_PAR]  # the map's diagonal squared, stored after the named parameters
+
+
+@_jit()
+def _refresh(
+    path: Array,
+    dirty: Any,
+    circ: Array,
+    pn: Array,
+    pb: Array,
+    pk: Any,
+    par: Array,
+    cache: Array,
+    gnode: Array,
+    rw: Array,
+    idx: Any,
+) -> None:
+    """Recompute, exactly, every cached value ``dirty`` marks.
+
+    ``gnode[i]`` is the paper's ``g`` at node ``i`` (for ``max(G)``), refreshed where ``dirty[i] & 1``;
+    ``cache[i]`` is segment ``i``'s mean density (line; node ``i`` to ``i + 1``) or node ``i``'s density
+    (mean, sum), refreshed where ``dirty[i] & 2``.
+    """
+    n = path.shape[0]
+    if circ.shape[0] + pk.shape[0] == 0:
+        return
+    mode = int(par[P_MODE])
+    m = int(par[P_SAMPLES]) if mode == 0 else 1
+    slope = par[P_SLOPE]
+    size = n * m
+    px = rw[0:size]
+    py = rw[size : 2 * size]
+    d = rw[2 * size : 3 * size]
+    su = rw[3 * size : 4 * size]
+    dep = rw[4 * size : 5 * size]
+    cnt = 0
+    for i in range(n):
+        if dirty[i] & 1:
+            idx[cnt] = i
+            px[cnt] = path[i, 0]
+            py[cnt] = path[i, 1]
+            cnt += 1
+    if cnt:
+        _density(px, py, cnt, circ, pn, pb, pk, par, 0.0, d, su, dep)
+        for k in range(cnt):
+            gnode[idx[k]] = d[k]
+    cnt = 0
+    last = n - 1 if mode == 0 else n
+    for i in range(last):
+        if dirty[i] & 2:
+            idx[cnt] = i
+            if mode == 0:
+                for q in range(m):
+                    t = (q + 0.5) / m
+                    px[cnt * m + q] = path[i, 0] + t * (path[i + 1, 0] - path[i, 0])
+                    py[cnt * m + q] = path[i, 1] + t * (path[i + 1, 1] - path[i, 1])
+            else:
+                px[cnt] = path[i, 0]
+                py[cnt] = path[i, 1]
+            cnt += 1
+    if cnt:
+        _density(px, py, cnt * m, circ, pn, pb, pk, par, slope, d, su, dep)
+        for k in range(cnt):
+            acc = 0.0
+            for q in range(m):
+                acc += d[k * m + q]
+            cache[idx[k]] = acc / m
+
+
+@_jit()
+def _refresh_size(n: int, par: Array) -> int:
+    return 5 * n * (int(par[P_SAMPLES]) if int(par[P_MODE]) == 0 else 1)
+
+
+@_jit()
+def _totals(path: Array, cache: Array, gnode: Array, par: Array, has_obstacles: bool, out: Array) -> None:
+    """(path, collision, total, max(G)) from the caches: ``out[0:4]``, summed as ``EnergyField.energies`` does."""
+    n = path.shape[0]
+    L = 0.0
+    for i in range(n - 1):
+        dx = path[i + 1, 0] - path[i, 0]
+        dy = path[i + 1, 1] - path[i, 1]
+        L += dx * dx + dy * dy
+    if par[P_PATHRAW] == 0.0:
+        L *= (n - 1) / _diag2(par)
+    mode = int(par[P_MODE])
+    ends = par[P_ENDS] != 0.0
+    first = 0 if ends else 1
+    last = n if ends else n - 1
+    C = 0.0
+    G = 0.0
+    if has_obstacles and n >= 2:
+        if mode == 0:
+            n_seg = n - 1
+            for s in range(n - 1):
+                C += cache[s] / n_seg
+        elif last > first:
+            acc = 0.0
+            for i in range(first, last):
+                acc += cache[i]
+            C = acc if mode == 2 else acc / (last - first)
+        if last > first:
+            G = gnode[first]
+            for i in range(first + 1, last):
+                G = max(G, gnode[i])
+    out[0] = L
+    out[1] = C
+    out[2] = L + par[P_WEIGHT] * C
+    out[3] = G
+
+
+@_jit()
+def _energies(path: Array, circ: Array, pn: Array, pb: Array, pk: Any, par: Array, out: Array) -> None:
+    """Exact (path, collision, total, max(G)) of ``path``: ``out[0:4]``."""
+    n = path.shape[0]
+    cache = np.zeros(n)
+    gnode = np.zeros(n)
+    dirty = np.full(n, 3, dtype=np.int8)
+    _refresh(path, dirty, circ, pn, pb, pk, par, cache, gnode, np.empty(_refresh_size(n, par)), np.empty(n, np.int64))
+    _totals(path, cache, gnode, par, circ.shape[0] + pk.shape[0] > 0, out)
+
+
+@_jit()
+def _keep(
+    x0: float,
+    y0: float,
+    x1: float,
+    y1: float,
+    circ: Array,
+    cut_r2: Array,
+    pn: Array,
+    pb: Array,
+    pk: Any,
+    cut: float,
+    slope: float,
+    keep: Any,
+) -> None:
+    """Which obstacles may vary over the box ``[x0, x1] x [y0, y1]`` (circles first, then polygons)."""
+    nc = circ.shape[0]
+    for c in range(nc):
+        ddx = max(max(x0 - circ[c, 0], circ[c, 0] - x1), 0.0)
+        ddy = max(max(y0 - circ[c, 1], circ[c, 1] - y1), 0.0)
+        keep[c] = ddx * ddx + ddy * ddy < cut_r2[c]
+    cxm = 0.5 * (x0 + x1)
+    cym = 0.5 * (y0 + y1)
+    hw = 0.5 * (x1 - x0)
+    hh = 0.5 * (y1 - y0)
+    for p in range(pk.shape[0]):
+        flat = True
+        outside = False
+        for k in range(pk[p]):
+            nx = pn[p, k, 0]
+            ny = pn[p, k, 1]
+            ec = nx * cxm + ny * cym + pb[p, k]
+            if abs(ec) - (abs(nx) * hw + abs(ny) * hh) < cut:
+                flat = False
+                break
+            if ec < 0.0:
+                outside = True
+        keep[nc + p] = not (flat and (outside or slope == 0.0))
+
+
+@_jit()
+def _sweep(
+    path: Array,
+    order: Any,
+    gstart: Any,
+    step: float,
+    bounds: Array,
+    tol: float,
+    circ: Array,
+    cut_r2: Array,
+    pn: Array,
+    pb: Array,
+    pk: Any,
+    par: Array,
+    cache: Array,
+    dirty: Any,
+    quiet: Any,
+    qstep: Array,
+    fw: Array,
+    keep: Any,
+    active: Any,
+) -> int:
+    """One FDS sweep: the groups of ``order`` (``gstart`` their bounds) one after the other, the nodes of a
+    group (never two neighbours) evaluated together, then moved; the number of nodes moved.
+
+    Without a cutoff the current position's terms come from ``cache`` and a move stores its new ones there;
+    with one, each node evaluates its five positions on its own obstacles and a move marks it ``dirty``.
+    A node is skipped when it was last evaluated at this step, did not move, and neither it nor a neighbour
+    has moved since: its decision is a function of those three positions and the step, so it stays "no".
+    """
+    n = path.shape[0]
+    nc = circ.shape[0]
+    nob = nc + pk.shape[0]
+    mode = int(par[P_MODE])
+    m = int(par[P_SAMPLES]) if mode == 0 else 1
+    w = par[P_WEIGHT]
+    slope = par[P_SLOPE]
+    cut = par[P_CUT]
+    exact = cut == np.inf
+    ends = par[P_ENDS] != 0.0
+    n_seg = max(n - 1, 1)
+    path_coef = 1.0 if par[P_PATHRAW] != 0.0 else (n - 1) / _diag2(par)
+    if mode == 0:
+        coll_coef = 1.0 / n_seg
+    elif mode == 2:
+        coll_coef = 1.0
+    else:
+        coll_coef = 1.0 / max(n if ends else n - 2, 1)
+    use_coll = nob > 0 and w > 0.0
+    j0 = 1 if exact else 0  # without a cutoff the current position's terms are cached
+    per = 2 * m if mode == 0 else 1  # points per position
+    P = (5 - j0) * per  # points per node
+    CH = keep.shape[0]  # nodes evaluated together at most (a chunk of a group)
+    L = CH * P
+    px = fw[0:L]
+    py = fw[L : 2 * L]
+    dens = fw[2 * L : 3 * L]
+    su = fw[3 * L : 4 * L]
+    dep = fw[4 * L : 5 * L]
+    o5 = 5 * L
+    qx = fw[o5 : o5 + 5 * CH].reshape((CH, 5))
+    qy = fw[o5 + 5 * CH : o5 + 10 * CH].reshape((CH, 5))
+    e = fw[o5 + 10 * CH : o5 + 15 * CH].reshape((CH, 5))
+    coll = fw[o5 + 15 * CH : o5 + 25 * CH].reshape((CH, 10))
+    ts = fw[o5 + 25 * CH : o5 + 25 * CH + m]
+    for q in range(m):
+        ts[q] = (q + 0.5) / m
+    dirx = (0.0, 1.0, 0.0, -1.0, 0.0)
+    diry = (0.0, 0.0, 1.0, 0.0, -1.0)
+    moved = 0
+    for g in range(gstart.shape[0] - 1):
+        G = 0
+        for oi in range(gstart[g], gstart[g + 1]):
+            i = order[oi]
+            if not (quiet[i] and qstep[i] == step):
+                active[G] = i
+                G += 1
+        for c0 in range(0, G, CH):
+            C = min(CH, G - c0)
+            for k in range(C):
+                i = active[c0 + k]
+                ax = path[i - 1, 0]
+                ay = path[i - 1, 1]
+                bx = path[i + 1, 0]
+                by = path[i + 1, 1]
+                for j in range(5):
+                    x = path[i, 0] + step * dirx[j]
+                    y = path[i, 1] + step * diry[j]
+                    qx[k, j] = x
+                    qy[k, j] = y
+                    e[k, j] = path_coef * ((x - ax) ** 2 + (y - ay) ** 2 + (bx - x) ** 2 + (by - y) ** 2)
+                if not use_coll:
+                    continue
+                base = k * P
+                for j in range(j0, 5):
+                    o = base + (j - j0) * per
+                    if mode == 0:
+                        for q in range(m):
+                            t = ts[q]
+                            px[o + q] = ax + t * (qx[k, j] - ax)
+                            py[o + q] = ay + t * (qy[k, j] - ay)
+                            px[o + m + q] = qx[k, j] + t * (bx - qx[k, j])
+                            py[o + m + q] = qy[k, j] + t * (by - qy[k, j])
+                    else:
+                        px[o] = qx[k, j]
+                        py[o] = qy[k, j]
+                if not exact:
+                    # The box holding both neighbours and the five positions: every sample lies in it.
+                    _keep(
+                        min(min(ax, bx), qx[k, 3]),
+                        min(min(ay, by), qy[k, 4]),
+                        max(max(ax, bx), qx[k, 1]),
+                        max(max(ay, by), qy[k, 2]),
+                        circ,
+                        cut_r2,
+                        pn,
+                        pb,
+                        pk,
+                        cut,
+                        slope,
+                        keep[k],
+                    )
+            if use_coll:
+                total = C * P
+                for t0 in range(total):
+                    dens[t0] = 0.0
+                for ob in range(nob):
+                    k = 0
+                    while k < C:  # runs of consecutive nodes that keep the obstacle: one loop each
+                        if not keep[k, ob]:
+                            k += 1
+                            continue
+                        k1 = k + 1
+                        while k1 < C and keep[k1, ob]:
+                            k1 += 1
+                        lo = k * P
+                        hi = k1 * P
+                        if ob < nc:
+                            _acc_circle(px[lo:hi], py[lo:hi], circ, ob, par, slope, dens[lo:hi])
+                        else:
+                            _acc_poly(
+                                px[lo:hi],
+                                py[lo:hi],
+                                pn,
+                                pb,
+                                pk,
+                                ob - nc,
+                                par,
+                                slope,
+                                dens[lo:hi],
+                                su[lo:hi],
+                                dep[lo:hi],
+                            )
+                        k = k1
+                for k in range(C):
+                    i = active[c0 + k]
+                    base = k * P
+                    if mode == 0:
+                        if exact:
+                            coll[k, 0] = cache[i - 1]
+                            coll[k, 1] = cache[i]
+                        for j in range(j0, 5):
+                            o = base + (j - j0) * per
+                            s0 = 0.0
+                            s1 = 0.0
+                            for q in range(m):
+                                s0 += dens[o + q]
+                                s1 += dens[o + m + q]
+                            coll[k, 2 * j] = s0 / m
+                            coll[k, 2 * j + 1] = s1 / m
+                        for j in range(5):
+                            e[k, j] += w * (coll[k, 2 * j] * coll_coef + coll[k, 2 * j + 1] * coll_coef)
+                    else:
+                        if exact:
+                            coll[k, 0] = cache[i]
+                        for j in range(j0, 5):
+                            coll[k, j] = dens[base + (j - j0)]
+                        for j in range(5):
+                            e[k, j] += w * coll_coef * coll[k, j]
+            for k in range(C):
+                i = active[c0 + k]
+                best = np.inf
+                jb = -1
+                for j in range(1, 5):
+                    x = qx[k, j]
+                    y = qy[k, j]
+                    if bounds[0] <= x <= bounds[2] and bounds[1] <= y <= bounds[3] and e[k, j] < best:
+                        best = e[k, j]
+                        jb = j
+                if not (jb > 0 and best < e[k, 0] - tol):
+                    quiet[i] = True
+                    qstep[i] = step
+                else:
+                    path[i, 0] = qx[k, jb]
+                    path[i, 1] = qy[k, jb]
+                    moved += 1
+                    quiet[i - 1] = False
+                    quiet[i] = False
+                    quiet[i + 1] = False
+                    dirty[i] |= 1  # its g, for max(G)
+                    if use_coll:
+                        if mode == 0:
+                            if exact:
+                                cache[i - 1] = coll[k, 2 * jb]
+                                cache[i] = coll[k, 2 * jb + 1]
+                            else:
+                                dirty[i - 1] |= 2
+                                dirty[i] |= 2
+                        elif exact:
+                            cache[i] = coll[k, jb]
+                        else:
+                            dirty[i] |= 2
+    return moved
+
+
+@_jit()
+def _iteration(
+    path: Array,
+    order: Any,
+    gstart: Any,
+    step: float,
+    bounds: Array,
+    tol: float,
+    circ: Array,
+    cut_r2: Array,
+    pn: Array,
+    pb: Array,
+    pk: Any,
+    par: Array,
+    par_t: Array,
+    same: bool,
+    cache: Array,
+    gnode: Array,
+    dirty: Any,
+    quiet: Any,
+    qstep: Array,
+    out: Array,
+    fw: Array,
+    keep: Any,
+    iw: Any,
+    rw: Array,
+) -> int:
+    """A sweep at the stage's field ``par``, then exact energies: ``out[0:4]`` at ``T`` (``par_t``), ``out[4:8]``
+    at the stage (path, collision, total, ``max(G)``)."""
+    moved = 0
+    for i in range(dirty.shape[0]):
+        dirty[i] = 0
+    if step > 0.0:
+        moved = _sweep(
+            path,
+            order,
+            gstart,
+            step,
+            bounds,
+            tol,
+            circ,
+            cut_r2,
+            pn,
+            pb,
+            pk,
+            par,
+            cache,
+            dirty,
+            quiet,
+            qstep,
+            fw,
+            keep,
+            iw,
+        )
+    _refresh(path, dirty, circ, pn, pb, pk, par, cache, gnode, rw, iw)
+    _totals(path, cache, gnode, par, circ.shape[0] + pk.shape[0] > 0, out[4:8])
+    if same:
+        for k in range(4):
+            out[k] = out[4 + k]
+    else:
+        _energies(path, circ, pn, pb, pk, par_t, out[0:4])
+    return moved
+
+
+#: Nodes of a group evaluated together at most (bounds the scratch memory).
+CHUNK = 256
+#: Stop when ten iterations together gained less than ``tolerance`` (as ``search.STALL_WINDOW``).
+STALL_WINDOW = 10
+C_FIXED, C_STEP, C_L0, C_MIN_STEP, C_ADAPTIVE, C_TOLERANCE, C_HALVINGS = range(7)
+
+
+@_jit()
+def _run(
+    path: Array,
+    order: Any,
+    gstart: Any,
+    bounds: Array,
+    tol: float,
+    circ: Array,
+    cut_r2: Array,
+    pn: Array,
+    pb: Array,
+    pk: Any,
+    par: Array,
+    par_t: Array,
+    same: bool,
+    cache: Array,
+    gnode: Array,
+    dirty: Any,
+    quiet: Any,
+    qstep: Array,
+    out: Array,
+    ctl: Array,
+    win: Array,
+    nt: Any,
+    snaps: Array,
+    recs: Array,
+) -> tuple[int, bool]:
+    """Up to ``len(snaps)`` iterations of one stage, as ``search._Descent.descend`` runs them.
+
+    Each leaves its path in ``snaps[k]`` and (total, path, collision at ``T``; step; moved) in ``recs[k]``.
+    ``ctl`` holds the step rule and the halvings so far, ``win``/``nt`` the stage's last totals (a ring) and
+    how many there have been.  Returns how many iterations ran and whether the stage converged.
+    """
+    W = STALL_WINDOW + 1
+    n = path.shape[0]
+    mode = int(par[P_MODE])
+    m = int(par[P_SAMPLES]) if mode == 0 else 1
+    CH = min(CHUNK, n)
+    fw = np.empty(5 * CH * (10 * m if mode == 0 else 5) + 25 * CH + m)
+    keep = np.ones((CH, circ.shape[0] + pk.shape[0]), dtype=np.bool_)
+    iw = np.empty(n, dtype=np.int64)
+    rw = np.empty(_refresh_size(n, par))
+    for k in range(snaps.shape[0]):
+        if ctl[C_FIXED] != 0.0:
+            step = ctl[C_STEP]
+        else:
+            step = out[7] * ctl[C_L0] * 0.5 ** ctl[C_HALVINGS]
+        moved = _iteration(
+            path,
+            order,
+            gstart,
+            step,
+            bounds,
+            tol,
+            circ,
+            cut_r2,
+            pn,
+            pb,
+            pk,
+            par,
+            par_t,
+            same,
+            cache,
+            gnode,
+            dirty,
+            quiet,
+            qstep,
+            out,
+            fw,
+            keep,
+            iw,
+            rw,
+        )
+        for i in range(path.shape[0]):
+            snaps[k, i, 0] = path[i, 0]
+            snaps[k, i, 1] = path[i, 1]
+        recs[k, 0] = out[2]
+        recs[k, 1] = out[0]
+        recs[k, 2] = out[1]
+        recs[k, 3] = step
+        recs[k, 4] = moved
+        win[nt[0] % W] = out[6]
+        nt[0] += 1
+        converged = False
+        if moved == 0:
+            if ctl[C_FIXED] == 0.0 and ctl[C_ADAPTIVE] != 0.0 and step >= ctl[C_MIN_STEP]:
+                ctl[C_HALVINGS] += 1.0
+            else:
+                converged = True
+        if not converged and ctl[C_TOLERANCE] > 0.0 and nt[0] > STALL_WINDOW:
+            last = win[(nt[0] - 1) % W]
+            converged = win[(nt[0] - 1 - STALL_WINDOW) % W] - last < ctl[C_TOLERANCE] * abs(last)
+        if converged:
+            return k + 1, True
+    return snaps.shape[0], False
+
+
+# -- the Python side ------------------------------------------------------------------------------------
+
+
+def comparison_bound(field: EnergyField, n_nodes: int) -> float:
+    """Largest error the cutoff can put into one compared (local) energy; 0 without a cutoff.
+
+    Every obstacle counted as if it were left out of the comparison: ``2·w·Σ_j ε_j / n_seg`` for the
+    line integral, ``w·coef·Σ_j ε_j`` for the node mean or sum.
+    """
+    s = field.settings
+    c = s.cutoff
+    if c is None or field.shapes.count == 0:
+        return 0.0
+    per_sample = float(obstacle_bounds(field).sum())
+    if s.collision_energy == "line":
+        return 2.0 * s.collision_weight * per_sample / max(n_nodes - 1, 1)
+    return s.collision_weight * field.collision_coefficient(n_nodes) * per_sample
+
+
+def obstacle_bounds(field: EnergyField) -> Array:
+    """``ε_j`` per obstacle (scenario order): how much its density can vary over a box it is left out of."""
+    s = field.settings
+    sh = field.shapes
+    c = s.cutoff if s.cutoff is not None else np.inf
+    tail = math.exp(-c) if np.isfinite(c) else 0.0
+    per_circle = tail / (4 * field.tau) if s.circle_form == "boundary" else tail
+    eps_c = np.full(len(sh.radii), per_circle)
+    eps_p = sh.edge_counts.astype(np.float64) * tail / (4 * field.tau)
+    return sh.to_scenario_order(eps_c, eps_p)
+
+
+@dataclass
+class KernelField:
+    """An :class:`EnergyField` as the kernel's arrays."""
+
+    circ: Array  # (C, 3): centre x, y, radius
+    cut_r2: Array  # (C,): a circle is kept for a box nearer than this (squared)
+    pn: Array  # (P, K, 2)
+    pb: Array  # (P, K)
+    pk: np.ndarray  # (P,) int64
+    par: Array  # (N_PAR + 1,)
+
+    @classmethod
+    def of(cls, field: EnergyField) -> KernelField:
+        cached = getattr(field, "_kernel_field", None)
+        if cached is not None:
+            return cached  # type: ignore[no-any-return]
+        s = field.settings
+        sh = field.shapes
+        circ = np.ascontiguousarray(np.column_stack([sh.centers, sh.radii]).reshape(-1, 3))
+        c = s.cutoff if s.cutoff is not None else np.inf
+        cut = c * field.T
+        r = sh.radii
+        U, tau = field.unit, field.tau
+        if not np.isfinite(c):
+            reach = np.full(len(r), np.inf)
+        elif s.circle_form == "boundary":
+            reach = r + cut
+        else:
+            # (u - 0.5)/tau <= -c  <=>  d^2 >= U r - U^2 (0.5 - c tau)   (literal)
+            #                       <=>  d^2 >= r^2 - U^2 (0.5 - c tau)  (squared)
+            a = U * r if s.circle_form == "literal" else r * r
+            reach = np.sqrt(np.maximum(a - U * U * (0.5 - c * tau), 0.0))
+            if s.interior_slope > 0:
+                reach = np.maximum(reach, r + field.T)  # the ramp is exactly zero farther than T outside
+        cut_r2 = np.where(np.isfinite(reach), reach * reach, np.inf)
+        par = np.zeros(N_PAR + 1)
+        par[P_T] = field.T
+        par[P_TAU] = field.tau
+        par[P_UNIT] = field.unit
+        par[P_FORM] = FORMS[s.circle_form]
+        par[P_SLOPE] = s.interior_slope
+        par[P_WEIGHT] = s.collision_weight
+        par[P_MODE] = MODES[s.collision_energy]
+        par[P_SAMPLES] = field.samples
+        par[P_ENDS] = 1.0 if s.endpoints_in_G else 0.0
+        par[P_CUT] = cut
+        par[P_PATHRAW] = 1.0 if s.path_energy == "raw" else 0.0
+        par[N_PAR] = field.diagonal**2
+        kf = cls(
+            circ=circ,
+            cut_r2=np.ascontiguousarray(cut_r2, dtype=np.float64),
+            pn=np.ascontiguousarray(sh.normals),
+            pb=np.ascontiguousarray(sh.offsets),
+            pk=np.ascontiguousarray(sh.edge_counts, dtype=np.int64),
+            par=par,
+        )
+        field._kernel_field = kf  # type: ignore[attr-defined]
+        return kf
+
+
+def order_of(n: int, order: str) -> tuple[np.ndarray, np.ndarray]:
+    """The free nodes in the order a sweep visits them, and where each group starts (and the last ends)."""
+    free = np.arange(1, n - 1, dtype=np.int64)
+    if order == "red-black":
+        odd, even = free[0::2], free[1::2]
+        return np.ascontiguousarray(np.concatenate([odd, even])), np.array([0, len(odd), len(free)], dtype=np.int64)
+    return free, np.arange(len(free) + 1, dtype=np.int64)
+
+
+class State:
+    """One stage of a descent in the kernel: the field's arrays, exact caches and the step rule's state."""
+
+    def __init__(
+        self,
+        search: EnergyField,
+        field: EnergyField,
+        path: Array,
+        bounds: Array,
+        tol: float,
+        min_step: float,
+    ) -> None:
+        s = field.settings
+        self.search = search
+        self.field = field
+        self.ks = KernelField.of(search)
+        self.kt = KernelField.of(field)
+        n = len(path)
+        self.order, self.gstart = order_of(n, s.order)
+        self.bounds = np.ascontiguousarray(bounds, dtype=np.float64)
+        self.tol = float(tol)
+        self.cache = np.zeros(n)
+        self.gnode = np.zeros(n)
+        self.dirty = np.full(n, 3, dtype=np.int8)
+        self.quiet = np.zeros(n, dtype=np.bool_)
+        self.qstep = np.zeros(n)
+        self.out = np.zeros(8)
+        self.ctl = np.array(
+            [
+                1.0 if s.step_mode == "fixed" else 0.0,
+                search.step,
+                search.l0,
+                min_step,
+                1.0 if s.adaptive_step else 0.0,
+                s.tolerance,
+                0.0,
+            ]
+        )
+        self.win = np.zeros(STALL_WINDOW + 1)
+        self.nt = np.zeros(1, dtype=np.int64)
+        k = self.ks
+        _refresh(
+            path,
+            self.dirty,
+            k.circ,
+            k.pn,
+            k.pb,
+            k.pk,
+            k.par,
+            self.cache,
+            self.gnode,
+            np.empty(_refresh_size(n, k.par)),
+            np.empty(n, dtype=np.int64),
+        )
+        _totals(path, self.cache, self.gnode, k.par, search.shapes.count > 0, self.out[4:8])
+        self.win[0] = self.out[6]
+        self.nt[0] = 1
+
+    def run(self, path: Array, iterations: int) -> tuple[Array, Array, bool]:
+        """Up to ``iterations`` iterations in place: the path after each, their records, whether it converged."""
+        n = len(path)
+        snaps = np.empty((iterations, n, 2))
+        recs = np.empty((iterations, 5))
+        ks = self.ks
+        count, converged = _run(
+            path,
+            self.order,
+            self.gstart,
+            self.bounds,
+            self.tol,
+            ks.circ,
+            ks.cut_r2,
+            ks.pn,
+            ks.pb,
+            ks.pk,
+            ks.par,
+            self.kt.par,
+            self.search is self.field,
+            self.cache,
+            self.gnode,
+            self.dirty,
+            self.quiet,
+            self.qstep,
+            self.out,
+            self.ctl,
+            self.win,
+            self.nt,
+            snaps,
+            recs,
+        )
+        return snaps[:count], recs[:count], bool(converged)
+
+
+def energies(field: EnergyField, path: Array) -> tuple[float, float, float, float]:
+    """(path, collision, total, max(G)) of ``path``, exact, by the kernel."""
+    k = KernelField.of(field)
+    out = np.empty(4)
+    _energies(np.ascontiguousarray(path, dtype=np.float64), k.circ, k.pn, k.pb, k.pk, k.par, out)
+    return float(out[0]), float(out[1]), float(out[2]), float(out[3])
+
+
+_compile_seconds: float | None = None
+
+
+def warm_up() -> float:
+    """Compile (or load from the cache) every kernel; the seconds it took, once per process."""
+    global _compile_seconds
+    if _compile_seconds is not None or not ENABLED:
+        return _compile_seconds or 0.0
+    from .scenario import Scenario
+
+    t0 = time.perf_counter()
+    sc = Scenario.model_validate(
+        {
+            "bounds": {"xmin": 0, "xmax": 10, "ymin": 0, "ymax": 10},
+            "start": [0, 0],
+            "goal": [10, 10],
+            "obstacles": [
+                {"type": "circle", "center": [5, 5], "radius": 1},
+                {"type": "rectangle", "center": [2, 7], "size": [1, 1]},
+            ],
+            "planner": {"nodes": 6},
+        }
+    )
+    from .energy import EnergyField
+
+    bounds = np.array([0.0, 0.0, 10.0, 10.0])
+    for mode in ("line", "mean"):
+        f = EnergyField(sc, sc.planner.model_copy(update={"collision_energy": mode}))
+        path = np.linspace([0.0, 0.0], [10.0, 10.0], 6)
+        State(f, f.with_temperature(0.5), path, bounds, 1e-12, 1e-4).run(path, 2)
+        energies(f, path)
+    _compile_seconds = time.perf_counter() - t0
+    return _compile_seconds
