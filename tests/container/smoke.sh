@@ -65,6 +65,16 @@ while IFS= read -r line; do
     printf '%s\n' "${README_LINES[@]}" | grep -qxF "$line" || die "README.md's '$line' is not run by this test"
 done < <(grep -E '^docker ' README.md)
 
+# One run at a time on a machine: runs in parallel would share the cache, host
+# port 8080 and podman's default bridge (each with its own IP allocations).
+CACHE=${FDS_CONTAINER_CACHE:-/var/cache/fds-container}
+mkdir -p "$CACHE"
+exec 9>"$CACHE/lock"
+if ! flock -n 9; then
+    say "another container smoke test runs on this machine: waiting for it (at most 20 min)"
+    flock -w 1200 9 || die "could not lock $CACHE/lock"
+fi
+
 # ---------------------------------------------------------------- the tools
 PKGS=(podman runc conmon netavark aardvark-dns iptables catatonit slirp4netns uidmap fuse-overlayfs
     debootstrap debian-archive-keyring ca-certificates util-linux tar)
@@ -74,8 +84,8 @@ for p in "${PKGS[@]}"; do
 done
 if [ "${#missing[@]}" -gt 0 ]; then
     say "installing with apt: ${missing[*]}"
-    timeout 300 apt-get update -qq || die "apt-get update failed"
-    DEBIAN_FRONTEND=noninteractive timeout 600 apt-get install -y -qq --no-install-recommends "${missing[@]}" \
+    timeout 300 apt-get -o DPkg::Lock::Timeout=240 update -qq || die "apt-get update failed"
+    DEBIAN_FRONTEND=noninteractive timeout 600 apt-get -o DPkg::Lock::Timeout=240 install -y -qq --no-install-recommends "${missing[@]}" \
         >/dev/null || die "apt-get install ${missing[*]} failed"
 fi
 PYTHON=${PYTHON:-python3}
@@ -113,7 +123,8 @@ EOF
 pm() {
     local t=$1
     shift
-    timeout --kill-after=10 "$t" podman "$@" 2> >(grep -v 'unable to get systemd connection' >&2)
+    # (9>&-: podman's conmon must not inherit the lock and outlive this script)
+    timeout --kill-after=10 "$t" podman "$@" 9>&- 2> >(grep -v 'unable to get systemd connection' >&2)
 }
 cleanup() {
     local rc=$?
@@ -143,9 +154,7 @@ case $BASE in
 esac
 [[ $BASE == python:3.11-slim* ]] || die "Dockerfile's base is $BASE, the stand-in is made for python:3.11-slim*"
 
-CACHE=${FDS_CONTAINER_CACHE:-/var/cache/fds-container}
 MIRROR=${FDS_DEBIAN_MIRROR:-http://deb.debian.org/debian}
-mkdir -p "$CACHE"
 ROOTFS_RECIPE="debootstrap --variant=minbase --include=python3,python3-venv bookworm $MIRROR $(uname -m)"
 ROOTFS_KEY=$(printf '%s' "$ROOTFS_RECIPE" | sha256sum | cut -c1-16)
 STANDIN_KEY=$( (
@@ -156,8 +165,6 @@ ROOTFS_TAR=$CACHE/rootfs-bookworm-$ROOTFS_KEY.tar
 STANDIN_TAR=$CACHE/standin-$STANDIN_KEY.tar
 
 T=$(date +%s)
-exec 9>"$CACHE/lock"
-timeout 1200 flock 9 || die "could not lock $CACHE"
 if [ -s "$STANDIN_TAR" ]; then
     say "stand-in $BASE_REF from the cache ($STANDIN_TAR)"
     pm 300 load -q -i "$STANDIN_TAR" >/dev/null || die "podman load $STANDIN_TAR failed"
@@ -184,16 +191,16 @@ else
     pm 300 save -q --format docker-archive -o "$STANDIN_TAR.part" "$BASE_REF" && mv "$STANDIN_TAR.part" "$STANDIN_TAR"
     pm 60 rmi "localhost/fds-standin-rootfs:$ROOTFS_KEY" >/dev/null
 fi
-flock -u 9
 pm 30 image exists "$BASE_REF" || die "no $BASE_REF after setting up the stand-in"
 say "stand-in base ready in $(elapsed "$T")"
 
 # `docker` as the README uses it, on podman.  build: never pulls (the base is the
 # stand-in), docker image format (OCI would drop HEALTHCHECK).  run: a server
 # (-p given) runs detached under a name; host port 8080 if free, else another.
+free_port() { "$PYTHON" -c 'import socket; s = socket.socket(); s.bind(("0.0.0.0", 0)); print(s.getsockname()[1])'; }
 HOST_PORT=8080
-if ! "$PYTHON" -c 'import socket,sys; s=socket.socket(); s.bind(("0.0.0.0", 8080))' 2>/dev/null; then
-    HOST_PORT=$("$PYTHON" -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+if ! "$PYTHON" -c 'import socket; s = socket.socket(); s.bind(("0.0.0.0", 8080))' 2>/dev/null; then
+    HOST_PORT=$(free_port)
     say "host port 8080 is taken here: publishing on $HOST_PORT instead"
 fi
 NAME=""
@@ -203,11 +210,28 @@ docker() {
     case $sub in
     build) pm 900 build --pull=never --format docker "$@" ;;
     run)
-        local args=()
-        for a in "$@"; do args+=("${a/#8080:8080/$HOST_PORT:8080}"); done
+        local args=() try
         if [[ " $* " == *" -p "* ]]; then
-            pm 60 run -d --name "$NAME" "${args[@]}" >/dev/null || die "podman run failed"
+            for try in 1 2 3; do
+                args=()
+                for a in "$@"; do args+=("${a/#8080:8080/$HOST_PORT:8080}"); done
+                # (podman itself, not pm: its stderr must be in the file before grep reads it)
+                if timeout --kill-after=10 60 podman run -d --name "$NAME" "${args[@]}" 9>&- >/dev/null 2>"$WORK/run.err"
+                then
+                    grep -v 'unable to get systemd connection' "$WORK/run.err" >&2 || true
+                    return 0
+                fi
+                grep -v 'unable to get systemd connection' "$WORK/run.err" >&2 || true
+                if ! grep -q 'address already in use' "$WORK/run.err" || [ "$try" = 3 ]; then
+                    die "podman run failed"
+                fi
+                # someone took the port since we looked: another one
+                pm 30 rm -f "$NAME" >/dev/null 2>&1 || true
+                HOST_PORT=$(free_port)
+                say "host port taken meanwhile: publishing on $HOST_PORT instead"
+            done
         else
+            for a in "$@"; do args+=("${a/#8080:8080/$HOST_PORT:8080}"); done
             pm 120 run "${args[@]}"
         fi
         ;;
@@ -310,10 +334,9 @@ EOF
 chmod 755 "$WORK/readme/scenes" && chmod 644 "$WORK/readme/scenes/my-scene.json"
 NAME=fds-smoke-scenario
 say "$README_SCENARIO"
-(
-    cd "$WORK/readme"
-    docker run -p 8080:8080 -v "$PWD/scenes:/scenes:ro" fds-planner serve --scenario /scenes/my-scene.json
-)
+cd "$WORK/readme"
+docker run -p 8080:8080 -v "$PWD/scenes:/scenes:ro" fds-planner serve --scenario /scenes/my-scene.json
+cd "$ROOT"
 wait_http || {
     pm 30 logs "$NAME" >&2
     die "no HTTP 200 with the mounted scenario"
