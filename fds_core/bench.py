@@ -1,31 +1,63 @@
 """``fds bench``: how fast the planners converge, measured, never asserted.
 
 Every figure is a median over repeats taken in one run, so ratios between
-planners are fair on a shared, noisy machine.  Cases: ``paper-static`` with
-the paper's three settings, and a generated 30-obstacle, 200-node scene.
-For each: the default FDS planner, the literal reference loop on the same
-energy (skipped where it would take more than ~30 s), and gradient descent
-(the paper's refs. [6, 7]).  ``app.bench`` adds the visualiser's figures.
+planners are fair on a shared, noisy machine.  Cases:
+
+* ``paper-static`` with the paper's three settings (λ = 0.05, λ = 0.03,
+  l̂ = max(G)·1) and a generated 30-obstacle, 200-node scene: the default
+  FDS planner; the literal reference loop on the same energy (skipped where
+  it would take more than ~30 s) and the speed ratio; gradient descent on
+  the same energy (the paper's refs. [6, 7]); and the optimum, scipy's
+  L-BFGS-B with the analytic gradient (:func:`energy_gradient`) from the
+  same start, for the quality ratios final energy / optimum;
+* a sweep over ``N`` nodes x ``M`` obstacles (circles and rectangles,
+  alternating, fixed seed): the FDS planner, the reference where it is cheap
+  (estimated under :data:`SWEEP_REFERENCE_BUDGET_S`), and the exponents of
+  the cost per iteration fitted in ``N`` and in ``M``; the largest ``N`` once
+  more with the cutoff (``PlannerSettings.cutoff``) to show what it saves.
+
+``app.bench`` adds the visualiser's figures (replan latency, frames per
+second, memory per session).
 """
 
 from __future__ import annotations
 
+import math
 import statistics
 import sys
 import time
-from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
 from functools import partial
+from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from . import kernel
+from .energy import EnergyField
+from .geometry import Array
 from .gradient import gradient_plan
 from .reference import reference_plan
 from .scenario import Scenario, load_scenario
 from .scenes import random_scene
-from .search import PlanResult, plan
+from .search import PlanResult, initial_path, plan
 
 Progress = Callable[[str], None] | None
+
 REFERENCE_BUDGET_S = 30.0
+SWEEP_REFERENCE_BUDGET_S = 4.0
+SWEEP_N = (50, 100, 200, 400, 800, 1600)
+SWEEP_M = (1, 10, 30, 100)
+#: The cutoff the sweep's extra rows use (a multiple of T; see fds_core.kernel).
+BENCH_CUTOFF = 12.0
+
+TARGETS = {
+    "paper_static_ms": 2.0,
+    "reference_ratio_30x200": 100.0,
+    "big_case_ms": 200.0,
+    "quality_ratio_paper_static": 1.02,
+}
 
 
 @dataclass
@@ -38,6 +70,10 @@ class Run:
     ms_per_iteration: float
     final_energy: float
     collision_free: bool
+    nodes: int = 0
+    obstacles: int = 0
+    estimated: bool = False  # the reference's time extrapolated from its first iterations (it was not run out)
+    times_ms: list[float] = field(default_factory=list)
 
 
 def timed(
@@ -53,10 +89,22 @@ def timed(
     return result, times
 
 
-def _run(case: str, name: str, fn: Callable[[], PlanResult], **kw: Any) -> Run:
+def _run(case: str, name: str, sc: Scenario, fn: Callable[[], PlanResult], **kw: Any) -> Run:
     r, times = timed(fn, **kw)
     med = statistics.median(times)
-    return Run(case, name, med, len(times), r.iterations, med / max(r.iterations, 1), r.final_energy, r.collision_free)
+    return Run(
+        case,
+        name,
+        med,
+        len(times),
+        r.iterations,
+        med / max(r.iterations, 1),
+        r.final_energy,
+        r.collision_free,
+        nodes=sc.planner.nodes,
+        obstacles=len(sc.obstacles),
+        times_ms=[round(t, 4) for t in times],
+    )
 
 
 def cases() -> list[tuple[str, Scenario]]:
@@ -69,29 +117,198 @@ def cases() -> list[tuple[str, Scenario]]:
     ]
 
 
+def sweep_cases(ns: Sequence[int] = SWEEP_N, ms: Sequence[int] = SWEEP_M) -> list[tuple[str, Scenario]]:
+    return [(f"N={n}, M={m}", random_scene(m, n)) for m in ms for n in ns]
+
+
 def reference_settings(sc: Scenario) -> Scenario:
     """The default planner's energy with the literal loop's own rules (sequential, no additions)."""
     return sc.with_planner(order="sequential", tolerance=0.0, adaptive_step=False, symmetry_break=False, continuation=0)
 
 
-def planner_runs(progress: Progress = None) -> list[Run]:
-    runs: list[Run] = []
-    for case, sc in cases():
-        _say(progress, f"bench: {case}: fds")
-        fds = _run(case, "fds", partial(plan, sc))
-        runs.append(fds)
-        _say(progress, f"bench: {case}: gradient descent")
-        runs.append(_run(case, "gradient", partial(gradient_plan, sc)))
-        ref_sc = reference_settings(sc)
-        # The literal loop evaluates the whole path per candidate: estimate before committing to it.
+def _reference(case: str, sc: Scenario, fds: Run, budget_s: float, progress: Progress) -> Run:
+    """The literal loop on ``sc``'s energy: run out when its estimate fits ``budget_s``, else extrapolated."""
+    ref_sc = reference_settings(sc)
+    # The literal loop evaluates the whole path five times per node.  Time one evaluation first; where even
+    # one iteration would be long, extrapolate from that, else time the loop's first iteration.
+    f = EnergyField(ref_sc)
+    path = initial_path(f, ref_sc.planner.nodes)
+    t0 = time.perf_counter()
+    for _ in range(3):
+        f.total(path)
+    per_it = (time.perf_counter() - t0) / 3 * 1000 * 5 * max(ref_sc.planner.nodes - 2, 1)
+    if per_it / 1000 < min(budget_s, 2.0):
         probe = reference_plan(ref_sc.with_planner(max_iterations=1))
-        estimate_s = probe.elapsed_ms / 1000 * max(fds.iterations, 1)
-        if estimate_s > REFERENCE_BUDGET_S:
-            _say(progress, f"bench: {case}: reference skipped (estimated {estimate_s:.0f} s)")
-            continue
-        _say(progress, f"bench: {case}: reference (literal loop, ~{estimate_s:.1f} s)")
-        runs.append(_run(case, "reference", partial(reference_plan, ref_sc), min_total_s=0.0, max_repeats=1))
-    return runs
+        per_it = probe.elapsed_ms / max(probe.iterations, 1)
+    estimate_s = per_it / 1000 * max(fds.iterations, 1)
+    if estimate_s > budget_s:
+        _say(progress, f"{case}: reference extrapolated (~{estimate_s:.0f} s to run out)")
+        ms = per_it * max(fds.iterations, 1)
+        n, m = sc.planner.nodes, len(sc.obstacles)
+        return Run(case, "reference", ms, 1, fds.iterations, per_it, float("nan"), False, n, m, estimated=True)
+    _say(progress, f"{case}: reference (literal loop, ~{estimate_s:.1f} s)")
+    return _run(case, "reference", sc, partial(reference_plan, ref_sc), min_total_s=0.0, max_repeats=1)
+
+
+# -- the optimum: L-BFGS on the same energy, with its analytic gradient ------------------------------------
+
+
+def _density_gradient(f: EnergyField, pts: Array, with_ramp: bool = True) -> tuple[Array, Array]:
+    """The density (``g`` plus the ramps) at each point and its gradient: (n,), (n, 2)."""
+    s = f.settings
+    sh = f.shapes
+    n = len(pts)
+    dens = np.zeros(n)
+    grad = np.zeros((n, 2))
+    slope = s.interior_slope if with_ramp else 0.0
+    if len(sh.radii):
+        diff = pts[:, None, :] - sh.centers[None]  # (n, C, 2)
+        d2 = (diff**2).sum(-1)
+        d = np.sqrt(d2)
+        unit_dir = diff / np.where(d > 0, d, 1.0)[..., None]  # ∇d
+        r = sh.radii[None]
+        if s.circle_form == "boundary":
+            u = _sig((r - d) / f.T)
+            du = (-u * (1 - u) / f.T)[..., None] * unit_dir
+        else:
+            u = r / f.unit - d2 / f.unit**2 if s.circle_form == "literal" else (r**2 - d2) / f.unit**2
+            du = (-2.0 / f.unit**2) * diff
+        o = _sig((u - 0.5) / f.tau)
+        dens += o.sum(-1)
+        grad += ((o * (1 - o) / f.tau)[..., None] * du).sum(1)
+        if slope > 0:
+            ramp = 1.0 + (r - d) / f.T
+            on = ramp > 0
+            dens += slope * np.where(on, ramp, 0.0).sum(-1)
+            grad += (np.where(on, -slope / f.T, 0.0)[..., None] * unit_dir).sum(1)
+    if len(sh.edge_counts):
+        e = np.einsum("nd,pkd->npk", pts, sh.normals) + sh.offsets[None]  # (n, P, K)
+        u = _sig(e / f.T)
+        o = _sig((u.sum(-1) - (sh.normals.shape[1] - 0.5)) / f.tau)  # (n, P)
+        du = np.einsum("npk,pkd->npd", u * (1 - u) / f.T, sh.normals)
+        dens += o.sum(-1)
+        grad += ((o * (1 - o) / f.tau)[..., None] * du).sum(1)
+        if slope > 0:
+            k = e.argmin(-1)  # the edge that sets the depth
+            depth = np.take_along_axis(e, k[..., None], -1)[..., 0]
+            ramp = 1.0 + depth / f.T
+            on = ramp > 0
+            dens += slope * np.where(on, ramp, 0.0).sum(-1)
+            nk = sh.normals[np.arange(len(sh.edge_counts))[None], k]  # (n, P, 2)
+            grad += (np.where(on, slope / f.T, 0.0)[..., None] * nk).sum(1)
+    return dens, grad
+
+
+def _sig(x: Array) -> Array:
+    with np.errstate(over="ignore"):
+        return 1.0 / (1.0 + np.exp(-x))  # type: ignore[no-any-return]
+
+
+def energy_gradient(f: EnergyField, path: Array) -> tuple[float, Array]:
+    """The total energy of ``path`` and its gradient with respect to every node: (float, (n, 2)).
+
+    Analytic: eq. (7)'s springs, and the collision energy's samples (line: each sample's density gradient
+    shared between its segment's two ends by its position ``t``; mean and sum: at the counted nodes).
+    """
+    s = f.settings
+    n = len(path)
+    coef = f.path_coefficient(n)
+    dp = np.diff(path, axis=0)
+    L = coef * float((dp**2).sum())
+    grad = np.zeros_like(path)
+    grad[:-1] -= 2 * coef * dp
+    grad[1:] += 2 * coef * dp
+    C = 0.0
+    if f.shapes.count and n >= 2:
+        w = s.collision_weight
+        if s.collision_energy == "line":
+            m = f.samples
+            t = (np.arange(m) + 0.5) / m
+            A, B = path[:-1], path[1:]
+            pts = (A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]).reshape(-1, 2)
+            dens, g = _density_gradient(f, pts)
+            scale = 1.0 / (m * (n - 1))
+            C = float(dens.sum() * scale)
+            g = g.reshape(n - 1, m, 2) * scale
+            grad[:-1] += w * ((1 - t)[None, :, None] * g).sum(1)
+            grad[1:] += w * (t[None, :, None] * g).sum(1)
+        else:
+            lo, hi = (0, n) if s.endpoints_in_G else (1, n - 1)
+            if hi > lo:
+                dens, g = _density_gradient(f, path[lo:hi])
+                cc = f.collision_coefficient(n)
+                C = cc * float(dens.sum())
+                grad[lo:hi] += w * cc * g
+    return L + s.collision_weight * C, grad
+
+
+def optimum(sc: Scenario) -> dict[str, Any] | None:
+    """L-BFGS-B on the FDS planner's energy at ``T``, from its initial path, inside the bounds; None without scipy."""
+    try:
+        from scipy.optimize import minimize
+    except ImportError:
+        return None
+    f = EnergyField(sc)
+    start = initial_path(f, sc.planner.nodes)
+    ends = start[[0, -1]]
+    b = sc.bounds
+
+    def fun(x: Array) -> tuple[float, Array]:
+        path = np.vstack([ends[:1], x.reshape(-1, 2), ends[1:]])
+        e, g = energy_gradient(f, path)
+        return e, g[1:-1].ravel()
+
+    bounds = [(b.xmin, b.xmax), (b.ymin, b.ymax)] * (len(start) - 2)
+    t0 = time.perf_counter()
+    res = minimize(fun, start[1:-1].ravel(), jac=True, method="L-BFGS-B", bounds=bounds, options={"maxiter": 20000})
+    ms = (time.perf_counter() - t0) * 1000
+    path = np.vstack([ends[:1], res.x.reshape(-1, 2), ends[1:]])
+    from .geometry import path_clearance
+
+    return {
+        "energy": float(f.total(path)),
+        "ms": ms,
+        "iterations": int(res.nit),
+        "collision_free": bool(path_clearance(f.shapes, path) > 0),
+        "message": str(res.message),
+    }
+
+
+# -- running it all ------------------------------------------------------------------------------------------
+
+
+class Bar:
+    """A progress bar on stderr (a line per step when stderr is not a terminal)."""
+
+    def __init__(self, total: int, stream: Any = None) -> None:
+        self.total = max(total, 1)
+        self.done = 0
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.t0 = time.perf_counter()
+
+    def __call__(self, message: str) -> None:
+        self.show(message)
+
+    def show(self, message: str) -> None:
+        width = 24
+        filled = int(width * self.done / self.total)
+        bar = "#" * filled + "-" * (width - filled)
+        line = f"[{bar}] {self.done}/{self.total} {time.perf_counter() - self.t0:5.0f} s  {message}"
+        if self.tty:
+            self.stream.write("\r" + line[:118].ljust(118))
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def step(self, message: str = "") -> None:
+        self.done += 1
+        self.show(message)
+
+    def close(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
 
 
 def _say(progress: Progress, msg: str) -> None:
@@ -99,35 +316,319 @@ def _say(progress: Progress, msg: str) -> None:
         progress(msg)
 
 
-def table(runs: list[Run]) -> str:
-    head = "| case | planner | median ms | repeats | iterations | ms / iteration | final energy | collision-free |"
-    lines = [head, "| --- | --- | ---: | ---: | ---: | ---: | ---: | --- |"]
-    for r in runs:
-        lines.append(
-            f"| {r.case} | {r.planner} | {r.median_ms:.1f} | {r.repeats} | {r.iterations} | {r.ms_per_iteration:.3f}"
-            f" | {r.final_energy:.4f} | {'yes' if r.collision_free else 'no'} |"
-        )
-    ratios = speed_ratios(runs)
-    if ratios:
-        lines += ["", "| case | reference ms / fds ms |", "| --- | ---: |"]
-        lines += [f"| {case} | {ratio:.1f}× |" for case, ratio in ratios.items()]
-    return "\n".join(lines)
+def run(
+    progress: Progress = None,
+    sweep_n: Sequence[int] = SWEEP_N,
+    sweep_m: Sequence[int] = SWEEP_M,
+    main_cases: Sequence[tuple[str, Scenario]] | None = None,
+) -> dict[str, Any]:
+    """Every measurement; the JSON object ``fds bench --json`` prints under ``"planner"``."""
+    main = list(cases() if main_cases is None else main_cases)
+    sweep = sweep_cases(sweep_n, sweep_m)
+    big_n = max(sweep_n) if sweep_n else 0
+    cut_cases = [(f"N={big_n}, M={m}, cutoff={BENCH_CUTOFF:g}", random_scene(m, big_n)) for m in sweep_m]
+    bar = Bar(len(main) + len(sweep) + len(cut_cases) + 1) if progress is not None else None
+    say: Progress = bar if bar is not None else None
+
+    def step(msg: str) -> None:
+        if bar is not None:
+            bar.step(msg)
+
+    _say(say, "compiling the kernel" if kernel.ENABLED else "numpy planner (numba not installed)")
+    compile_s = kernel.warm_up()
+    step("kernel ready")
+    runs: list[Run] = []
+    optima: dict[str, Any] = {}
+    for case, sc in main:
+        _say(say, f"{case}: fds")
+        fds = _run(case, "fds", sc, partial(plan, sc), min_total_s=0.5, max_repeats=15)
+        runs.append(fds)
+        _say(say, f"{case}: gradient descent")
+        runs.append(_run(case, "gradient", sc, partial(gradient_plan, sc), min_total_s=0.3, max_repeats=3))
+        runs.append(_reference(case, sc, fds, REFERENCE_BUDGET_S, say))
+        _say(say, f"{case}: L-BFGS optimum")
+        opt = optimum(sc)
+        if opt is not None:
+            optima[case] = opt
+        step(case)
+    for case, sc in sweep:
+        _say(say, f"sweep {case}")
+        fds = _run(case, "fds", sc, partial(plan, sc), min_total_s=0.3, max_repeats=5)
+        runs.append(fds)
+        runs.append(_reference(case, sc, fds, SWEEP_REFERENCE_BUDGET_S, say))
+        step(case)
+    for case, sc in cut_cases:
+        _say(say, f"sweep {case}")
+        cut_sc = sc.with_planner(cutoff=BENCH_CUTOFF)
+        runs.append(_run(case, "fds+cutoff", cut_sc, partial(plan, cut_sc), min_total_s=0.3, max_repeats=3))
+        step(case)
+    if bar is not None:
+        bar.close()
+    out: dict[str, Any] = {
+        "machine": {
+            "python": sys.version.split()[0],
+            "numpy": np.__version__,
+            "kernel": "numba " + kernel.numba.__version__ if kernel.ENABLED else "numpy",
+            "time": time.strftime("%Y-%m-%d %H:%M:%S"),
+        },
+        "kernel_compile_s": compile_s,
+        "planner": [_clean(asdict(r)) for r in runs],
+        "speed_ratio_reference_over_fds": speed_ratios(runs),
+        "speed_ratio_per_iteration": speed_ratios(runs, per_iteration=True),
+        "optimum": optima,
+        "quality": quality(runs, optima),
+        "exponents": exponents(runs),
+        "cutoff": {"value": BENCH_CUTOFF, "saving": cutoff_saving(runs)},
+    }
+    out["targets"] = targets(out, runs)
+    out["markdown"] = markdown(out, runs)
+    return out
 
 
-def speed_ratios(runs: list[Run]) -> dict[str, float]:
+def _clean(d: dict[str, Any]) -> dict[str, Any]:
+    """JSON-safe: NaN becomes null."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+def speed_ratios(runs: list[Run], per_iteration: bool = False) -> dict[str, float]:
+    """Reference / fds, in time to converge (only where the reference ran out) or per iteration."""
     out: dict[str, float] = {}
     for r in runs:
-        if r.planner == "reference":
-            fds = next(x for x in runs if x.case == r.case and x.planner == "fds")
+        if r.planner != "reference" or (r.estimated and not per_iteration):
+            continue
+        fds = next(x for x in runs if x.case == r.case and x.planner == "fds")
+        if per_iteration:
+            out[r.case] = r.ms_per_iteration / fds.ms_per_iteration
+        else:
             out[r.case] = r.median_ms / fds.median_ms
     return out
 
 
-def run(progress: Progress = None) -> dict[str, Any]:
-    runs = planner_runs(progress)
-    return {
-        "machine": {"python": sys.version.split()[0], "time": time.strftime("%Y-%m-%d %H:%M:%S")},
-        "planner": [asdict(r) for r in runs],
-        "speed_ratio_reference_over_fds": speed_ratios(runs),
-        "markdown": table(runs),
+def quality(runs: list[Run], optima: dict[str, Any]) -> dict[str, dict[str, float]]:
+    """Final energy / the L-BFGS optimum, per case and planner."""
+    out: dict[str, dict[str, float]] = {}
+    for case, opt in optima.items():
+        out[case] = {}
+        for r in runs:
+            if r.case == case and r.planner in ("fds", "gradient") and opt["energy"] > 0:
+                out[case][r.planner] = r.final_energy / opt["energy"]
+    return out
+
+
+def _slope(x: Sequence[float], y: Sequence[float]) -> float | None:
+    if len(x) < 2:
+        return None
+    lx, ly = np.log(np.asarray(x, dtype=float)), np.log(np.asarray(y, dtype=float))
+    return float(np.polyfit(lx, ly, 1)[0])
+
+
+def exponents(runs: list[Run]) -> dict[str, Any]:
+    """Fitted exponents of the cost per iteration: in N at each M, in M at each N, and jointly."""
+    sweep = [r for r in runs if r.planner == "fds" and r.case.startswith("N=")]
+    ns = sorted({r.nodes for r in sweep})
+    ms = sorted({r.obstacles for r in sweep})
+    in_n = {
+        str(m): _slope(
+            [r.nodes for r in sweep if r.obstacles == m], [r.ms_per_iteration for r in sweep if r.obstacles == m]
+        )
+        for m in ms
     }
+    in_m = {
+        str(n): _slope(
+            [r.obstacles for r in sweep if r.nodes == n], [r.ms_per_iteration for r in sweep if r.nodes == n]
+        )
+        for n in ns
+    }
+    joint = None
+    if len(sweep) >= 3 and len(ns) > 1 and len(ms) > 1:
+        X = np.column_stack(
+            [np.ones(len(sweep)), np.log([r.nodes for r in sweep]), np.log([r.obstacles for r in sweep])]
+        )
+        coef = np.linalg.lstsq(X, np.log([r.ms_per_iteration for r in sweep]), rcond=None)[0]
+        joint = {"N": float(coef[1]), "M": float(coef[2])}
+    cut = [r for r in runs if r.planner == "fds+cutoff"]
+    in_m_cut = _slope([r.obstacles for r in cut], [r.ms_per_iteration for r in cut]) if cut else None
+    return {"in_N_at_M": in_n, "in_M_at_N": in_m, "joint": joint, "in_M_with_cutoff": in_m_cut}
+
+
+def cutoff_saving(runs: list[Run]) -> dict[str, float]:
+    """ms per iteration with the cutoff / without, at the largest N, per M."""
+    out: dict[str, float] = {}
+    for r in runs:
+        if r.planner == "fds+cutoff":
+            base = next(
+                (x for x in runs if x.planner == "fds" and x.nodes == r.nodes and x.obstacles == r.obstacles), None
+            )
+            if base is not None:
+                out[str(r.obstacles)] = r.ms_per_iteration / base.ms_per_iteration
+    return out
+
+
+def targets(out: dict[str, Any], runs: list[Run]) -> list[dict[str, Any]]:
+    """Each target of the issue, the figure measured and by how much it is met or missed."""
+    rows: list[dict[str, Any]] = []
+
+    def add(name: str, measured: float | None, target: float, better: str, unit: str) -> None:
+        if measured is None or not math.isfinite(measured):
+            rows.append({"target": name, "measured": None, "goal": target, "met": None, "unit": unit})
+            return
+        met = measured <= target if better == "lower" else measured >= target
+        factor = measured / target if better == "lower" else target / measured
+        rows.append({"target": name, "measured": measured, "goal": target, "met": met, "factor": factor, "unit": unit})
+
+    ps = [r for r in runs if r.planner == "fds" and r.case.startswith("paper-static")]
+    if ps:
+        add("paper-static converges (slowest of the three settings)", max(r.median_ms for r in ps), 2.0, "lower", "ms")
+    ratio = out["speed_ratio_reference_over_fds"].get("30 obstacles, 200 nodes")
+    if ratio is None:
+        ratio = out["speed_ratio_per_iteration"].get("30 obstacles, 200 nodes")
+        name = "30 obstacles x 200 nodes: reference / fds (per iteration; the reference was not run out)"
+    else:
+        name = "30 obstacles x 200 nodes: reference / fds (time to converge)"
+    add(name, ratio, 100.0, "higher", "x")
+    big = [r for r in runs if r.planner == "fds" and r.nodes == 1600 and r.obstacles == 100]
+    if big:
+        add("1600 nodes x 100 obstacles converge", big[0].median_ms, 200.0, "lower", "ms")
+    for case, v in out["quality"].items():
+        if case.startswith("paper-static") and v.get("fds") is not None:
+            add(f"{case}: final energy / L-BFGS optimum", v["fds"], 1.02, "lower", "")
+    ex = out["exponents"]
+    if ex["joint"]:
+        add("cost per iteration: exponent in N (linear: 1)", ex["joint"]["N"], 1.1, "lower", "")
+        add("cost per iteration: exponent in M (sub-linear: < 1)", ex["joint"]["M"], 1.0, "lower", "")
+    return rows
+
+
+def _fmt(x: float | None, spec: str = ".2f") -> str:
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
+
+
+def markdown(out: dict[str, Any], runs: list[Run]) -> str:
+    lines = [
+        f"Kernel: {out['machine']['kernel']}, compiled (or loaded from its cache) in {out['kernel_compile_s']:.1f} s.",
+        "",
+        "| case | planner | median ms | repeats | iterations | ms / iteration | final energy | collision-free |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | --- |",
+    ]
+    for r in runs:
+        if r.case.startswith("N="):
+            continue
+        est = " (estimated)" if r.estimated else ""
+        lines.append(
+            f"| {r.case} | {r.planner}{est} | {r.median_ms:.1f} | {r.repeats} | {r.iterations}"
+            f" | {r.ms_per_iteration:.3f}"
+            f" | {_fmt(r.final_energy, '.4f')} | {'–' if r.estimated else ('yes' if r.collision_free else 'no')} |"
+        )
+    if out["optimum"]:
+        lines += [
+            "",
+            "| case | L-BFGS optimum | its ms | fds / optimum | gradient / optimum |",
+            "| --- | ---: | ---: | ---: | ---: |",
+        ]
+        for case, opt in out["optimum"].items():
+            q = out["quality"].get(case, {})
+            lines.append(
+                f"| {case} | {opt['energy']:.4f} | {opt['ms']:.0f} | {_fmt(q.get('fds'), '.4f')}"
+                f" | {_fmt(q.get('gradient'), '.4f')} |"
+            )
+    ratios, per_it = out["speed_ratio_reference_over_fds"], out["speed_ratio_per_iteration"]
+    if per_it:
+        lines += [
+            "",
+            "| case | reference / fds, time to converge | reference / fds, per iteration |",
+            "| --- | ---: | ---: |",
+        ]
+        for case in per_it:
+            lines.append(
+                f"| {case} | {_fmt(ratios.get(case), '.0f')}{'×' if case in ratios else ''} | {per_it[case]:.0f}× |"
+            )
+    sweep = [r for r in runs if r.case.startswith("N=") and r.planner in ("fds", "fds+cutoff")]
+    if sweep:
+        ns = sorted({r.nodes for r in sweep})
+        lines += ["", "Sweep, FDS: median ms to converge (iterations) and ms per iteration", ""]
+        lines += ["| M \\ N | " + " | ".join(str(n) for n in ns) + " |", "| --- |" + " ---: |" * len(ns)]
+        for m in sorted({r.obstacles for r in sweep}):
+            cells = []
+            for n in ns:
+                c = next((x for x in sweep if x.planner == "fds" and x.nodes == n and x.obstacles == m), None)
+                cells.append("–" if c is None else f"{c.median_ms:.1f} ({c.iterations}) {c.ms_per_iteration:.2f}")
+            lines.append(f"| {m} | " + " | ".join(cells) + " |")
+        ex = out["exponents"]
+        j = ex["joint"]
+        lines += [
+            "",
+            "Fitted exponents of the cost per iteration: in N "
+            + ", ".join(f"{_fmt(v)} (M={m})" for m, v in ex["in_N_at_M"].items())
+            + "; in M "
+            + ", ".join(f"{_fmt(v)} (N={n})" for n, v in ex["in_M_at_N"].items())
+            + (f"; jointly N^{j['N']:.2f} M^{j['M']:.2f}" if j else "")
+            + (
+                f"; in M with the cutoff at N={ns[-1]}: {_fmt(ex['in_M_with_cutoff'])}"
+                if ex["in_M_with_cutoff"]
+                else ""
+            )
+            + ".",
+        ]
+        sv = out["cutoff"]["saving"]
+        if sv:
+            lines.append(
+                f"Cutoff {out['cutoff']['value']:g}·T at N={ns[-1]}: ms per iteration × "
+                + ", ".join(f"{v:.2f} (M={m})" for m, v in sv.items())
+                + " of the exact planner's."
+            )
+    if out["targets"]:
+        lines += ["", "| target | measured | goal | met |", "| --- | ---: | ---: | --- |"]
+        for t in out["targets"]:
+            if t["met"] is None:
+                met = "–"
+            elif t["met"]:
+                met = "yes"
+            elif t["unit"] == "":
+                met = f"no ({100 * (t['measured'] - t['goal']):+.1f} points)"
+            else:
+                met = f"no ({t['factor']:.1f}× off)"
+            lines.append(f"| {t['target']} | {_fmt(t['measured'])} {t['unit']} | {t['goal']:g} {t['unit']} | {met} |")
+    return "\n".join(lines)
+
+
+def plot(out: dict[str, Any], path: Path) -> bool:
+    """The sweep's cost per iteration against N (one line per M) and against M (one per N), log-log."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    sweep = [r for r in out["planner"] if r["planner"] == "fds" and r["case"].startswith("N=")]
+    if not sweep:
+        return False
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for m in sorted({r["obstacles"] for r in sweep}):
+        rs = sorted((r for r in sweep if r["obstacles"] == m), key=lambda r: r["nodes"])
+        axes[0].loglog([r["nodes"] for r in rs], [r["ms_per_iteration"] for r in rs], "o-", label=f"M = {m}")
+    for n in sorted({r["nodes"] for r in sweep}):
+        rs = sorted((r for r in sweep if r["nodes"] == n), key=lambda r: r["obstacles"])
+        axes[1].loglog([r["obstacles"] for r in rs], [r["ms_per_iteration"] for r in rs], "o-", label=f"N = {n}")
+    cut = sorted((r for r in out["planner"] if r["planner"] == "fds+cutoff"), key=lambda r: r["obstacles"])
+    if cut:
+        axes[1].loglog(
+            [r["obstacles"] for r in cut],
+            [r["ms_per_iteration"] for r in cut],
+            "k--",
+            label=f"N = {cut[0]['nodes']}, cutoff",
+        )
+    n0 = np.array([min(r["nodes"] for r in sweep), max(r["nodes"] for r in sweep)], dtype=float)
+    ref = [r for r in sweep if r["nodes"] == n0[0]]
+    if ref:
+        y0 = min(r["ms_per_iteration"] for r in ref)
+        axes[0].loglog(n0, y0 * n0 / n0[0], ":", color="grey", label="∝ N")
+    axes[0].set(xlabel="nodes N", ylabel="ms per iteration", title="cost per iteration vs N")
+    axes[1].set(xlabel="obstacles M", ylabel="ms per iteration", title="cost per iteration vs M")
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True

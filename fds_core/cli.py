@@ -143,7 +143,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
     progress = None if args.json else _progress
-    out: dict[str, Any] = {"planner": bench.run(progress)}
+    kw: dict[str, Any] = {}
+    if args.quick:
+        kw = {"sweep_n": (50, 100, 200), "sweep_m": (1, 10), "main_cases": bench.cases()[:1]}
+    out: dict[str, Any] = {"planner": bench.run(progress, **kw)}
     if not args.no_app:
         from app import bench as app_bench
 
@@ -156,6 +159,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         d = Path(args.out)
         d.mkdir(parents=True, exist_ok=True)
+        if bench.plot(out["planner"], d / "bench_scaling.png"):
+            md += "\n\n![cost per iteration against N and M](bench_scaling.png)"
         (d / "bench.md").write_text(md + "\n", encoding="utf-8")
         (d / "bench.json").write_text(json.dumps(out, indent=1), encoding="utf-8")
     print(json.dumps(out) if args.json else md)
@@ -200,7 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="the performance benchmark (figures, never pass/fail)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--no-app", action="store_true", help="planners only, not the visualiser")
-    p.add_argument("--out", help="also write bench.md and bench.json into this folder")
+    p.add_argument("--out", help="also write bench.md, bench.json and bench_scaling.png into this folder")
+    p.add_argument("--quick", action="store_true", help="a small subset (seconds, for a smoke test)")
     p.set_defaults(func=cmd_bench)
     p = sub.add_parser("presets", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true")

@@ -139,12 +139,14 @@ class EnergyField:
         return EnergyField(self.scenario, self.settings.model_copy(update={"segment_samples": samples}))
 
     # -- per point -------------------------------------------------------------
-    def _layers(self, points: Array) -> tuple[Array, Array]:
+    def _layers(self, points: Array, edge_state: Array | None = None) -> tuple[Array, Array]:
         """Each obstacle's ``o_j`` and signed depth at each point: two (n, M) arrays.
 
         The depth is exact inside (the distance to the boundary) and, outside a
         polygon, the distance beyond its farthest edge line — a lower bound of
         the true distance, exact off the edges and short of it near a corner.
+        ``edge_state`` (n, P, K), from the planner's cutoff: 2 computes an edge
+        neuron, 0 and 1 take it as that value (saturated there).
         """
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         sh = self.shapes
@@ -161,7 +163,10 @@ class EnergyField:
         depth_c = sh.radii[None] - d
         if len(sh.edge_counts):
             e = edge_values(sh, pts)  # (n, P, K): signed distance to each edge line
-            o_p = sigmoid((sigmoid(e / self.T).sum(axis=-1) - self._sigma_o_poly) / self.tau)
+            u = sigmoid(e / self.T)
+            if edge_state is not None:
+                u = np.where(edge_state == 2, u, edge_state)
+            o_p = sigmoid((u.sum(axis=-1) - self._sigma_o_poly) / self.tau)
             depth_p = e.min(axis=-1)
         else:
             o_p = depth_p = np.zeros((len(pts), 0))
@@ -175,15 +180,23 @@ class EnergyField:
         """``g`` of eq. (5): the sum over obstacles, at each point: (n,)."""
         return self.obstacle_energy(points).sum(axis=-1)
 
-    def density(self, points: Array) -> Array:
-        """What the planner integrates: ``g`` plus the interior slope: (n,)."""
+    def density(self, points: Array, keep: Array | None = None, edge_state: Array | None = None) -> Array:
+        """What the planner integrates: ``g`` plus the interior slope: (n,).
+
+        ``keep`` (n, M) and ``edge_state`` (n, P, K) apply the planner's
+        cutoff (see :mod:`fds_core.kernel`): obstacles not kept are left out.
+        """
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if self.shapes.count == 0:
             return np.zeros(len(pts))
-        o, depth = self._layers(pts)
+        o, depth = self._layers(pts, edge_state)
+        if keep is not None:
+            o = np.where(keep, o, 0.0)
         g = o.sum(axis=-1)
         if self.settings.interior_slope > 0:
             ramp = np.maximum(1.0 + depth / self.T, 0.0)
+            if keep is not None:
+                ramp = np.where(keep, ramp, 0.0)
             g = g + self.settings.interior_slope * ramp.sum(axis=-1)
         return g
 
@@ -201,12 +214,22 @@ class EnergyField:
         counted = n_nodes if self.settings.endpoints_in_G else max(n_nodes - 2, 1)
         return 1.0 / counted
 
-    def _segment_collision(self, A: Array, B: Array, n_nodes: int) -> Array:
-        """Each segment's share of the polyline's mean density: mean over its samples / n_seg: (s,)."""
+    def _segment_collision(
+        self, A: Array, B: Array, n_nodes: int, keep: Array | None = None, edge_state: Array | None = None
+    ) -> Array:
+        """Each segment's share of the polyline's mean density: mean over its samples / n_seg: (s,).
+
+        ``keep`` (s, M) and ``edge_state`` (s, P, K), per segment, apply the planner's cutoff.
+        """
         m = self.samples
         t = (np.arange(m) + 0.5) / m
         pts = A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]  # (s, m, 2)
-        return self.density(pts.reshape(-1, 2)).reshape(len(A), m).mean(axis=1) / max(n_nodes - 1, 1)
+        if keep is not None:
+            keep = np.repeat(keep, m, axis=0)
+        if edge_state is not None:
+            edge_state = np.repeat(edge_state, m, axis=0)
+        dens = self.density(pts.reshape(-1, 2), keep, edge_state)
+        return dens.reshape(len(A), m).mean(axis=1) / max(n_nodes - 1, 1)
 
     def energies(self, path: Array) -> Energies:
         """Path and collision energies of a whole path, and their weighted total."""
@@ -232,12 +255,23 @@ class EnergyField:
             return 0.0
         return float(self.node_energy(counted).max())
 
-    def local_energy(self, q: Array, prev: Array, nxt: Array, n_nodes: int) -> NDArray[np.float64]:
+    def local_energy(
+        self,
+        q: Array,
+        prev: Array,
+        nxt: Array,
+        n_nodes: int,
+        keep: Array | None = None,
+        edge_state: Array | None = None,
+    ) -> NDArray[np.float64]:
         """The part of the total energy that depends on a free node at ``q``.
 
         ``q``: (..., 2) candidate positions; ``prev``/``nxt``: the node's
         neighbours, broadcast against ``q``.  Moving one node changes only its
         two segments and its own ``g``, so comparing this is comparing totals.
+        ``keep`` (..., M) and ``edge_state`` (..., P, K), broadcast against
+        ``q``'s leading axes, apply the planner's cutoff (left-out obstacles
+        contribute nothing; see :mod:`fds_core.kernel`).
         """
         s = self.settings
         q, prev, nxt = np.broadcast_arrays(
@@ -245,14 +279,23 @@ class EnergyField:
         )
         shape = q.shape[:-1]
         qf, pf, nf = q.reshape(-1, 2), prev.reshape(-1, 2), nxt.reshape(-1, 2)
+        kf = esf = None
+        count = len(qf)
+        if keep is not None:
+            kf = np.broadcast_to(keep, (*shape, keep.shape[-1])).reshape(count, keep.shape[-1])
+        if edge_state is not None:
+            tail = edge_state.shape[-2:]
+            esf = np.broadcast_to(edge_state, (*shape, *tail)).reshape(count, *tail)
         e = self.path_coefficient(n_nodes) * (((qf - pf) ** 2).sum(-1) + ((nf - qf) ** 2).sum(-1))
         if self.shapes.count and s.collision_weight > 0:
             if s.collision_energy == "line":
-                both = self._segment_collision(np.concatenate([pf, qf]), np.concatenate([qf, nf]), n_nodes)
+                k2 = None if kf is None else np.concatenate([kf, kf])
+                e2 = None if esf is None else np.concatenate([esf, esf])
+                both = self._segment_collision(np.concatenate([pf, qf]), np.concatenate([qf, nf]), n_nodes, k2, e2)
                 m = len(qf)
                 c = both[:m] + both[m:]
             else:
-                c = self.collision_coefficient(n_nodes) * self.density(qf)
+                c = self.collision_coefficient(n_nodes) * self.density(qf, kf, esf)
             e = e + s.collision_weight * c
         return e.reshape(shape)
 

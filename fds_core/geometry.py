@@ -266,13 +266,43 @@ def _max_depth_on_segment(shapes: Shapes, p: int, a: Array, b: Array) -> float:
 
 
 def path_clearance(shapes: Shapes, path: Array) -> float:
-    """The path polyline's exact minimum signed distance to any obstacle (inf with none)."""
+    """The path polyline's exact minimum signed distance to any obstacle (inf with none).
+
+    The same value as ``segment_clearance(...).min()``, computed only where it can be attained: a polygon
+    lies in the disc of radius ``R`` about its centroid ``c``, so a segment's clearance to it is at least
+    ``dist(segment, c) - R`` and at most ``dist(segment, c)``; segments whose lower bound exceeds the
+    smallest upper bound over the path cannot hold the minimum and are left out.
+    """
     path = np.asarray(path, dtype=np.float64)
     if shapes.count == 0:
         return float("inf")
     if len(path) == 1:
         return float(signed_distance(shapes, path).min())
-    return float(segment_clearance(shapes, path[:-1], path[1:]).min())
+    A, B = path[:-1], path[1:]
+    best = np.inf
+    if len(shapes.radii):
+        dc = _point_segment_distance(shapes.centers[None], A[:, None], B[:, None]) - shapes.radii[None]
+        best = float(dc.min())  # exact for circles
+    if len(shapes.edge_counts) == 0:
+        return best
+    centroid = shapes.polygon_centroids()
+    R = np.linalg.norm(shapes.vertices - centroid[:, None, :], axis=-1).max(axis=1)
+    d = _point_segment_distance(centroid[None], A[:, None], B[:, None])  # (s, P)
+    upper = min(best, float(d.min()))
+    near = np.nonzero(((d - R[None]) <= upper).any(axis=1))[0]
+    if len(near) == 0:
+        return best  # a circle is nearer than any polygon can be
+    poly_only = Shapes(
+        centers=np.zeros((0, 2)),
+        radii=np.zeros(0),
+        normals=shapes.normals,
+        offsets=shapes.offsets,
+        vertices=shapes.vertices,
+        edge_counts=shapes.edge_counts,
+        circle_index=np.zeros(0, dtype=np.int64),
+        polygon_index=np.arange(len(shapes.edge_counts), dtype=np.int64),
+    )
+    return min(best, float(segment_clearance(poly_only, A[near], B[near]).min()))
 
 
 def path_length(path: Array) -> float:

@@ -207,8 +207,13 @@ def _acc_poly(
     out: Array,
     su: Array,
     dep: Array,
+    es: Any,
 ) -> None:
-    """``out +=`` polygon ``p``'s ``o`` (eqs. 1, 2, 4) plus ``slope`` times its interior ramp, at every point."""
+    """``out +=`` polygon ``p``'s ``o`` (eqs. 1, 2, 4) plus ``slope`` times its interior ramp, at every point.
+
+    ``es[k]`` says how edge ``k``'s neuron is taken: 2 computed; 1 as 1 and 0 as 0 (saturated beyond the
+    cutoff over every point: the neuron is then within ``e^-c`` of that value).
+    """
     inv_T = 1.0 / par[P_T]
     inv_tau = 1.0 / par[P_TAU]
     K = pk[p]
@@ -219,10 +224,16 @@ def _acc_poly(
         nx = pn[p, k, 0]
         ny = pn[p, k, 1]
         b0 = pb[p, k]
-        for i in range(px.shape[0]):
-            e = nx * px[i] + ny * py[i] + b0
-            su[i] += _sig(e * inv_T)
-            dep[i] = min(dep[i], e)
+        if es[k] == 2:
+            for i in range(px.shape[0]):
+                e = nx * px[i] + ny * py[i] + b0
+                su[i] += _sig(e * inv_T)
+                dep[i] = min(dep[i], e)
+        else:
+            flat = float(es[k])
+            for i in range(px.shape[0]):
+                su[i] += flat
+                dep[i] = min(dep[i], nx * px[i] + ny * py[i] + b0)
     bias = K - 0.5
     for i in range(px.shape[0]):
         out[i] += _sig((su[i] - bias) * inv_tau) + slope * max(1.0 + dep[i] * inv_T, 0.0)
@@ -248,8 +259,9 @@ def _density(
         out[i] = 0.0
     for c in range(circ.shape[0]):
         _acc_circle(px[:npts], py[:npts], circ, c, par, slope, out[:npts])
+    every = np.full(pn.shape[1], 2, dtype=np.int8)
     for p in range(pk.shape[0]):
-        _acc_poly(px[:npts], py[:npts], pn, pb, pk, p, par, slope, out[:npts], su[:npts], dep[:npts])
+        _acc_poly(px[:npts], py[:npts], pn, pb, pk, p, par, slope, out[:npts], su[:npts], dep[:npts], every)
 
 
 @_jit(inline="always")
@@ -390,8 +402,10 @@ def _keep(
     cut: float,
     slope: float,
     keep: Any,
+    es: Any,
 ) -> None:
-    """Which obstacles may vary over the box ``[x0, x1] x [y0, y1]`` (circles first, then polygons)."""
+    """Which obstacles may vary over the box ``[x0, x1] x [y0, y1]`` (circles first, then polygons), and for
+    each polygon's edge ``es[p, k]``: 0 or 1 where its neuron is saturated beyond ``cut`` over the box, else 2."""
     nc = circ.shape[0]
     for c in range(nc):
         ddx = max(max(x0 - circ[c, 0], circ[c, 0] - x1), 0.0)
@@ -410,10 +424,21 @@ def _keep(
             ec = nx * cxm + ny * cym + pb[p, k]
             if abs(ec) - (abs(nx) * hw + abs(ny) * hh) < cut:
                 flat = False
-                break
-            if ec < 0.0:
+                es[p, k] = 2
+            elif ec < 0.0:
                 outside = True
+                es[p, k] = 0
+            else:
+                es[p, k] = 1
         keep[nc + p] = not (flat and (outside or slope == 0.0))
+
+
+@_jit(inline="always")
+def _same_edges(estate: Any, a: int, b: int, p: int) -> bool:
+    for k in range(estate.shape[2]):
+        if estate[a, p, k] != estate[b, p, k]:
+            return False
+    return True
 
 
 @_jit()
@@ -436,6 +461,7 @@ def _sweep(
     qstep: Array,
     fw: Array,
     keep: Any,
+    estate: Any,
     active: Any,
 ) -> int:
     """One FDS sweep: the groups of ``order`` (``gstart`` their bounds) one after the other, the nodes of a
@@ -537,6 +563,7 @@ def _sweep(
                         cut,
                         slope,
                         keep[k],
+                        estate[k],
                     )
             if use_coll:
                 total = C * P
@@ -549,7 +576,7 @@ def _sweep(
                             k += 1
                             continue
                         k1 = k + 1
-                        while k1 < C and keep[k1, ob]:
+                        while k1 < C and keep[k1, ob] and (ob < nc or _same_edges(estate, k, k1, ob - nc)):
                             k1 += 1
                         lo = k * P
                         hi = k1 * P
@@ -568,6 +595,7 @@ def _sweep(
                                 dens[lo:hi],
                                 su[lo:hi],
                                 dep[lo:hi],
+                                estate[k, ob - nc],
                             )
                         k = k1
                 for k in range(C):
@@ -655,6 +683,7 @@ def _iteration(
     out: Array,
     fw: Array,
     keep: Any,
+    estate: Any,
     iw: Any,
     rw: Array,
 ) -> int:
@@ -683,6 +712,7 @@ def _iteration(
             qstep,
             fw,
             keep,
+            estate,
             iw,
         )
     _refresh(path, dirty, circ, pn, pb, pk, par, cache, gnode, rw, iw)
@@ -742,6 +772,7 @@ def _run(
     CH = min(CHUNK, n)
     fw = np.empty(5 * CH * (10 * m if mode == 0 else 5) + 25 * CH + m)
     keep = np.ones((CH, circ.shape[0] + pk.shape[0]), dtype=np.bool_)
+    estate = np.full((CH, pk.shape[0], pn.shape[1]), 2, dtype=np.int8)  # every edge computed (no cutoff)
     iw = np.empty(n, dtype=np.int64)
     rw = np.empty(_refresh_size(n, par))
     for k in range(snaps.shape[0]):
@@ -772,6 +803,7 @@ def _run(
             out,
             fw,
             keep,
+            estate,
             iw,
             rw,
         )
@@ -888,6 +920,30 @@ class KernelField:
         )
         field._kernel_field = kf  # type: ignore[attr-defined]
         return kf
+
+
+def keep_masks(field: EnergyField, x0: Array, y0: Array, x1: Array, y1: Array) -> tuple[np.ndarray, Array]:
+    """The cutoff in numpy, box by box, as the kernel applies it: which obstacles each box keeps (g, M; scenario
+    order) and each polygon edge's state there (g, P, K: 2 computed, 0/1 saturated)."""
+    kf = KernelField.of(field)
+    sh = field.shapes
+    cut = kf.par[P_CUT]
+    slope = field.settings.interior_slope
+    x0, y0, x1, y1 = (np.asarray(v, dtype=np.float64)[:, None] for v in (x0, y0, x1, y1))
+    cx, cy = kf.circ[:, 0][None], kf.circ[:, 1][None]
+    ddx = np.maximum(np.maximum(x0 - cx, cx - x1), 0.0)
+    ddy = np.maximum(np.maximum(y0 - cy, cy - y1), 0.0)
+    keep_c = ddx * ddx + ddy * ddy < kf.cut_r2[None]
+    nx, ny = sh.normals[..., 0][None], sh.normals[..., 1][None]  # (1, P, K)
+    cxm, cym = (0.5 * (x0 + x1))[..., None], (0.5 * (y0 + y1))[..., None]
+    hw, hh = (0.5 * (x1 - x0))[..., None], (0.5 * (y1 - y0))[..., None]
+    with np.errstate(invalid="ignore", over="ignore"):
+        ec = nx * cxm + ny * cym + sh.offsets[None]
+        flat = np.abs(ec) - (np.abs(nx) * hw + np.abs(ny) * hh) >= cut
+    es = np.where(flat, np.where(ec < 0.0, 0, 1), 2).astype(np.float64)
+    outside = (flat & (ec < 0.0)).any(axis=-1)
+    keep_p = ~(flat.all(axis=-1) & (outside | (slope == 0.0)))
+    return sh.to_scenario_order(keep_c.astype(np.float64), keep_p.astype(np.float64)) > 0.5, es
 
 
 def order_of(n: int, order: str) -> tuple[np.ndarray, np.ndarray]:
