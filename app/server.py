@@ -4,16 +4,23 @@ Binds 127.0.0.1:8080 by default (``--host``/``--port``, env ``FDS_HOST``/
 ``FDS_PORT``).  viser would silently move to the next port when the port is
 taken; we check first and refuse instead, so the URL printed is the URL
 served.  No share button, no share URL, no outgoing connection.
+
+Stopping is bounded: every session is closed at once (its planner threads are
+told to stop and are not waited for beyond a short deadline), and SIGTERM ends
+the process within :data:`STOP_BUDGET` seconds even when a planning run is in
+the middle of a long iteration or a tab's session is still being built.
 """
 
 from __future__ import annotations
 
+import concurrent.futures.thread
 import os
 import signal
 import socket
 import sys
 import threading
 import time
+import warnings
 from typing import Any
 
 from fds_core.scenario import Scenario
@@ -23,6 +30,8 @@ from .session import Session
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 DEFAULT_MAX_SESSIONS = 16
+#: Seconds from SIGTERM (or Ctrl-C) to the end of the process, at most.
+STOP_BUDGET = 1.0
 
 
 class PortInUse(Exception):
@@ -59,6 +68,7 @@ class App:
         self.sessions: dict[int, Session] = {}
         self._starting: set[int] = set()  # clients whose session is being built
         self._gone: set[int] = set()  # ... and who left meanwhile
+        self._stopped = False
         self._lock = threading.Lock()
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
@@ -71,6 +81,8 @@ class App:
     def _connect(self, client: Any) -> None:
         cid = client.client_id
         with self._lock:
+            if self._stopped:
+                return
             full = len(self.sessions) + len(self._starting) >= self.max_sessions
             if not full:
                 self._starting.add(cid)
@@ -87,12 +99,12 @@ class App:
             raise
         with self._lock:
             self._starting.discard(cid)
-            gone = cid in self._gone
+            gone = cid in self._gone or self._stopped
             self._gone.discard(cid)
             if not gone:
                 self.sessions[cid] = session
-        if gone:  # the tab closed while its session was being built
-            session.close()
+        if gone:  # the tab closed (or the server stopped) while its session was being built
+            _close_in_background(session, cid)
 
     def _disconnect(self, client: Any) -> None:
         cid = client.client_id
@@ -101,15 +113,48 @@ class App:
             if session is None and cid in self._starting:
                 self._gone.add(cid)
         if session is not None:
-            session.close()
+            # Not on viser's callback pool: a planner in a long iteration would hold a worker for seconds.
+            _close_in_background(session, cid)
 
-    def stop(self) -> None:
+    def stop(self, timeout: float = 0.5) -> bool:
+        """Close every session at once, wait at most ``timeout`` seconds for them, then stop the server.
+
+        Returns True if every session's threads ended in time.  A planner
+        still inside one long iteration ends on its own when that iteration
+        does (its threads are daemons and publish nothing once closed).
+        """
         with self._lock:
-            sessions = list(self.sessions.values())
+            self._stopped = True
+            sessions = list(self.sessions.items())
             self.sessions.clear()
-        for s in sessions:
-            s.close()
+        closers = [_close_in_background(s, cid) for cid, s in sessions]
+        deadline = time.monotonic() + timeout
+        for t in closers:
+            t.join(max(0.0, deadline - time.monotonic()))
         self.server.stop()
+        return not any(t.is_alive() for t in closers)
+
+
+def _close_in_background(session: Session, cid: int) -> threading.Thread:
+    """Close ``session`` (which joins its planner threads) without blocking the caller."""
+    t = threading.Thread(target=session.close, name=f"close-{cid}", daemon=True)
+    t.start()
+    return t
+
+
+def _exit_waits_for() -> list[threading.Thread]:
+    """The threads the interpreter joins at exit: non-daemon ones and every thread pool's workers (viser's
+    callback pool among them), which finish their current callback first."""
+    pools = getattr(concurrent.futures.thread, "_threads_queues", {})
+    main = threading.main_thread()
+    return [t for t in threading.enumerate() if t is not main and t.is_alive() and (not t.daemon or t in pools)]
+
+
+def _finish_callbacks(deadline: float) -> bool:
+    """Wait until ``deadline`` for the threads exit would wait for; True if none is left."""
+    for t in _exit_waits_for():
+        t.join(max(0.0, deadline - time.monotonic()))
+    return not _exit_waits_for()
 
 
 def serve(scenario: Scenario, host: str | None = None, port: int | None = None) -> int:
@@ -149,6 +194,15 @@ def serve(scenario: Scenario, host: str | None = None, port: int | None = None) 
             pass
     finally:
         t = time.monotonic()
-        app.stop()
+        # Handles of closed sessions may still be written to by a planner finishing its iteration: expected now.
+        warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning)
+        closed = app.stop(timeout=STOP_BUDGET / 3)
+        done = _finish_callbacks(t + STOP_BUDGET) and closed
         print(f"FDS Planner stopped ({time.monotonic() - t:.1f} s)", flush=True)
+    if not done:
+        # Work for clients that are gone is still running: a callback (building a large scenario's GUI, say),
+        # which the interpreter would wait for at exit, or a planner inside one long iteration, which would
+        # hold up the interpreter's teardown.  Nothing is left to save: end the process now.
+        sys.stderr.flush()
+        os._exit(0)
     return 0
