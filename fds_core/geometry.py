@@ -123,13 +123,20 @@ def edge_values(shapes: Shapes, points: Array) -> Array:
 
 
 def _point_segment_distance(p: Array, a: Array, b: Array) -> Array:
-    """Distance from points ``p`` to segments ``a``–``b`` (broadcasting, last axis 2)."""
-    ab = b - a
-    denom = np.einsum("...d,...d->...", ab, ab)
-    t = np.einsum("...d,...d->...", p - a, ab) / np.where(denom > 0, denom, 1.0)
+    """Distance from points ``p`` to segments ``a``–``b`` (broadcasting, last axis 2).
+
+    Written out per coordinate (no einsum or norm over the short last axis: several times faster on the
+    large broadcasts :func:`path_clearance` makes).
+    """
+    px, py = p[..., 0], p[..., 1]
+    ax, ay = a[..., 0], a[..., 1]
+    abx, aby = b[..., 0] - ax, b[..., 1] - ay
+    denom = abx * abx + aby * aby
+    t = ((px - ax) * abx + (py - ay) * aby) / np.where(denom > 0, denom, 1.0)
     t = np.clip(t, 0.0, 1.0)
-    closest = a + t[..., None] * ab
-    return np.linalg.norm(p - closest, axis=-1)
+    dx = px - (ax + t * abx)
+    dy = py - (ay + t * aby)
+    return np.sqrt(dx * dx + dy * dy)  # type: ignore[no-any-return]
 
 
 def signed_distance(shapes: Shapes, points: Array) -> Array:
@@ -289,20 +296,33 @@ def path_clearance(shapes: Shapes, path: Array) -> float:
     R = np.linalg.norm(shapes.vertices - centroid[:, None, :], axis=-1).max(axis=1)
     d = _point_segment_distance(centroid[None], A[:, None], B[:, None])  # (s, P)
     upper = min(best, float(d.min()))
-    near = np.nonzero(((d - R[None]) <= upper).any(axis=1))[0]
-    if len(near) == 0:
+    s_idx, p_idx = np.nonzero((d - R[None]) <= upper)
+    if len(s_idx) == 0:
         return best  # a circle is nearer than any polygon can be
-    poly_only = Shapes(
-        centers=np.zeros((0, 2)),
-        radii=np.zeros(0),
-        normals=shapes.normals,
-        offsets=shapes.offsets,
-        vertices=shapes.vertices,
-        edge_counts=shapes.edge_counts,
-        circle_index=np.zeros(0, dtype=np.int64),
-        polygon_index=np.arange(len(shapes.edge_counts), dtype=np.int64),
-    )
-    return min(best, float(segment_clearance(poly_only, A[near], B[near]).min()))
+    return min(best, float(_pair_polygon_clearance(shapes, A, B, s_idx, p_idx).min()))
+
+
+def _pair_polygon_clearance(shapes: Shapes, A: Array, B: Array, s_idx: np.ndarray, p_idx: np.ndarray) -> Array:
+    """:func:`segment_clearance` of segment ``s_idx[h]`` to polygon ``p_idx[h]``, pair by pair: (pairs,)."""
+    a, b = _polygon_edges(shapes)
+    As, Bs = A[s_idx], B[s_idx]
+    out = _segment_segment_distance(As[:, None], Bs[:, None], a[p_idx], b[p_idx]).min(axis=-1)
+    n, off = shapes.normals[p_idx], shapes.offsets[p_idx]  # (h, K, 2), (h, K)
+    eA = np.einsum("hd,hkd->hk", As, n) + off
+    eB = np.einsum("hd,hkd->hk", Bs, n) + off
+    slope = np.einsum("hd,hkd->hk", Bs - As, n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_cross = -eA / slope
+    enter = np.where(slope > 0, t_cross, -np.inf)
+    leave = np.where(slope < 0, t_cross, np.inf)
+    blocked = ((slope == 0) & (eA < 0)).any(axis=-1)
+    t_in = np.maximum(enter.max(axis=-1), 0.0)
+    t_out = np.minimum(leave.min(axis=-1), 1.0)
+    pen = np.where(blocked, 0.0, np.maximum(t_out - t_in, 0.0)) * np.linalg.norm(Bs - As, axis=-1)
+    hit = (pen > 0) | (eA.min(axis=-1) > 0) | (eB.min(axis=-1) > 0)
+    for h in np.nonzero(hit)[0].tolist():
+        out[h] = -_max_depth_on_segment(shapes, int(p_idx[h]), As[h], Bs[h])
+    return out
 
 
 def path_length(path: Array) -> float:

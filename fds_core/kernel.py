@@ -433,6 +433,111 @@ def _keep(
         keep[nc + p] = not (flat and (outside or slope == 0.0))
 
 
+@_jit()
+def _candidates_exact(
+    path: Array,
+    active: Any,
+    c0: int,
+    C: int,
+    step: float,
+    bounds: Array,
+    tol: float,
+    circ: Array,
+    pn: Array,
+    pb: Array,
+    pk: Any,
+    par: Array,
+    cache: Array,
+    path_coef: float,
+    coll_coef: float,
+    px: Array,
+    py: Array,
+    dens: Array,
+    su: Array,
+    dep: Array,
+    qx: Array,
+    qy: Array,
+    e: Array,
+    coll: Array,
+    ts: Array,
+    slots: Any,
+) -> None:
+    """The five energies of nodes ``active[c0:c0 + C]`` without a cutoff: ``e[k, 0..4]``.
+
+    The current position's collision terms come from the cache.  A candidate is only integrated if it can
+    win: the collision energy is never negative, so one whose path term alone reaches ``e0 - tol``, or
+    that leaves the bounds, cannot be accepted — it gets ``inf`` and no sample is taken.
+    """
+    mode = int(par[P_MODE])
+    m = int(par[P_SAMPLES]) if mode == 0 else 1
+    per = 2 * m if mode == 0 else 1
+    w = par[P_WEIGHT]
+    slope = par[P_SLOPE]
+    dirx = (0.0, 1.0, 0.0, -1.0, 0.0)
+    diry = (0.0, 0.0, 1.0, 0.0, -1.0)
+    ns = 0
+    for k in range(C):
+        i = active[c0 + k]
+        ax = path[i - 1, 0]
+        ay = path[i - 1, 1]
+        bx = path[i + 1, 0]
+        by = path[i + 1, 1]
+        for j in range(5):
+            x = path[i, 0] + step * dirx[j]
+            y = path[i, 1] + step * diry[j]
+            qx[k, j] = x
+            qy[k, j] = y
+            e[k, j] = path_coef * ((x - ax) ** 2 + (y - ay) ** 2 + (bx - x) ** 2 + (by - y) ** 2)
+        if mode == 0:
+            coll[k, 0] = cache[i - 1]
+            coll[k, 1] = cache[i]
+            e[k, 0] += w * (coll[k, 0] * coll_coef + coll[k, 1] * coll_coef)
+        else:
+            coll[k, 0] = cache[i]
+            e[k, 0] += w * coll_coef * coll[k, 0]
+        bar = e[k, 0] - tol
+        for j in range(1, 5):
+            x = qx[k, j]
+            y = qy[k, j]
+            if not (bounds[0] <= x <= bounds[2] and bounds[1] <= y <= bounds[3]) or e[k, j] >= bar:
+                e[k, j] = np.inf
+                continue
+            o = ns * per
+            if mode == 0:
+                for q in range(m):
+                    t = ts[q]
+                    px[o + q] = ax + t * (x - ax)
+                    py[o + q] = ay + t * (y - ay)
+                    px[o + m + q] = x + t * (bx - x)
+                    py[o + m + q] = y + t * (by - y)
+            else:
+                px[o] = x
+                py[o] = y
+            slots[ns, 0] = k
+            slots[ns, 1] = j
+            ns += 1
+    if ns == 0:
+        return
+    npts = ns * per
+    _density(px, py, npts, circ, pn, pb, pk, par, slope, dens, su, dep)
+    for sl in range(ns):
+        k = slots[sl, 0]
+        j = slots[sl, 1]
+        o = sl * per
+        if mode == 0:
+            s0 = 0.0
+            s1 = 0.0
+            for q in range(m):
+                s0 += dens[o + q]
+                s1 += dens[o + m + q]
+            coll[k, 2 * j] = s0 / m
+            coll[k, 2 * j + 1] = s1 / m
+            e[k, j] += w * (coll[k, 2 * j] * coll_coef + coll[k, 2 * j + 1] * coll_coef)
+        else:
+            coll[k, j] = dens[o]
+            e[k, j] += w * coll_coef * coll[k, j]
+
+
 @_jit(inline="always")
 def _same_edges(estate: Any, a: int, b: int, p: int) -> bool:
     for k in range(estate.shape[2]):
@@ -463,6 +568,7 @@ def _sweep(
     keep: Any,
     estate: Any,
     active: Any,
+    slots: Any,
 ) -> int:
     """One FDS sweep: the groups of ``order`` (``gstart`` their bounds) one after the other, the nodes of a
     group (never two neighbours) evaluated together, then moved; the number of nodes moved.
@@ -521,108 +627,138 @@ def _sweep(
                 G += 1
         for c0 in range(0, G, CH):
             C = min(CH, G - c0)
-            for k in range(C):
-                i = active[c0 + k]
-                ax = path[i - 1, 0]
-                ay = path[i - 1, 1]
-                bx = path[i + 1, 0]
-                by = path[i + 1, 1]
-                for j in range(5):
-                    x = path[i, 0] + step * dirx[j]
-                    y = path[i, 1] + step * diry[j]
-                    qx[k, j] = x
-                    qy[k, j] = y
-                    e[k, j] = path_coef * ((x - ax) ** 2 + (y - ay) ** 2 + (bx - x) ** 2 + (by - y) ** 2)
-                if not use_coll:
-                    continue
-                base = k * P
-                for j in range(j0, 5):
-                    o = base + (j - j0) * per
-                    if mode == 0:
-                        for q in range(m):
-                            t = ts[q]
-                            px[o + q] = ax + t * (qx[k, j] - ax)
-                            py[o + q] = ay + t * (qy[k, j] - ay)
-                            px[o + m + q] = qx[k, j] + t * (bx - qx[k, j])
-                            py[o + m + q] = qy[k, j] + t * (by - qy[k, j])
-                    else:
-                        px[o] = qx[k, j]
-                        py[o] = qy[k, j]
-                if not exact:
-                    # The box holding both neighbours and the five positions: every sample lies in it.
-                    _keep(
-                        min(min(ax, bx), qx[k, 3]),
-                        min(min(ay, by), qy[k, 4]),
-                        max(max(ax, bx), qx[k, 1]),
-                        max(max(ay, by), qy[k, 2]),
-                        circ,
-                        cut_r2,
-                        pn,
-                        pb,
-                        pk,
-                        cut,
-                        slope,
-                        keep[k],
-                        estate[k],
-                    )
-            if use_coll:
-                total = C * P
-                for t0 in range(total):
-                    dens[t0] = 0.0
-                for ob in range(nob):
-                    k = 0
-                    while k < C:  # runs of consecutive nodes that keep the obstacle: one loop each
-                        if not keep[k, ob]:
-                            k += 1
-                            continue
-                        k1 = k + 1
-                        while k1 < C and keep[k1, ob] and (ob < nc or _same_edges(estate, k, k1, ob - nc)):
-                            k1 += 1
-                        lo = k * P
-                        hi = k1 * P
-                        if ob < nc:
-                            _acc_circle(px[lo:hi], py[lo:hi], circ, ob, par, slope, dens[lo:hi])
-                        else:
-                            _acc_poly(
-                                px[lo:hi],
-                                py[lo:hi],
-                                pn,
-                                pb,
-                                pk,
-                                ob - nc,
-                                par,
-                                slope,
-                                dens[lo:hi],
-                                su[lo:hi],
-                                dep[lo:hi],
-                                estate[k, ob - nc],
-                            )
-                        k = k1
+            if exact and use_coll:
+                _candidates_exact(
+                    path,
+                    active,
+                    c0,
+                    C,
+                    step,
+                    bounds,
+                    tol,
+                    circ,
+                    pn,
+                    pb,
+                    pk,
+                    par,
+                    cache,
+                    path_coef,
+                    coll_coef,
+                    px,
+                    py,
+                    dens,
+                    su,
+                    dep,
+                    qx,
+                    qy,
+                    e,
+                    coll,
+                    ts,
+                    slots,
+                )
+            else:
                 for k in range(C):
                     i = active[c0 + k]
+                    ax = path[i - 1, 0]
+                    ay = path[i - 1, 1]
+                    bx = path[i + 1, 0]
+                    by = path[i + 1, 1]
+                    for j in range(5):
+                        x = path[i, 0] + step * dirx[j]
+                        y = path[i, 1] + step * diry[j]
+                        qx[k, j] = x
+                        qy[k, j] = y
+                        e[k, j] = path_coef * ((x - ax) ** 2 + (y - ay) ** 2 + (bx - x) ** 2 + (by - y) ** 2)
+                    if not use_coll:
+                        continue
                     base = k * P
-                    if mode == 0:
-                        if exact:
-                            coll[k, 0] = cache[i - 1]
-                            coll[k, 1] = cache[i]
-                        for j in range(j0, 5):
-                            o = base + (j - j0) * per
-                            s0 = 0.0
-                            s1 = 0.0
+                    for j in range(j0, 5):
+                        o = base + (j - j0) * per
+                        if mode == 0:
                             for q in range(m):
-                                s0 += dens[o + q]
-                                s1 += dens[o + m + q]
-                            coll[k, 2 * j] = s0 / m
-                            coll[k, 2 * j + 1] = s1 / m
-                        for j in range(5):
-                            e[k, j] += w * (coll[k, 2 * j] * coll_coef + coll[k, 2 * j + 1] * coll_coef)
-                    else:
-                        if exact:
-                            coll[k, 0] = cache[i]
-                        for j in range(j0, 5):
-                            coll[k, j] = dens[base + (j - j0)]
-                        for j in range(5):
-                            e[k, j] += w * coll_coef * coll[k, j]
+                                t = ts[q]
+                                px[o + q] = ax + t * (qx[k, j] - ax)
+                                py[o + q] = ay + t * (qy[k, j] - ay)
+                                px[o + m + q] = qx[k, j] + t * (bx - qx[k, j])
+                                py[o + m + q] = qy[k, j] + t * (by - qy[k, j])
+                        else:
+                            px[o] = qx[k, j]
+                            py[o] = qy[k, j]
+                    if not exact:
+                        # The box holding both neighbours and the five positions: every sample lies in it.
+                        _keep(
+                            min(min(ax, bx), qx[k, 3]),
+                            min(min(ay, by), qy[k, 4]),
+                            max(max(ax, bx), qx[k, 1]),
+                            max(max(ay, by), qy[k, 2]),
+                            circ,
+                            cut_r2,
+                            pn,
+                            pb,
+                            pk,
+                            cut,
+                            slope,
+                            keep[k],
+                            estate[k],
+                        )
+                if use_coll:
+                    total = C * P
+                    for t0 in range(total):
+                        dens[t0] = 0.0
+                    for ob in range(nob):
+                        k = 0
+                        while k < C:  # runs of consecutive nodes that keep the obstacle: one loop each
+                            if not keep[k, ob]:
+                                k += 1
+                                continue
+                            k1 = k + 1
+                            while k1 < C and keep[k1, ob] and (ob < nc or _same_edges(estate, k, k1, ob - nc)):
+                                k1 += 1
+                            lo = k * P
+                            hi = k1 * P
+                            if ob < nc:
+                                _acc_circle(px[lo:hi], py[lo:hi], circ, ob, par, slope, dens[lo:hi])
+                            else:
+                                _acc_poly(
+                                    px[lo:hi],
+                                    py[lo:hi],
+                                    pn,
+                                    pb,
+                                    pk,
+                                    ob - nc,
+                                    par,
+                                    slope,
+                                    dens[lo:hi],
+                                    su[lo:hi],
+                                    dep[lo:hi],
+                                    estate[k, ob - nc],
+                                )
+                            k = k1
+                    for k in range(C):
+                        i = active[c0 + k]
+                        base = k * P
+                        if mode == 0:
+                            if exact:
+                                coll[k, 0] = cache[i - 1]
+                                coll[k, 1] = cache[i]
+                            for j in range(j0, 5):
+                                o = base + (j - j0) * per
+                                s0 = 0.0
+                                s1 = 0.0
+                                for q in range(m):
+                                    s0 += dens[o + q]
+                                    s1 += dens[o + m + q]
+                                coll[k, 2 * j] = s0 / m
+                                coll[k, 2 * j + 1] = s1 / m
+                            for j in range(5):
+                                e[k, j] += w * (coll[k, 2 * j] * coll_coef + coll[k, 2 * j + 1] * coll_coef)
+                        else:
+                            if exact:
+                                coll[k, 0] = cache[i]
+                            for j in range(j0, 5):
+                                coll[k, j] = dens[base + (j - j0)]
+                            for j in range(5):
+                                e[k, j] += w * coll_coef * coll[k, j]
             for k in range(C):
                 i = active[c0 + k]
                 best = np.inf
@@ -675,6 +811,9 @@ def _iteration(
     par: Array,
     par_t: Array,
     same: bool,
+    cache_t: Array,
+    gnode_t: Array,
+    dirty_t: Any,
     cache: Array,
     gnode: Array,
     dirty: Any,
@@ -686,6 +825,7 @@ def _iteration(
     estate: Any,
     iw: Any,
     rw: Array,
+    slots: Any,
 ) -> int:
     """A sweep at the stage's field ``par``, then exact energies: ``out[0:4]`` at ``T`` (``par_t``), ``out[4:8]``
     at the stage (path, collision, total, ``max(G)``)."""
@@ -714,14 +854,27 @@ def _iteration(
             keep,
             estate,
             iw,
+            slots,
         )
+    has = circ.shape[0] + pk.shape[0] > 0
+    if not same:
+        # The record's field (at T) keeps caches of its own: refresh what the moves changed.
+        n = path.shape[0]
+        line = int(par_t[P_MODE]) == 0
+        for i in range(n):
+            dirty_t[i] = 0
+        for i in range(n):
+            if dirty[i] & 1:  # a moved node: its segments (or its density); its g at T is never read
+                dirty_t[i] |= 2
+                if line and i > 0:
+                    dirty_t[i - 1] |= 2
+        _refresh(path, dirty_t, circ, pn, pb, pk, par_t, cache_t, gnode_t, rw, iw)
+        _totals(path, cache_t, gnode_t, par_t, has, out[0:4])
     _refresh(path, dirty, circ, pn, pb, pk, par, cache, gnode, rw, iw)
-    _totals(path, cache, gnode, par, circ.shape[0] + pk.shape[0] > 0, out[4:8])
+    _totals(path, cache, gnode, par, has, out[4:8])
     if same:
         for k in range(4):
             out[k] = out[4 + k]
-    else:
-        _energies(path, circ, pn, pb, pk, par_t, out[0:4])
     return moved
 
 
@@ -747,6 +900,9 @@ def _run(
     par: Array,
     par_t: Array,
     same: bool,
+    cache_t: Array,
+    gnode_t: Array,
+    dirty_t: Any,
     cache: Array,
     gnode: Array,
     dirty: Any,
@@ -773,6 +929,7 @@ def _run(
     fw = np.empty(5 * CH * (10 * m if mode == 0 else 5) + 25 * CH + m)
     keep = np.ones((CH, circ.shape[0] + pk.shape[0]), dtype=np.bool_)
     estate = np.full((CH, pk.shape[0], pn.shape[1]), 2, dtype=np.int8)  # every edge computed (no cutoff)
+    slots = np.empty((4 * CH, 2), dtype=np.int64)
     iw = np.empty(n, dtype=np.int64)
     rw = np.empty(_refresh_size(n, par))
     for k in range(snaps.shape[0]):
@@ -795,6 +952,9 @@ def _run(
             par,
             par_t,
             same,
+            cache_t,
+            gnode_t,
+            dirty_t,
             cache,
             gnode,
             dirty,
@@ -806,6 +966,7 @@ def _run(
             estate,
             iw,
             rw,
+            slots,
         )
         for i in range(path.shape[0]):
             snaps[k, i, 0] = path[i, 0]
@@ -995,6 +1156,24 @@ class State:
         )
         self.win = np.zeros(STALL_WINDOW + 1)
         self.nt = np.zeros(1, dtype=np.int64)
+        self.cache_t = np.zeros(n)
+        self.gnode_t = np.zeros(n)
+        self.dirty_t = np.full(n, 2, dtype=np.int8)  # the record's field needs no max(G)
+        if search is not field:
+            kt = self.kt
+            _refresh(
+                path,
+                self.dirty_t,
+                kt.circ,
+                kt.pn,
+                kt.pb,
+                kt.pk,
+                kt.par,
+                self.cache_t,
+                self.gnode_t,
+                np.empty(_refresh_size(n, kt.par)),
+                np.empty(n, dtype=np.int64),
+            )
         k = self.ks
         _refresh(
             path,
@@ -1033,6 +1212,9 @@ class State:
             ks.par,
             self.kt.par,
             self.search is self.field,
+            self.cache_t,
+            self.gnode_t,
+            self.dirty_t,
             self.cache,
             self.gnode,
             self.dirty,

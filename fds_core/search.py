@@ -250,7 +250,7 @@ def _passes(field: EnergyField, start_path: Array) -> Iterator[tuple[list[Energy
         amp = RESCUE_BEND * float(np.linalg.norm(start_path[-1] - start_path[0]))
         bent = [_clip(field, _bumped(start_path, side, amp)) for side in (1.0, -1.0)]
         # The cheaper side (at the coarsest stage) first, so a mirrored scene tries the mirrored side.
-        bent.sort(key=coarse[0].total)
+        bent.sort(key=lambda b: _total(coarse[0], b))
         for b in bent:
             yield coarse, b
 
@@ -346,13 +346,13 @@ class _Descent:
                 t0 = time.perf_counter()
                 snaps, recs, converged = ks.run(path, min(batch, budget))
                 spent = time.perf_counter() - t0
-                for k in range(len(snaps)):
-                    if self.cancel is not None and self.cancel():
+                cancel = self.cancel
+                for k, (total, path_e, coll, step, moved) in enumerate(recs.tolist()):
+                    if cancel is not None and cancel():
                         path[:] = snaps[k - 1] if k else before
                         return "cancelled"
                     self.iteration += 1
-                    r = recs[k]
-                    rec = IterationRecord(self.iteration, float(r[0]), float(r[1]), float(r[2]), float(r[3]), int(r[4]))
+                    rec = IterationRecord(self.iteration, total, path_e, coll, step, int(moved))
                     self.last_record = rec
                     yield PlanState(self.iteration, snaps[k], rec)
                 if spent < BATCH_SECONDS:
