@@ -434,7 +434,104 @@ def _keep(
 
 
 @_jit()
-def _candidates_exact(
+def _eval_slots(
+    px: Array,
+    py: Array,
+    per: int,
+    ns: int,
+    slots: Any,
+    circ: Array,
+    pn: Array,
+    pb: Array,
+    pk: Any,
+    par: Array,
+    slope: float,
+    dens: Array,
+    su: Array,
+    dep: Array,
+    keep: Any,
+    estate: Any,
+) -> None:
+    """``dens`` at the ``per`` points of each of ``ns`` slots, over the obstacles the slot's node keeps.
+
+    Slot ``s`` belongs to node ``slots[s, 0]`` (of the chunk); an obstacle is integrated over each run of
+    consecutive slots whose nodes keep it (and, for a polygon, take its edges alike): one loop per run.
+    """
+    nc = circ.shape[0]
+    for t in range(ns * per):
+        dens[t] = 0.0
+    if par[P_CUT] == np.inf:  # no cutoff: every obstacle over every slot (estate is all 2 then)
+        hi = ns * per
+        for c in range(nc):
+            _acc_circle(px[:hi], py[:hi], circ, c, par, slope, dens[:hi])
+        for p in range(pk.shape[0]):
+            _acc_poly(px[:hi], py[:hi], pn, pb, pk, p, par, slope, dens[:hi], su[:hi], dep[:hi], estate[0, p])
+        return
+    for ob in range(nc + pk.shape[0]):
+        s = 0
+        while s < ns:
+            k = slots[s, 0]
+            if not keep[k, ob]:
+                s += 1
+                continue
+            s1 = s + 1
+            while s1 < ns:
+                k1 = slots[s1, 0]
+                if not keep[k1, ob] or (ob >= nc and k1 != k and not _same_edges(estate, k, k1, ob - nc)):
+                    break
+                s1 += 1
+            lo = s * per
+            hi = s1 * per
+            if ob < nc:
+                _acc_circle(px[lo:hi], py[lo:hi], circ, ob, par, slope, dens[lo:hi])
+            else:
+                _acc_poly(
+                    px[lo:hi],
+                    py[lo:hi],
+                    pn,
+                    pb,
+                    pk,
+                    ob - nc,
+                    par,
+                    slope,
+                    dens[lo:hi],
+                    su[lo:hi],
+                    dep[lo:hi],
+                    estate[k, ob - nc],
+                )
+            s = s1
+
+
+@_jit(inline="always")
+def _put_position(
+    px: Array,
+    py: Array,
+    o: int,
+    m: int,
+    line: bool,
+    ax: float,
+    ay: float,
+    x: float,
+    y: float,
+    bx: float,
+    by: float,
+    ts: Array,
+) -> None:
+    """The sample points of a position: its two segments' ``m`` samples each (line), or the point itself."""
+    if line:
+        for q in range(m):
+            t = ts[q]
+            px[o + q] = ax + t * (x - ax)
+            py[o + q] = ay + t * (y - ay)
+            px[o + m + q] = x + t * (bx - x)
+            py[o + m + q] = y + t * (by - y)
+    else:
+        px[o] = x
+        py[o] = y
+
+
+@_jit()
+def _candidates(
     path: Array,
     active: Any,
     c0: int,
@@ -443,6 +540,7 @@ def _candidates_exact(
     bounds: Array,
     tol: float,
     circ: Array,
+    cut_r2: Array,
     pn: Array,
     pb: Array,
     pk: Any,
@@ -461,21 +559,26 @@ def _candidates_exact(
     coll: Array,
     ts: Array,
     slots: Any,
+    keep: Any,
+    estate: Any,
 ) -> None:
-    """The five energies of nodes ``active[c0:c0 + C]`` without a cutoff: ``e[k, 0..4]``.
+    """The five energies of nodes ``active[c0:c0 + C]``: ``e[k, 0..4]`` (current position, then +x, +y, -x, -y).
 
-    The current position's collision terms come from the cache.  A candidate is only integrated if it can
-    win: the collision energy is never negative, so one whose path term alone reaches ``e0 - tol``, or
-    that leaves the bounds, cannot be accepted — it gets ``inf`` and no sample is taken.
+    The current position's collision terms come from the cache without a cutoff; with one, from the
+    node's kept obstacles.  A candidate is only integrated if it can win: the collision energy is never
+    negative, so one whose path term alone reaches ``e0 - tol``, or that leaves the bounds, cannot be
+    accepted — it gets ``inf`` and no sample is taken.
     """
     mode = int(par[P_MODE])
-    m = int(par[P_SAMPLES]) if mode == 0 else 1
-    per = 2 * m if mode == 0 else 1
+    line = mode == 0
+    m = int(par[P_SAMPLES]) if line else 1
+    per = 2 * m if line else 1
     w = par[P_WEIGHT]
     slope = par[P_SLOPE]
+    cut = par[P_CUT]
+    exact = cut == np.inf
     dirx = (0.0, 1.0, 0.0, -1.0, 0.0)
     diry = (0.0, 0.0, 1.0, 0.0, -1.0)
-    ns = 0
     for k in range(C):
         i = active[c0 + k]
         ax = path[i - 1, 0]
@@ -488,13 +591,54 @@ def _candidates_exact(
             qx[k, j] = x
             qy[k, j] = y
             e[k, j] = path_coef * ((x - ax) ** 2 + (y - ay) ** 2 + (bx - x) ** 2 + (by - y) ** 2)
-        if mode == 0:
-            coll[k, 0] = cache[i - 1]
-            coll[k, 1] = cache[i]
+        if exact:
+            if line:
+                coll[k, 0] = cache[i - 1]
+                coll[k, 1] = cache[i]
+            else:
+                coll[k, 0] = cache[i]
+        else:
+            # The box holding both neighbours and the five positions: every sample lies in it.
+            _keep(
+                min(min(ax, bx), qx[k, 3]),
+                min(min(ay, by), qy[k, 4]),
+                max(max(ax, bx), qx[k, 1]),
+                max(max(ay, by), qy[k, 2]),
+                circ,
+                cut_r2,
+                pn,
+                pb,
+                pk,
+                cut,
+                slope,
+                keep[k],
+                estate[k],
+            )
+            _put_position(px, py, k * per, m, line, ax, ay, qx[k, 0], qy[k, 0], bx, by, ts)
+            slots[k, 0] = k
+            slots[k, 1] = 0
+    if not exact:
+        _eval_slots(px, py, per, C, slots, circ, pn, pb, pk, par, slope, dens, su, dep, keep, estate)
+        for k in range(C):
+            o = k * per
+            if line:
+                s0 = 0.0
+                s1 = 0.0
+                for q in range(m):
+                    s0 += dens[o + q]
+                    s1 += dens[o + m + q]
+                coll[k, 0] = s0 / m
+                coll[k, 1] = s1 / m
+            else:
+                coll[k, 0] = dens[o]
+    for k in range(C):
+        if line:
             e[k, 0] += w * (coll[k, 0] * coll_coef + coll[k, 1] * coll_coef)
         else:
-            coll[k, 0] = cache[i]
             e[k, 0] += w * coll_coef * coll[k, 0]
+    ns = 0
+    for k in range(C):
+        i = active[c0 + k]
         bar = e[k, 0] - tol
         for j in range(1, 5):
             x = qx[k, j]
@@ -502,29 +646,20 @@ def _candidates_exact(
             if not (bounds[0] <= x <= bounds[2] and bounds[1] <= y <= bounds[3]) or e[k, j] >= bar:
                 e[k, j] = np.inf
                 continue
-            o = ns * per
-            if mode == 0:
-                for q in range(m):
-                    t = ts[q]
-                    px[o + q] = ax + t * (x - ax)
-                    py[o + q] = ay + t * (y - ay)
-                    px[o + m + q] = x + t * (bx - x)
-                    py[o + m + q] = y + t * (by - y)
-            else:
-                px[o] = x
-                py[o] = y
+            _put_position(
+                px, py, ns * per, m, line, path[i - 1, 0], path[i - 1, 1], x, y, path[i + 1, 0], path[i + 1, 1], ts
+            )
             slots[ns, 0] = k
             slots[ns, 1] = j
             ns += 1
     if ns == 0:
         return
-    npts = ns * per
-    _density(px, py, npts, circ, pn, pb, pk, par, slope, dens, su, dep)
+    _eval_slots(px, py, per, ns, slots, circ, pn, pb, pk, par, slope, dens, su, dep, keep, estate)
     for sl in range(ns):
         k = slots[sl, 0]
         j = slots[sl, 1]
         o = sl * per
-        if mode == 0:
+        if line:
             s0 = 0.0
             s1 = 0.0
             for q in range(m):
@@ -584,9 +719,7 @@ def _sweep(
     mode = int(par[P_MODE])
     m = int(par[P_SAMPLES]) if mode == 0 else 1
     w = par[P_WEIGHT]
-    slope = par[P_SLOPE]
-    cut = par[P_CUT]
-    exact = cut == np.inf
+    exact = par[P_CUT] == np.inf
     ends = par[P_ENDS] != 0.0
     n_seg = max(n - 1, 1)
     path_coef = 1.0 if par[P_PATHRAW] != 0.0 else (n - 1) / _diag2(par)
@@ -597,11 +730,9 @@ def _sweep(
     else:
         coll_coef = 1.0 / max(n if ends else n - 2, 1)
     use_coll = nob > 0 and w > 0.0
-    j0 = 1 if exact else 0  # without a cutoff the current position's terms are cached
     per = 2 * m if mode == 0 else 1  # points per position
-    P = (5 - j0) * per  # points per node
     CH = keep.shape[0]  # nodes evaluated together at most (a chunk of a group)
-    L = CH * P
+    L = 4 * CH * per  # the points of at most four candidates per node
     px = fw[0:L]
     py = fw[L : 2 * L]
     dens = fw[2 * L : 3 * L]
@@ -627,8 +758,8 @@ def _sweep(
                 G += 1
         for c0 in range(0, G, CH):
             C = min(CH, G - c0)
-            if exact and use_coll:
-                _candidates_exact(
+            if use_coll:
+                _candidates(
                     path,
                     active,
                     c0,
@@ -637,6 +768,7 @@ def _sweep(
                     bounds,
                     tol,
                     circ,
+                    cut_r2,
                     pn,
                     pb,
                     pk,
@@ -655,6 +787,8 @@ def _sweep(
                     coll,
                     ts,
                     slots,
+                    keep,
+                    estate,
                 )
             else:
                 for k in range(C):
@@ -669,96 +803,6 @@ def _sweep(
                         qx[k, j] = x
                         qy[k, j] = y
                         e[k, j] = path_coef * ((x - ax) ** 2 + (y - ay) ** 2 + (bx - x) ** 2 + (by - y) ** 2)
-                    if not use_coll:
-                        continue
-                    base = k * P
-                    for j in range(j0, 5):
-                        o = base + (j - j0) * per
-                        if mode == 0:
-                            for q in range(m):
-                                t = ts[q]
-                                px[o + q] = ax + t * (qx[k, j] - ax)
-                                py[o + q] = ay + t * (qy[k, j] - ay)
-                                px[o + m + q] = qx[k, j] + t * (bx - qx[k, j])
-                                py[o + m + q] = qy[k, j] + t * (by - qy[k, j])
-                        else:
-                            px[o] = qx[k, j]
-                            py[o] = qy[k, j]
-                    if not exact:
-                        # The box holding both neighbours and the five positions: every sample lies in it.
-                        _keep(
-                            min(min(ax, bx), qx[k, 3]),
-                            min(min(ay, by), qy[k, 4]),
-                            max(max(ax, bx), qx[k, 1]),
-                            max(max(ay, by), qy[k, 2]),
-                            circ,
-                            cut_r2,
-                            pn,
-                            pb,
-                            pk,
-                            cut,
-                            slope,
-                            keep[k],
-                            estate[k],
-                        )
-                if use_coll:
-                    total = C * P
-                    for t0 in range(total):
-                        dens[t0] = 0.0
-                    for ob in range(nob):
-                        k = 0
-                        while k < C:  # runs of consecutive nodes that keep the obstacle: one loop each
-                            if not keep[k, ob]:
-                                k += 1
-                                continue
-                            k1 = k + 1
-                            while k1 < C and keep[k1, ob] and (ob < nc or _same_edges(estate, k, k1, ob - nc)):
-                                k1 += 1
-                            lo = k * P
-                            hi = k1 * P
-                            if ob < nc:
-                                _acc_circle(px[lo:hi], py[lo:hi], circ, ob, par, slope, dens[lo:hi])
-                            else:
-                                _acc_poly(
-                                    px[lo:hi],
-                                    py[lo:hi],
-                                    pn,
-                                    pb,
-                                    pk,
-                                    ob - nc,
-                                    par,
-                                    slope,
-                                    dens[lo:hi],
-                                    su[lo:hi],
-                                    dep[lo:hi],
-                                    estate[k, ob - nc],
-                                )
-                            k = k1
-                    for k in range(C):
-                        i = active[c0 + k]
-                        base = k * P
-                        if mode == 0:
-                            if exact:
-                                coll[k, 0] = cache[i - 1]
-                                coll[k, 1] = cache[i]
-                            for j in range(j0, 5):
-                                o = base + (j - j0) * per
-                                s0 = 0.0
-                                s1 = 0.0
-                                for q in range(m):
-                                    s0 += dens[o + q]
-                                    s1 += dens[o + m + q]
-                                coll[k, 2 * j] = s0 / m
-                                coll[k, 2 * j + 1] = s1 / m
-                            for j in range(5):
-                                e[k, j] += w * (coll[k, 2 * j] * coll_coef + coll[k, 2 * j + 1] * coll_coef)
-                        else:
-                            if exact:
-                                coll[k, 0] = cache[i]
-                            for j in range(j0, 5):
-                                coll[k, j] = dens[base + (j - j0)]
-                            for j in range(5):
-                                e[k, j] += w * coll_coef * coll[k, j]
             for k in range(C):
                 i = active[c0 + k]
                 best = np.inf
