@@ -74,6 +74,8 @@ class Run:
     obstacles: int = 0
     estimated: bool = False  # the reference's time extrapolated from its first iterations (it was not run out)
     times_ms: list[float] = field(default_factory=list)
+    min_ms: float = 0.0
+    moved: int = 0  # node moves over the whole run (0: the path never left its start)
 
 
 def timed(
@@ -104,6 +106,8 @@ def _run(case: str, name: str, sc: Scenario, fn: Callable[[], PlanResult], **kw:
         nodes=sc.planner.nodes,
         obstacles=len(sc.obstacles),
         times_ms=[round(t, 4) for t in times],
+        min_ms=min(times),
+        moved=sum(h.moved for h in r.history),
     )
 
 
@@ -394,7 +398,7 @@ def speed_ratios(runs: list[Run], per_iteration: bool = False) -> dict[str, floa
     """Reference / fds, in time to converge (only where the reference ran out) or per iteration."""
     out: dict[str, float] = {}
     for r in runs:
-        if r.planner != "reference" or (r.estimated and not per_iteration):
+        if r.planner != "reference" or ((r.estimated or stalled(r)) and not per_iteration):
             continue
         fds = next(x for x in runs if x.case == r.case and x.planner == "fds")
         if per_iteration:
@@ -402,6 +406,11 @@ def speed_ratios(runs: list[Run], per_iteration: bool = False) -> dict[str, floa
         else:
             out[r.case] = r.median_ms / fds.median_ms
     return out
+
+
+def stalled(r: Run) -> bool:
+    """A literal run that moved nothing: the paper's variable step l̂ = max(G)·l0 too large for any move."""
+    return r.planner == "reference" and not r.estimated and r.moved == 0
 
 
 def quality(runs: list[Run], optima: dict[str, Any]) -> dict[str, dict[str, float]]:
@@ -482,7 +491,7 @@ def targets(out: dict[str, Any], runs: list[Run]) -> list[dict[str, Any]]:
     ratio = out["speed_ratio_reference_over_fds"].get("30 obstacles, 200 nodes")
     if ratio is None:
         ratio = out["speed_ratio_per_iteration"].get("30 obstacles, 200 nodes")
-        name = "30 obstacles x 200 nodes: reference / fds (per iteration; the reference was not run out)"
+        name = "30 obstacles x 200 nodes: reference / fds, per iteration (the literal run stalls or was not run out)"
     else:
         name = "30 obstacles x 200 nodes: reference / fds (time to converge)"
     add(name, ratio, 100.0, "higher", "x")
@@ -507,15 +516,16 @@ def markdown(out: dict[str, Any], runs: list[Run]) -> str:
     lines = [
         f"Kernel: {out['machine']['kernel']}, compiled (or loaded from its cache) in {out['kernel_compile_s']:.1f} s.",
         "",
-        "| case | planner | median ms | repeats | iterations | ms / iteration | final energy | collision-free |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | --- |",
+        "| case | planner | median ms | min ms | repeats | iterations | ms / iteration | final energy"
+        " | collision-free |",
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
     ]
     for r in runs:
         if r.case.startswith("N="):
             continue
-        est = " (estimated)" if r.estimated else ""
+        est = " (estimated)" if r.estimated else " (stalled: moved nothing)" if stalled(r) else ""
         lines.append(
-            f"| {r.case} | {r.planner}{est} | {r.median_ms:.1f} | {r.repeats} | {r.iterations}"
+            f"| {r.case} | {r.planner}{est} | {r.median_ms:.1f} | {r.min_ms:.1f} | {r.repeats} | {r.iterations}"
             f" | {r.ms_per_iteration:.3f}"
             f" | {_fmt(r.final_energy, '.4f')} | {'–' if r.estimated else ('yes' if r.collision_free else 'no')} |"
         )
@@ -553,6 +563,14 @@ def markdown(out: dict[str, Any], runs: list[Run]) -> str:
                 c = next((x for x in sweep if x.planner == "fds" and x.nodes == n and x.obstacles == m), None)
                 cells.append("–" if c is None else f"{c.median_ms:.1f} ({c.iterations}) {c.ms_per_iteration:.2f}")
             lines.append(f"| {m} | " + " | ".join(cells) + " |")
+        still = [f"N={r.nodes}, M={r.obstacles}" for r in sweep if r.planner == "fds" and r.moved == 0]
+        if still:
+            lines += [
+                "",
+                "FDS moved no node at all in: " + "; ".join(still) + " (the path stays as it started: with many"
+                " nodes no single move pays for its springs unless the step is tiny, and each pass ends by the"
+                " stall rule; those rows time sweeps that reject every move).",
+            ]
         ex = out["exponents"]
         j = ex["joint"]
         lines += [

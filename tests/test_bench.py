@@ -24,6 +24,8 @@ RUN_KEYS = {
     "obstacles": int,
     "estimated": bool,
     "times_ms": list,
+    "min_ms": float,
+    "moved": int,
 }
 
 
