@@ -23,9 +23,9 @@ import time
 import warnings
 from typing import Any
 
-from fds_core.scenario import Scenario
+from fds_core.scenario import MAX_FILE_BYTES, Scenario
 
-from .session import Session
+from .session import Session, _safe_name
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
@@ -72,6 +72,7 @@ class App:
         self._lock = threading.Lock()
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
+        self._cap_uploads()
 
     @property
     def url(self) -> str:
@@ -116,6 +117,34 @@ class App:
             # Not on viser's callback pool: a planner in a long iteration would hold a worker for seconds.
             _close_in_background(session, cid)
 
+    def _cap_uploads(self) -> None:
+        """Refuse an upload over :data:`MAX_FILE_BYTES` while it streams in, not once it is whole.
+
+        viser buffers every part of an upload until the last arrives, however
+        many the client announces.  This handler sees each part just before
+        viser's own does: once the size announced or received passes the cap,
+        it drops the transfer (viser then ignores its remaining parts) and the
+        session shows why, as for any file that does not load.
+        """
+        from viser import _messages
+
+        def on_part(client_id: int, message: Any) -> None:
+            with self._lock:
+                session = self.sessions.get(client_id)
+            transfers = getattr(getattr(session, "gui", None), "_current_file_upload_states", None)
+            if session is None or not isinstance(transfers, dict):
+                return
+            state = transfers.get(message.transfer_uuid)
+            if state is None:
+                return
+            received = int(state.get("transferred_bytes", 0)) + len(message.content)
+            if max(int(state.get("total_bytes", 0)), received) > MAX_FILE_BYTES:
+                transfers.pop(message.transfer_uuid, None)
+                name = _safe_name(str(state.get("filename", "")))
+                session._show_error(f"not loaded: {name}: file is larger than {MAX_FILE_BYTES // 1000} kB")
+
+        self.server._websock_server.register_handler(_messages.FileTransferPart, on_part)
+
     def stop(self, timeout: float = 0.5) -> bool:
         """Close every session at once, wait at most ``timeout`` seconds for them, then stop the server.
 
@@ -136,10 +165,35 @@ class App:
 
 
 def _close_in_background(session: Session, cid: int) -> threading.Thread:
-    """Close ``session`` (which joins its planner threads) without blocking the caller."""
-    t = threading.Thread(target=session.close, name=f"close-{cid}", daemon=True)
+    """Close ``session`` (which joins its planner threads) without blocking the caller, then give the freed
+    memory back to the system."""
+
+    def close() -> None:
+        session.close()
+        _trim_heap()
+
+    t = threading.Thread(target=close, name=f"close-{cid}", daemon=True)
     t.start()
     return t
+
+
+def _load_malloc_trim() -> Any:
+    try:
+        import ctypes
+
+        return ctypes.CDLL("libc.so.6").malloc_trim
+    except (OSError, AttributeError):  # not glibc: nothing to do
+        return None
+
+
+_malloc_trim = _load_malloc_trim()
+
+
+def _trim_heap() -> None:
+    """glibc keeps the heap a session freed in its per-thread arenas; without this, the server's resident memory
+    stays at its high-water mark after the clients leave (free to reuse, but not given back)."""
+    if _malloc_trim is not None:
+        _malloc_trim(0)
 
 
 def _exit_waits_for() -> list[threading.Thread]:

@@ -370,6 +370,82 @@ def test_bad_values_from_a_real_client_show_an_error_and_change_nothing(app: App
         c.close()
 
 
+# -- uploads over the wire ------------------------------------------------------------------------------
+
+
+def _upload(client: RawClient, s: Session, name: str, body: bytes, parts: int, declared: int | None = None) -> str:
+    """Send a file to the session's *Load scenario* button as the browser does: a start, then its parts."""
+    transfer = f"t-{random.random()}"
+    button = s.upload._impl.uuid
+    client.send_raw(
+        encode(
+            {
+                "type": "FileTransferStartUpload",
+                "source_component_uuid": button,
+                "transfer_uuid": transfer,
+                "filename": name,
+                "mime_type": "application/json",
+                "part_count": parts,
+                "size_bytes": len(body) if declared is None else declared,
+            }
+        )
+    )
+    size = -(-len(body) // parts) if parts else 0
+    for i in range(parts):
+        chunk = body[i * size : (i + 1) * size]
+        client.send_raw(
+            encode(
+                {
+                    "type": "FileTransferPart",
+                    "source_component_uuid": button,
+                    "transfer_uuid": transfer,
+                    "part_index": i,
+                    "content": chunk,
+                }
+            )
+        )
+    return transfer
+
+
+def test_uploads_over_the_wire_are_size_capped_while_they_stream_and_validated(app: App) -> None:
+    from fds_core.scenario import MAX_FILE_BYTES
+
+    c = RawClient(app.port).connect()
+    try:
+        s = new_session(app, set())
+        assert wait_for(lambda: settled(s))
+        transfers = s.gui._current_file_upload_states
+        before = s.scenario
+        # A good file, in two parts, loads.
+        good = load_scenario("two-obstacles").model_dump_json().encode()
+        _upload(c, s, "/home/someone/two.json", good, parts=2)
+        assert wait_for(lambda: s.scenario.name == "two-obstacles", 20)
+        assert wait_for(lambda: settled(s, s.scenario), 30) and s.error == ""
+        loaded = s.scenario
+        # A file that does not validate: its own name and the field, nothing loaded.
+        bad = json.dumps({"bounds": {"xmin": 0, "xmax": 1, "ymin": 0, "ymax": 1}, "start": [0, 0]}).encode()
+        _upload(c, s, "/srv/secret/bad.json", bad, parts=1)
+        assert wait_for(lambda: "not loaded" in s.error, 20)
+        assert "goal" in s.error and "/srv" not in s.error
+        assert s.scenario == loaded
+        # 8 MB announced and sent in 512 kB parts: refused at the first part, never buffered whole.
+        big = b" " * (8 * 1024 * 1024)
+        t = _upload(c, s, "big.json", big, parts=16)
+        assert wait_for(lambda: "larger than" in s.error, 20), s.error
+        assert "big.json" in s.error
+        time.sleep(0.5)
+        assert t not in transfers, "the oversized upload is still buffered"
+        # A client that announces a small file and sends a big one is caught as the bytes arrive.
+        t = _upload(c, s, "liar.json", b" " * (2 * MAX_FILE_BYTES), parts=8, declared=1000)
+        assert wait_for(lambda: "liar.json" in s.error and "larger than" in s.error, 20), s.error
+        time.sleep(0.5)
+        assert t not in transfers
+        assert s.scenario == loaded != before
+        assert s.replanner.alive
+    finally:
+        c.close()
+
+
 # -- a flood of changes -------------------------------------------------------------------------------
 
 
