@@ -33,6 +33,25 @@ echo "== mypy"
 "$VENV/bin/mypy"
 echo "== hadolint"
 "$VENV/bin/hadolint" --failure-threshold warning Dockerfile tests/container/standin/Containerfile
+# Known vulnerabilities in the pinned runtime closure (the versions the Docker image installs).  pip-audit asks
+# PyPI's per-release JSON (or OSV); where neither answers, nothing is audited and the step says so plainly,
+# failing only when FDS_AUDIT_REQUIRED=1.  A vulnerability found always fails.
+echo "== pip-audit (constraints.txt)"
+audit_log="$(mktemp)"
+if "$VENV/bin/pip-audit" -r constraints.txt --no-deps --disable-pip --strict --progress-spinner off >"$audit_log" 2>&1; then
+    grep -v "encouraged to fully hash\|pip-compile" "$audit_log" || true
+elif grep -q "known vulnerabilit" "$audit_log"; then
+    cat "$audit_log"
+    exit 1
+elif grep -q "could not be audited\|ConnectionError\|NameResolutionError\|Max retries exceeded" "$audit_log"; then
+    echo "== pip-audit: NOT AUDITED: no vulnerability data reachable from this machine:"
+    grep -m 3 "could not be audited\|Error" "$audit_log" | cut -c1-200
+    [ "${FDS_AUDIT_REQUIRED:-0}" != 1 ] || exit 1
+else
+    cat "$audit_log"
+    exit 1
+fi
+rm -f "$audit_log"
 # The Docker image built and run for real (podman; needs root and apt, else it says why and skips).
 echo "== container smoke test"
 bash tests/container/smoke.sh
