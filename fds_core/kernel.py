@@ -69,12 +69,13 @@ from .geometry import Array
 if TYPE_CHECKING:
     from .energy import EnergyField
 
-numba: Any
+numba: Any = None
 try:  # numba is optional: the `fast` extra
-    import numba
+    import numba as _numba
     from numba import types
     from numba.extending import intrinsic
 
+    numba = _numba
     HAVE_NUMBA = True
     _config: Any = numba.config
     if _config.CPU_FEATURES is None and os.environ.get("FDS_WIDE_VECTORS", "1") != "0":
@@ -86,7 +87,6 @@ try:  # numba is optional: the `fast` extra
         if "+avx512f" in _features.split(","):
             _config.CPU_FEATURES = _features + ",-prefer-256-bit"
 except ImportError:  # pragma: no cover - exercised when numba is absent
-    numba = None
     HAVE_NUMBA = False
 
 #: ``FDS_KERNEL=numpy`` forces the numpy fallback even with numba installed.

@@ -56,6 +56,7 @@ STALL_WINDOW = 10
 RESCUE_BEND = 0.25
 #: The kernel runs iterations in batches that take about this long (doubling from one), at most MAX_BATCH.
 BATCH_SECONDS = 0.004
+FIRST_BATCH = 1
 MAX_BATCH = 256
 
 
@@ -168,7 +169,14 @@ def initial_path(field: EnergyField, nodes: int) -> Array:
     if not field.settings.symmetry_break or nodes < 3 or field.shapes.count == 0:
         return path
     amp = BUMP_FRACTION * float(np.linalg.norm(path[-1] - path[0]))
-    left, right = (_clip(field, _bumped(path, s, amp)) for s in (1.0, -1.0))
+    d = path[-1] - path[0]
+    norm = float(np.linalg.norm(d))
+    if norm == 0:
+        left = right = _clip(field, path)
+    else:
+        # What _bumped(path, ±1, amp) returns, the shared bend computed once (multiplying by ±1 is exact).
+        bump = amp * np.sin(np.pi * np.linspace(0.0, 1.0, len(path)))[:, None] * (np.array([-d[1], d[0]]) / norm)
+        left, right = _clip(field, path + bump), _clip(field, path - bump)
     e_left, e_right = _total(field, left), _total(field, right)
     tol = TIE_TOLERANCE * max(1.0, abs(e_left))
     return right if e_right < e_left - tol else left
@@ -326,13 +334,13 @@ class _Descent:
         """:meth:`descend` by the compiled kernel: the same iterations, computed a batch at a time.
 
         A batch runs ahead of what has been yielded; ``cancel`` is still asked before every iteration is
-        yielded, and a cancelled run puts ``path`` back to the last iteration it yielded.  Batches grow
-        from one iteration while they take less than :data:`BATCH_SECONDS`.
+        yielded, and a cancelled run puts ``path`` back to the last iteration it yielded.  The first
+        batch is one iteration; each next one is sized to take about :data:`BATCH_SECONDS`.
         """
         field, s = self.field, self.field.settings
         self.last_record = None
         bounds = np.concatenate([self.lo, self.hi])
-        batch = 1
+        batch = FIRST_BATCH
         for stage, search in enumerate(stages):
             ks = kernel.State(search, field, path, bounds, self.tol, self.min_step)
             converged = False
@@ -355,10 +363,8 @@ class _Descent:
                     rec = IterationRecord(self.iteration, total, path_e, coll, step, int(moved))
                     self.last_record = rec
                     yield PlanState(self.iteration, snaps[k], rec)
-                if spent < BATCH_SECONDS:
-                    batch = min(2 * batch, MAX_BATCH)
-                elif spent > 2 * BATCH_SECONDS and batch > 1:
-                    batch //= 2
+                if len(snaps):  # the next batch: about BATCH_SECONDS at the pace just measured
+                    batch = int(min(max(BATCH_SECONDS * len(snaps) / max(spent, 1e-9), 1), MAX_BATCH))
             if stage + 1 == len(stages):
                 return "converged"
         return "converged"
