@@ -308,7 +308,8 @@ def format_validation_error(err: ValidationError) -> str:
         elif part in ("circle", "rectangle", "polygon") and loc.endswith("]"):
             continue  # the tagged-union branch pydantic adds to the path
         else:
-            loc += f".{part}" if loc else str(part)
+            name = str(part) or "''"
+            loc += f".{name}" if loc else name
     msg = first["msg"]
     if msg.startswith("Value error, "):
         msg = msg[len("Value error, ") :]
@@ -316,7 +317,12 @@ def format_validation_error(err: ValidationError) -> str:
         msg = "unknown field"
     more = len(err.errors()) - 1
     tail = f" (and {more} more)" if more else ""
-    return f"{loc or 'scenario'}: {msg}{tail}"
+    return _one_line(f"{loc or 'scenario'}: {msg}{tail}")
+
+
+def _one_line(text: str) -> str:
+    """Control characters (a newline in a key, a terminal escape) shown escaped: the error stays one line."""
+    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)
 
 
 def revalidate(data: Any) -> Scenario:

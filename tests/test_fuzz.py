@@ -238,11 +238,6 @@ def test_random_files_through_load_scenario(value: Any, pad: int) -> None:
             assert d not in str(e), "an error names the file, not the folder it is in"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="fds_core.scenario.format_validation_error prints a key or a tag as given: a newline in it splits "
-    "the one-line error (the CLI's stderr), an escape sequence reaches the terminal",
-)
 @pytest.mark.parametrize("key", ["a\nb", "\x1b[2Jx", "tab\there"])
 def test_control_characters_in_a_key_stay_out_of_the_error_line(key: str) -> None:
     data = valid_dict()
