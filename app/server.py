@@ -49,6 +49,15 @@ def check_port_free(host: str, port: int) -> None:
             raise PortInUse(f"port {port} on {host} is in use ({e.strerror}); pick another with --port") from None
 
 
+def _warm_up_kernel() -> None:
+    try:
+        from fds_core import kernel
+
+        kernel.warm_up()
+    except Exception:  # the numpy planner still works; the first plan just compiles or falls back
+        pass
+
+
 class App:
     """The running visualiser: a viser server and its sessions."""
 
@@ -56,6 +65,9 @@ class App:
         import viser
 
         check_port_free(host, port)
+        # Compile the planner's kernel (or load it from numba's cache) while the first page loads,
+        # not in the first tab's first plan.
+        threading.Thread(target=_warm_up_kernel, name="kernel-warm-up", daemon=True).start()
         self.scenario = scenario
         self.max_sessions = max_sessions
         self.server = viser.ViserServer(host=host, port=port, label="FDS Planner", verbose=False)

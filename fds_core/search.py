@@ -147,8 +147,12 @@ def _finite_or_none(x: float) -> float | None:
 
 def straight_path(start: Array, goal: Array, nodes: int) -> Array:
     """The initial path: the straight line from start to goal in ``nodes - 1`` equal segments."""
+    a, b = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
     t = np.linspace(0.0, 1.0, nodes)[:, None]
-    return (1 - t) * np.asarray(start, dtype=np.float64) + t * np.asarray(goal, dtype=np.float64)
+    # Rounding may step an ulp outside the segment's box (off the map, along its edge): clip back in.
+    path = np.clip((1 - t) * a + t * b, np.minimum(a, b), np.maximum(a, b))
+    path[0], path[-1] = a, b
+    return path
 
 
 def _bumped(path: Array, side: float, amplitude: float) -> Array:
@@ -159,7 +163,9 @@ def _bumped(path: Array, side: float, amplitude: float) -> Array:
         return path.copy()
     left = np.array([-d[1], d[0]]) / norm
     t = np.linspace(0.0, 1.0, len(path))
-    return path + side * amplitude * np.sin(np.pi * t)[:, None] * left
+    out = path + side * amplitude * np.sin(np.pi * t)[:, None] * left
+    out[0], out[-1] = path[0], path[-1]  # sin(π) is 1e-16, not 0: the ends stay exactly put
+    return out
 
 
 def initial_path(field: EnergyField, nodes: int) -> Array:

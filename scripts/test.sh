@@ -12,8 +12,9 @@ if [ ! -x "$VENV/bin/python" ]; then
     python3 -m venv "$VENV"
 fi
 PY="$VENV/bin/python"
-echo "== installing fds-planner[test]"
-"$PY" -m pip install -q --disable-pip-version-check -e ".[test]"
+echo "== installing fds-planner[test,bench]"
+# bench: numba (the compiled kernel, so its tests run) and scipy (the L-BFGS optimum) too.
+"$PY" -m pip install -q --disable-pip-version-check -e ".[test,bench]"
 
 # The browser tests drive Debian's Chromium (never a downloaded browser).
 if ! command -v chromium >/dev/null 2>&1; then

@@ -239,7 +239,9 @@ def test_the_x_slider_moves_the_obstacle_and_its_gizmo(page: Page, served: App) 
     wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the replan")
     np.testing.assert_allclose(s.latest.path, plan(s.scenario, path=s.latest.initial_path).path, atol=1e-12)
     assert s._gizmos["obstacle-0"].position[0] == pytest.approx(2.5)
-    assert readout(page, "collision-free") == "yes"
+    wait_for(lambda: readout(page, "path length") == f"{s.latest.path_length:.4f}", what="the readouts")
+    assert readout(page, "collision-free") == ("yes" if s.latest.collision_free else "no")
+    assert s.latest.collision_free
 
 
 def test_a_bad_upload_shows_an_error_and_keeps_the_scenario(page: Page, served: App, tmp_path: Path) -> None:

@@ -459,12 +459,6 @@ def test_random_valid_scenarios_plan_finite_inside_bounds_within_max_iterations(
     json.dumps(result.summary(), allow_nan=False)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="fds_core.search._bumped adds amplitude·sin(π·t) at t = 1 too, where sin(π) = 1.2e-16, not 0: a "
-    "path from a rescue pass ends a hair off the goal, here outside the bounds (and the visualiser's warm start "
-    "then refuses it, its last node not being the goal)",
-)
 def test_the_rescue_bend_keeps_the_goal_exactly() -> None:
     """Found by the fuzzer above: a path along the map's edge, bent by the rescue pass."""
     sc = Scenario.model_validate(
@@ -490,11 +484,6 @@ def test_the_rescue_bend_keeps_the_goal_exactly() -> None:
     assert path[:, 1].min() >= 0.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="fds_core.search.straight_path computes (1 - t)·start + t·goal, which rounds 1 ulp past the bounds "
-    "when the line runs along an edge of the map (here start = goal at a corner), and nothing clips it",
-)
 def test_the_straight_line_stays_inside_the_bounds() -> None:
     """Found by the fuzzer above."""
     sc = Scenario.model_validate(
