@@ -16,12 +16,13 @@ from websockets.sync.client import ClientConnection, connect
 from websockets.typing import Subprotocol
 
 
-def camera_message() -> bytes:
+def camera_message(x: float = 5.0) -> bytes:
+    """A browser's camera report; ``x`` places it (so the server side can tell clients apart)."""
     return msgspec.msgpack.encode(
         {
             "type": "ViewerCameraMessage",
             "wxyz": [1.0, 0.0, 0.0, 0.0],
-            "position": [5.0, -5.0, 8.0],
+            "position": [x, -5.0, 8.0],
             "fov": 1.0,
             "near": 0.01,
             "far": 1000.0,

@@ -33,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from app.server import App
 from app.session import Session
-from app.wsclient import RawClient
+from app.wsclient import RawClient, camera_message
 from fds_core.scenario import load_scenario
 
 
@@ -67,24 +67,6 @@ def drag(session: Session, x: float, y: float) -> bytes:
             "wxyz": [1.0, 0.0, 0.0, 0.0],
             "position": [x, y, 0.0],
             "owner": str(session.client.client_id),
-        }
-    )
-
-
-def camera_message(x: float) -> bytes:
-    """A browser's camera report, placed at ``x`` (so the server side can tell clients apart)."""
-    return msgspec.msgpack.encode(
-        {
-            "type": "ViewerCameraMessage",
-            "wxyz": [1.0, 0.0, 0.0, 0.0],
-            "position": [x, -5.0, 8.0],
-            "fov": 1.0,
-            "near": 0.01,
-            "far": 1000.0,
-            "image_height": 720,
-            "image_width": 1280,
-            "look_at": [5.0, 5.0, 0.0],
-            "up_direction": [0.0, 0.0, 1.0],
         }
     )
 
