@@ -22,7 +22,7 @@ import numpy as np
 from .energy import EnergyField
 from .geometry import Array
 from .scenario import PlannerSettings, Scenario
-from .search import STALL_WINDOW, IterationRecord, PlanResult, PlanState, _record, finish, initial_path
+from .search import STALL_WINDOW, IterationRecord, PlanResult, PlanState, _record, collect, initial_path
 
 #: Central-difference spacing, as a fraction of the map's longer side.
 H_FRACTION = 1e-6
@@ -93,10 +93,7 @@ def gradient_iterate(
 def gradient_plan(scenario: Scenario, settings: PlannerSettings | None = None) -> PlanResult:
     t0 = time.perf_counter()
     field = EnergyField(scenario, settings)
-    states = list(gradient_iterate(field))
-    result = finish(field, states, states[0].path, (time.perf_counter() - t0) * 1000.0)
-    result.planner = "gradient"
-    return result
+    return collect(field, gradient_iterate(field), t0, "gradient")
 
 
 __all__ = ["IterationRecord", "gradient", "gradient_iterate", "gradient_plan"]

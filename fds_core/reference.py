@@ -29,7 +29,7 @@ import numpy as np
 
 from .energy import EnergyField
 from .scenario import PlannerSettings, Scenario
-from .search import TIE_TOLERANCE, IterationRecord, PlanResult, PlanState, finish, straight_path
+from .search import TIE_TOLERANCE, IterationRecord, PlanResult, PlanState, collect, straight_path
 
 
 def reference_iterate(field: EnergyField, cancel: Callable[[], bool] | None = None) -> Iterator[PlanState]:
@@ -80,7 +80,4 @@ def reference_iterate(field: EnergyField, cancel: Callable[[], bool] | None = No
 def reference_plan(scenario: Scenario, settings: PlannerSettings | None = None) -> PlanResult:
     t0 = time.perf_counter()
     field = EnergyField(scenario, settings)
-    states = list(reference_iterate(field))
-    result = finish(field, states, states[0].path, (time.perf_counter() - t0) * 1000.0)
-    result.planner = "reference"
-    return result
+    return collect(field, reference_iterate(field), t0, "reference")

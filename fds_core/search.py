@@ -441,16 +441,25 @@ def plan(
     """Plan a path for ``scenario`` with the default FDS planner; ``elapsed_ms`` counts planning only."""
     t0 = time.perf_counter()
     field = EnergyField(scenario, settings)
-    states: list[PlanState] = []
-    initial: Array | None = None
-    for st in iterate(field, path, cancel):
-        if initial is None:
-            initial = st.path
-        if st.done and states and states[-1].iteration == st.iteration:
-            states.pop()  # the final state restates the last iteration, with the best path found
-        states.append(st)
+    return collect(field, iterate(field, path, cancel), t0, "fds", on_iteration)
+
+
+def collect(
+    field: EnergyField,
+    states: Iterator[PlanState],
+    t0: float,
+    planner: str,
+    on_iteration: Callable[[PlanState], None] | None = None,
+) -> PlanResult:
+    """Run a planner's states to the end and package them; ``elapsed_ms`` from ``t0``, planning only."""
+    kept: list[PlanState] = []
+    for st in states:
+        if st.done and kept and kept[-1].iteration == st.iteration:
+            kept.pop()  # the final state restates the last iteration, with the best path found
+        kept.append(st)
         if on_iteration is not None:
             on_iteration(st)
     elapsed = (time.perf_counter() - t0) * 1000.0
-    assert initial is not None
-    return finish(field, states, initial, elapsed)
+    result = finish(field, kept, kept[0].path, elapsed)
+    result.planner = planner
+    return result
