@@ -127,7 +127,14 @@ def sweep_cases(ns: Sequence[int] = SWEEP_N, ms: Sequence[int] = SWEEP_M) -> lis
 
 def reference_settings(sc: Scenario) -> Scenario:
     """The default planner's energy with the literal loop's own rules (sequential, no additions)."""
-    return sc.with_planner(order="sequential", tolerance=0.0, adaptive_step=False, symmetry_break=False, continuation=0)
+    return sc.with_planner(
+        order="sequential",
+        tolerance=0.0,
+        adaptive_step=False,
+        symmetry_break=False,
+        multilevel=False,
+        global_stage=False,
+    )
 
 
 def _reference(case: str, sc: Scenario, fds: Run, budget_s: float, progress: Progress) -> Run:
@@ -178,8 +185,8 @@ def _density_gradient(f: EnergyField, pts: Array, with_ramp: bool = True) -> tup
             u = r / f.unit - d2 / f.unit**2 if s.circle_form == "literal" else (r**2 - d2) / f.unit**2
             du = (-2.0 / f.unit**2) * diff
         o = _sig((u - 0.5) / f.tau)
-        dens += o.sum(-1)
-        grad += ((o * (1 - o) / f.tau)[..., None] * du).sum(1)
+        dens += _rescaled(f, o).sum(-1)
+        grad += ((_rescaled_slope(f, o) * o * (1 - o) / f.tau)[..., None] * du).sum(1)
         if slope > 0:
             ramp = 1.0 + (r - d) / f.T
             on = ramp > 0
@@ -190,8 +197,8 @@ def _density_gradient(f: EnergyField, pts: Array, with_ramp: bool = True) -> tup
         u = _sig(e / f.T)
         o = _sig((u.sum(-1) - (sh.normals.shape[1] - 0.5)) / f.tau)  # (n, P)
         du = np.einsum("npk,pkd->npd", u * (1 - u) / f.T, sh.normals)
-        dens += o.sum(-1)
-        grad += ((o * (1 - o) / f.tau)[..., None] * du).sum(1)
+        dens += _rescaled(f, o).sum(-1)
+        grad += ((_rescaled_slope(f, o) * o * (1 - o) / f.tau)[..., None] * du).sum(1)
         if slope > 0:
             k = e.argmin(-1)  # the edge that sets the depth
             depth = np.take_along_axis(e, k[..., None], -1)[..., 0]
@@ -201,6 +208,15 @@ def _density_gradient(f: EnergyField, pts: Array, with_ramp: bool = True) -> tup
             nk = sh.normals[np.arange(len(sh.edge_counts))[None], k]  # (n, P, 2)
             grad += (np.where(on, slope / f.T, 0.0)[..., None] * nk).sum(1)
     return dens, grad
+
+
+def _rescaled(f: EnergyField, o: Array) -> Array:
+    """The support's rescaling of the second layer's output (as ``EnergyField``)."""
+    return o if f.floor == 0.0 else np.maximum(o - f.floor, 0.0) * f.scale
+
+
+def _rescaled_slope(f: EnergyField, o: Array) -> Array:
+    return np.ones_like(o) if f.floor == 0.0 else np.where(o > f.floor, f.scale, 0.0)
 
 
 def _sig(x: Array) -> Array:
@@ -225,13 +241,13 @@ def energy_gradient(f: EnergyField, path: Array) -> tuple[float, Array]:
     C = 0.0
     if f.shapes.count and n >= 2:
         w = s.collision_weight
-        if s.collision_energy == "line":
+        if f.sampled:
             m = f.samples
             t = (np.arange(m) + 0.5) / m
             A, B = path[:-1], path[1:]
             pts = (A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]).reshape(-1, 2)
             dens, g = _density_gradient(f, pts)
-            scale = 1.0 / (m * (n - 1))
+            scale = 1.0 / m if s.collision_energy == "segments" else 1.0 / (m * (n - 1))
             C = float(dens.sum() * scale)
             g = g.reshape(n - 1, m, 2) * scale
             grad[:-1] += w * ((1 - t)[None, :, None] * g).sum(1)

@@ -82,6 +82,18 @@ from .scenario import Bounds, PlannerSettings, Scenario
 MAX_AUTO_SAMPLES = 32
 
 
+def support_levels(support: float | None, tau: float) -> tuple[float, float]:
+    """The second layer's output at ``support·T`` outside an edge, and deep inside: ``(floor, peak)``.
+
+    With every other edge's neuron saturated at 1, the second layer's argument is ``(u − 0.5)/τ`` for the
+    edge neuron ``u``; at ``support·T`` outside, ``u = σ(−support)``.  ``(0, 1)`` without a support.
+    """
+    if support is None:
+        return 0.0, 1.0
+    floor = float(sigmoid(np.array((sigmoid(np.array(-support)) - 0.5) / tau)))
+    return floor, float(sigmoid(np.array(0.5 / tau)))
+
+
 def sigmoid(x: Array) -> Array:
     """The logistic function, without overflow warnings for large ``|x|``."""
     with np.errstate(over="ignore"):
@@ -116,7 +128,14 @@ class EnergyField:
         self.tau = self.T / self.unit if s.second_layer == "scaled" else 1.0
         self.diagonal = self.bounds.diagonal
         self._sigma_o_poly = self.shapes.normals.shape[1] - 0.5  # padded edges add exactly 1 each
+        self.floor, self.peak = support_levels(s.support, self.tau)
+        self.scale = 1.0 / (self.peak - self.floor)
         self.samples = s.segment_samples if s.segment_samples is not None else self._auto_samples()
+
+    @property
+    def sampled(self) -> bool:
+        """Whether the collision term integrates along the segments (``segments``, ``line``)."""
+        return self.settings.collision_energy in ("segments", "line")
 
     def _auto_samples(self) -> int:
         """Samples per segment spaced at most half of ``T`` and of the thinnest obstacle."""
@@ -159,18 +178,24 @@ class EnergyField:
             u_c = sh.radii[None] / self.unit - d2 / self.unit**2
         else:  # squared
             u_c = (sh.radii[None] ** 2 - d2) / self.unit**2
-        o_c = sigmoid((u_c - 0.5) / self.tau)
+        o_c = self._rescale(sigmoid((u_c - 0.5) / self.tau))
         depth_c = sh.radii[None] - d
         if len(sh.edge_counts):
             e = edge_values(sh, pts)  # (n, P, K): signed distance to each edge line
             u = sigmoid(e / self.T)
             if edge_state is not None:
                 u = np.where(edge_state == 2, u, edge_state)
-            o_p = sigmoid((u.sum(axis=-1) - self._sigma_o_poly) / self.tau)
+            o_p = self._rescale(sigmoid((u.sum(axis=-1) - self._sigma_o_poly) / self.tau))
             depth_p = e.min(axis=-1)
         else:
             o_p = depth_p = np.zeros((len(pts), 0))
         return sh.to_scenario_order(o_c, o_p), sh.to_scenario_order(depth_c, depth_p)
+
+    def _rescale(self, o: Array) -> Array:
+        """The second layer's output with its far-field floor taken off (``support``): 0 beyond the support."""
+        if self.floor == 0.0:
+            return o
+        return np.maximum(o - self.floor, 0.0) * self.scale
 
     def obstacle_energy(self, points: Array) -> Array:
         """Each obstacle's energy ``o_j`` (eqs. 2–4) at each point: (n, M), in scenario order."""
@@ -202,9 +227,12 @@ class EnergyField:
 
     # -- path terms --------------------------------------------------------------
     def path_coefficient(self, n_nodes: int) -> float:
-        """Factor on ``Σ|Δp|²``: 1 (eq. 7 raw) or ``n_seg / D²`` (normalised)."""
-        if self.settings.path_energy == "raw":
+        """Factor on ``Σ|Δp|²``: ``1/U²`` (map units), 1 (eq. 7 raw) or ``n_seg / D²`` (normalised)."""
+        form = self.settings.path_energy
+        if form == "raw":
             return 1.0
+        if form == "map":
+            return 1.0 / self.unit**2
         return (n_nodes - 1) / self.diagonal**2
 
     def collision_coefficient(self, n_nodes: int) -> float:
@@ -217,7 +245,7 @@ class EnergyField:
     def _segment_collision(
         self, A: Array, B: Array, n_nodes: int, keep: Array | None = None, edge_state: Array | None = None
     ) -> Array:
-        """Each segment's share of the polyline's mean density: mean over its samples / n_seg: (s,).
+        """Each segment's collision term: the mean density over its samples (segments), / n_seg (line): (s,).
 
         ``keep`` (s, M) and ``edge_state`` (s, P, K), per segment, apply the planner's cutoff.
         """
@@ -229,7 +257,8 @@ class EnergyField:
         if edge_state is not None:
             edge_state = np.repeat(edge_state, m, axis=0)
         dens = self.density(pts.reshape(-1, 2), keep, edge_state)
-        return dens.reshape(len(A), m).mean(axis=1) / max(n_nodes - 1, 1)
+        mean = dens.reshape(len(A), m).mean(axis=1)
+        return mean if self.settings.collision_energy == "segments" else mean / max(n_nodes - 1, 1)
 
     def energies(self, path: Array) -> Energies:
         """Path and collision energies of a whole path, and their weighted total."""
@@ -238,7 +267,7 @@ class EnergyField:
         L = self.path_coefficient(n) * float((np.diff(path, axis=0) ** 2).sum())
         if self.shapes.count == 0 or n < 2:
             C = 0.0
-        elif self.settings.collision_energy == "line":
+        elif self.settings.collision_energy in ("segments", "line"):
             C = float(self._segment_collision(path[:-1], path[1:], n).sum())
         else:
             counted = path if self.settings.endpoints_in_G else path[1:-1]
@@ -288,7 +317,7 @@ class EnergyField:
             esf = np.broadcast_to(edge_state, (*shape, *tail)).reshape(count, *tail)
         e = self.path_coefficient(n_nodes) * (((qf - pf) ** 2).sum(-1) + ((nf - qf) ** 2).sum(-1))
         if self.shapes.count and s.collision_weight > 0:
-            if s.collision_energy == "line":
+            if s.collision_energy in ("segments", "line"):
                 k2 = None if kf is None else np.concatenate([kf, kf])
                 e2 = None if esf is None else np.concatenate([esf, esf])
                 both = self._segment_collision(np.concatenate([pf, qf]), np.concatenate([qf, nf]), n_nodes, k2, e2)

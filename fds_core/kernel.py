@@ -93,11 +93,29 @@ except ImportError:  # pragma: no cover - exercised when numba is absent
 ENABLED = HAVE_NUMBA and os.environ.get("FDS_KERNEL", "").lower() != "numpy"
 
 FORMS = {"boundary": 0, "literal": 1, "squared": 2}
-MODES = {"line": 0, "mean": 1, "sum": 2}
+MODES = {"segments": 0, "line": 0, "mean": 1, "sum": 2}  # 0: sampled along the segments
+PATH_FORMS = {"normalized": 0, "raw": 1, "map": 2}
 
-# Parameter vector layout (float64), one per field.
-P_T, P_TAU, P_UNIT, P_FORM, P_SLOPE, P_WEIGHT, P_MODE, P_SAMPLES, P_ENDS, P_CUT, P_PATHRAW = range(11)
-N_PAR = 11
+# Parameter vector layout (float64), one per field.  P_FLOOR and P_SCALE rescale each obstacle's second
+# layer, ``max(o - floor, 0)·scale`` (the support; 0 and 1 without one); P_SEGSUM: the segments' means
+# summed (1, "segments") or averaged (0, "line").
+(
+    P_T,
+    P_TAU,
+    P_UNIT,
+    P_FORM,
+    P_SLOPE,
+    P_WEIGHT,
+    P_MODE,
+    P_SAMPLES,
+    P_ENDS,
+    P_CUT,
+    P_PATHFORM,
+    P_FLOOR,
+    P_SCALE,
+    P_SEGSUM,
+) = range(14)
+N_PAR = 14
 
 
 def _jit(**kw: Any) -> Any:
@@ -171,6 +189,8 @@ def _acc_circle(px: Array, py: Array, circ: Array, c: int, par: Array, slope: fl
     """
     inv_T = 1.0 / par[P_T]
     inv_tau = 1.0 / par[P_TAU]
+    lo = par[P_FLOOR]
+    sc = par[P_SCALE]
     cx = circ[c, 0]
     cy = circ[c, 1]
     r = circ[c, 2]
@@ -181,7 +201,8 @@ def _acc_circle(px: Array, py: Array, circ: Array, c: int, par: Array, slope: fl
             dy = py[i] - cy
             depth = r - math.sqrt(dx * dx + dy * dy)
             u = _sig(depth * inv_T)
-            out[i] += _sig((u - 0.5) * inv_tau) + slope * max(1.0 + depth * inv_T, 0.0)
+            o = max(_sig((u - 0.5) * inv_tau) - lo, 0.0) * sc
+            out[i] += o + slope * max(1.0 + depth * inv_T, 0.0)
     else:
         unit = par[P_UNIT]
         a = r / unit if form == 1 else r * r / (unit * unit)
@@ -191,7 +212,8 @@ def _acc_circle(px: Array, py: Array, circ: Array, c: int, par: Array, slope: fl
             dy = py[i] - cy
             d2 = dx * dx + dy * dy
             depth = r - math.sqrt(d2)
-            out[i] += _sig((a - d2 * b - 0.5) * inv_tau) + slope * max(1.0 + depth * inv_T, 0.0)
+            o = max(_sig((a - d2 * b - 0.5) * inv_tau) - lo, 0.0) * sc
+            out[i] += o + slope * max(1.0 + depth * inv_T, 0.0)
 
 
 @_jit()
@@ -235,8 +257,11 @@ def _acc_poly(
                 su[i] += flat
                 dep[i] = min(dep[i], nx * px[i] + ny * py[i] + b0)
     bias = K - 0.5
+    lo = par[P_FLOOR]
+    sc = par[P_SCALE]
     for i in range(px.shape[0]):
-        out[i] += _sig((su[i] - bias) * inv_tau) + slope * max(1.0 + dep[i] * inv_T, 0.0)
+        o = max(_sig((su[i] - bias) * inv_tau) - lo, 0.0) * sc
+        out[i] += o + slope * max(1.0 + dep[i] * inv_T, 0.0)
 
 
 @_jit()
@@ -267,6 +292,17 @@ def _density(
 @_jit(inline="always")
 def _diag2(par: Array) -> float:
     return par[N_PAR]  # the map's diagonal squared, stored after the named parameters
+
+
+@_jit(inline="always")
+def _path_coef(n: int, par: Array) -> float:
+    """The factor on ``Σ|Δp|²`` (as ``EnergyField.path_coefficient``)."""
+    form = int(par[P_PATHFORM])
+    if form == 1:
+        return 1.0
+    if form == 2:
+        return 1.0 / (par[P_UNIT] * par[P_UNIT])
+    return (n - 1) / _diag2(par)
 
 
 @_jit()
@@ -349,8 +385,7 @@ def _totals(path: Array, cache: Array, gnode: Array, par: Array, has_obstacles: 
         dx = path[i + 1, 0] - path[i, 0]
         dy = path[i + 1, 1] - path[i, 1]
         L += dx * dx + dy * dy
-    if par[P_PATHRAW] == 0.0:
-        L *= (n - 1) / _diag2(par)
+    L *= _path_coef(n, par)
     mode = int(par[P_MODE])
     ends = par[P_ENDS] != 0.0
     first = 0 if ends else 1
@@ -360,8 +395,12 @@ def _totals(path: Array, cache: Array, gnode: Array, par: Array, has_obstacles: 
     if has_obstacles and n >= 2:
         if mode == 0:
             n_seg = n - 1
-            for s in range(n - 1):
-                C += cache[s] / n_seg
+            if par[P_SEGSUM] != 0.0:
+                for s in range(n - 1):
+                    C += cache[s]
+            else:
+                for s in range(n - 1):
+                    C += cache[s] / n_seg
         elif last > first:
             acc = 0.0
             for i in range(first, last):
@@ -722,9 +761,9 @@ def _sweep(
     exact = par[P_CUT] == np.inf
     ends = par[P_ENDS] != 0.0
     n_seg = max(n - 1, 1)
-    path_coef = 1.0 if par[P_PATHRAW] != 0.0 else (n - 1) / _diag2(par)
+    path_coef = _path_coef(n, par)
     if mode == 0:
-        coll_coef = 1.0 / n_seg
+        coll_coef = 1.0 if par[P_SEGSUM] != 0.0 else 1.0 / n_seg
     elif mode == 2:
         coll_coef = 1.0
     else:
@@ -805,15 +844,17 @@ def _sweep(
                         e[k, j] = path_coef * ((x - ax) ** 2 + (y - ay) ** 2 + (bx - x) ** 2 + (by - y) ** 2)
             for k in range(C):
                 i = active[c0 + k]
-                best = np.inf
+                # As the paper's loop: each direction in turn must beat the best so far by ``tol``, so a
+                # near tie goes to the earlier direction, whatever the rounding.
+                best = e[k, 0]
                 jb = -1
                 for j in range(1, 5):
                     x = qx[k, j]
                     y = qy[k, j]
-                    if bounds[0] <= x <= bounds[2] and bounds[1] <= y <= bounds[3] and e[k, j] < best:
+                    if bounds[0] <= x <= bounds[2] and bounds[1] <= y <= bounds[3] and e[k, j] < best - tol:
                         best = e[k, j]
                         jb = j
-                if not (jb > 0 and best < e[k, 0] - tol):
+                if jb < 0:
                     quiet[i] = True
                     qstep[i] = step
                 else:
@@ -926,7 +967,7 @@ def _iteration(
 CHUNK = 256
 #: Stop when ten iterations together gained less than ``tolerance`` (as ``search.STALL_WINDOW``).
 STALL_WINDOW = 10
-C_FIXED, C_STEP, C_L0, C_MIN_STEP, C_ADAPTIVE, C_TOLERANCE, C_HALVINGS = range(7)
+C_FIXED, C_STEP, C_L0, C_MIN_STEP, C_ADAPTIVE, C_TOLERANCE, C_HALVINGS, C_MIN_G = range(8)
 
 
 @_jit()
@@ -980,7 +1021,7 @@ def _run(
         if ctl[C_FIXED] != 0.0:
             step = ctl[C_STEP]
         else:
-            step = out[7] * ctl[C_L0] * 0.5 ** ctl[C_HALVINGS]
+            step = max(out[7], ctl[C_MIN_G]) * ctl[C_L0] * 0.5 ** ctl[C_HALVINGS]
         moved = _iteration(
             path,
             order,
@@ -1050,6 +1091,8 @@ def comparison_bound(field: EnergyField, n_nodes: int) -> float:
     if c is None or field.shapes.count == 0:
         return 0.0
     per_sample = float(obstacle_bounds(field).sum())
+    if s.collision_energy == "segments":
+        return 2.0 * s.collision_weight * per_sample
     if s.collision_energy == "line":
         return 2.0 * s.collision_weight * per_sample / max(n_nodes - 1, 1)
     return s.collision_weight * field.collision_coefficient(n_nodes) * per_sample
@@ -1064,7 +1107,7 @@ def obstacle_bounds(field: EnergyField) -> Array:
     per_circle = tail / (4 * field.tau) if s.circle_form == "boundary" else tail
     eps_c = np.full(len(sh.radii), per_circle)
     eps_p = sh.edge_counts.astype(np.float64) * tail / (4 * field.tau)
-    return sh.to_scenario_order(eps_c, eps_p)
+    return sh.to_scenario_order(eps_c, eps_p) * field.scale  # the support's rescaling (its clip only narrows)
 
 
 @dataclass
@@ -1113,7 +1156,10 @@ class KernelField:
         par[P_SAMPLES] = field.samples
         par[P_ENDS] = 1.0 if s.endpoints_in_G else 0.0
         par[P_CUT] = cut
-        par[P_PATHRAW] = 1.0 if s.path_energy == "raw" else 0.0
+        par[P_PATHFORM] = PATH_FORMS[s.path_energy]
+        par[P_FLOOR] = field.floor
+        par[P_SCALE] = field.scale
+        par[P_SEGSUM] = 1.0 if s.collision_energy == "segments" else 0.0
         par[N_PAR] = field.diagonal**2
         kf = cls(
             circ=circ,
@@ -1196,6 +1242,7 @@ class State:
                 1.0 if s.adaptive_step else 0.0,
                 s.tolerance,
                 0.0,
+                s.min_G,
             ]
         )
         self.win = np.zeros(STALL_WINDOW + 1)

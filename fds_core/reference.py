@@ -53,7 +53,7 @@ def reference_iterate(field: EnergyField, cancel: Callable[[], bool] | None = No
         if cancel is not None and cancel():
             yield state(iteration - 1, 0.0, 0, "cancelled")
             return
-        step = field.step if s.step_mode == "fixed" else field.max_G(path) * field.l0
+        step = field.step if s.step_mode == "fixed" else max(field.max_G(path), s.min_G) * field.l0
         moved = 0
         for i in range(1, len(path) - 1):
             best_energy = field.total(path)

@@ -200,23 +200,35 @@ class PlannerSettings(_Model):
     tolerance: float = Field(
         default=1e-3, ge=0, lt=1, description="stop when 10 iterations gain less than this fraction"
     )
-    collision_weight: float = Field(default=2.0, ge=0, le=1e6)
+    collision_weight: float = Field(default=1.0, ge=0, le=1e6)
 
     # Readings of the paper, and what the default planner adds to it.
     circle_form: Literal["boundary", "literal", "squared"] = "boundary"
     second_layer: Literal["scaled", "unit"] = "scaled"
     energy_units: Literal["map", "raw"] = "map"
-    path_energy: Literal["normalized", "raw"] = "normalized"
-    collision_energy: Literal["line", "mean", "sum"] = "line"
+    path_energy: Literal["map", "normalized", "raw"] = "map"
+    collision_energy: Literal["segments", "line", "mean", "sum"] = "segments"
+    support: float | None = Field(
+        default=2.0,
+        gt=0,
+        le=50,
+        description="each obstacle's energy is 0 beyond support·T outside it; null: the paper's far-field floor",
+    )
     endpoints_in_G: bool = False
     interior_slope: float = Field(default=1.0, ge=0, le=1e6)
     segment_samples: int | None = Field(
         default=None, ge=1, le=256, description="samples per segment (line); null: auto"
     )
-    adaptive_step: bool = True
+    adaptive_step: bool = False
+    min_G: float = Field(
+        default=0.01, ge=0, le=1, description="the variable step takes max(G) as at least this: l̂ >= min_G·l0"
+    )
     symmetry_break: bool = True
     order: Literal["sequential", "red-black"] = "red-black"
-    continuation: int = Field(default=2, ge=0, le=6, description="coarse-to-fine stages: T·2^k, k = n..0")
+    multilevel: bool = Field(default=True, description="FDS on coarser copies of the path first, then finer")
+    global_stage: bool = Field(
+        default=True, description="when the direct pass ends in collision: a roadmap's path seeds FDS again"
+    )
     cutoff: float | None = Field(
         default=None,
         ge=1,
@@ -244,14 +256,17 @@ PAPER_READING: dict[str, Any] = dict(
     circle_form="literal",
     energy_units="raw",
     path_energy="raw",
+    support=None,
     collision_energy="sum",
     collision_weight=1.0,
     interior_slope=0.0,
     adaptive_step=False,
+    min_G=0.0,
     tolerance=0.0,
     symmetry_break=False,
     order="sequential",
-    continuation=0,
+    multilevel=False,
+    global_stage=False,
 )
 
 

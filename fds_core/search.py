@@ -38,13 +38,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Generator, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from . import kernel
 from .energy import EnergyField
 from .geometry import Array, path_clearance, path_length
+from .roadmap import resample, seed_path
 from .scenario import PlannerSettings, Scenario
 
 #: The four directions of eq. (6): j = 0, 1, 2, 3 -> +x, +y, -x, -y.
@@ -53,7 +54,8 @@ MIN_STEP_FRACTION = 1e-5
 BUMP_FRACTION = 0.05
 TIE_TOLERANCE = 1e-12
 STALL_WINDOW = 10
-RESCUE_BEND = 0.25
+#: The multilevel search's coarsest level has at most about this many nodes.
+COARSEST = 9
 #: The kernel runs iterations in batches that take about this long (doubling from one), at most MAX_BATCH.
 BATCH_SECONDS = 0.004
 FIRST_BATCH = 1
@@ -83,6 +85,7 @@ class PlanState:
     done: bool = False
     stop_reason: str = ""
     clearance: float | None = None  # the path's exact clearance, when the planner already measured it
+    note: str = ""  # why, when the stop reason needs it (e.g. no_path: the start lies inside an obstacle)
 
 
 @dataclass
@@ -90,7 +93,7 @@ class PlanResult:
     path: Array
     initial_path: Array
     history: list[IterationRecord]
-    stop_reason: str  # "converged", "max_iterations" or "cancelled"
+    stop_reason: str  # "converged", "max_iterations", "cancelled", "in_collision" or "no_path"
     elapsed_ms: float
     path_length: float
     min_clearance: float
@@ -99,7 +102,7 @@ class PlanResult:
     step: float
     l0: float
     planner: str = "fds"
-    extras: dict[str, object] = field(default_factory=dict)
+    note: str = ""  # why, when the stop reason needs it
 
     @property
     def iterations(self) -> int:
@@ -124,6 +127,7 @@ class PlanResult:
             "planner": self.planner,
             "iterations": self.iterations,
             "stop_reason": self.stop_reason,
+            "note": self.note,
             "initial_energy": self.initial_energy,
             "final_energy": self.final_energy,
             "final_path_energy": last.path,
@@ -224,13 +228,13 @@ def iterate(
     "cancelled"``.  The last state yielded has ``done`` set and holds the
     best path found.
 
-    The search runs at ``T`` first.  If that converges on a path that enters
-    an obstacle (exact geometry) and ``continuation > 0``, it tries again
-    from the initial path bent by a half-sine of a quarter of the start–goal
-    distance, to its cheaper side first and then (if still in collision) to
-    the other, each time coarse to fine: stages at ``T·2^k`` for ``k = continuation .. 1``,
-    then ``T``.  It ends on the best path found: collision-free first, then
-    lowest energy.  The energies recorded are always those at ``T``.
+    With ``multilevel`` the search runs on coarser copies of the path first
+    (:func:`level_counts`; each level's moves carried to the full path by
+    interpolation), then on the path itself.  If that ends on a path that
+    enters an obstacle (exact geometry) and ``global_stage`` is on, a
+    roadmap's collision-free path (:mod:`fds_core.roadmap`) seeds the search
+    again; the run ends on the best path found: collision-free first, then
+    lowest energy.  Every energy recorded is the full path's, at its ``N``.
     """
     s = field.settings
     start_path = np.array(initial_path(field, s.nodes) if path is None else path, dtype=np.float64)
@@ -240,33 +244,56 @@ def iterate(
         return
     yield PlanState(0, start_path.copy(), first)
     run = _Descent(field, cancel, tol=TIE_TOLERANCE * max(1.0, abs(first.total)))
-    best: tuple[Array, IterationRecord, float] | None = None
-    reason = "converged"
-    for stages, begin in _passes(field, start_path):
-        current = begin.copy()
-        reason = yield from run.descend(stages, current)
-        rec = run.last_record or _record(field, current, run.iteration, 0.0, 0)
-        candidate = (current, rec, path_clearance(field.shapes, current))
-        if best is None or _better(candidate, best):
-            best = candidate
-        if reason != "converged" or best[2] > 0:
-            break
-    assert best is not None
-    yield PlanState(run.iteration, best[0].copy(), best[1], done=True, stop_reason=reason, clearance=best[2])
+    current = start_path.copy()
+    reason = yield from run.levels(current)
+    best = (current, run.last_record or first, path_clearance(field.shapes, current))
+    note = ""
+    if reason == "converged" and best[2] <= 0 and s.global_stage:
+        seed = seed_path(field.shapes, field.bounds, current[0], current[-1], field.T)
+        if seed.path is None:
+            reason, note = "no_path", seed.reason
+        else:
+            seeded = _clip(field, resample(seed.path, len(current)))
+            run.iteration += 1
+            rec = _record(field, seeded, run.iteration, 0.0, len(seeded) - 2)
+            yield PlanState(run.iteration, seeded.copy(), rec)
+            candidates = [(seeded.copy(), rec, path_clearance(field.shapes, seeded))]
+            reason = yield from run.levels(seeded)
+            if run.last_record is not None:
+                candidates.append((seeded, run.last_record, path_clearance(field.shapes, seeded)))
+            for cand in candidates:
+                if _better(cand, best):
+                    best = cand
+    if best[2] <= 0 and reason == "converged":
+        reason = "in_collision"
+    yield PlanState(run.iteration, best[0].copy(), best[1], done=True, stop_reason=reason, clearance=best[2], note=note)
 
 
-def _passes(field: EnergyField, start_path: Array) -> Iterator[tuple[list[EnergyField], Array]]:
-    """The direct pass at ``T``; then, only if asked for, the two coarse-to-fine rescue passes."""
-    yield [field], start_path
-    s = field.settings
-    if s.continuation > 0:
-        coarse = [field.with_temperature(field.T * 2.0**k) for k in range(s.continuation, 0, -1)] + [field]
-        amp = RESCUE_BEND * float(np.linalg.norm(start_path[-1] - start_path[0]))
-        bent = [_clip(field, _bumped(start_path, side, amp)) for side in (1.0, -1.0)]
-        # The cheaper side (at the coarsest stage) first, so a mirrored scene tries the mirrored side.
-        bent.sort(key=lambda b: _total(coarse[0], b))
-        for b in bent:
-            yield coarse, b
+def level_counts(n: int) -> list[int]:
+    """The node counts of the multilevel search, coarsest first, ending at ``n``: segments halved down to
+    at most ``2·(COARSEST − 1)``."""
+    counts = [n]
+    seg = n - 1
+    while seg > 2 * (COARSEST - 1):
+        seg = (seg + 1) // 2
+        counts.append(seg + 1)
+    return counts[::-1]
+
+
+def sample_path(path: Array, n: int) -> Array:
+    """The path at ``n`` evenly spaced values of its node index (its ends kept): a coarser copy of it."""
+    t = np.linspace(0.0, len(path) - 1, n)
+    idx = np.arange(len(path))
+    out = np.stack([np.interp(t, idx, path[:, 0]), np.interp(t, idx, path[:, 1])], axis=1)
+    out[0], out[-1] = path[0], path[-1]
+    return out
+
+
+def _prolong(delta: Array, n: int) -> Array:
+    """A coarse copy's moves ``delta`` carried to ``n`` nodes by linear interpolation over the node index."""
+    t = np.linspace(0.0, len(delta) - 1, n)
+    idx = np.arange(len(delta))
+    return np.stack([np.interp(t, idx, delta[:, 0]), np.interp(t, idx, delta[:, 1])], axis=1)
 
 
 def _better(a: tuple[Array, IterationRecord, float], b: tuple[Array, IterationRecord, float]) -> bool:
@@ -279,7 +306,7 @@ def _better(a: tuple[Array, IterationRecord, float], b: tuple[Array, IterationRe
 
 
 class _Descent:
-    """The FDS iterations proper, over one or more temperature stages; counts iterations across passes."""
+    """The FDS iterations proper, over the levels of one pass; counts iterations across passes."""
 
     def __init__(self, field: EnergyField, cancel: Callable[[], bool] | None, tol: float) -> None:
         self.field = field
@@ -291,16 +318,60 @@ class _Descent:
         self.hi = np.array([b.xmax, b.ymax])
         self.min_step = MIN_STEP_FRACTION * b.size
         self.last_record: IterationRecord | None = None
+        self._level_fields: dict[int, EnergyField] = {}
 
-    def descend(self, stages: list[EnergyField], path: Array) -> Generator[PlanState, None, str]:
-        """Move ``path`` in place, yielding after every iteration; return why it stopped."""
+    def level_field(self, n: int) -> EnergyField:
+        """The field a level of ``n`` nodes searches: the same energy, each segment sampled as finely."""
+        f = self.field
+        if n == f.settings.nodes and f.settings.segment_samples is None:
+            return f
+        if n not in self._level_fields:
+            s = f.settings
+            samples = s.segment_samples
+            if samples is not None:
+                samples = int(min(np.ceil(samples * (s.nodes - 1) / max(n - 1, 1)), 256))
+            update = {"nodes": n, "segment_samples": samples}
+            self._level_fields[n] = EnergyField(f.scenario, s.model_copy(update=update))
+        return self._level_fields[n]
+
+    def levels(self, path: Array) -> Generator[PlanState, None, str]:
+        """Move ``path`` in place through every level (see :func:`iterate`); return why it stopped."""
+        n = len(path)
+        counts = level_counts(n) if self.field.settings.multilevel else [n]
+        reason = "converged"
+        for m in counts:
+            if m == n:
+                return (yield from self.descend(self.field, path, None))
+            coarse = sample_path(path, m)
+            base = coarse.copy()
+            fine = path.copy()
+
+            def view(c: Array, fine: Array = fine, base: Array = base) -> Array:
+                return _clip(self.field, fine + _prolong(c - base, n))
+
+            reason = yield from self.descend(self.level_field(m), coarse, view)
+            path[:] = view(coarse)
+            if reason != "converged":
+                return reason
+        return reason
+
+    def _fine_record(self, view: Callable[[Array], Array] | None, c: Array, step: float, moved: int) -> PlanState:
+        path = c.copy() if view is None else view(c)
+        rec = self.last_record = _record(self.field, path, self.iteration, step, moved)
+        return PlanState(self.iteration, path, rec)
+
+    def descend(
+        self, search: EnergyField, path: Array, view: Callable[[Array], Array] | None
+    ) -> Generator[PlanState, None, str]:
+        """Move ``path`` in place, yielding after every iteration; return why it stopped.
+
+        ``search`` is the level's field; ``view`` maps the level's path to the full path (``None``: it is
+        the full path), whose energies the records hold.
+        """
         if kernel.ENABLED:
-            return (yield from self._descend_kernel(stages, path))
-        field, s = self.field, self.field.settings
-        self.last_record = None
+            return (yield from self._descend_kernel(search, path, view))
+        s = self.field.settings
         groups = _groups(len(path), s.order)
-        stage = 0
-        search = stages[0]
         halvings = 0
         totals = [search.total(path)]
         while True:
@@ -309,71 +380,72 @@ class _Descent:
             if self.iteration >= s.max_iterations:
                 return "max_iterations"
             self.iteration += 1
-            if s.step_mode == "fixed":
-                step = search.step
-            else:
-                step = search.max_G(path) * search.l0 * 0.5**halvings
+            step = variable_step(search, path, halvings) if s.step_mode == "variable" else search.step
             moved = 0
             if step > 0:
                 for idx in groups:
                     moved += _move_group(search, path, idx, step, self.lo, self.hi, self.tol)
-            rec = self.last_record = _record(field, path, self.iteration, step, moved)
-            yield PlanState(self.iteration, path.copy(), rec)
-            totals.append(rec.total if search is field else search.total(path))
-            converged = False
+            if view is None:
+                rec = self.last_record = _record(self.field, path, self.iteration, step, moved)
+                yield PlanState(self.iteration, path.copy(), rec)
+                totals.append(rec.total)
+            else:
+                yield self._fine_record(view, path, step, moved)
+                totals.append(search.total(path))
             if moved == 0:
                 if s.step_mode == "variable" and s.adaptive_step and step >= self.min_step:
                     halvings += 1
                 else:
-                    converged = True
-            if not converged and s.tolerance > 0 and len(totals) > STALL_WINDOW:
-                converged = totals[-STALL_WINDOW - 1] - totals[-1] < s.tolerance * abs(totals[-1])
-            if converged:
-                if stage + 1 == len(stages):
                     return "converged"
-                stage += 1
-                search = stages[stage]
-                halvings = 0
-                totals = [search.total(path)]
+            if s.tolerance > 0 and len(totals) > STALL_WINDOW:
+                if totals[-STALL_WINDOW - 1] - totals[-1] < s.tolerance * abs(totals[-1]):
+                    return "converged"
 
-    def _descend_kernel(self, stages: list[EnergyField], path: Array) -> Generator[PlanState, None, str]:
+    def _descend_kernel(
+        self, search: EnergyField, path: Array, view: Callable[[Array], Array] | None
+    ) -> Generator[PlanState, None, str]:
         """:meth:`descend` by the compiled kernel: the same iterations, computed a batch at a time.
 
         A batch runs ahead of what has been yielded; ``cancel`` is still asked before every iteration is
         yielded, and a cancelled run puts ``path`` back to the last iteration it yielded.  The first
         batch is one iteration; each next one is sized to take about :data:`BATCH_SECONDS`.
         """
-        field, s = self.field, self.field.settings
-        self.last_record = None
+        s = self.field.settings
         bounds = np.concatenate([self.lo, self.hi])
         batch = FIRST_BATCH
-        for stage, search in enumerate(stages):
-            ks = kernel.State(search, field, path, bounds, self.tol, self.min_step)
-            converged = False
-            while not converged:
-                budget = s.max_iterations - self.iteration
-                if budget <= 0:
-                    if self.cancel is not None and self.cancel():
-                        return "cancelled"
-                    return "max_iterations"
-                before = path.copy()
-                t0 = time.perf_counter()
-                snaps, recs, converged = ks.run(path, min(batch, budget))
-                spent = time.perf_counter() - t0
-                cancel = self.cancel
-                for k, (total, path_e, coll, step, moved) in enumerate(recs.tolist()):
-                    if cancel is not None and cancel():
-                        path[:] = snaps[k - 1] if k else before
-                        return "cancelled"
-                    self.iteration += 1
+        ks = kernel.State(search, search, path, bounds, self.tol, self.min_step)
+        while True:
+            budget = s.max_iterations - self.iteration
+            if budget <= 0:
+                if self.cancel is not None and self.cancel():
+                    return "cancelled"
+                return "max_iterations"
+            before = path.copy()
+            t0 = time.perf_counter()
+            snaps, recs, converged = ks.run(path, min(batch, budget))
+            spent = time.perf_counter() - t0
+            cancel = self.cancel
+            for k, (total, path_e, coll, step, moved) in enumerate(recs.tolist()):
+                if cancel is not None and cancel():
+                    path[:] = snaps[k - 1] if k else before
+                    return "cancelled"
+                self.iteration += 1
+                if view is None:
                     rec = IterationRecord(self.iteration, total, path_e, coll, step, int(moved))
                     self.last_record = rec
                     yield PlanState(self.iteration, snaps[k], rec)
-                if len(snaps):  # the next batch: about BATCH_SECONDS at the pace just measured
-                    batch = int(min(max(BATCH_SECONDS * len(snaps) / max(spent, 1e-9), 1), MAX_BATCH))
-            if stage + 1 == len(stages):
+                else:
+                    yield self._fine_record(view, snaps[k], step, int(moved))
+            if converged:
                 return "converged"
-        return "converged"
+            if len(snaps):  # the next batch: about BATCH_SECONDS at the pace just measured
+                batch = int(min(max(BATCH_SECONDS * len(snaps) / max(spent, 1e-9), 1), MAX_BATCH))
+
+
+def variable_step(field: EnergyField, path: Array, halvings: int = 0) -> float:
+    """The paper's variable step ``l̂ = max(G)·l0`` (halved ``halvings`` times), ``max(G)`` at least
+    ``min_G`` so that a path no obstacle's energy reaches still moves."""
+    return max(field.max_G(path), field.settings.min_G) * field.l0 * 0.5**halvings
 
 
 def _groups(n: int, order: str) -> list[np.ndarray]:
@@ -403,9 +475,14 @@ def _move_group(field: EnergyField, path: Array, idx: np.ndarray, step: float, l
     e = field.local_energy(allq, prev, nxt, len(path), keep, edge_state)  # (g, 5)
     inside = np.all((cand >= lo) & (cand <= hi), axis=-1)
     e_c = np.where(inside, e[:, 1:], np.inf)
-    j = np.argmin(e_c, axis=1)
-    best = e_c[np.arange(len(idx)), j]
-    accept = best < e[:, 0] - tol
+    # Each direction in turn must beat the best so far by ``tol`` (as the paper's loop and the kernel).
+    best = e[:, 0].copy()
+    j = np.full(len(idx), -1)
+    for d in range(4):
+        better = e_c[:, d] < best - tol
+        best = np.where(better, e_c[:, d], best)
+        j = np.where(better, d, j)
+    accept = j >= 0
     if accept.any():
         path[idx[accept]] = cand[accept, j[accept]]
     return int(accept.sum())
@@ -416,11 +493,14 @@ def finish(field: EnergyField, states: list[PlanState], initial: Array, elapsed_
     history = [st.record for st in states]
     last = states[-1]
     clearance = last.clearance if last.clearance is not None else path_clearance(field.shapes, last.path)
+    reason = last.stop_reason
+    if clearance <= 0 and reason == "converged":
+        reason = "in_collision"  # a plan that ends in collision has failed, whatever stopped it
     return PlanResult(
         path=last.path,
         initial_path=initial,
         history=history,
-        stop_reason=last.stop_reason,
+        stop_reason=reason,
         elapsed_ms=elapsed_ms,
         path_length=path_length(last.path),
         min_clearance=clearance,
@@ -428,6 +508,7 @@ def finish(field: EnergyField, states: list[PlanState], initial: Array, elapsed_
         T=field.T,
         step=field.step,
         l0=field.l0,
+        note=last.note,
     )
 
 

@@ -33,6 +33,7 @@ def settings(**kw) -> PlannerSettings:
         collision_energy="sum",
         endpoints_in_G=False,
         segment_samples=4,
+        support=None,
     )
     base.update(kw)
     return PlannerSettings(**base)

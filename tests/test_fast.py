@@ -144,7 +144,8 @@ def _spread_vs_bound(sc, cutoff: float, nodes: int, step: float, seed: int = 0) 
     """Over every node of a wiggled path: the largest spread of (exact - cutoff) local energies over the
     five compared positions, the stated bound on that spread (2 x comparison_bound), and how many nodes
     left something out."""
-    f = EnergyField(sc, sc.planner.model_copy(update={"cutoff": cutoff, "nodes": nodes}))
+    # The paper's field (support None): its far field is where the cutoff's bound matters.
+    f = EnergyField(sc, sc.planner.model_copy(update={"cutoff": cutoff, "nodes": nodes, "support": None}))
     rng = np.random.default_rng(seed)
     path = initial_path(f, nodes)
     path[1:-1] += rng.normal(0, 0.2, (nodes - 2, 2))
@@ -178,7 +179,7 @@ def test_cutoff_changes_compared_energies_by_less_than_its_bound(scene, cutoff):
 
 
 def test_cutoff_bound_per_obstacle_is_the_saturation_tail():
-    f = EnergyField(TWO, TWO.planner.model_copy(update={"cutoff": 5.0}))
+    f = EnergyField(TWO, TWO.planner.model_copy(update={"cutoff": 5.0, "support": None}))
     eps = kernel.obstacle_bounds(f)
     tail = math.exp(-5.0) / (4 * f.tau)
     np.testing.assert_allclose(eps, [tail, 3 * tail, 4 * tail])
@@ -189,7 +190,7 @@ def test_far_from_a_circle_its_energy_is_the_far_field_constant_within_the_bound
     """What lets a distant circle drop out: beyond r + c·T its energy is σ(-0.5/τ) to within ε."""
     sc = scenario([{"type": "circle", "center": [5, 5], "radius": 1.0}])
     c = 3.0
-    f = EnergyField(sc, sc.planner.model_copy(update={"cutoff": c, "interior_slope": 1.0}))
+    f = EnergyField(sc, sc.planner.model_copy(update={"cutoff": c, "interior_slope": 1.0, "support": None}))
     far = 1.0 + c * f.T
     ang = np.linspace(0, 2 * np.pi, 50)
     pts = np.concatenate([np.c_[5 + d * np.cos(ang), 5 + d * np.sin(ang)] for d in (far, far + 0.5, 4.0)])
@@ -201,10 +202,14 @@ def test_far_from_a_circle_its_energy_is_the_far_field_constant_within_the_bound
 def test_the_polygon_far_field_does_not_vanish():
     """The caution the cutoff respects: beyond an edge a rectangle's energy tends to σ(-0.5/τ), not 0."""
     sc = scenario([{"type": "rectangle", "center": [5, 5], "size": [20.0, 1.0]}], bounds=(-50, 60, -50, 60))
-    f = EnergyField(sc, sc.planner.model_copy(update={"T": 0.2, "energy_units": "raw", "interior_slope": 0.0}))
+    update = {"T": 0.2, "energy_units": "raw", "interior_slope": 0.0, "support": None}
+    f = EnergyField(sc, sc.planner.model_copy(update=update))
     band, corner = f.node_energy(np.array([[5.0, 40.0], [40.0, 40.0]]))
     assert band == pytest.approx(1.0 / (1.0 + math.exp(0.5 / 0.2)), rel=1e-9)
     assert corner == pytest.approx(1.0 / (1.0 + math.exp(1.5 / 0.2)), rel=1e-9)
+    # The default support takes the floor off: beyond support·T outside, exactly nothing.
+    g = EnergyField(sc, sc.planner.model_copy(update={**update, "support": 2.0}))
+    assert g.node_energy(np.array([[5.0, 40.0], [40.0, 40.0], [5.0, 5.5 + 0.41]])).tolist() == [0.0, 0.0, 0.0]
 
 
 # -- the optimum's analytic gradient ----------------------------------------------------------------------

@@ -61,8 +61,8 @@ def test_defaults_behave_alike_on_a_1x1_and_a_100x100_map(name: str) -> None:
 def test_raw_path_energy_on_a_large_map_runs_through_the_obstacle() -> None:
     """The trap the normalisation avoids: raw eq. (7) on a 100 x 100 map prefers the short way through."""
     large = _scaled(load_scenario("paper-static"), 10.0)
-    raw = plan(large, large.planner.model_copy(update={"path_energy": "raw"}))
-    assert not raw.collision_free
+    raw = plan(large, large.planner.model_copy(update={"path_energy": "raw", "global_stage": False}))
+    assert not raw.collision_free and raw.stop_reason == "in_collision"
     assert plan(large).collision_free
 
 
@@ -73,7 +73,8 @@ def _polyline_only_failure(name: str, nodes: int | None = None) -> None:
     shapes = compile_shapes(sc.obstacles)
     # Node energies alone (no segment samples, no interior ramp) let a segment cross
     # between two nodes that both stand outside.
-    update = {"collision_energy": "mean", "interior_slope": 0.0, "continuation": 0}
+    update = {"collision_energy": "mean", "interior_slope": 0.0, "multilevel": False, "global_stage": False}
+    update |= {"path_energy": "normalized", "support": None, "collision_weight": 2.0}  # the earlier reading
     nodes_only = plan(sc, sc.planner.model_copy(update=update))
     assert signed_distance(shapes, nodes_only.path[1:-1]).min() > 0, "every node is outside"
     assert path_clearance(shapes, nodes_only.path) < 0, "yet the polyline enters the obstacle"
@@ -148,7 +149,7 @@ def test_cancel_stops_within_one_iteration() -> None:
 def test_warm_start_from_a_converged_path_stays_converged() -> None:
     sc = load_scenario("two-obstacles").with_planner(nodes=20)
     r = plan(sc)
-    again = plan(sc, path=r.path, settings=sc.planner.model_copy(update={"continuation": 0}))
+    again = plan(sc, path=r.path, settings=sc.planner.model_copy(update={"multilevel": False, "global_stage": False}))
     assert again.final_energy <= r.final_energy + 1e-12
     assert again.iterations < r.iterations
 

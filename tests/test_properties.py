@@ -286,9 +286,9 @@ def test_mirroring_the_scene_mirrors_the_path(sc, axes):
 @example(sc=MIRROR_RESCUE_CASE, axes="x")
 @given(sc=planning_scenes(), axes=st.sampled_from(["x", "y", "xy"]))
 def test_mirroring_without_the_rescue_passes_mirrors_the_path(sc, axes):
-    """The same with ``continuation = 0``: only the direct pass, which has no preferred side."""
+    """The same with ``multilevel`` and ``global_stage`` off: only the direct pass, which has no preferred side."""
     assume(not _bend_tie(sc))
-    check_mirror(sc, axes, {**PLAN_UPDATE, "continuation": 0})
+    check_mirror(sc, axes, {**PLAN_UPDATE, "multilevel": False, "global_stage": False})
 
 
 # -- 3. the reference and the default planner agree on invariance too (literal reading) ------------------

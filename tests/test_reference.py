@@ -1,7 +1,8 @@
 """The literal reference loop against the default planner, where their semantics match.
 
 With ``order="sequential"``, ``tolerance=0``, ``adaptive_step=False``, ``symmetry_break=False`` and
-``continuation=0`` the default planner is the paper's loop: same moves, same iterations, same path.
+the multilevel search and the global stage off, the default planner is the paper's loop: same moves, same
+iterations, same path.
 The scenes are deliberately asymmetric, so no two moves tie.
 """
 
@@ -33,7 +34,9 @@ SCENES = {
     ),
 }
 
-MATCHING = dict(order="sequential", tolerance=0.0, adaptive_step=False, symmetry_break=False, continuation=0)
+MATCHING = dict(
+    order="sequential", tolerance=0.0, adaptive_step=False, symmetry_break=False, multilevel=False, global_stage=False
+)
 
 
 def ours(nodes: int, **kw) -> PlannerSettings:
@@ -122,7 +125,7 @@ def _no_single_move_improves(sc, settings, path, step):
 def test_reference_ends_where_no_single_move_helps(scene, settings):
     sc = SCENES[scene]
     ref = reference_plan(sc, settings)
-    assert ref.stop_reason == "converged"
+    assert ref.stop_reason == ("converged" if ref.collision_free else "in_collision")
     assert ref.history[-1].moved == 0
     assert _no_single_move_improves(sc, settings, ref.path, settings.step) >= 4 * (settings.nodes - 2) - 2
 

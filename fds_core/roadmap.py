@@ -1,0 +1,199 @@
+"""The global stage: a collision-free seed path for FDS when its direct pass ends in collision.
+
+FDS is a local method: a path that meets a long wall at its middle, or a cluster of obstacles, can settle
+in a local minimum that still crosses an obstacle.  This module finds, by exact geometry alone, a path
+that avoids every obstacle with a margin, for FDS to start from again; FDS then shapes it (smooths it,
+spaces its nodes and keeps its clearance).
+
+How (:func:`seed_path`):
+
+1. a grid of ``resolution`` cells along the map's longer side; a cell is free when the exact signed
+   distance from its centre to every obstacle exceeds the margin (at least half the cell's diagonal, so
+   the straight segment between two free neighbouring centres is collision-free);
+2. the start and the goal are joined to the nearest free cells that they see by a collision-free
+   segment (exact :func:`~fds_core.geometry.segment_clearance`);
+3. Dijkstra's shortest path over the 8-connected free cells;
+4. string pulling: from each kept vertex, the farthest later vertex reachable by one segment whose
+   exact clearance is at least the margin;
+5. the margin starts at ``T`` (the width of the energy's soft edge, so FDS starts where the energy
+   is low) and shrinks to the grid's own when no path exists at it; a finer grid is tried last.
+
+No path at any of these: the start or the goal lies inside an obstacle, or is enclosed (or the only
+passage is narrower than the finest grid's margin); :func:`seed_path` then returns ``None`` and says
+why.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .geometry import Array, Shapes, segment_clearance, signed_distance
+from .scenario import Bounds
+
+#: Grid cells along the map's longer side: the first try, then the finer last one.
+RESOLUTIONS = (96, 256)
+_NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
+
+
+@dataclass(frozen=True)
+class Seed:
+    """A collision-free polyline from start to goal, or why there is none."""
+
+    path: Array | None
+    reason: str  # "" with a path; else why none was found
+    margin: float = 0.0
+
+
+def seed_path(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: float) -> Seed:
+    """A collision-free polyline from ``start`` to ``goal`` that keeps a margin (see the module's doc)."""
+    start = np.asarray(start, dtype=np.float64)
+    goal = np.asarray(goal, dtype=np.float64)
+    if shapes.count == 0:
+        return Seed(np.stack([start, goal]), "", math.inf)
+    ends = signed_distance(shapes, np.stack([start, goal])).min(axis=1)
+    if ends[0] <= 0:
+        return Seed(None, "the start lies inside an obstacle")
+    if ends[1] <= 0:
+        return Seed(None, "the goal lies inside an obstacle")
+    if float(segment_clearance(shapes, start[None], goal[None]).min()) > 0:
+        return Seed(np.stack([start, goal]), "", float(segment_clearance(shapes, start[None], goal[None]).min()))
+    for res in RESOLUTIONS:
+        cell = bounds.size / res
+        floor = 0.75 * cell  # > half the diagonal (0.707 cell): neighbouring free centres see each other
+        margins = sorted({max(T, floor), max(T / 2, floor), floor}, reverse=True)
+        grid = _Grid(shapes, bounds, res)
+        for margin in margins:
+            cells = grid.search(start, goal, margin)
+            if cells is not None:
+                poly = _pull(shapes, cells, margin)
+                return Seed(poly, "", margin)
+    return Seed(None, "no collision-free path: the start or the goal is enclosed by obstacles")
+
+
+class _Grid:
+    """Cell centres over the bounds and their exact clearance (computed once per grid)."""
+
+    def __init__(self, shapes: Shapes, bounds: Bounds, res: int) -> None:
+        self.shapes = shapes
+        self.cell = bounds.size / res
+        self.nx = max(math.ceil(bounds.width / self.cell), 1)
+        self.ny = max(math.ceil(bounds.height / self.cell), 1)
+        xs = bounds.xmin + (np.arange(self.nx) + 0.5) * (bounds.width / self.nx)
+        ys = bounds.ymin + (np.arange(self.ny) + 0.5) * (bounds.height / self.ny)
+        self.xs, self.ys = xs, ys
+        X, Y = np.meshgrid(xs, ys, indexing="ij")
+        pts = np.stack([X.ravel(), Y.ravel()], axis=1)
+        clear = np.empty(len(pts))
+        for i in range(0, len(pts), 4096):  # bounded memory for many obstacles
+            clear[i : i + 4096] = signed_distance(shapes, pts[i : i + 4096]).min(axis=1)
+        self.clear = clear.reshape(self.nx, self.ny)
+        self.pts = pts.reshape(self.nx, self.ny, 2)
+
+    def _attach(self, p: Array, free: np.ndarray, margin: float) -> list[tuple[int, int]]:
+        """Free cells near ``p`` that it sees by a segment clearing every obstacle by ``margin``, nearest first."""
+        d = np.linalg.norm(self.pts - p, axis=-1)
+        d = np.where(free, d, np.inf)
+        order = np.argsort(d, axis=None)[:24]
+        cand = [np.unravel_index(int(k), d.shape) for k in order if np.isfinite(d.flat[int(k)])]
+        if not cand:
+            return []
+        B = np.array([self.pts[i, j] for i, j in cand])
+        ok = segment_clearance(self.shapes, np.repeat(p[None], len(B), axis=0), B).min(axis=1) > 0
+        return [(int(c[0]), int(c[1])) for c, good in zip(cand, ok, strict=True) if good]
+
+    def search(self, start: Array, goal: Array, margin: float) -> list[Array] | None:
+        """The shortest 8-connected path of free cells (start and goal at its ends), or ``None``."""
+        free = self.clear > margin
+        sources = self._attach(start, free, margin)
+        targets = set(self._attach(goal, free, margin))
+        if not sources or not targets:
+            return None
+        dist = np.full((self.nx, self.ny), np.inf)
+        prev: dict[tuple[int, int], tuple[int, int] | None] = {}
+        heap: list[tuple[float, tuple[int, int]]] = []
+        for c in sources:
+            d0 = float(np.linalg.norm(self.pts[c] - start))
+            if d0 < dist[c]:
+                dist[c] = d0
+                prev[c] = None
+                heapq.heappush(heap, (d0 + float(np.linalg.norm(self.pts[c] - goal)), c))
+        step = [math.hypot(di * self.cell, dj * self.cell) for di, dj in _NEIGHBOURS]
+        gx, gy = float(goal[0]), float(goal[1])
+        xs, ys = self.xs, self.ys
+        end: tuple[int, int] | None = None
+        while heap:
+            _, c = heapq.heappop(heap)
+            if c in targets:
+                end = c
+                break
+            i, j = c
+            dc = dist[c]
+            for (di, dj), w in zip(_NEIGHBOURS, step, strict=True):
+                a, b = i + di, j + dj
+                if 0 <= a < self.nx and 0 <= b < self.ny and free[a, b]:
+                    nd = dc + w
+                    if nd < dist[a, b]:
+                        dist[a, b] = nd
+                        prev[(a, b)] = c
+                        heapq.heappush(heap, (nd + math.hypot(xs[a] - gx, ys[b] - gy), (a, b)))
+        if end is None:
+            return None
+        chain: list[Array] = [goal]
+        node: tuple[int, int] | None = end
+        while node is not None:
+            chain.append(self.pts[node])
+            node = prev[node]
+        chain.append(start)
+        return chain[::-1]
+
+
+def _pull(shapes: Shapes, points: list[Array], margin: float) -> Array:
+    """String pulling: keep a vertex only where the segment from the last kept one would lose the margin."""
+    P = np.array(points)
+    out = [P[0]]
+    i = 0
+    n = len(P)
+    while i < n - 1:
+        # The farthest j whose segment from P[i] keeps the margin, found by doubling then bisection.
+        lo, hi = i + 1, i + 1
+        stride = 1
+        while hi < n - 1:
+            j = min(i + stride * 2, n - 1)
+            if _clear(shapes, P[i], P[j], margin):
+                lo = hi = j
+                stride *= 2
+            else:
+                hi = j
+                break
+        if hi != lo:
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if _clear(shapes, P[i], P[mid], margin):
+                    lo = mid
+                else:
+                    hi = mid
+        out.append(P[lo])
+        i = lo
+    return np.array(out)
+
+
+def _clear(shapes: Shapes, a: Array, b: Array, margin: float) -> bool:
+    """Whether segment ``a``–``b`` keeps half the margin (the grid's own hops keep at least that, less a cell)."""
+    return bool(segment_clearance(shapes, a[None], b[None]).min() > 0.5 * margin)
+
+
+def resample(poly: Array, nodes: int) -> Array:
+    """``nodes`` points evenly spaced by arc length along the polyline, its ends kept exactly."""
+    poly = np.asarray(poly, dtype=np.float64)
+    seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    if cum[-1] == 0:
+        return np.repeat(poly[:1], nodes, axis=0)
+    s = np.linspace(0.0, cum[-1], nodes)
+    out = np.stack([np.interp(s, cum, poly[:, 0]), np.interp(s, cum, poly[:, 1])], axis=1)
+    out[0], out[-1] = poly[0], poly[-1]
+    return out
