@@ -178,6 +178,8 @@ def initial_path(field: EnergyField, nodes: int) -> Array:
     path = straight_path(np.array(sc.start), np.array(sc.goal), nodes)
     if not field.settings.symmetry_break or nodes < 3 or field.shapes.count == 0:
         return path
+    if field.settings.support is not None and _record(field, path, 0, 0.0, 0).collision == 0.0:
+        return path  # no obstacle's energy reaches the straight line: nothing to break
     amp = BUMP_FRACTION * float(np.linalg.norm(path[-1] - path[0]))
     d = path[-1] - path[0]
     norm = float(np.linalg.norm(d))
@@ -339,7 +341,7 @@ class _Descent:
         n = len(path)
         counts = level_counts(n) if self.field.settings.multilevel else [n]
         reason = "converged"
-        for m in counts:
+        for level, m in enumerate(counts):
             if m == n:
                 return (yield from self.descend(self.field, path, None))
             coarse = sample_path(path, m)
@@ -349,10 +351,13 @@ class _Descent:
             def view(c: Array, fine: Array = fine, base: Array = base) -> Array:
                 return _clip(self.field, fine + _prolong(c - base, n))
 
+            first = self.iteration
             reason = yield from self.descend(self.level_field(m), coarse, view)
             path[:] = view(coarse)
             if reason != "converged":
                 return reason
+            if level == 0 and self.iteration == first + 1 and self.last_record and self.last_record.moved == 0:
+                return reason  # the run's first iteration moved nothing: it ends at once
         return reason
 
     def _fine_record(self, view: Callable[[Array], Array] | None, c: Array, step: float, moved: int) -> PlanState:

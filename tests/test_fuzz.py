@@ -433,7 +433,9 @@ def test_random_valid_scenarios_plan_finite_inside_bounds_within_max_iterations(
     # Terminates within max_iterations, with a reason.
     assert result.iterations <= p.max_iterations
     assert result.history[-1].iteration <= p.max_iterations
-    assert result.stop_reason in ("converged", "max_iterations")
+    assert result.stop_reason in ("converged", "max_iterations", "in_collision", "no_path")
+    if result.stop_reason == "converged":
+        assert result.collision_free, "a plan in collision never reads as converged"
     # Never NaN: the path, every energy and step recorded, the figures reported.
     assert path.shape == (p.nodes, 2)
     assert np.all(np.isfinite(path))

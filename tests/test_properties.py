@@ -93,7 +93,10 @@ def obstacles(grid: float | None = None):
 def test_obstacle_energy_lies_strictly_between_zero_and_one(obs, T, units, layer, pts):
     sc = scenario(obs)
     field = EnergyField(
-        sc, PlannerSettings(T=T, circle_form="boundary", energy_units=units, second_layer=layer, interior_slope=0.0)
+        sc,
+        PlannerSettings(
+            T=T, circle_form="boundary", energy_units=units, second_layer=layer, interior_slope=0.0, support=None
+        ),
     )
     o = field.obstacle_energy(np.array(pts))
     assert o.shape == (len(pts), len(obs))
@@ -104,6 +107,24 @@ def test_obstacle_energy_lies_strictly_between_zero_and_one(obs, T, units, layer
     # on the 10 x 10 map a map unit is 1, so with the scaled layer tau = T and o = 0.5 + ... bounded by sigmoid(0.5/tau)
     tau = T if layer == "scaled" else 1.0
     assert np.all(o <= 1.0 / (1.0 + math.exp(-0.5 / tau)) + 1e-15)
+
+
+@given(
+    obs=st.lists(obstacles(), min_size=1, max_size=4),
+    T=st.floats(0.05, 5.0),
+    support=st.floats(0.5, 6.0),
+    pts=st.lists(st.tuples(st.floats(-5.0, 15.0), st.floats(-5.0, 15.0)), min_size=1, max_size=30),
+)
+def test_supported_energy_is_zero_beyond_its_support_and_below_one(obs, T, support, pts):
+    """The default field: each obstacle's energy in [0, 1), 0.5 on its boundary's flat parts, exactly 0
+    farther than ``support·T`` outside it (measured by exact geometry), however far."""
+    sc = scenario(obs)
+    field = EnergyField(sc, PlannerSettings(T=T, interior_slope=0.0, support=support))
+    P = np.array(pts)
+    o = field.obstacle_energy(P)
+    assert np.all(o >= 0.0) and np.all(o < 1.0)
+    far = signed_distance(compile_shapes(sc.obstacles), P) > support * field.T * (1 + 1e-9)
+    assert np.all(o[far] == 0.0)
 
 
 @given(obs=st.lists(obstacles(), min_size=1, max_size=3), T=st.floats(0.05, 2.0))
