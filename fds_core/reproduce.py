@@ -114,6 +114,8 @@ def static_section(out: Path, progress: Progress = None) -> Section:
     )
 
     claims = {reading: check_static_claims(runs) for reading, runs in readings.items()}
+    _say(progress, "§3.1–3.2: the orderings over N and T (default reading)")
+    robust = orderings_table(sc)
     figures = draw_static_figures(out, sc, readings, cal, lit_T)
     results = {
         "paper": PAPER_STATIC,
@@ -129,8 +131,10 @@ def static_section(out: Path, progress: Progress = None) -> Section:
             "claims": claims["literal"],
         },
         "calibration": {"best": cal["best"], "path_energy_lower_bound": cal["length2"]},
+        "orderings": robust,
     }
     md = static_markdown(readings, claims, cal, lit_nodes, lit_T, literal_halving, figures)
+    md += "\n\n" + orderings_markdown(robust)
     return Section("§3.1–3.2 Static environment", md, results, figures)
 
 
@@ -167,6 +171,11 @@ def check_static_claims(runs: dict[str, PlanResult]) -> list[dict[str, Any]]:
             f"{v.final_energy:.4f} vs {a.final_energy:.4f}",
         ),
         (
+            "the variable step ends lower than λ = 0.03",
+            v.final_energy < b.final_energy,
+            f"{v.final_energy:.4f} vs {b.final_energy:.4f}",
+        ),
+        (
             "the variable step takes fewer iterations than λ = 0.03",
             v.iterations < b.iterations,
             f"{v.iterations} vs {b.iterations}; it passes λ = 0.03's final energy at iteration {reach_b}",
@@ -183,6 +192,68 @@ def check_static_claims(runs: dict[str, PlanResult]) -> list[dict[str, Any]]:
         ),
     ]
     return [{"claim": c, "holds": bool(ok), "evidence": ev} for c, ok, ev in claims]
+
+
+#: The grid of the orderings table: nodes, and T as a fraction of the map's side S.
+ORDERING_NODES = (20, 40, 80, 160)
+ORDERING_T = (0.015, 0.02, 0.03)
+#: The paper's §3.1–3.2 orderings, each a test on (λ = 0.05, λ = 0.03, variable) runs.
+ORDERINGS: dict[str, Callable[[PlanResult, PlanResult, PlanResult], bool]] = {
+    "E(0.05) > E(0.03)": lambda a, b, v: a.final_energy > b.final_energy,
+    "E(0.03) > E(var)": lambda a, b, v: b.final_energy > v.final_energy,
+    "it(0.05) < it(0.03)": lambda a, b, v: a.iterations < b.iterations,
+    "it(var) < it(0.03)": lambda a, b, v: v.iterations < b.iterations,
+}
+
+
+def orderings_table(sc: Scenario) -> dict[str, Any]:
+    """The paper's orderings under the default reading at every N of :data:`ORDERING_NODES` and T of
+    :data:`ORDERING_T` (times S): one reading for every cell, nothing tuned per run."""
+    S = sc.bounds.size
+    cells = []
+    for n in ORDERING_NODES:
+        for t in ORDERING_T:
+            runs = [plan(sc.with_planner(nodes=n, T=t * S, **over)) for over in RUNS.values()]
+            holds = {name: bool(test(*runs)) for name, test in ORDERINGS.items()}
+            cells.append(
+                {
+                    "nodes": n,
+                    "T": t * S,
+                    "holds": holds,
+                    "iterations": [r.iterations for r in runs],
+                    "final_energy": [r.final_energy for r in runs],
+                    "collision_free": all(r.collision_free for r in runs),
+                }
+            )
+    return {"nodes": list(ORDERING_NODES), "T": [t * S for t in ORDERING_T], "cells": cells}
+
+
+def orderings_markdown(table: dict[str, Any]) -> str:
+    cells = table["cells"]
+    names = list(ORDERINGS)
+    lines = [
+        "### How robust the orderings are",
+        "",
+        "The default reading, unchanged, at every N and T below (λ = 0.05, λ = 0.03, l̂ = max(G)·1 each):"
+        " each cell lists the orderings that hold, then iterations (0.05 / 0.03 / variable).",
+        "",
+        "| N \\ T | " + " | ".join(f"{t:g}" for t in table["T"]) + " |",
+        "| --- |" + " --- |" * len(table["T"]),
+    ]
+    for n in table["nodes"]:
+        row = [c for c in cells if c["nodes"] == n]
+        parts = []
+        for c in row:
+            held = sum(c["holds"].values())
+            its = " / ".join(str(i) for i in c["iterations"])
+            safe = "" if c["collision_free"] else ", **a path in collision**"
+            parts.append(f"{held}/{len(names)} ({its}){safe}")
+        lines.append(f"| {n} | " + " | ".join(parts) + " |")
+    lines.append("")
+    for name in names:
+        count = sum(c["holds"][name] for c in cells)
+        lines.append(f"* `{name}` holds in {count} of {len(cells)} cells.")
+    return "\n".join(lines)
 
 
 def _fmt(x: float | None, digits: int = 4) -> str:
@@ -206,9 +277,10 @@ def static_markdown(
         "",
         "Two readings are run with the same search:",
         "",
-        f"* **default** — the project's reading (see the README): T = {d['variable'].T:g} (S/50), 40 nodes, circle"
-        " energy 0.5 on the circle, path energy normalised by the map's diagonal, collision energy averaged along"
-        " the polyline, interior ramp, coarse-to-fine T, halving of a stalled variable step;",
+        f"* **default** — the project's reading (docs: the readings table): T = {d['variable'].T:g} (S/50), 40"
+        " nodes, circle energy 0.5 on the circle, each obstacle's energy rescaled to vanish 2T outside it,"
+        " eq. (7) in map units against the segments' summed mean energy (the paper's per-move balance),"
+        " interior ramp, multilevel FDS, l̂ = max(G)·l0 with max(G) at least 0.01;",
         f"* **literal** — every equation as printed (eq. 3 `u = r − d²`, eq. 7 raw, eq. 5 summed over nodes),"
         f" with N = {lit_nodes} nodes and T = {lit_T:g}, the calibration below that makes the initial energy"
         " 15.51.",
@@ -263,10 +335,10 @@ def static_markdown(
         f" {literal_halving.iterations}"
         f" iterations, final energy {literal_halving.final_energy:.4f}.",
         "",
-        "The default reading keeps the paper's qualitative story where the mechanisms are the paper's own"
-        " (step size against final energy and iterations) and reports honestly where its own additions change"
-        " it: coarse-to-fine stages and step halving cost iterations that the paper's single pass does not"
-        " spend.",
+        "The default reading keeps the paper's qualitative story: a smaller fixed step ends lower in more"
+        " iterations, and the variable step, whose l̂ = max(G)·1 shrinks by itself as the path leaves the"
+        " floor-free field, ends lowest in the fewest iterations. The table below says how far that holds"
+        " away from N = 40 and T = S/50.",
         "",
     ]
     lines += [f"![{Path(f).stem}]({f})" for f in figures]

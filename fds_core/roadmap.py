@@ -65,7 +65,7 @@ def seed_path(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: floa
         cell = bounds.size / res
         floor = 0.75 * cell  # > half the diagonal (0.707 cell): neighbouring free centres see each other
         margins = sorted({max(T, floor), max(T / 2, floor), floor}, reverse=True)
-        grid = _Grid(shapes, bounds, res)
+        grid = _Grid(shapes, bounds, res, margins[0])
         for margin in margins:
             cells = grid.search(start, goal, margin)
             if cells is not None:
@@ -77,7 +77,7 @@ def seed_path(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: floa
 class _Grid:
     """Cell centres over the bounds and their exact clearance (computed once per grid)."""
 
-    def __init__(self, shapes: Shapes, bounds: Bounds, res: int) -> None:
+    def __init__(self, shapes: Shapes, bounds: Bounds, res: int, reach: float) -> None:
         self.shapes = shapes
         self.cell = bounds.size / res
         self.nx = max(math.ceil(bounds.width / self.cell), 1)
@@ -86,12 +86,8 @@ class _Grid:
         ys = bounds.ymin + (np.arange(self.ny) + 0.5) * (bounds.height / self.ny)
         self.xs, self.ys = xs, ys
         X, Y = np.meshgrid(xs, ys, indexing="ij")
-        pts = np.stack([X.ravel(), Y.ravel()], axis=1)
-        clear = np.empty(len(pts))
-        for i in range(0, len(pts), 4096):  # bounded memory for many obstacles
-            clear[i : i + 4096] = signed_distance(shapes, pts[i : i + 4096]).min(axis=1)
-        self.clear = clear.reshape(self.nx, self.ny)
-        self.pts = pts.reshape(self.nx, self.ny, 2)
+        self.pts = np.stack([X, Y], axis=-1)
+        self.clear = _clearance(shapes, xs, ys, self.pts, reach)
 
     def _attach(self, p: Array, free: np.ndarray, margin: float) -> list[tuple[int, int]]:
         """Free cells near ``p`` that it sees by a segment clearing every obstacle by ``margin``, nearest first."""
@@ -151,6 +147,42 @@ class _Grid:
         return chain[::-1]
 
 
+def _clearance(shapes: Shapes, xs: Array, ys: Array, pts: Array, reach: float) -> Array:
+    """Each cell centre's exact clearance (min over obstacles), where it is at most ``reach``; ``inf`` where
+    every obstacle lies farther.  Each obstacle is measured only on the cells of its box grown by ``reach``."""
+    clear = np.full(pts.shape[:2], np.inf)
+    lo = np.concatenate([shapes.centers - shapes.radii[:, None], shapes.vertices.min(axis=1)]) - reach
+    hi = np.concatenate([shapes.centers + shapes.radii[:, None], shapes.vertices.max(axis=1)]) + reach
+    n_c = len(shapes.radii)
+    for j in range(len(lo)):
+        i0, i1 = np.searchsorted(xs, lo[j, 0]), np.searchsorted(xs, hi[j, 0], side="right")
+        j0, j1 = np.searchsorted(ys, lo[j, 1]), np.searchsorted(ys, hi[j, 1], side="right")
+        if i0 >= i1 or j0 >= j1:
+            continue
+        p = pts[i0:i1, j0:j1].reshape(-1, 2)
+        if j < n_c:
+            d = np.hypot(p[:, 0] - shapes.centers[j, 0], p[:, 1] - shapes.centers[j, 1]) - shapes.radii[j]
+        else:
+            d = _polygon_distance(shapes, j - n_c, p)
+        block = clear[i0:i1, j0:j1]
+        np.minimum(block, d.reshape(block.shape), out=block)
+    return clear
+
+
+def _polygon_distance(shapes: Shapes, k: int, p: Array) -> Array:
+    """Exact signed distance from points ``p`` to polygon ``k`` (negative inside)."""
+    m = int(shapes.edge_counts[k])
+    n, off = shapes.normals[k, :m], shapes.offsets[k, :m]
+    e = p @ n.T + off  # (q, m): signed distance to each edge line, positive inside
+    inside = e.min(axis=1)
+    a = shapes.vertices[k, :m]
+    b = np.roll(a, -1, axis=0)
+    ab = b - a
+    t = np.clip(((p[:, None, :] - a[None]) * ab[None]).sum(-1) / (ab * ab).sum(-1)[None], 0.0, 1.0)
+    out = np.linalg.norm(p[:, None, :] - (a[None] + t[..., None] * ab[None]), axis=-1).min(axis=1)
+    return np.where(inside >= 0, -inside, out)
+
+
 def _pull(shapes: Shapes, points: list[Array], margin: float) -> Array:
     """String pulling: keep a vertex only where the segment from the last kept one would lose the margin."""
     P = np.array(points)
@@ -187,12 +219,30 @@ def _clear(shapes: Shapes, a: Array, b: Array, margin: float) -> bool:
 
 
 def resample(poly: Array, nodes: int) -> Array:
-    """``nodes`` points evenly spaced by arc length along the polyline, its ends kept exactly."""
+    """``nodes`` points along the polyline, its ends kept exactly.
+
+    With at most ``nodes`` vertices, every vertex is kept and the other nodes are shared out among the
+    segments by length (largest remainders), evenly spaced in each: the result *is* the polyline, so it
+    keeps its clearance.  With more, ``nodes`` points evenly spaced by arc length.
+    """
     poly = np.asarray(poly, dtype=np.float64)
     seg = np.linalg.norm(np.diff(poly, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     if cum[-1] == 0:
         return np.repeat(poly[:1], nodes, axis=0)
+    if len(poly) <= nodes:
+        extra = nodes - len(poly)
+        share = extra * seg / cum[-1]
+        counts = np.floor(share).astype(int)
+        for i in np.argsort(-(share - counts))[: extra - int(counts.sum())]:
+            counts[i] += 1
+        parts = [poly[:1]]
+        for i, c in enumerate(counts.tolist()):
+            t = np.arange(1, c + 2)[:, None] / (c + 1)
+            parts.append(poly[i] + t * (poly[i + 1] - poly[i]))
+        out = np.concatenate(parts)
+        out[-1] = poly[-1]
+        return out
     s = np.linspace(0.0, cum[-1], nodes)
     out = np.stack([np.interp(s, cum, poly[:, 0]), np.interp(s, cum, poly[:, 1])], axis=1)
     out[0], out[-1] = poly[0], poly[-1]
