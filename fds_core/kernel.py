@@ -967,7 +967,7 @@ def _iteration(
 CHUNK = 256
 #: Stop when ten iterations together gained less than ``tolerance`` (as ``search.STALL_WINDOW``).
 STALL_WINDOW = 10
-C_FIXED, C_STEP, C_L0, C_MIN_STEP, C_ADAPTIVE, C_TOLERANCE, C_HALVINGS, C_MIN_G = range(8)
+C_FIXED, C_STEP, C_L0, C_MIN_STEP, C_ADAPTIVE, C_TOLERANCE, C_HALVINGS, C_MIN_G, C_MAX_STEP = range(9)
 
 
 @_jit()
@@ -1019,9 +1019,9 @@ def _run(
     rw = np.empty(_refresh_size(n, par))
     for k in range(snaps.shape[0]):
         if ctl[C_FIXED] != 0.0:
-            step = ctl[C_STEP]
+            step = min(ctl[C_STEP], ctl[C_MAX_STEP])
         else:
-            step = max(out[7], ctl[C_MIN_G]) * ctl[C_L0] * 0.5 ** ctl[C_HALVINGS]
+            step = min(max(out[7], ctl[C_MIN_G]) * ctl[C_L0] * 0.5 ** ctl[C_HALVINGS], ctl[C_MAX_STEP])
         moved = _iteration(
             path,
             order,
@@ -1217,6 +1217,7 @@ class State:
         bounds: Array,
         tol: float,
         min_step: float,
+        max_step: float = np.inf,
     ) -> None:
         s = field.settings
         self.search = search
@@ -1243,6 +1244,7 @@ class State:
                 s.tolerance,
                 0.0,
                 s.min_G,
+                max_step,
             ]
         )
         self.win = np.zeros(STALL_WINDOW + 1)

@@ -36,6 +36,7 @@ Readings and additions (each an option of :class:`PlannerSettings`):
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass
@@ -56,6 +57,8 @@ TIE_TOLERANCE = 1e-12
 STALL_WINDOW = 10
 #: The multilevel search's coarsest level has at most about this many nodes.
 COARSEST = 9
+#: At most this fraction of a level's segment length is its step.
+STEP_PER_SEGMENT = 0.25
 #: The kernel runs iterations in batches that take about this long (doubling from one), at most MAX_BATCH.
 BATCH_SECONDS = 0.004
 FIRST_BATCH = 1
@@ -360,6 +363,13 @@ class _Descent:
                 return reason  # the run's first iteration moved nothing: it ends at once
         return reason
 
+    def max_step(self, path: Array) -> float:
+        """The largest step at a level: its segments' length on the straight line (``inf`` for a single
+        level), so that no node of a finely split path jumps past its neighbours."""
+        if not self.field.settings.multilevel:
+            return math.inf
+        return STEP_PER_SEGMENT * float(np.linalg.norm(path[-1] - path[0])) / max(len(path) - 1, 1) or math.inf
+
     def _fine_record(self, view: Callable[[Array], Array] | None, c: Array, step: float, moved: int) -> PlanState:
         path = c.copy() if view is None else view(c)
         rec = self.last_record = _record(self.field, path, self.iteration, step, moved)
@@ -377,6 +387,7 @@ class _Descent:
             return (yield from self._descend_kernel(search, path, view))
         s = self.field.settings
         groups = _groups(len(path), s.order)
+        max_step = self.max_step(path)
         halvings = 0
         totals = [search.total(path)]
         while True:
@@ -386,6 +397,7 @@ class _Descent:
                 return "max_iterations"
             self.iteration += 1
             step = variable_step(search, path, halvings) if s.step_mode == "variable" else search.step
+            step = min(step, max_step)
             moved = 0
             if step > 0:
                 for idx in groups:
@@ -418,7 +430,7 @@ class _Descent:
         s = self.field.settings
         bounds = np.concatenate([self.lo, self.hi])
         batch = FIRST_BATCH
-        ks = kernel.State(search, search, path, bounds, self.tol, self.min_step)
+        ks = kernel.State(search, search, path, bounds, self.tol, self.min_step, self.max_step(path))
         while True:
             budget = s.max_iterations - self.iteration
             if budget <= 0:
