@@ -82,8 +82,8 @@ class _Grid:
         self.cell = bounds.size / res
         self.nx = max(math.ceil(bounds.width / self.cell), 1)
         self.ny = max(math.ceil(bounds.height / self.cell), 1)
-        xs = bounds.xmin + (np.arange(self.nx) + 0.5) * (bounds.width / self.nx)
-        ys = bounds.ymin + (np.arange(self.ny) + 0.5) * (bounds.height / self.ny)
+        xs: Array = bounds.xmin + (np.arange(self.nx, dtype=np.float64) + 0.5) * (bounds.width / self.nx)
+        ys: Array = bounds.ymin + (np.arange(self.ny, dtype=np.float64) + 0.5) * (bounds.height / self.ny)
         self.xs, self.ys = xs, ys
         X, Y = np.meshgrid(xs, ys, indexing="ij")
         self.pts = np.stack([X, Y], axis=-1)
