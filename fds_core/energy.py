@@ -70,6 +70,7 @@ Total energy: ``E = L + collision_weight · C``.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -147,6 +148,15 @@ class EnergyField:
             1.5 * float(np.hypot(sc.goal[0] - sc.start[0], sc.goal[1] - sc.start[1])) / max(self.settings.nodes - 1, 1)
         )
         return int(np.clip(np.ceil(seg / spacing), 1, MAX_AUTO_SAMPLES))
+
+    def for_nodes(self, nodes: int, samples: int | None) -> EnergyField:
+        """The same energy for a path of ``nodes`` nodes (a multilevel search's coarser copy), each segment
+        sampled ``samples`` times (``None``: automatic for that many nodes); the obstacles are not recompiled."""
+        other = copy.copy(self)
+        other.settings = self.settings.model_copy(update={"nodes": nodes, "segment_samples": samples})
+        other.samples = samples if samples is not None else other._auto_samples()
+        other.__dict__.pop("_kernel_field", None)
+        return other
 
     def with_temperature(self, T: float) -> EnergyField:
         """The same field at another temperature (samples per segment kept)."""

@@ -269,7 +269,9 @@ def _density(
     px: Array,
     py: Array,
     npts: int,
+    block: int,
     circ: Array,
+    reach: Array,
     pn: Array,
     pb: Array,
     pk: Any,
@@ -279,14 +281,54 @@ def _density(
     su: Array,
     dep: Array,
 ) -> None:
-    """``out[:npts]`` = the density over every obstacle: ``g`` plus ``slope`` times the ramps."""
+    """``out[:npts]`` = the density over every obstacle: ``g`` plus ``slope`` times the ramps.
+
+    Points go in blocks of ``block`` (a segment's samples, or single nodes); an obstacle whose support box
+    (``reach``) misses a block's box adds exactly nothing there and is skipped (each point still sums its
+    obstacles in scenario order).
+    """
     for i in range(npts):
         out[i] = 0.0
-    for c in range(circ.shape[0]):
-        _acc_circle(px[:npts], py[:npts], circ, c, par, slope, out[:npts])
     every = np.full(pn.shape[1], 2, dtype=np.int8)
-    for p in range(pk.shape[0]):
-        _acc_poly(px[:npts], py[:npts], pn, pb, pk, p, par, slope, out[:npts], su[:npts], dep[:npts], every)
+    for b0 in range(0, npts, block):
+        b1 = min(b0 + block, npts)
+        _acc_block(px, py, b0, b1, circ, reach, pn, pb, pk, par, slope, out, su, dep, every)
+
+
+@_jit()
+def _acc_block(
+    px: Array,
+    py: Array,
+    b0: int,
+    b1: int,
+    circ: Array,
+    reach: Array,
+    pn: Array,
+    pb: Array,
+    pk: Any,
+    par: Array,
+    slope: float,
+    out: Array,
+    su: Array,
+    dep: Array,
+    es: Any,
+) -> None:
+    """``out[b0:b1] +=`` every obstacle whose support box meets the points' box (``es``: polygon edge states)."""
+    x0 = y0 = np.inf
+    x1 = y1 = -np.inf
+    for i in range(b0, b1):
+        x0 = min(x0, px[i])
+        x1 = max(x1, px[i])
+        y0 = min(y0, py[i])
+        y1 = max(y1, py[i])
+    nc = circ.shape[0]
+    for ob in range(nc + pk.shape[0]):
+        if reach[ob, 1] > x1 or reach[ob, 3] < x0 or reach[ob, 2] > y1 or reach[ob, 4] < y0:
+            continue
+        if ob < nc:
+            _acc_circle(px[b0:b1], py[b0:b1], circ, ob, par, slope, out[b0:b1])
+        else:
+            _acc_poly(px[b0:b1], py[b0:b1], pn, pb, pk, ob - nc, par, slope, out[b0:b1], su[b0:b1], dep[b0:b1], es)
 
 
 @_jit(inline="always")
@@ -310,6 +352,7 @@ def _refresh(
     path: Array,
     dirty: Any,
     circ: Array,
+    reach: Array,
     pn: Array,
     pb: Array,
     pk: Any,
@@ -345,7 +388,7 @@ def _refresh(
             py[cnt] = path[i, 1]
             cnt += 1
     if cnt:
-        _density(px, py, cnt, circ, pn, pb, pk, par, 0.0, d, su, dep)
+        _density(px, py, cnt, 1, circ, reach, pn, pb, pk, par, 0.0, d, su, dep)
         for k in range(cnt):
             gnode[idx[k]] = d[k]
     cnt = 0
@@ -363,7 +406,7 @@ def _refresh(
                 py[cnt] = path[i, 1]
             cnt += 1
     if cnt:
-        _density(px, py, cnt * m, circ, pn, pb, pk, par, slope, d, su, dep)
+        _density(px, py, cnt * m, m, circ, reach, pn, pb, pk, par, slope, d, su, dep)
         for k in range(cnt):
             acc = 0.0
             for q in range(m):
@@ -417,13 +460,15 @@ def _totals(path: Array, cache: Array, gnode: Array, par: Array, has_obstacles: 
 
 
 @_jit()
-def _energies(path: Array, circ: Array, pn: Array, pb: Array, pk: Any, par: Array, out: Array) -> None:
+def _energies(path: Array, circ: Array, reach: Array, pn: Array, pb: Array, pk: Any, par: Array, out: Array) -> None:
     """Exact (path, collision, total, max(G)) of ``path``: ``out[0:4]``."""
     n = path.shape[0]
     cache = np.zeros(n)
     gnode = np.zeros(n)
     dirty = np.full(n, 3, dtype=np.int8)
-    _refresh(path, dirty, circ, pn, pb, pk, par, cache, gnode, np.empty(_refresh_size(n, par)), np.empty(n, np.int64))
+    _refresh(
+        path, dirty, circ, reach, pn, pb, pk, par, cache, gnode, np.empty(_refresh_size(n, par)), np.empty(n, np.int64)
+    )
     _totals(path, cache, gnode, par, circ.shape[0] + pk.shape[0] > 0, out)
 
 
@@ -434,7 +479,7 @@ def _keep(
     x1: float,
     y1: float,
     circ: Array,
-    cut_r2: Array,
+    reach: Array,
     pn: Array,
     pb: Array,
     pk: Any,
@@ -449,7 +494,7 @@ def _keep(
     for c in range(nc):
         ddx = max(max(x0 - circ[c, 0], circ[c, 0] - x1), 0.0)
         ddy = max(max(y0 - circ[c, 1], circ[c, 1] - y1), 0.0)
-        keep[c] = ddx * ddx + ddy * ddy < cut_r2[c]
+        keep[c] = ddx * ddx + ddy * ddy < reach[c, 0]
     cxm = 0.5 * (x0 + x1)
     cym = 0.5 * (y0 + y1)
     hw = 0.5 * (x1 - x0)
@@ -480,6 +525,7 @@ def _eval_slots(
     ns: int,
     slots: Any,
     circ: Array,
+    reach: Array,
     pn: Array,
     pb: Array,
     pk: Any,
@@ -499,12 +545,10 @@ def _eval_slots(
     nc = circ.shape[0]
     for t in range(ns * per):
         dens[t] = 0.0
-    if par[P_CUT] == np.inf:  # no cutoff: every obstacle over every slot (estate is all 2 then)
-        hi = ns * per
-        for c in range(nc):
-            _acc_circle(px[:hi], py[:hi], circ, c, par, slope, dens[:hi])
-        for p in range(pk.shape[0]):
-            _acc_poly(px[:hi], py[:hi], pn, pb, pk, p, par, slope, dens[:hi], su[:hi], dep[:hi], estate[0, p])
+    if par[P_CUT] == np.inf:  # no cutoff: every obstacle whose support box meets the slot (estate all 2)
+        every = np.full(pn.shape[1], 2, dtype=np.int8)
+        for sl in range(ns):
+            _acc_block(px, py, sl * per, (sl + 1) * per, circ, reach, pn, pb, pk, par, slope, dens, su, dep, every)
         return
     for ob in range(nc + pk.shape[0]):
         s = 0
@@ -579,7 +623,7 @@ def _candidates(
     bounds: Array,
     tol: float,
     circ: Array,
-    cut_r2: Array,
+    reach: Array,
     pn: Array,
     pb: Array,
     pk: Any,
@@ -644,7 +688,7 @@ def _candidates(
                 max(max(ax, bx), qx[k, 1]),
                 max(max(ay, by), qy[k, 2]),
                 circ,
-                cut_r2,
+                reach,
                 pn,
                 pb,
                 pk,
@@ -657,7 +701,7 @@ def _candidates(
             slots[k, 0] = k
             slots[k, 1] = 0
     if not exact:
-        _eval_slots(px, py, per, C, slots, circ, pn, pb, pk, par, slope, dens, su, dep, keep, estate)
+        _eval_slots(px, py, per, C, slots, circ, reach, pn, pb, pk, par, slope, dens, su, dep, keep, estate)
         for k in range(C):
             o = k * per
             if line:
@@ -693,7 +737,7 @@ def _candidates(
             ns += 1
     if ns == 0:
         return
-    _eval_slots(px, py, per, ns, slots, circ, pn, pb, pk, par, slope, dens, su, dep, keep, estate)
+    _eval_slots(px, py, per, ns, slots, circ, reach, pn, pb, pk, par, slope, dens, su, dep, keep, estate)
     for sl in range(ns):
         k = slots[sl, 0]
         j = slots[sl, 1]
@@ -729,7 +773,7 @@ def _sweep(
     bounds: Array,
     tol: float,
     circ: Array,
-    cut_r2: Array,
+    reach: Array,
     pn: Array,
     pb: Array,
     pk: Any,
@@ -807,7 +851,7 @@ def _sweep(
                     bounds,
                     tol,
                     circ,
-                    cut_r2,
+                    reach,
                     pn,
                     pb,
                     pk,
@@ -889,7 +933,7 @@ def _iteration(
     bounds: Array,
     tol: float,
     circ: Array,
-    cut_r2: Array,
+    reach: Array,
     pn: Array,
     pb: Array,
     pk: Any,
@@ -926,7 +970,7 @@ def _iteration(
             bounds,
             tol,
             circ,
-            cut_r2,
+            reach,
             pn,
             pb,
             pk,
@@ -953,9 +997,9 @@ def _iteration(
                 dirty_t[i] |= 2
                 if line and i > 0:
                     dirty_t[i - 1] |= 2
-        _refresh(path, dirty_t, circ, pn, pb, pk, par_t, cache_t, gnode_t, rw, iw)
+        _refresh(path, dirty_t, circ, reach, pn, pb, pk, par_t, cache_t, gnode_t, rw, iw)
         _totals(path, cache_t, gnode_t, par_t, has, out[0:4])
-    _refresh(path, dirty, circ, pn, pb, pk, par, cache, gnode, rw, iw)
+    _refresh(path, dirty, circ, reach, pn, pb, pk, par, cache, gnode, rw, iw)
     _totals(path, cache, gnode, par, has, out[4:8])
     if same:
         for k in range(4):
@@ -978,7 +1022,7 @@ def _run(
     bounds: Array,
     tol: float,
     circ: Array,
-    cut_r2: Array,
+    reach: Array,
     pn: Array,
     pb: Array,
     pk: Any,
@@ -1030,7 +1074,7 @@ def _run(
             bounds,
             tol,
             circ,
-            cut_r2,
+            reach,
             pn,
             pb,
             pk,
@@ -1115,7 +1159,7 @@ class KernelField:
     """An :class:`EnergyField` as the kernel's arrays."""
 
     circ: Array  # (C, 3): centre x, y, radius
-    cut_r2: Array  # (C,): a circle is kept for a box nearer than this (squared)
+    reach: Array  # (M, 5): a circle's cutoff radius squared; each obstacle's support box x0, y0, x1, y1
     pn: Array  # (P, K, 2)
     pb: Array  # (P, K)
     pk: np.ndarray  # (P,) int64
@@ -1163,7 +1207,7 @@ class KernelField:
         par[N_PAR] = field.diagonal**2
         kf = cls(
             circ=circ,
-            cut_r2=np.ascontiguousarray(cut_r2, dtype=np.float64),
+            reach=_reach_table(field, cut_r2),
             pn=np.ascontiguousarray(sh.normals),
             pb=np.ascontiguousarray(sh.offsets),
             pk=np.ascontiguousarray(sh.edge_counts, dtype=np.int64),
@@ -1171,6 +1215,39 @@ class KernelField:
         )
         field._kernel_field = kf  # type: ignore[attr-defined]
         return kf
+
+
+def _reach_table(field: EnergyField, cut_r2: Array) -> Array:
+    """The kernel's ``reach`` (M, 5): circles' cutoff radius squared, then every obstacle's support box.
+
+    Outside its support box an obstacle's density is exactly 0 (the support's rescaled second layer, and the
+    interior ramp beyond ``T``); the box is grown by a hair more than the support so that rounding never
+    leaves a skipped point with a positive value.  Without a support every box is the whole plane.
+    """
+    s = field.settings
+    sh = field.shapes
+    nc, npoly = len(sh.radii), len(sh.edge_counts)
+    table = np.full((nc + npoly, 5), np.inf)
+    table[:nc, 0] = cut_r2
+    table[:, 1:3] = -np.inf
+    if s.support is not None:
+        pad = (1.0 + 1e-6) * max(s.support, 1.0 if s.interior_slope > 0 else 0.0) * field.T + 1e-9 * field.bounds.size
+        r = sh.radii
+        if s.circle_form == "boundary":
+            radius = r + pad
+        else:  # u = a − d²·b falls below σ(−support) beyond this distance
+            U = field.unit
+            a = U * r if s.circle_form == "literal" else r * r
+            radius = np.sqrt(np.maximum(a - U * U * (1.0 / (1.0 + math.exp(s.support))), 0.0)) * (1 + 1e-6)
+            if s.interior_slope > 0:
+                radius = np.maximum(radius, r + (1.0 + 1e-6) * field.T)
+            radius = radius + 1e-9 * field.bounds.size
+        table[:nc, 1:3] = sh.centers - radius[:, None]
+        table[:nc, 3:5] = sh.centers + radius[:, None]
+        if npoly:  # (padding repeats a polygon's last vertex: it changes neither bound)
+            table[nc:, 1:3] = sh.vertices.min(axis=1) - pad
+            table[nc:, 3:5] = sh.vertices.max(axis=1) + pad
+    return np.ascontiguousarray(table)
 
 
 def keep_masks(field: EnergyField, x0: Array, y0: Array, x1: Array, y1: Array) -> tuple[np.ndarray, Array]:
@@ -1184,7 +1261,7 @@ def keep_masks(field: EnergyField, x0: Array, y0: Array, x1: Array, y1: Array) -
     cx, cy = kf.circ[:, 0][None], kf.circ[:, 1][None]
     ddx = np.maximum(np.maximum(x0 - cx, cx - x1), 0.0)
     ddy = np.maximum(np.maximum(y0 - cy, cy - y1), 0.0)
-    keep_c = ddx * ddx + ddy * ddy < kf.cut_r2[None]
+    keep_c = ddx * ddx + ddy * ddy < kf.reach[: len(kf.circ), 0][None]
     nx, ny = sh.normals[..., 0][None], sh.normals[..., 1][None]  # (1, P, K)
     cxm, cym = (0.5 * (x0 + x1))[..., None], (0.5 * (y0 + y1))[..., None]
     hw, hh = (0.5 * (x1 - x0))[..., None], (0.5 * (y1 - y0))[..., None]
@@ -1258,6 +1335,7 @@ class State:
                 path,
                 self.dirty_t,
                 kt.circ,
+                kt.reach,
                 kt.pn,
                 kt.pb,
                 kt.pk,
@@ -1272,6 +1350,7 @@ class State:
             path,
             self.dirty,
             k.circ,
+            k.reach,
             k.pn,
             k.pb,
             k.pk,
@@ -1298,7 +1377,7 @@ class State:
             self.bounds,
             self.tol,
             ks.circ,
-            ks.cut_r2,
+            ks.reach,
             ks.pn,
             ks.pb,
             ks.pk,
@@ -1323,11 +1402,27 @@ class State:
         return snaps[:count], recs[:count], bool(converged)
 
 
+@_jit()
+def _energies_many(
+    paths: Array, circ: Array, reach: Array, pn: Array, pb: Array, pk: Any, par: Array, out: Array
+) -> None:
+    for k in range(paths.shape[0]):
+        _energies(paths[k], circ, reach, pn, pb, pk, par, out[k])
+
+
+def energies_many(field: EnergyField, paths: Array) -> Array:
+    """(path, collision, total, max(G)) of each of ``paths`` (k, n, 2), exact: (k, 4)."""
+    k = KernelField.of(field)
+    out = np.empty((len(paths), 4))
+    _energies_many(np.ascontiguousarray(paths, dtype=np.float64), k.circ, k.reach, k.pn, k.pb, k.pk, k.par, out)
+    return out
+
+
 def energies(field: EnergyField, path: Array) -> tuple[float, float, float, float]:
     """(path, collision, total, max(G)) of ``path``, exact, by the kernel."""
     k = KernelField.of(field)
     out = np.empty(4)
-    _energies(np.ascontiguousarray(path, dtype=np.float64), k.circ, k.pn, k.pb, k.pk, k.par, out)
+    _energies(np.ascontiguousarray(path, dtype=np.float64), k.circ, k.reach, k.pn, k.pb, k.pk, k.par, out)
     return float(out[0]), float(out[1]), float(out[2]), float(out[3])
 
 

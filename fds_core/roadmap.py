@@ -25,18 +25,18 @@ why.
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from .geometry import Array, Shapes, segment_clearance, signed_distance
+from .kernel import _jit
 from .scenario import Bounds
 
 #: Grid cells along the map's longer side: the first try, then the finer last one.
 RESOLUTIONS = (96, 256)
-_NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)]
 
 
 @dataclass(frozen=True)
@@ -108,43 +108,120 @@ class _Grid:
         targets = set(self._attach(goal, free, margin))
         if not sources or not targets:
             return None
-        dist = np.full((self.nx, self.ny), np.inf)
-        prev: dict[tuple[int, int], tuple[int, int] | None] = {}
-        heap: list[tuple[float, tuple[int, int]]] = []
-        for c in sources:
-            d0 = float(np.linalg.norm(self.pts[c] - start))
-            if d0 < dist[c]:
-                dist[c] = d0
-                prev[c] = None
-                heapq.heappush(heap, (d0 + float(np.linalg.norm(self.pts[c] - goal)), c))
-        step = [math.hypot(di * self.cell, dj * self.cell) for di, dj in _NEIGHBOURS]
-        gx, gy = float(goal[0]), float(goal[1])
-        xs, ys = self.xs, self.ys
-        end: tuple[int, int] | None = None
-        while heap:
-            _, c = heapq.heappop(heap)
-            if c in targets:
-                end = c
-                break
-            i, j = c
-            dc = dist[c]
-            for (di, dj), w in zip(_NEIGHBOURS, step, strict=True):
-                a, b = i + di, j + dj
-                if 0 <= a < self.nx and 0 <= b < self.ny and free[a, b]:
-                    nd = dc + w
-                    if nd < dist[a, b]:
-                        dist[a, b] = nd
-                        prev[(a, b)] = c
-                        heapq.heappush(heap, (nd + math.hypot(xs[a] - gx, ys[b] - gy), (a, b)))
-        if end is None:
+        src = np.array([c[0] * self.ny + c[1] for c in sources], dtype=np.int64)
+        d0 = np.array([float(np.linalg.norm(self.pts[c] - start)) for c in sources])
+        is_target = np.zeros(self.nx * self.ny, dtype=np.bool_)
+        for c in targets:
+            is_target[c[0] * self.ny + c[1]] = True
+        prev = np.full(self.nx * self.ny, -2, dtype=np.int64)
+        found = _astar(free.ravel(), self.nx, self.ny, self.cell, self.xs, self.ys, src, d0, is_target, goal, prev)
+        if found < 0:
             return None
         chain: list[Array] = [goal]
-        node: tuple[int, int] | None = end
-        while node is not None:
-            chain.append(self.pts[node])
-            node = prev[node]
+        node = int(found)
+        while node >= 0:
+            chain.append(self.pts[node // self.ny, node % self.ny])
+            node = int(prev[node])
         chain.append(start)
         return chain[::-1]
+
+
+@_jit()
+def _astar(
+    free: Any,
+    nx: int,
+    ny: int,
+    cell: float,
+    xs: Array,
+    ys: Array,
+    src: Any,
+    d0: Array,
+    is_target: Any,
+    goal: Array,
+    prev: Any,
+) -> int:
+    """A* over the 8-connected free cells (flat index ``i·ny + j``) from ``src`` (costs ``d0``) to the first
+    target cell popped; ``prev`` gets each reached cell's predecessor (-1 at a source).  The target's index,
+    or -1.  A binary heap in arrays, so that numba compiles it (plain Python runs it the same)."""
+    size = nx * ny
+    dist = np.full(size, np.inf)
+    done = np.zeros(size, dtype=np.bool_)
+    cap = 8 * size + len(src) + 1
+    hk = np.empty(cap)
+    hv = np.empty(cap, dtype=np.int64)
+    n = 0
+    gx, gy = goal[0], goal[1]
+    diag = cell * math.sqrt(2.0)
+    for s in range(len(src)):
+        c = src[s]
+        if d0[s] < dist[c]:
+            dist[c] = d0[s]
+            prev[c] = -1
+            h = math.hypot(xs[c // ny] - gx, ys[c % ny] - gy)
+            # push
+            i = n
+            n += 1
+            hk[i] = d0[s] + h
+            hv[i] = c
+            while i > 0:
+                p = (i - 1) // 2
+                if hk[p] <= hk[i]:
+                    break
+                hk[p], hk[i] = hk[i], hk[p]
+                hv[p], hv[i] = hv[i], hv[p]
+                i = p
+    while n > 0:
+        c = hv[0]
+        # pop
+        n -= 1
+        hk[0] = hk[n]
+        hv[0] = hv[n]
+        i = 0
+        while True:
+            a = 2 * i + 1
+            if a >= n:
+                break
+            if a + 1 < n and hk[a + 1] < hk[a]:
+                a += 1
+            if hk[i] <= hk[a]:
+                break
+            hk[a], hk[i] = hk[i], hk[a]
+            hv[a], hv[i] = hv[i], hv[a]
+            i = a
+        if done[c]:
+            continue
+        done[c] = True
+        if is_target[c]:
+            return c
+        ci = c // ny
+        cj = c % ny
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                if di == 0 and dj == 0:
+                    continue
+                a_i = ci + di
+                a_j = cj + dj
+                if a_i < 0 or a_i >= nx or a_j < 0 or a_j >= ny:
+                    continue
+                q = a_i * ny + a_j
+                if not free[q] or done[q]:
+                    continue
+                nd = dist[c] + (diag if di != 0 and dj != 0 else cell)
+                if nd < dist[q]:
+                    dist[q] = nd
+                    prev[q] = c
+                    i = n
+                    n += 1
+                    hk[i] = nd + math.hypot(xs[a_i] - gx, ys[a_j] - gy)
+                    hv[i] = q
+                    while i > 0:
+                        p = (i - 1) // 2
+                        if hk[p] <= hk[i]:
+                            break
+                        hk[p], hk[i] = hk[i], hk[p]
+                        hv[p], hv[i] = hv[i], hv[p]
+                        i = p
+    return -1
 
 
 def _clearance(shapes: Shapes, xs: Array, ys: Array, pts: Array, reach: float) -> Array:

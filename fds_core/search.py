@@ -294,11 +294,31 @@ def sample_path(path: Array, n: int) -> Array:
     return out
 
 
-def _prolong(delta: Array, n: int) -> Array:
-    """A coarse copy's moves ``delta`` carried to ``n`` nodes by linear interpolation over the node index."""
-    t = np.linspace(0.0, len(delta) - 1, n)
-    idx = np.arange(len(delta))
-    return np.stack([np.interp(t, idx, delta[:, 0]), np.interp(t, idx, delta[:, 1])], axis=1)
+class _Prolongation:
+    """Carries a coarse copy's moves to the full path: ``fine + W·(coarse − base)``, with ``W`` (n, m) the
+    linear interpolation over the node index, the result clipped into the bounds."""
+
+    def __init__(self, field: EnergyField, fine: Array, base: Array) -> None:
+        n, m = len(fine), len(base)
+        t = np.linspace(0.0, m - 1, n)
+        i0 = np.minimum(np.floor(t).astype(np.int64), m - 2)
+        w = t - i0
+        W = np.zeros((n, m))
+        W[np.arange(n), i0] = 1.0 - w
+        W[np.arange(n), i0 + 1] = w
+        self.W, self.fine, self.base = W, fine, base
+        b = field.bounds
+        self.lo, self.hi = np.array([b.xmin, b.ymin]), np.array([b.xmax, b.ymax])
+
+    def __call__(self, coarse: Array) -> Array:
+        return self.many(coarse[None])[0]
+
+    def many(self, coarse: Array) -> Array:
+        """(k, m, 2) coarse paths -> (k, n, 2) full paths."""
+        out = self.fine[None] + np.einsum("nm,kmd->knd", self.W, coarse - self.base[None])
+        out[:, 1:-1] = np.clip(out[:, 1:-1], self.lo, self.hi)
+        out[:, 0], out[:, -1] = self.fine[0], self.fine[-1]
+        return out
 
 
 def _better(a: tuple[Array, IterationRecord, float], b: tuple[Array, IterationRecord, float]) -> bool:
@@ -335,8 +355,7 @@ class _Descent:
             samples = s.segment_samples
             if samples is not None:
                 samples = int(min(np.ceil(samples * (s.nodes - 1) / max(n - 1, 1)), 256))
-            update = {"nodes": n, "segment_samples": samples}
-            self._level_fields[n] = EnergyField(f.scenario, s.model_copy(update=update))
+            self._level_fields[n] = f.for_nodes(n, samples)
         return self._level_fields[n]
 
     def levels(self, path: Array) -> Generator[PlanState, None, str]:
@@ -348,12 +367,7 @@ class _Descent:
             if m == n:
                 return (yield from self.descend(self.field, path, None))
             coarse = sample_path(path, m)
-            base = coarse.copy()
-            fine = path.copy()
-
-            def view(c: Array, fine: Array = fine, base: Array = base) -> Array:
-                return _clip(self.field, fine + _prolong(c - base, n))
-
+            view = _Prolongation(self.field, path.copy(), coarse.copy())
             first = self.iteration
             reason = yield from self.descend(self.level_field(m), coarse, view)
             path[:] = view(coarse)
@@ -370,14 +384,12 @@ class _Descent:
             return math.inf
         return STEP_PER_SEGMENT * float(np.linalg.norm(path[-1] - path[0])) / max(len(path) - 1, 1) or math.inf
 
-    def _fine_record(self, view: Callable[[Array], Array] | None, c: Array, step: float, moved: int) -> PlanState:
+    def _fine_record(self, view: _Prolongation | None, c: Array, step: float, moved: int) -> PlanState:
         path = c.copy() if view is None else view(c)
         rec = self.last_record = _record(self.field, path, self.iteration, step, moved)
         return PlanState(self.iteration, path, rec)
 
-    def descend(
-        self, search: EnergyField, path: Array, view: Callable[[Array], Array] | None
-    ) -> Generator[PlanState, None, str]:
+    def descend(self, search: EnergyField, path: Array, view: _Prolongation | None) -> Generator[PlanState, None, str]:
         """Move ``path`` in place, yielding after every iteration; return why it stopped.
 
         ``search`` is the level's field; ``view`` maps the level's path to the full path (``None``: it is
@@ -419,7 +431,7 @@ class _Descent:
                     return "converged"
 
     def _descend_kernel(
-        self, search: EnergyField, path: Array, view: Callable[[Array], Array] | None
+        self, search: EnergyField, path: Array, view: _Prolongation | None
     ) -> Generator[PlanState, None, str]:
         """:meth:`descend` by the compiled kernel: the same iterations, computed a batch at a time.
 
@@ -442,6 +454,9 @@ class _Descent:
             snaps, recs, converged = ks.run(path, min(batch, budget))
             spent = time.perf_counter() - t0
             cancel = self.cancel
+            if view is not None and len(snaps):  # the full paths and their energies, the batch at once
+                fines = view.many(snaps)
+                full = kernel.energies_many(self.field, fines)
             for k, (total, path_e, coll, step, moved) in enumerate(recs.tolist()):
                 if cancel is not None and cancel():
                     path[:] = snaps[k - 1] if k else before
@@ -452,7 +467,9 @@ class _Descent:
                     self.last_record = rec
                     yield PlanState(self.iteration, snaps[k], rec)
                 else:
-                    yield self._fine_record(view, snaps[k], step, int(moved))
+                    L, C, E = full[k, :3].tolist()
+                    rec = self.last_record = IterationRecord(self.iteration, E, L, C, step, int(moved))
+                    yield PlanState(self.iteration, fines[k], rec)
             if converged:
                 return "converged"
             if len(snaps):  # the next batch: about BATCH_SECONDS at the pace just measured
