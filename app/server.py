@@ -5,6 +5,10 @@ Binds 127.0.0.1:8080 by default (``--host``/``--port``, env ``FDS_HOST``/
 taken; we check first and refuse instead, so the URL printed is the URL
 served.  No share button, no share URL, no outgoing connection.
 
+Who may use it is :mod:`app.access`'s policy (Host and Origin checks, and a token when the server listens
+beyond loopback), applied by :mod:`app.viser_adapter` to every HTTP request and websocket handshake before
+viser sees it.
+
 Stopping is bounded: every session is closed at once (its planner threads are
 told to stop and are not waited for beyond a short deadline), and SIGTERM ends
 the process within :data:`STOP_BUDGET` seconds even when a planning run is in
@@ -13,7 +17,6 @@ the middle of a long iteration or a tab's session is still being built.
 
 from __future__ import annotations
 
-import concurrent.futures.thread
 import os
 import signal
 import socket
@@ -21,10 +24,13 @@ import sys
 import threading
 import time
 import warnings
+from collections.abc import Sequence
 from typing import Any
 
 from fds_core.scenario import MAX_FILE_BYTES, Scenario
 
+from . import viser_adapter
+from .access import AccessError, AccessPolicy, Gate, is_loopback, is_wildcard
 from .session import Session, _safe_name
 
 DEFAULT_HOST = "127.0.0.1"
@@ -61,16 +67,26 @@ def _warm_up_kernel() -> None:
 class App:
     """The running visualiser: a viser server and its sessions."""
 
-    def __init__(self, scenario: Scenario, host: str, port: int, max_sessions: int = DEFAULT_MAX_SESSIONS) -> None:
-        import viser
-
+    def __init__(
+        self,
+        scenario: Scenario,
+        host: str,
+        port: int,
+        max_sessions: int = DEFAULT_MAX_SESSIONS,
+        access: AccessPolicy | None = None,
+        log: Any = None,
+    ) -> None:
+        """``access``: who may connect (by default: loopback names and origins only, and a random token when
+        ``host`` is beyond loopback); ``log``: where refusals are logged, one line each (default stderr)."""
         check_port_free(host, port)
         # Compile the planner's kernel (or load it from numba's cache) while the first page loads,
         # not in the first tab's first plan.
         threading.Thread(target=_warm_up_kernel, name="kernel-warm-up", daemon=True).start()
         self.scenario = scenario
         self.max_sessions = max_sessions
-        self.server = viser.ViserServer(host=host, port=port, label="FDS Planner", verbose=False)
+        self.access = access or AccessPolicy.build(host, port)
+        self.gate = Gate(self.access, log=log)
+        self.server = viser_adapter.start_server(host, port, self.gate, label="FDS Planner", verbose=False)
         if self.server.get_port() != port:  # lost a race for the port after our check
             self.server.stop()
             raise PortInUse(f"port {port} on {host} is in use; pick another with --port")
@@ -89,7 +105,15 @@ class App:
     @property
     def url(self) -> str:
         host = "localhost" if self.host in ("127.0.0.1", "::1") else self.host
+        if ":" in host:
+            host = f"[{host.strip('[]')}]"
         return f"http://{host}:{self.port}"
+
+    @property
+    def open_url(self) -> str:
+        """:attr:`url` with the token, when the server asks for one: the address to open."""
+        token = self.access.token
+        return f"{self.url}/?token={token}" if token else self.url
 
     def _connect(self, client: Any) -> None:
         cid = client.client_id
@@ -138,24 +162,21 @@ class App:
         it drops the transfer (viser then ignores its remaining parts) and the
         session shows why, as for any file that does not load.
         """
-        from viser import _messages
 
-        def on_part(client_id: int, message: Any) -> None:
+        def on_part(client_id: int, transfer_id: str, size: int) -> None:
             with self._lock:
                 session = self.sessions.get(client_id)
-            transfers = getattr(getattr(session, "gui", None), "_current_file_upload_states", None)
-            if session is None or not isinstance(transfers, dict):
+            if session is None:
                 return
-            state = transfers.get(message.transfer_uuid)
-            if state is None:
+            upload = viser_adapter.upload(session.gui, transfer_id)
+            if upload is None:
                 return
-            received = int(state.get("transferred_bytes", 0)) + len(message.content)
-            if max(int(state.get("total_bytes", 0)), received) > MAX_FILE_BYTES:
-                transfers.pop(message.transfer_uuid, None)
-                name = _safe_name(str(state.get("filename", "")))
+            if max(upload.total_bytes, upload.received_bytes + size) > MAX_FILE_BYTES:
+                viser_adapter.drop_upload(session.gui, transfer_id)
+                name = _safe_name(upload.filename)
                 session._show_error(f"not loaded: {name}: file is larger than {MAX_FILE_BYTES // 1000} kB")
 
-        self.server._websock_server.register_handler(_messages.FileTransferPart, on_part)
+        viser_adapter.on_file_part(self.server, on_part)
 
     def stop(self, timeout: float = 0.5) -> bool:
         """Close every session at once, wait at most ``timeout`` seconds for them, then stop the server.
@@ -211,7 +232,7 @@ def _trim_heap() -> None:
 def _exit_waits_for() -> list[threading.Thread]:
     """The threads the interpreter joins at exit: non-daemon ones and every thread pool's workers (viser's
     callback pool among them), which finish their current callback first."""
-    pools = getattr(concurrent.futures.thread, "_threads_queues", {})
+    pools = viser_adapter.pool_workers()
     main = threading.main_thread()
     return [t for t in threading.enumerate() if t is not main and t.is_alive() and (not t.daemon or t in pools)]
 
@@ -223,8 +244,21 @@ def _finish_callbacks(deadline: float) -> bool:
     return not _exit_waits_for()
 
 
-def serve(scenario: Scenario, host: str | None = None, port: int | None = None) -> int:
-    """Run until interrupted (Ctrl-C or SIGTERM). Returns the exit status."""
+def serve(
+    scenario: Scenario,
+    host: str | None = None,
+    port: int | None = None,
+    *,
+    token: str | None = None,
+    no_token: bool = False,
+    allow_origins: Sequence[str] = (),
+    allow_hosts: Sequence[str] = (),
+) -> int:
+    """Run until interrupted (Ctrl-C or SIGTERM). Returns the exit status.
+
+    ``token``, ``no_token``, ``allow_origins`` and ``allow_hosts`` are the access flags; each falls back on its
+    environment variable (``FDS_TOKEN``, ``FDS_NO_TOKEN``, ``FDS_ALLOW_ORIGINS``, ``FDS_ALLOW_HOSTS``).
+    """
     host = host or os.environ.get("FDS_HOST") or DEFAULT_HOST
     if port is None:
         env = os.environ.get("FDS_PORT")
@@ -238,16 +272,33 @@ def serve(scenario: Scenario, host: str | None = None, port: int | None = None) 
         return 2
     max_sessions = int(os.environ.get("FDS_MAX_SESSIONS", DEFAULT_MAX_SESSIONS))
     try:
-        app = App(scenario, host, port, max_sessions=max_sessions)
+        policy = AccessPolicy.from_settings(
+            host, port, token=token, no_token=no_token, allow_origins=allow_origins, allow_hosts=allow_hosts
+        )
+    except AccessError as e:
+        print(f"fds: error: {e}", file=sys.stderr)
+        return 2
+    try:
+        app = App(scenario, host, port, max_sessions=max_sessions, access=policy)
     except PortInUse as e:
         print(f"fds: error: {e}", file=sys.stderr)
         return 2
-    if host in ("0.0.0.0", "::"):
+    except viser_adapter.AdapterError as e:
+        print(f"fds: internal error: the visualiser cannot start safely: {e}", file=sys.stderr)
+        return 1
+    if is_wildcard(host):
+        who = "anyone who can reach this machine" + (" and has the token" if policy.token else "")
+        print(f"fds: warning: listening on all interfaces ({host}); {who} can use it", file=sys.stderr)
+    if policy.token is None and not is_loopback(host):
         print(
-            f"fds: warning: listening on all interfaces ({host}); anyone who can reach this machine can use it",
+            f"fds: warning: no token (--no-token) while listening beyond loopback ({host}): anyone who can"
+            " reach this machine can drive the visualiser",
             file=sys.stderr,
         )
-    print(f"FDS Planner: {scenario.name} at {app.url}  (Ctrl-C to stop)", flush=True)
+    print(f"FDS Planner: {scenario.name} at {app.open_url}  (Ctrl-C to stop)", flush=True)
+    if is_wildcard(host):
+        local = f"http://localhost:{port}" + (f"/?token={policy.token}" if policy.token else "")
+        print(f"FDS Planner: on this machine, open {local}", flush=True)
     stop = threading.Event()
 
     def on_signal(signum: int, frame: Any) -> None:

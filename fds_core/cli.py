@@ -174,7 +174,15 @@ def cmd_serve(args: argparse.Namespace) -> int:
         print(f"fds: internal error: the visualiser cannot start ({e})", file=sys.stderr)
         return 1
     sc = load_scenario(args.scenario)
-    return serve(sc, host=args.host, port=args.port)
+    return serve(
+        sc,
+        host=args.host,
+        port=args.port,
+        token=args.token,
+        no_token=args.no_token,
+        allow_origins=args.allow_origins,
+        allow_hosts=args.allow_hosts,
+    )
 
 
 def _progress(message: str) -> None:
@@ -188,6 +196,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", help="address to bind (default 127.0.0.1, env FDS_HOST)")
     p.add_argument("--port", type=int, help="port (default 8080, env FDS_PORT)")
     p.add_argument("--scenario", default="paper-static", help="a preset name or a scenario file")
+    p.add_argument(
+        "--token",
+        help="the token the browser must present (default: a random one when listening beyond loopback; env FDS_TOKEN)",
+    )
+    p.add_argument(
+        "--no-token", action="store_true", dest="no_token", help="no token even beyond loopback (with a warning)"
+    )
+    p.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        dest="allow_origins",
+        metavar="ORIGIN",
+        help="also accept websockets from pages at ORIGIN, e.g. https://fds.example.com (repeatable;"
+        " env FDS_ALLOW_ORIGINS)",
+    )
+    p.add_argument(
+        "--allow-host",
+        action="append",
+        default=[],
+        dest="allow_hosts",
+        metavar="NAME",
+        help="also answer requests for host NAME, e.g. behind a reverse proxy (repeatable; env FDS_ALLOW_HOSTS)",
+    )
     p.set_defaults(func=cmd_serve)
     p = sub.add_parser("plan", help="plan once, headless")
     _add_plan_flags(p)
