@@ -104,16 +104,12 @@ class App:
 
     @property
     def url(self) -> str:
-        host = "localhost" if self.host in ("127.0.0.1", "::1") else self.host
-        if ":" in host:
-            host = f"[{host.strip('[]')}]"
-        return f"http://{host}:{self.port}"
+        return address(self.host, self.port)
 
     @property
     def open_url(self) -> str:
         """:attr:`url` with the token, when the server asks for one: the address to open."""
-        token = self.access.token
-        return f"{self.url}/?token={token}" if token else self.url
+        return address(self.host, self.port, self.access.token)
 
     def _connect(self, client: Any) -> None:
         cid = client.client_id
@@ -244,6 +240,31 @@ def _finish_callbacks(deadline: float) -> bool:
     return not _exit_waits_for()
 
 
+def address(host: str, port: int, token: str | None = None) -> str:
+    """The URL to open for a server bound to ``host``: with its token, when it asks for one."""
+    name = "localhost" if host in ("127.0.0.1", "::1") else host.strip("[]")
+    if ":" in name:
+        name = f"[{name}]"
+    return f"http://{name}:{port}" + (f"/?token={token}" if token else "")
+
+
+def startup_messages(name: str, host: str, port: int, token: str | None) -> tuple[list[str], list[str]]:
+    """What ``fds serve`` says when it starts: (warnings for stderr, the address lines for stdout)."""
+    notes = []
+    if is_wildcard(host):
+        who = "anyone who can reach this machine" + (" and has the token" if token else "")
+        notes.append(f"fds: warning: listening on all interfaces ({host}); {who} can use it")
+    if token is None and not is_loopback(host):
+        notes.append(
+            f"fds: warning: no token (--no-token) while listening beyond loopback ({host}): anyone who can"
+            " reach this machine can drive the visualiser"
+        )
+    lines = [f"FDS Planner: {name} at {address(host, port, token)}  (Ctrl-C to stop)"]
+    if is_wildcard(host):
+        lines.append(f"FDS Planner: on this machine, open {address('127.0.0.1', port, token)}")
+    return notes, lines
+
+
 def serve(
     scenario: Scenario,
     host: str | None = None,
@@ -286,19 +307,11 @@ def serve(
     except viser_adapter.AdapterError as e:
         print(f"fds: internal error: the visualiser cannot start safely: {e}", file=sys.stderr)
         return 1
-    if is_wildcard(host):
-        who = "anyone who can reach this machine" + (" and has the token" if policy.token else "")
-        print(f"fds: warning: listening on all interfaces ({host}); {who} can use it", file=sys.stderr)
-    if policy.token is None and not is_loopback(host):
-        print(
-            f"fds: warning: no token (--no-token) while listening beyond loopback ({host}): anyone who can"
-            " reach this machine can drive the visualiser",
-            file=sys.stderr,
-        )
-    print(f"FDS Planner: {scenario.name} at {app.open_url}  (Ctrl-C to stop)", flush=True)
-    if is_wildcard(host):
-        local = f"http://localhost:{port}" + (f"/?token={policy.token}" if policy.token else "")
-        print(f"FDS Planner: on this machine, open {local}", flush=True)
+    notes, lines = startup_messages(scenario.name, host, port, policy.token)
+    for note in notes:
+        print(note, file=sys.stderr, flush=True)
+    for line in lines:
+        print(line, flush=True)
     stop = threading.Event()
 
     def on_signal(signum: int, frame: Any) -> None:

@@ -18,7 +18,7 @@ from conftest import TESTS, assert_usage_error, run_fds
 from rawhttp import Answer, request, websocket
 
 from app.access import AccessError, AccessPolicy, normalize_origin, split_host
-from app.server import App
+from app.server import App, startup_messages
 from fds_core.scenario import load_scenario
 
 SERVED_FOR = 1.5  # seconds a served websocket is read: the scene arrives well within it
@@ -408,3 +408,22 @@ def test_serve_prints_the_token_in_its_url() -> None:
     port = free_port()
     (line,) = _startup_lines("--port", str(port))
     assert f"at http://localhost:{port} " in line and "token" not in line
+
+
+def test_startup_messages() -> None:
+    notes, lines = startup_messages("paper-static", "127.0.0.1", 8080, None)
+    assert notes == [] and lines == ["FDS Planner: paper-static at http://localhost:8080  (Ctrl-C to stop)"]
+    notes, lines = startup_messages("paper-static", "0.0.0.0", 8080, TOKEN)
+    assert len(notes) == 1 and "all interfaces" in notes[0] and "has the token" in notes[0]
+    assert lines == [
+        f"FDS Planner: paper-static at http://0.0.0.0:8080/?token={TOKEN}  (Ctrl-C to stop)",
+        f"FDS Planner: on this machine, open http://localhost:8080/?token={TOKEN}",
+    ]
+    notes, lines = startup_messages("x", "::", 8080, None)  # --no-token on every interface: two warnings
+    assert (
+        len(notes) == 2
+        and "--no-token" in notes[1]
+        and lines[0] == "FDS Planner: x at http://[::]:8080  (Ctrl-C to stop)"
+    )
+    notes, lines = startup_messages("x", "192.0.2.7", 8080, None)
+    assert len(notes) == 1 and "--no-token" in notes[0] and len(lines) == 1

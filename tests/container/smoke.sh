@@ -287,6 +287,8 @@ wait_http || {
 }
 VISER_VERSION=$(pm 60 exec "$NAME" python -c 'import viser; print(viser.__version__)')
 "$PYTHON" "$HERE/probe.py" ws 127.0.0.1 "$HOST_PORT" "$VISER_VERSION" || die "no websocket session with viser"
+# Origin/Host checks (issue 15): another site's page and a DNS-rebinding Host get 403; the page's own origin, with the token from the log, is served
+pm 30 logs "$NAME" 2>&1 | "$PYTHON" "$HERE/origin_check.py" "http://127.0.0.1:$HOST_PORT/" --log - --viser-version "$VISER_VERSION" || die "the container's server does not refuse other origins (or refuses its own page)"
 pm 30 logs "$NAME" 2>&1 | grep -q 'FDS Planner: paper-static at http://0.0.0.0:8080' || die "unexpected startup log"
 
 health=$(pm 60 healthcheck run "$NAME" 2>&1) || die "podman healthcheck run: ${health:-unhealthy}"

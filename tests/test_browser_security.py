@@ -1,0 +1,191 @@
+"""The token and the Origin check in a real headless Chromium (Debian's), driven by Playwright.
+
+The URL with the token opens the visualiser and leaves a cookie that opens it again; the page without the
+token asks for it and opens no session; a page from another origin cannot open a websocket to the server.
+"""
+
+from __future__ import annotations
+
+import http.server
+import os
+import shutil
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import pytest
+import viser
+
+from app.access import AccessPolicy
+from app.server import App
+from fds_core.scenario import load_scenario
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
+TOKEN = "browser-test-token-42"
+
+if CHROMIUM is None:
+    if os.environ.get("CI"):
+        raise RuntimeError("Chromium is missing in CI: scripts/test.sh installs Debian's chromium")
+    pytest.skip("no Chromium on this machine (scripts/test.sh installs Debian's chromium)", allow_module_level=True)
+
+from playwright.sync_api import sync_playwright  # noqa: E402
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(cond: Callable[[], bool], timeout: float = 30.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+class Served:
+    def __init__(self, app: App, logs: list[str]) -> None:
+        self.app, self.logs, self.port = app, logs, app.port
+
+
+def _serve(token: str | None) -> Iterator[Served]:
+    port = free_port()
+    logs: list[str] = []
+    policy = AccessPolicy.build("127.0.0.1", port, token=token)
+    app = App(load_scenario("paper-static"), "127.0.0.1", port, access=policy, log=logs.append)
+    app.gate.quiet = 0.0
+    try:
+        yield Served(app, logs)
+    finally:
+        app.stop()
+
+
+@pytest.fixture(scope="module")
+def tokened() -> Iterator[Served]:
+    yield from _serve(TOKEN)
+
+
+@pytest.fixture(scope="module")
+def local() -> Iterator[Served]:
+    yield from _serve(None)
+
+
+def test_the_url_with_the_token_opens_the_visualiser_and_the_cookie_keeps_it(browser: Any, tokened: Served) -> None:
+    ctx = browser.new_context()
+    try:
+        page = ctx.new_page()
+        page.goto(f"http://127.0.0.1:{tokened.port}/?token={TOKEN}")
+        page.wait_for_selector("text=collision-free", timeout=60_000)
+        wait_for(lambda: len(tokened.app.sessions) == 1, what="a session")
+        (cookie,) = [c for c in ctx.cookies() if c["name"].startswith("fds_token")]
+        assert cookie["value"] == TOKEN and cookie["httpOnly"] and cookie["sameSite"] == "Strict"
+        assert page.evaluate("document.cookie") == ""  # not readable from scripts
+        # the same browser, the address without the token: the cookie opens it
+        again = ctx.new_page()
+        again.goto(f"http://127.0.0.1:{tokened.port}/")
+        again.wait_for_selector("text=collision-free", timeout=60_000)
+        wait_for(lambda: len(tokened.app.sessions) == 2, what="a second session")
+    finally:
+        ctx.close()
+    wait_for(lambda: len(tokened.app.sessions) == 0, what="the sessions to close")
+
+
+def test_the_page_without_the_token_asks_for_it_and_opens_no_session(browser: Any, tokened: Served) -> None:
+    ctx = browser.new_context()
+    try:
+        page = ctx.new_page()
+        refused = len(tokened.logs)
+        page.goto(f"http://127.0.0.1:{tokened.port}/")
+        page.wait_for_selector("text=asks for its token", timeout=30_000)
+        assert page.locator("canvas").count() == 0  # not viser's client
+        time.sleep(2.0)  # a client that connected would have a session by now
+        assert len(tokened.app.sessions) == 0 and ctx.cookies() == []
+        assert len(tokened.logs) == refused  # a page load is not a refusal worth a log line
+        # a wrong token: still no
+        page.fill("input[name=token]", "not-the-token")
+        page.click("button[type=submit]")
+        page.wait_for_selector("text=not this server's", timeout=30_000)
+        assert len(tokened.app.sessions) == 0 and ctx.cookies() == []
+        # the token pasted into the form: the visualiser
+        page.fill("input[name=token]", TOKEN)
+        page.click("button[type=submit]")
+        page.wait_for_selector("text=collision-free", timeout=60_000)
+        wait_for(lambda: len(tokened.app.sessions) == 1, what="a session")
+    finally:
+        ctx.close()
+    wait_for(lambda: len(tokened.app.sessions) == 0, what="the session to close")
+
+
+class _ForeignPage(http.server.BaseHTTPRequestHandler):
+    """A page on another origin that tries to open a websocket to the visualiser, as any site could."""
+
+    target = ""
+
+    def do_GET(self) -> None:
+        body = f"""<!doctype html><title>elsewhere</title><script>
+window.result = "pending";
+const ws = new WebSocket({self.target!r}, ["viser-v{viser.__version__}"]);
+ws.binaryType = "arraybuffer";
+let bytes = 0;
+ws.onopen = () => {{ window.result = "open"; }};
+ws.onmessage = (e) => {{ bytes += e.data.byteLength || e.data.length; window.bytes = bytes; }};
+ws.onclose = (e) => {{ if (window.result !== "open") window.result = "refused " + e.code; }};
+</script>""".encode()
+        self.send_response(200)
+        self.send_header("Content-Type", "text/html; charset=utf-8")
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+    def log_message(self, *args: Any) -> None:
+        pass
+
+
+@pytest.mark.parametrize("with_token", [False, True])
+def test_a_page_from_another_origin_cannot_open_a_websocket(
+    browser: Any, local: Served, tokened: Served, with_token: bool
+) -> None:
+    """Another site's page (here: another port on loopback, so a different origin) is refused, even one that
+    knows the token: the Origin check does not depend on it."""
+    target = tokened if with_token else local
+    query = f"/?token={TOKEN}" if with_token else "/"
+    handler = type("Foreign", (_ForeignPage,), {"target": f"ws://127.0.0.1:{target.port}{query}"})
+    site = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=site.serve_forever, daemon=True).start()
+    ctx = browser.new_context()
+    try:
+        page = ctx.new_page()
+        before = target.app.gate.refused
+        page.goto(f"http://localhost:{site.server_address[1]}/")
+        wait_for(lambda: page.evaluate("window.result") != "pending", what="the websocket's fate")
+        assert page.evaluate("window.result").startswith("refused"), page.evaluate("window.result")
+        assert page.evaluate("window.bytes || 0") == 0  # no scene data reached the page
+        assert target.app.gate.refused == before + 1
+        assert f"Origin 'http://localhost:{site.server_address[1]}' is not allowed" in target.logs[-1]
+        assert len(target.app.sessions) == 0
+    finally:
+        ctx.close()
+        site.shutdown()
+        site.server_close()
