@@ -282,7 +282,7 @@ class AccessPolicy:
         return parsed is not None and is_loopback(parsed[0]) and parsed[1] == self.port
 
     def token_matches(self, candidate: str | None) -> bool:
-        return self.token is not None and candidate is not None and hmac.compare_digest(candidate, self.token)
+        return self.token is not None and candidate is not None and _same(candidate, self.token)
 
     def cookie_name(self, host_port: int | None) -> str:
         return COOKIE_PREFIX if host_port is None else f"{COOKIE_PREFIX}_{host_port}"
@@ -345,9 +345,14 @@ def _cookie_token(headers: Sequence[str], token: str) -> bool:
     for header in headers:
         for pair in header.split(";"):
             name, sep, value = pair.strip().partition("=")
-            if sep and name.startswith(COOKIE_PREFIX) and hmac.compare_digest(value.strip().strip('"'), token):
+            if sep and name.startswith(COOKIE_PREFIX) and _same(value.strip().strip('"'), token):
                 found = True
     return found
+
+
+def _same(given: str, token: str) -> bool:
+    """Constant-time comparison, for any characters a header or a query may hold."""
+    return hmac.compare_digest(given.encode("utf-8", "surrogatepass"), token.encode("utf-8", "surrogatepass"))
 
 
 def token_page(wrong: bool = False) -> str:

@@ -150,8 +150,8 @@ def start_server(host: str, port: int, guard: Guard, **kwargs: Any) -> viser.Vis
     problems = static_problems()
     if problems:
         raise AdapterError("; ".join(problems))
-    _install()
     with _lock:
+        _install()
         _pending["guard"], _pending["calls"] = guard, 0
         try:
             server = viser.ViserServer(host=host, port=port, **kwargs)
@@ -232,10 +232,10 @@ def static_problems() -> list[str]:
         problems.append(f"viser {v}: viser.infra._infra does not import the websockets package")
     worker = getattr(getattr(infra, "WebsockServer", None), "_background_worker", None)
     try:
-        source = inspect.getsource(worker) if worker is not None else ""
-    except (OSError, TypeError):
-        source = ""
-    if "websockets.asyncio.server.serve(" not in source or "process_request=" not in source:
+        source: str | None = inspect.getsource(worker) if worker is not None else ""
+    except (OSError, TypeError):  # no source installed: start_server's own count still catches a bypass
+        source = None
+    if source is not None and ("websockets.asyncio.server.serve(" not in source or "process_request=" not in source):
         problems.append(
             f"viser {v}: WebsockServer._background_worker no longer calls websockets.asyncio.server.serve"
             " with process_request (the hook for the Origin and Host checks)"

@@ -15,9 +15,11 @@ from collections.abc import Iterator
 
 import pytest
 from conftest import TESTS, assert_usage_error, run_fds
+from hypothesis import given
+from hypothesis import strategies as st
 from rawhttp import Answer, request, websocket
 
-from app.access import AccessError, AccessPolicy, normalize_origin, split_host
+from app.access import AccessError, AccessPolicy, Request, normalize_origin, split_host
 from app.server import App, startup_messages
 from fds_core.scenario import load_scenario
 
@@ -173,6 +175,40 @@ def test_bad_settings_name_their_field(kwargs: dict[str, object], env: dict[str,
     with pytest.raises(AccessError) as e:
         AccessPolicy.from_settings("127.0.0.1", 8080, environ=env, **kwargs)  # type: ignore[arg-type]
     assert field in str(e.value) and "\n" not in str(e.value)
+
+
+_header = st.text(st.characters(min_codepoint=0x20, max_codepoint=0xFF), max_size=60)
+_known = st.sampled_from(
+    ["localhost:8080", "127.0.0.1", "[::1]:8080", "http://localhost:8080", "null", "websocket", TOKEN, ""]
+)
+
+
+@given(
+    host=st.lists(_header | _known, max_size=2),
+    origin=st.lists(_header | _known, max_size=2),
+    upgrade=st.lists(_known | _header, max_size=1),
+    cookie=st.lists(st.builds(lambda v: f"fds_token_8080={v}", _header | _known), max_size=2),
+    path=st.builds(lambda q: "/?" + q, _header | st.just(f"token={TOKEN}")),
+    token=st.sampled_from([None, TOKEN]),
+)
+def test_any_request_gets_an_answer_that_holds(
+    host: list[str], origin: list[str], upgrade: list[str], cookie: list[str], path: str, token: str | None
+) -> None:
+    """Whatever the headers: no exception, and a request served only with one allowed Host, and a websocket
+    only without a foreign Origin and (when there is one) with the token."""
+    p = AccessPolicy.build("127.0.0.1", 8080, token=token)
+    headers = {"host": tuple(host), "origin": tuple(origin), "upgrade": tuple(upgrade), "cookie": tuple(cookie)}
+    req = Request(path=path, headers=headers, peer="127.0.0.1:1")
+    v = p.decide(req)
+    assert v.status in (None, 200, 403)
+    if v.allowed:
+        assert len(host) == 1 and split_host(host[0]) is not None and p.host_allowed(split_host(host[0])[0])
+        if req.is_websocket:
+            assert len(origin) <= 1 and (not origin or p.origin_allowed(origin[0], host[0]))
+            if token:
+                assert TOKEN in path or any(c.endswith("=" + TOKEN) for c in cookie)
+    elif v.status == 200:
+        assert not req.is_websocket and token is not None and TOKEN not in v.body
 
 
 # -- HTTP: the Host check -----------------------------------------------------------------------------------
