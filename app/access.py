@@ -190,9 +190,9 @@ class AccessPolicy:
     ) -> AccessPolicy:
         """Validate the settings; beyond loopback, a random token unless one is given or ``no_token``."""
         if token is not None and no_token:
-            raise AccessError(f"{token_field}: cannot be combined with --no-token")
+            raise AccessError(f"{token_field}: a token and --no-token (or FDS_NO_TOKEN) together")
         if token is not None and not _TOKEN_RE.fullmatch(token):
-            raise AccessError(f"{token_field}: 8 to 512 characters from A-Z a-z 0-9 . _ ~ - (it goes in a URL)")
+            raise AccessError(f"{token_field}: must be 8 to 512 characters from A-Z a-z 0-9 . _ ~ - (it goes in a URL)")
         if token is None and not no_token and not is_loopback(host):
             token = secrets.token_urlsafe(24)
         origins: set[str] = set()
@@ -231,10 +231,11 @@ class AccessPolicy:
         ``FDS_ALLOW_ORIGINS`` and ``FDS_ALLOW_HOSTS`` (lists separated by commas or spaces)."""
         env = os.environ if environ is None else environ
         token_field = origin_field = host_field = ""
-        if token is None and env.get("FDS_TOKEN"):
-            token, token_field = env["FDS_TOKEN"], "FDS_TOKEN"
-        if not no_token and env.get("FDS_NO_TOKEN", "").strip().lower() in ("1", "true", "yes"):
-            no_token = True
+        if token is None and not no_token:  # either flag wins over both variables
+            if env.get("FDS_TOKEN"):
+                token, token_field = env["FDS_TOKEN"], "FDS_TOKEN"
+            if env.get("FDS_NO_TOKEN", "").strip().lower() in ("1", "true", "yes"):
+                no_token = True
         if not allow_origins and env.get("FDS_ALLOW_ORIGINS"):
             allow_origins, origin_field = _split_list(env["FDS_ALLOW_ORIGINS"]), "FDS_ALLOW_ORIGINS"
         if not allow_hosts and env.get("FDS_ALLOW_HOSTS"):

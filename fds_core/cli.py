@@ -209,8 +209,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         dest="allow_origins",
         metavar="ORIGIN",
-        help="also accept websockets from pages at ORIGIN, e.g. https://fds.example.com (repeatable;"
-        " env FDS_ALLOW_ORIGINS)",
+        help="also accept websockets from pages at ORIGIN, e.g. https://fds.example.com, or '*' for any"
+        " (repeatable; env FDS_ALLOW_ORIGINS)",
     )
     p.add_argument(
         "--allow-host",
@@ -218,7 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         dest="allow_hosts",
         metavar="NAME",
-        help="also answer requests for host NAME, e.g. behind a reverse proxy (repeatable; env FDS_ALLOW_HOSTS)",
+        help="also answer requests for host NAME, e.g. behind a reverse proxy, or '*' for any"
+        " (repeatable; env FDS_ALLOW_HOSTS)",
     )
     p.set_defaults(func=cmd_serve)
     p = sub.add_parser("plan", help="plan once, headless")

@@ -156,6 +156,9 @@ def test_settings_fall_back_on_the_environment() -> None:
     flags = AccessPolicy.from_settings("127.0.0.1", 8080, allow_hosts=["c"], environ=env)
     assert flags.allow_hosts == {"c"}  # a flag wins over its variable
     assert AccessPolicy.from_settings("0.0.0.0", 8080, environ={"FDS_NO_TOKEN": "1"}).token is None
+    both = {"FDS_TOKEN": TOKEN, "FDS_NO_TOKEN": "1"}
+    assert AccessPolicy.from_settings("0.0.0.0", 8080, no_token=True, environ=both).token is None
+    assert AccessPolicy.from_settings("0.0.0.0", 8080, token="x" * 8, environ=both).token == "x" * 8
 
 
 @pytest.mark.parametrize(
