@@ -310,7 +310,7 @@ class AccessPolicy:
                     f"Origin {origins[0]!r} is not allowed: start the server with --allow-origin ORIGIN to serve it",
                 )
         if self.token is None:
-            return Verdict()
+            return Verdict() if req.is_websocket else Verdict(headers=self.page_headers())
         query = parse_qs(urlsplit(req.path).query).get(TOKEN_PARAM, [])
         given = query[-1] if query else None
         cookie = _cookie_token(req.values("cookie"), self.token)
@@ -319,21 +319,33 @@ class AccessPolicy:
                 return Verdict()
             why = "wrong token" if given is not None else "no token"
             return _refuse(f"websocket from {req.peer}: {why}", "this server needs its token: open the URL it printed")
+        page = self.page_headers()
         if given is not None:
             if not self.token_matches(given):
                 return Verdict(
                     403,
                     token_page(wrong=True),
                     "text/html; charset=utf-8",
+                    headers=page,
                     reason=f"request from {req.peer}: wrong token",
                 )
             cookie_header = f"{self.cookie_name(host[1])}={self.token}; Path=/; HttpOnly; SameSite=Strict"
-            return Verdict(headers={"Set-Cookie": cookie_header})
+            return Verdict(headers={**page, "Set-Cookie": cookie_header})
         if cookie:
-            return Verdict()
+            return Verdict(headers=page)
         start_page = urlsplit(req.path).path in ("", "/", "/index.html")
         # The start page answers 200 so that a health check sees the server up; it holds nothing but the form.
-        return Verdict(200 if start_page else 403, token_page(), "text/html; charset=utf-8")
+        return Verdict(200 if start_page else 403, token_page(), "text/html; charset=utf-8", headers=page)
+
+    def page_headers(self) -> dict[str, str]:
+        """Added to every page served: no other site may frame it (a framed page is its own origin, so the
+        Origin check would let it through, under someone else's clicks), and its address, which may hold the
+        token, is never sent on as a referrer."""
+        if "*" in self.allow_origins:
+            ancestors = "*"
+        else:
+            ancestors = " ".join(["'self'", *sorted(self.allow_origins)])
+        return {"Content-Security-Policy": f"frame-ancestors {ancestors}", "Referrer-Policy": "no-referrer"}
 
 
 def _refuse(reason: str, body: str) -> Verdict:

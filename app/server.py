@@ -24,7 +24,7 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from fds_core.scenario import MAX_FILE_BYTES, Scenario
@@ -74,7 +74,7 @@ class App:
         port: int,
         max_sessions: int = DEFAULT_MAX_SESSIONS,
         access: AccessPolicy | None = None,
-        log: Any = None,
+        log: Callable[[str], None] | None = None,
     ) -> None:
         """``access``: who may connect (by default: loopback names and origins only, and a random token when
         ``host`` is beyond loopback); ``log``: where refusals are logged, one line each (default stderr)."""

@@ -189,3 +189,42 @@ def test_a_page_from_another_origin_cannot_open_a_websocket(
         ctx.close()
         site.shutdown()
         site.server_close()
+
+
+class _FramingPage(http.server.BaseHTTPRequestHandler):
+    """A page on another origin that frames the visualiser, to have the user click in it unawares."""
+
+    target = ""
+
+    def do_GET(self) -> None:
+        body = f'<!doctype html><title>elsewhere</title><iframe src="{self.target}" width=800 height=600></iframe>'
+        data = body.encode()
+        self.send_response(200)
+        self.send_header("Content-Type", "text/html; charset=utf-8")
+        self.send_header("Content-Length", str(len(data)))
+        self.end_headers()
+        self.wfile.write(data)
+
+    def log_message(self, *args: Any) -> None:
+        pass
+
+
+def test_another_site_cannot_frame_the_visualiser(browser: Any, local: Served) -> None:
+    """A framed page is its own origin, so its websocket would pass the Origin check: the browser must refuse
+    to show it in another site's frame at all."""
+    handler = type("Framing", (_FramingPage,), {"target": f"http://127.0.0.1:{local.port}/"})
+    site = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=site.serve_forever, daemon=True).start()
+    ctx = browser.new_context()
+    try:
+        page = ctx.new_page()
+        page.goto(f"http://localhost:{site.server_address[1]}/")
+        wait_for(lambda: len(page.frames) == 2, what="the frame")
+        frame = page.frames[1]
+        wait_for(lambda: frame.url != "about:blank", what="the frame's navigation")
+        time.sleep(3.0)  # a visualiser that loaded would have opened its websocket and its session by now
+        assert len(local.app.sessions) == 0  # (without frame-ancestors, this very page opens one)
+    finally:
+        ctx.close()
+        site.shutdown()
+        site.server_close()

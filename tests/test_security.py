@@ -222,6 +222,8 @@ def test_pages_for_loopback_names_are_served(local: Served, host: str) -> None:
     a = request(local.port, [("Host", host.format(port=local.port))])
     assert a.status == 200
     assert len(a.body) > 100_000 and b"<html" in a.body.lower()  # viser's client
+    assert a.header("content-security-policy") == "frame-ancestors 'self'"  # no other site frames it
+    assert a.header("referrer-policy") == "no-referrer"
 
 
 @pytest.mark.parametrize(
@@ -321,7 +323,9 @@ def test_the_log_is_bounded(local: Served) -> None:
     ],
 )
 def test_proxied_names_and_origins_are_served(proxied: Served, headers: list[tuple[str, str]]) -> None:
-    assert request(proxied.port, [headers[0]]).status == 200
+    page = request(proxied.port, [headers[0]])
+    assert page.status == 200
+    assert page.header("content-security-policy") == "frame-ancestors 'self' https://app.example.org"
     assert_served(websocket(proxied.port, headers, read_for=SERVED_FOR))
 
 
@@ -375,7 +379,7 @@ def test_without_the_token_the_page_asks_for_it(tokened: Served) -> None:
     a = request(tokened.port, [("Host", "localhost")])
     assert a.status == 200  # the start page: a health check sees the server up
     assert b"asks for its token" in a.body and len(a.body) < 5000  # the form, not viser's client
-    assert a.header("set-cookie") is None
+    assert a.header("set-cookie") is None and a.header("content-security-policy") == "frame-ancestors 'self'"
     assert request(tokened.port, [("Host", "localhost")], path="/other.js").status == 403
     wrong = request(tokened.port, [("Host", "localhost")], path="/?token=not-the-token")
     assert wrong.status == 403 and b"not this server" in wrong.body and wrong.header("set-cookie") is None
