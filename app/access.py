@@ -16,6 +16,8 @@ Server:
   query (``?token=...``) or in the cookie that the first page load with the token sets.  A page load without
   it gets a short page that asks for it (status 200 on the start page, so health checks still see the
   server up), and no websocket.
+* **Framing**: every page says ``frame-ancestors 'self'`` (plus the ``--allow-origin`` sites): a page framed
+  elsewhere would be its own origin and pass the Origin check, under another site's clicks.
 
 This module is the policy only: plain data in, a :class:`Verdict` out.  :mod:`app.viser_adapter` puts it in
 front of viser's own request handling.
