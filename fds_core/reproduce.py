@@ -331,9 +331,9 @@ def static_markdown(
         " inside the radius-2 obstacle, so its final paths pass through the obstacle (negative clearance)."
         " And its variable step l̂ = max(G)·1 starts near 1: no move of that size lowers the energy, so the"
         f" literal method stops after {lit['variable'].iterations} iteration(s) with the straight path. Halving"
-        f" the stalled step (the default planner's addition, with its stopping tolerance) lets it go on:"
+        f" the stalled step (with the stopping tolerance) lets it go on:"
         f" {literal_halving.iterations}"
-        f" iterations, final energy {literal_halving.final_energy:.4f}.",
+        f" iterations, final energy {literal_halving.final_energy:.4f} (`adaptive_step`, an option).",
         "",
         "The default reading keeps the paper's qualitative story: a smaller fixed step ends lower in more"
         " iterations, and the variable step, whose l̂ = max(G)·1 shrinks by itself as the path leaves the"
@@ -533,8 +533,9 @@ def dynamic_section(out: Path, progress: Progress = None) -> Section:
     lines = [
         "Scene `paper-dynamic`: x, y in [0, 2]; a circle of radius 0.2 starting at (2, 0) moves (−0.1, 0.1) per"
         " step along the diagonal towards (0, 2); the robot goes from (0, 0) to (2, 2) at 0.16 per step;"
-        " T = 0.28 (the paper's raw units), l̂ = max(G)·0.02, 40 nodes. The paper gives neither the robot's"
-        " speed nor the obstacle's: these make the run take the paper's 19 steps with the crossing mid-run.",
+        f" T = 0.28 (the paper's raw units), l̂ = max(G)·0.02, 40 nodes, support {sc.planner.support:g}·T. The"
+        " paper gives neither the robot's speed nor the obstacle's: at these the paper's run takes 19 steps"
+        f" with the crossing mid-run; ours takes {len(steps)}.",
         "Each step the robot replans warm-started from the rest of its previous plan, moves, and the obstacle"
         " moves; safety is checked with exact geometry swept over the step.",
         "",
@@ -550,7 +551,9 @@ def dynamic_section(out: Path, progress: Progress = None) -> Section:
             f"| {st.step} | {pi if pi is not None else '—'} | {st.iterations} | {_fmt(pe0)} | {st.initial_energy:.4f}"
             f" | {_fmt(pe1)} | {st.final_energy:.4f} | ({st.robot[0]:.3f}, {st.robot[1]:.3f}) | {st.clearance:.4f} |"
         )
-    floor = 2 * (1 / (1 + math.exp(0.5 / 0.28)))
+    quiet = sum(st.iterations == 1 for st in steps)
+    peak_e = max(st.initial_energy for st in steps)
+    end_e = steps[-2].final_energy if len(steps) > 1 else steps[-1].final_energy
     lines += [
         "",
         "### The paper's claims, one by one",
@@ -559,16 +562,14 @@ def dynamic_section(out: Path, progress: Progress = None) -> Section:
         "| --- | --- |",
         *[f"| {c['claim']} | {'holds' if c['holds'] else '**fails**'} ({c['evidence']}) |" for c in claims],
         "",
-        "Energies are not comparable number for number. Ours are in our reading (path energy normalised by"
-        " the map's diagonal, collision energy a mean along the polyline, weight 2) and include a floor:"
-        f" far from the circle its energy is σ(−0.5/T) per point, {floor:.3f} with the weight, which is why"
-        " ours end near 0.29 where the paper's fall to 0.006 (its literal circle energy, r − d², vanishes far"
-        " away). The paper's energies rise to 1.66 while the obstacle crosses, so its collision energy is a"
-        " sum over nodes; ours is a mean along the path and moves less. The shape is the claim:"
-        " ours too replan hardest while the obstacle crosses, and every replanning step ends"
-        " lower than it began. The paper's quiet steps cost one iteration; ours cost about ten, because"
-        " re-spacing the warm start leaves small gains that the stopping rule (ten iterations under 0.1 %)"
-        " takes ten iterations to rule out.",
+        "Energies are in our reading (eq. (7) in map units against the segments' summed collision energy,"
+        " weight 1, and no floor: each obstacle's energy is 0 beyond its support), so like the paper's they"
+        f" rise while the obstacle crosses (ours to {peak_e:.2f}, the paper's to 1.66) and fall to the path's"
+        f" own spring energy once it has passed (ours {end_e:.4f} the step before the goal, the paper's 0.006)."
+        f" {quiet} of our {len(steps)} steps are quiet (one iteration: the first moves nothing and ends the"
+        " run, as in the paper's Table 1). Where ours differ is the crossing: the robot goes round the side"
+        " of the obstacle it meets first, is pressed against the map's edge as the obstacle heads the same"
+        " way, and the small step l̂ = max(G)·0.02 takes hundreds of iterations a step there.",
         "",
     ]
     lines += [f"![{Path(f).stem}]({f})" for f in figures]
