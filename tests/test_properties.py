@@ -292,9 +292,20 @@ def check_mirror(sc: Scenario, axes: str, update: dict) -> None:
     # A run cut short by max_iterations need not mirror: its budget is shared by passes taken in a fixed
     # order (the rescue tries the bend to the left of start→goal first, which the mirror turns right).
     assume(a.stop_reason == m.stop_reason == "converged")
+    if _seeded(a) or _seeded(m):
+        # The roadmap's grid search breaks ties between equally short ways in a fixed order, which a mirror
+        # does not keep: both plans are collision-free and about as good, not mirror images.
+        assert a.collision_free and m.collision_free
+        assert m.final_energy == pytest.approx(a.final_energy, rel=0.1)
+        return
     want = np.array([fx(p) for p in a.path])
     np.testing.assert_allclose(m.path, want, atol=1e-6)
     assert m.final_energy == pytest.approx(a.final_energy, rel=1e-9)
+
+
+def _seeded(r) -> bool:
+    """Whether the global stage's seed entered the run (its jump is the one record after the first with step 0)."""
+    return any(h.step == 0.0 for h in r.history[1:])
 
 
 @example(sc=MIRROR_RESCUE_CASE, axes="x")
