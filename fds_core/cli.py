@@ -15,6 +15,9 @@ from typing import Any, NoReturn
 
 from .scenario import PAPER_READING, Scenario, ScenarioError, load_scenario, preset_names, revalidate, scenario_schema
 
+#: ``fds plan --planner``: the energy planners, then OMPL's (fds_core.planners holds them all).
+PLANNER_NAMES = ["fds", "reference", "gradient", "rrtconnect", "rrtstar", "bitstar", "prmstar"]
+
 
 class UsageError(Exception):
     """Bad input from the command line: exit 2."""
@@ -35,7 +38,15 @@ def _add_plan_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-iterations", type=int, dest="max_iterations")
     p.add_argument("--collision-weight", type=float, dest="collision_weight")
     p.add_argument("--literal", action="store_true", help="use the paper's literal reading of every equation")
-    p.add_argument("--planner", choices=["fds", "reference"], default="fds", help="fds (default) or the literal loop")
+    p.add_argument(
+        "--planner",
+        choices=PLANNER_NAMES,
+        default="fds",
+        help="fds (default), reference (the literal loop), gradient; with the peers extra OMPL's "
+        + ", ".join(PLANNER_NAMES[3:]),
+    )
+    p.add_argument("--budget", type=float, help="OMPL planners: seconds to plan (default 0.2)")
+    p.add_argument("--seed", type=int, help="OMPL planners: the random seed, 1 or more (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -58,7 +69,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from .search import plan
 
     sc = scenario_from_args(args)
-    result = reference_plan(sc) if args.planner == "reference" else plan(sc)
+    if args.planner in PLANNER_NAMES[3:]:
+        return _plan_peer(args, sc)
+    if args.budget is not None or args.seed is not None:
+        raise UsageError(f"--budget and --seed apply to OMPL's planners, not to --planner {args.planner}")
+    if args.planner == "gradient":
+        from .gradient import gradient_plan
+
+        result = gradient_plan(sc)
+    else:
+        result = reference_plan(sc) if args.planner == "reference" else plan(sc)
     if args.json:
         print(json.dumps({"scenario": sc.name, **result.summary()}))
         return 0
@@ -72,6 +92,32 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"  energy         {result.initial_energy:.4f} -> {result.final_energy:.4f}"
         f"  (path {last.path:.4f}, collision {last.collision:.4f})"
     )
+    print(f"  path length    {result.path_length:.4f}")
+    print(f"  min clearance  {result.min_clearance:.4f} ({clear})")
+    print(f"  planning time  {result.elapsed_ms:.1f} ms")
+    return 0
+
+
+def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
+    from . import peers
+
+    budget = peers.DEFAULT_BUDGET_S if args.budget is None else args.budget
+    seed = peers.DEFAULT_SEED if args.seed is None else args.seed
+    try:
+        peers.check_arguments(args.planner, budget, seed)
+    except ValueError as e:
+        raise UsageError(f"--{e}") from None
+    if not peers.available():
+        raise UsageError(f"--planner {args.planner}: {peers.INSTALL_HINT}")
+    result = peers.ompl_plan(sc, args.planner, budget=budget, seed=seed)
+    if args.json:
+        print(json.dumps({"scenario": sc.name, **result.summary()}))
+        return 0
+    clear = "collision-free" if result.collision_free else "IN COLLISION"
+    its = result.planner_iterations
+    print(f"{sc.name}: OMPL {peers.OMPL_PLANNERS[args.planner]}, budget {budget:g} s, seed {seed}")
+    print(f"  status         {result.stop_reason.replace('_', ' ')}" + (f" ({its} iterations)" if its else ""))
+    print(f"  path           {len(result.path)} waypoints, energy {result.final_energy:.4f}")
     print(f"  path length    {result.path_length:.4f}")
     print(f"  min clearance  {result.min_clearance:.4f} ({clear})")
     print(f"  planning time  {result.elapsed_ms:.1f} ms")

@@ -1,0 +1,368 @@
+"""OMPL's planners on a scenario, judged by the same exact geometry as FDS.
+
+The Open Motion Planning Library (the optional ``peers`` extra: ``pip install '.[peers]'``) plans in a
+2-D real-vector state space over the scenario's bounds.  A state is valid when its exact signed
+distance to every obstacle is positive, and a motion (a straight segment between two states) when the
+segment's exact clearance (:func:`fds_core.geometry.segment_clearance`) is positive: OMPL's own motion
+validator samples a segment at a resolution and can clip a corner between samples, this one cannot, so
+"collision-free" means the same for every planner here.
+
+Four planners, each with a time budget:
+
+* ``rrtconnect``: RRT-Connect, stopping at its first solution, then OMPL's path simplification
+  (shortcutting, smoothing) for the rest of the budget;
+* ``rrtstar``, ``bitstar``, ``prmstar``: RRT*, BIT* and PRM*, asymptotically optimal for path length,
+  using the whole budget (or stopping early once a path shorter than ``target_length`` is found).
+
+Seeds are fixed: OMPL's one random seed generator is reseeded before every run (``ompl.util.RNG``), so a
+run with the same seed, scenario and planner samples the same states; the budget still decides how many
+(a run that ends on a time budget is only as repeatable as the machine's speed).  Runs in parallel
+threads share that generator.
+
+The result is a :class:`~fds_core.search.PlanResult` like FDS's: the path (OMPL's waypoints, start to
+goal), its exact clearance, and its energy on the scenario's own landscape (one record, the path
+returned), ``iterations`` the planner's own count where OMPL reports one (BIT*) and ``None`` otherwise,
+with the seed, the budget and OMPL's status in ``extras``.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .energy import EnergyField
+from .geometry import Array, compile_shapes, path_clearance, path_length, segment_clearance, signed_distance
+from .scenario import Scenario
+from .search import IterationRecord, PlanResult
+
+_ob: Any = None
+_og: Any = None
+_ou: Any = None
+_LOADED = False
+
+#: The OMPL planners the adapter offers, by the name the CLI, the bench and the browser use.
+OMPL_PLANNERS: dict[str, str] = {
+    "rrtconnect": "RRTConnect + simplify",
+    "rrtstar": "RRT*",
+    "bitstar": "BIT*",
+    "prmstar": "PRM*",
+}
+DEFAULT_BUDGET_S = 0.2
+DEFAULT_SEED = 1
+MAX_BUDGET_S = 600.0
+INSTALL_HINT = "OMPL's planners need the peers extra: pip install '.[peers]' (or pip install ompl)"
+
+#: OMPL's seed generator and log level are process-wide.
+_LOCK = threading.Lock()
+
+
+class PeersUnavailable(RuntimeError):
+    """OMPL is not installed; ``str()`` says how to get it."""
+
+
+def _load() -> bool:
+    """Import OMPL on first use (it is optional, and the CLI should start without paying for it)."""
+    global _ob, _og, _ou, _LOADED
+    if not _LOADED:
+        with _LOCK:
+            if not _LOADED:
+                try:
+                    from ompl import base, geometric, util
+
+                    _ob, _og, _ou = base, geometric, util
+                except ImportError:  # the peers extra is not installed
+                    pass
+                _LOADED = True
+    return _ob is not None
+
+
+def available() -> bool:
+    return _load()
+
+
+@dataclass
+class PeerResult(PlanResult):
+    """A :class:`PlanResult` from OMPL: its own iteration count (or None) and its run's facts."""
+
+    planner_iterations: int | None = None
+    info: dict[str, object] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, object]:
+        """``fds plan --json``: FDS's keys, ``iterations`` the planner's own count (or null), plus its facts."""
+        out = super().summary()
+        out["iterations"] = self.planner_iterations
+        out.update(self.info)
+        return out
+
+
+def ompl_version() -> str | None:
+    if not available():
+        return None
+    try:
+        from importlib.metadata import version
+
+        return version("ompl")
+    except Exception:
+        return "unknown"
+
+
+def _quiet() -> None:
+    """OMPL logs progress at INFO; keep its warnings and errors only."""
+    assert _ou is not None
+    _ou.setLogLevel(_ou.LOG_WARN)
+
+
+def _set_seed(seed: int) -> None:
+    assert _ou is not None
+    with _LOCK:
+        level = _ou.getLogLevel()
+        # Reseeding after the first run is what makes each run repeatable; OMPL logs it as an error.
+        _ou.setLogLevel(_ou.LOG_NONE)
+        try:
+            _ou.RNG.setSeed(seed)
+        finally:
+            _ou.setLogLevel(level)
+
+
+class _Checks:
+    """Exact validity of states and motions, counted.
+
+    Each obstacle lies in a disc (:meth:`Shapes.bounding_radius`); a state or segment farther from every
+    disc than its radius is valid at once, and only the obstacles whose discs it meets are measured
+    exactly, one compiled obstacle each.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.shapes = compile_shapes(scenario.obstacles)
+        self.each = [compile_shapes([ob]) for ob in scenario.obstacles]
+        self.centers = np.array(
+            [sh.polygon_centroids()[0] if len(sh.edge_counts) else sh.centers[0] for sh in self.each]
+        )
+        self.radii = np.array([float(sh.bounding_radius()[0]) for sh in self.each])
+        self.states = 0
+        self.motions = 0
+
+    def _near(self, a: Array, b: Array) -> NDArray[np.int64]:
+        """Indices of the obstacles whose bounding discs the segment a–b meets."""
+        if len(self.radii) == 0:
+            return np.zeros(0, dtype=np.int64)
+        ab = b - a
+        denom = float(ab @ ab)
+        rel = self.centers - a
+        t = np.clip(rel @ ab / denom, 0.0, 1.0) if denom > 0 else np.zeros(len(rel))
+        d = np.linalg.norm(rel - t[:, None] * ab, axis=1)
+        return np.nonzero(d <= self.radii)[0].astype(np.int64)
+
+    def state(self, s: Any) -> bool:
+        self.states += 1
+        p = np.array([s[0], s[1]], dtype=np.float64)
+        for i in self._near(p, p):
+            if signed_distance(self.each[i], p[None]).min() <= 0:
+                return False
+        return True
+
+    def motion(self, a: Any, b: Any) -> bool:
+        self.motions += 1
+        A = np.array([a[0], a[1]], dtype=np.float64)
+        B = np.array([b[0], b[1]], dtype=np.float64)
+        for i in self._near(A, B):
+            if segment_clearance(self.each[i], A[None], B[None]).min() <= 0:
+                return False
+        return True
+
+
+def _motion_validator(si: Any, checks: _Checks) -> Any:
+    assert _ob is not None
+
+    class ExactMotionValidator(_ob.MotionValidator):  # type: ignore[misc, name-defined]
+        """A segment is valid iff its exact clearance to every obstacle is positive."""
+
+        def checkMotion(self, a: Any, b: Any) -> bool:
+            return checks.motion(a, b)
+
+    return ExactMotionValidator(si)
+
+
+def _allocate(name: str, si: Any) -> Any:
+    assert _og is not None
+    if name == "rrtconnect":
+        return _og.RRTConnect(si)
+    if name == "rrtstar":
+        return _og.RRTstar(si)
+    if name == "bitstar":
+        return _og.BITstar(si)
+    if name == "prmstar":
+        return _og.PRMstar(si)
+    raise ValueError(f"planner: unknown OMPL planner {name!r} (choose from {', '.join(OMPL_PLANNERS)})")
+
+
+def _status_reason(status: Any) -> str:
+    assert _ob is not None
+    T = _ob.PlannerStatus.PlannerStatusType
+    return {
+        T.EXACT_SOLUTION: "exact_solution",
+        T.APPROXIMATE_SOLUTION: "approximate_solution",
+        T.TIMEOUT: "timeout",
+        T.INVALID_START: "invalid_start",
+        T.INVALID_GOAL: "invalid_goal",
+        T.INFEASIBLE: "infeasible",
+    }.get(status.getStatus(), "timeout")
+
+
+def check_arguments(planner: str, budget: float, seed: int) -> None:
+    """Raise ValueError naming the field for a planner, budget or seed the adapter cannot use."""
+    if planner not in OMPL_PLANNERS:
+        raise ValueError(f"planner: unknown OMPL planner {planner!r} (choose from {', '.join(OMPL_PLANNERS)})")
+    if not (budget > 0 and budget <= MAX_BUDGET_S):
+        raise ValueError(f"budget: must be a number of seconds in (0, {MAX_BUDGET_S:g}], got {budget}")
+    if not (isinstance(seed, int) and 1 <= seed < 2**32):
+        raise ValueError(f"seed: must be an integer from 1 to 2^32 - 1 (OMPL has no seed 0), got {seed}")
+
+
+def ompl_plan(
+    scenario: Scenario,
+    planner: str = "rrtconnect",
+    budget: float = DEFAULT_BUDGET_S,
+    seed: int = DEFAULT_SEED,
+    cancel: Callable[[], bool] | None = None,
+    target_length: float | None = None,
+) -> PeerResult:
+    """Plan ``scenario`` with one of OMPL's planners (see the module's docstring).
+
+        ``budget`` is in seconds; ``cancel`` is polled while OMPL plans (``stop_reason == "cancelled"``);
+        ``target_length`` stops an optimising planner as soon as its path is shorter.  PRM* polls ``cancel`` only
+    once its budget is spent (see ``ptc`` below).  Raises
+        :class:`PeersUnavailable` without OMPL, ``ValueError`` (naming the field) for a bad argument.
+    """
+    check_arguments(planner, budget, seed)
+    if not available():
+        raise PeersUnavailable(INSTALL_HINT)
+    assert _ob is not None and _og is not None
+    t0 = time.perf_counter()
+    _quiet()
+    _set_seed(seed)
+    energy = EnergyField(scenario)
+    checks = _Checks(scenario)
+    b = scenario.bounds
+    space = _ob.RealVectorStateSpace(2)
+    bounds = _ob.RealVectorBounds(2)
+    bounds.setLow(0, b.xmin)
+    bounds.setHigh(0, b.xmax)
+    bounds.setLow(1, b.ymin)
+    bounds.setHigh(1, b.ymax)
+    space.setBounds(bounds)
+    si = _ob.SpaceInformation(space)
+    si.setStateValidityChecker(checks.state)
+    validator = _motion_validator(si, checks)
+    si.setMotionValidator(validator)
+    si.setup()
+    ss = _og.SimpleSetup(si)
+    start, goal = space.allocState(), space.allocState()
+    start[0], start[1] = float(scenario.start[0]), float(scenario.start[1])
+    goal[0], goal[1] = float(scenario.goal[0]), float(scenario.goal[1])
+    ss.setStartAndGoalStates(start, goal)
+    objective = _ob.PathLengthOptimizationObjective(si)
+    # The default threshold (0) is never met: an optimising planner uses its whole budget.
+    objective.setCostThreshold(_ob.Cost(target_length if target_length is not None else 0.0))
+    ss.setOptimizationObjective(objective)
+    algorithm = _allocate(planner, si)
+    ss.setPlanner(algorithm)
+    ss.setup()
+
+    cancelled = False
+
+    def stop() -> bool:
+        nonlocal cancelled
+        if cancel is not None and cancel():
+            cancelled = True
+        return cancelled
+
+    deadline = t0 + budget
+
+    def ptc(until: float) -> Any:
+        timed = _ob.timedPlannerTerminationCondition(max(until - time.perf_counter(), 0.0))
+        if planner == "prmstar":
+            # PRM* asks the condition from a second thread of its own, which it joins holding the GIL: a
+            # condition written in Python would deadlock there.  PRM* stops at its budget only.
+            return timed
+        return _ob.plannerOrTerminationCondition(timed, _ob.PlannerTerminationCondition(stop))
+
+    status = ss.solve(ptc(deadline))
+    solve_ms = (time.perf_counter() - t0) * 1000.0
+    reason = "cancelled" if cancelled else _status_reason(status)
+    simplify_ms = 0.0
+    have = bool(ss.haveSolutionPath()) and reason != "cancelled"
+    if have and planner == "rrtconnect" and reason == "exact_solution":
+        t1 = time.perf_counter()
+        # OMPL's fixed round of shortcutting and smoothing (its simplifyMax): no clock in it, so a seed
+        # gives one path whatever the machine's speed.
+        ss.simplifySolution(0.0)
+        simplify_ms = (time.perf_counter() - t1) * 1000.0
+        if cancelled:
+            reason = "cancelled"
+    if have:
+        path = np.array([[s[0], s[1]] for s in ss.getSolutionPath().getStates()], dtype=np.float64)
+    else:
+        path = np.zeros((0, 2))
+    sg = np.array([scenario.start, scenario.goal], dtype=np.float64)
+    if len(path) == 0:
+        path = sg.copy()  # nothing found: the straight line, judged like any other path
+    else:
+        if not np.array_equal(path[0], sg[0]):
+            path = np.vstack([sg[:1], path])
+        if not np.array_equal(path[-1], sg[1]):
+            path = np.vstack([path, sg[1:]])  # an approximate solution stops short; the path must reach the goal
+    iterations = int(algorithm.numIterations()) if planner == "bitstar" else None
+    states = _vertex_count(ss) if planner != "bitstar" else None  # BIT*'s planner data would keep its setup alive
+    elapsed = (time.perf_counter() - t0) * 1000.0
+    clearance = path_clearance(energy.shapes, path)
+    e = energy.energies(path)
+    record = IterationRecord(0, e.total, e.path, e.collision, 0.0, 0)
+    result = PeerResult(
+        path=path,
+        initial_path=sg,
+        history=[record],
+        stop_reason=reason,
+        elapsed_ms=elapsed,
+        path_length=path_length(path),
+        min_clearance=clearance,
+        collision_free=bool(clearance > 0),
+        T=energy.T,
+        step=energy.step,
+        l0=energy.l0,
+        planner=planner,
+        planner_iterations=iterations,
+        info={
+            "seed": seed,
+            "budget_s": budget,
+            "ompl": ompl_version(),
+            "status": status.asString(),
+            "solve_ms": solve_ms,
+            "simplify_ms": simplify_ms,
+            "states": states,
+            "state_checks": checks.states,
+            "motion_checks": checks.motions,
+            "target_length": target_length,
+            "reached_target": bool(
+                target_length is not None and reason == "exact_solution" and path_length(path) < target_length
+            ),
+        },
+    )
+    del ss, algorithm, si, validator  # OMPL's objects hold Python callbacks: let them go now
+    return result
+
+
+def _vertex_count(ss: Any) -> int | None:
+    assert _ob is not None
+    try:
+        data = _ob.PlannerData(ss.getSpaceInformation())
+        ss.getPlannerData(data)
+        return int(data.numVertices())
+    except Exception:  # not every planner fills planner data
+        return None
