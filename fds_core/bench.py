@@ -650,3 +650,502 @@ def plot(out: dict[str, Any], path: Path) -> bool:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return True
+
+
+# -- success on generated solvable scenes (``fds bench --success``) and the peers (``--peers``) ------------------
+
+#: The success table's node counts and obstacle counts (issue 10).
+SUCCESS_N = (20, 40, 80, 160, 320, 800, 1600)
+SUCCESS_M = (1, 5, 10, 20, 50, 100, 200)
+#: Scenes of :func:`fds_core.scenes.scene_suite` planned at every N; scenes per obstacle count at N = 40.
+SUCCESS_SCENES = 100
+SUCCESS_PER_M = 20
+SUCCESS_NODES_FOR_M = 40
+#: ``--peers``: OMPL's time budget, repeats (seeds 1, 2, ...), generated scenes, RRT*'s budget to reach FDS.
+PEERS_BUDGET_S = 0.2
+PEERS_REPEATS = 3
+PEERS_SCENES = 30
+PEERS_REACH_BUDGET_S = 2.0
+
+PlanFn = Callable[[Scenario], PlanResult]
+#: :func:`certify`'s tolerance on the path's ends and the bounds, a fraction of the map's size.
+ENDS_TOLERANCE = 1e-9
+
+
+@dataclass
+class Attempt:
+    """One planner on one scene: judged by exact geometry, not by the planner's own word."""
+
+    group: str  # which table it belongs to ("N=40", "M=20", "presets", "generated")
+    scene: str
+    planner: str
+    nodes: int
+    obstacles: int
+    size: float
+    seed: int | None  # the planner's seed (OMPL's), None for the deterministic planners
+    success: bool
+    clearance: float | None
+    length: float
+    iterations: int | None
+    ms: float
+    stop_reason: str
+    length_ratio: float | None = None  # over the best collision-free path known for the scene
+
+
+def certify(scenario: Scenario, path: Array) -> tuple[bool, float]:
+    """Whether ``path`` solves ``scenario`` (start to goal, inside the bounds, clearance > 0), and its clearance.
+
+    Exact geometry only (:func:`fds_core.geometry.path_clearance`), whatever the planner says; the ends
+    and the bounds within :data:`ENDS_TOLERANCE` of the map's size (rounding, not geometry: a bend's
+    ``sin(π)`` is 1e-16, not 0).
+    """
+    from .geometry import compile_shapes, path_clearance
+
+    p = np.asarray(path, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1:] != (2,) or len(p) < 2 or not np.isfinite(p).all():
+        return False, -math.inf
+    b = scenario.bounds
+    tol = ENDS_TOLERANCE * b.size
+    start, goal = np.asarray(scenario.start, dtype=np.float64), np.asarray(scenario.goal, dtype=np.float64)
+    ends = bool(np.abs(p[0] - start).max() <= tol and np.abs(p[-1] - goal).max() <= tol)
+    lo, hi = np.array([b.xmin, b.ymin]) - tol, np.array([b.xmax, b.ymax]) + tol
+    inside = bool(((p >= lo) & (p <= hi)).all())
+    clearance = path_clearance(compile_shapes(scenario.obstacles), p)
+    return bool(ends and inside and clearance > 0), float(clearance)
+
+
+def attempt(group: str, sc: Scenario, name: str, fn: PlanFn, seed: int | None = None) -> Attempt:
+    from .geometry import path_length
+
+    r = fn(sc)
+    ok, clearance = certify(sc, r.path)
+    from .peers import PeerResult
+
+    # OMPL's results carry the planner's own count (or None).
+    its = r.planner_iterations if isinstance(r, PeerResult) else r.iterations
+    return Attempt(
+        group=group,
+        scene=sc.name,
+        planner=name,
+        nodes=sc.planner.nodes,
+        obstacles=len(sc.obstacles),
+        size=sc.bounds.size,
+        seed=seed,
+        success=ok,
+        clearance=clearance if math.isfinite(clearance) else None,
+        length=path_length(r.path),
+        iterations=its,
+        ms=r.elapsed_ms,
+        stop_reason=r.stop_reason,
+    )
+
+
+def best_known(attempts: Sequence[Attempt], witness: dict[str, float]) -> dict[str, float]:
+    """Per scene: the shortest collision-free path any planner found, or the scene's witness if shorter."""
+    best = dict(witness)
+    for a in attempts:
+        if a.success:
+            best[a.scene] = min(best.get(a.scene, math.inf), a.length)
+    return best
+
+
+def _ratios(attempts: Sequence[Attempt], best: dict[str, float]) -> None:
+    for a in attempts:
+        b = best.get(a.scene)
+        a.length_ratio = a.length / b if a.success and b is not None and b > 0 else None
+
+
+def _median(xs: Sequence[float | int | None]) -> float | None:
+    vals = [float(x) for x in xs if x is not None and math.isfinite(float(x))]
+    return statistics.median(vals) if vals else None
+
+
+def summarise(attempts: Sequence[Attempt], key: Callable[[Attempt], Any]) -> list[dict[str, Any]]:
+    """One row per (key, planner): successes, rates and medians (lengths and clearances over successes)."""
+    rows: list[dict[str, Any]] = []
+    keys: list[Any] = []
+    for a in attempts:
+        k = (key(a), a.planner)
+        if k not in keys:
+            keys.append(k)
+    for k, planner in keys:
+        cell = [a for a in attempts if key(a) == k and a.planner == planner]
+        ok = [a for a in cell if a.success]
+        ratios = [a.length_ratio for a in ok if a.length_ratio is not None]
+        rows.append(
+            {
+                "key": k,
+                "planner": planner,
+                "runs": len(cell),
+                "successes": len(ok),
+                "success_rate": len(ok) / len(cell) if cell else None,
+                "median_iterations": _median([a.iterations for a in cell]),
+                "median_ms": _median([a.ms for a in cell]),
+                "median_length_ratio": _median(ratios),
+                "max_length_ratio": max(ratios) if ratios else None,
+                "median_clearance": _median([a.clearance for a in ok]),
+                "failures": sorted({a.scene for a in cell if not a.success}),
+            }
+        )
+    return rows
+
+
+def _fds_default(sc: Scenario) -> PlanResult:
+    return plan(sc)
+
+
+def success(
+    progress: Progress = None,
+    ns: Sequence[int] = SUCCESS_N,
+    ms: Sequence[int] = SUCCESS_M,
+    scenes: int = SUCCESS_SCENES,
+    per_m: int = SUCCESS_PER_M,
+    planner: PlanFn = _fds_default,
+) -> dict[str, Any]:
+    """The default FDS planner on generated solvable scenes: success by exact geometry against N and M.
+
+    Against N: the :func:`~fds_core.scenes.scene_suite` of ``scenes`` scenes (10 x 10 and 100 x 100
+    maps, 5-100 obstacles of all three kinds), each planned at every N.  Against M: ``per_m`` scenes
+    per obstacle count (both sizes in turn) at N = 40.  Path length is over the best path known for
+    the scene: the shortest collision-free path any run found, or its witness.
+    """
+    from .scenes import generated_scene, scene_suite
+
+    suite = scene_suite(scenes)
+    by_m = [
+        generated_scene(10_000 + i, size=(10.0, 100.0)[i % 2], obstacles=m, nodes=SUCCESS_NODES_FOR_M)
+        for m in ms
+        for i in range(per_m)
+    ]
+    witness = {g.scenario.name: g.witness_length for g in [*suite, *by_m]}
+    cases = [(f"N={n}", g.scenario.with_planner(nodes=n)) for n in ns for g in suite]
+    cases += [(f"M={len(g.scenario.obstacles)}", g.scenario) for g in by_m]
+    bar = Bar(len(cases) + 1) if progress is not None else None
+    if bar is not None:
+        bar.show("compiling the kernel" if kernel.ENABLED else "numpy planner (numba not installed)")
+    compile_s = kernel.warm_up()
+    if bar is not None:
+        bar.step("kernel ready")
+    attempts: list[Attempt] = []
+    for group, sc in cases:
+        attempts.append(attempt(group, sc, "fds", planner))
+        if bar is not None:
+            a = attempts[-1]
+            bar.step(f"{group} {sc.name}: {'ok' if a.success else 'FAILED'} {a.ms:.0f} ms")
+    if bar is not None:
+        bar.close()
+    best = best_known(attempts, witness)
+    _ratios(attempts, best)
+    out: dict[str, Any] = {
+        "machine": _machine(),
+        "kernel_compile_s": compile_s,
+        "scenes": scenes,
+        "per_m": per_m,
+        "nodes_for_m": SUCCESS_NODES_FOR_M,
+        "by_nodes": summarise([a for a in attempts if a.group.startswith("N=")], lambda a: a.nodes),
+        "by_obstacles": summarise([a for a in attempts if a.group.startswith("M=")], lambda a: a.obstacles),
+        "attempts": [_clean(asdict(a)) for a in attempts],
+    }
+    out["markdown"] = success_markdown(out)
+    return out
+
+
+def _machine() -> dict[str, Any]:
+    import os
+    import platform
+
+    return {
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "kernel": "numba " + kernel.numba.__version__ if kernel.ENABLED else "numpy",
+        "cpu": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "time": time.strftime("%Y-%m-%d %H:%M:%S"),
+    }
+
+
+def _pct(row: dict[str, Any]) -> str:
+    return f"{row['successes']}/{row['runs']} ({100 * row['success_rate']:.0f} %)" if row["runs"] else "–"
+
+
+def _table(rows: Sequence[dict[str, Any]], key_name: str, with_planner: bool = False) -> list[str]:
+    head = f"| {key_name} |" + (" planner |" if with_planner else "")
+    head += " success | median iterations | median ms | length / best, median | max | median clearance |"
+    sep = "| --- |" + (" --- |" if with_planner else "") + " ---: | ---: | ---: | ---: | ---: | ---: |"
+    lines = [head, sep]
+    for r in rows:
+        lines.append(
+            f"| {r['key']} |"
+            + (f" {r['planner']} |" if with_planner else "")
+            + f" {_pct(r)} | {_fmt(r['median_iterations'], '.0f')} | {_fmt(r['median_ms'], '.1f')}"
+            f" | {_fmt(r['median_length_ratio'], '.3f')} | {_fmt(r['max_length_ratio'], '.3f')}"
+            f" | {_fmt(r['median_clearance'], '.3g')} |"
+        )
+    return lines
+
+
+def success_markdown(out: dict[str, Any]) -> str:
+    m = out["machine"]
+    lines = [
+        f"The default FDS planner on generated solvable scenes ({m['kernel']}, {m['cores']} cores, {m['time']}).",
+        "Success: the path runs from start to goal inside the bounds with positive exact clearance",
+        "(fds_core.geometry), whatever the planner reports. Length is over the best path known for the scene",
+        "(the shortest collision-free path found, or the generator's witness). Times are planning only.",
+        "",
+        f"Against N: the same {out['scenes']} scenes (10 x 10 and 100 x 100 maps, 5-100 obstacles of all"
+        " three kinds) at every N.",
+        "",
+        *_table(out["by_nodes"], "N"),
+        "",
+        f"Against M: {out['per_m']} scenes per obstacle count (both sizes in turn), N = {out['nodes_for_m']}.",
+        "",
+        *_table(out["by_obstacles"], "M"),
+    ]
+    failed = sorted({s for r in [*out["by_nodes"], *out["by_obstacles"]] for s in r["failures"]})
+    if failed:
+        lines += [
+            "",
+            f"Scenes with a failure ({len(failed)}): " + ", ".join(failed[:40]) + (" …" if len(failed) > 40 else ""),
+        ]
+    return "\n".join(lines)
+
+
+def plot_success(out: dict[str, Any], path: Path) -> bool:
+    """Success rate and median time against N and against M (``bench_success.png``)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, rows, label in ((axes[0], out["by_nodes"], "nodes N"), (axes[1], out["by_obstacles"], "obstacles M")):
+        rows = [r for r in rows if r["runs"]]
+        if not rows:
+            continue
+        x = [r["key"] for r in rows]
+        ax.semilogx(x, [100 * r["success_rate"] for r in rows], "o-", color="C0", label="success %")
+        ax.set(xlabel=label, ylabel="success (%)", ylim=(0, 105), title=f"FDS on solvable scenes vs {label}")
+        ax.grid(True, which="both", alpha=0.3)
+        tx = ax.twinx()
+        tx.loglog(x, [r["median_ms"] or 0.0 for r in rows], "s--", color="C3", label="median ms")
+        tx.set_ylabel("median planning ms")
+        ax.set_xticks(x, [str(v) for v in x])
+        ax.minorticks_off()
+        h1, l1 = ax.get_legend_handles_labels()
+        h2, l2 = tx.get_legend_handles_labels()
+        ax.legend(h1 + h2, l1 + l2, fontsize=8, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def peers_bench(
+    progress: Progress = None,
+    repeats: int = PEERS_REPEATS,
+    budget: float = PEERS_BUDGET_S,
+    scenes: int = PEERS_SCENES,
+    presets: Sequence[str] | None = None,
+    reach_budget: float = PEERS_REACH_BUDGET_S,
+) -> dict[str, Any]:
+    """Every planner of :mod:`fds_core.planners` on the presets and on generated solvable scenes.
+
+    One loop, planners interleaved scene by scene, ``repeats`` rounds (OMPL's seed is the round, 1, 2, ...;
+    FDS is deterministic and timed each round).  The literal loop and gradient descent run once, on the
+    presets only (on the generated scenes one plan takes them seconds to minutes); the literal loop is
+    left out where one of its iterations takes over 0.1 s.  After FDS on each scene, RRT* runs again with
+    FDS's path length as its goal (``reach_budget`` seconds at most): the time it takes to match FDS.
+    Raises :class:`fds_core.peers.PeersUnavailable` without OMPL.
+    """
+    from . import peers
+    from .planners import REGISTRY
+    from .reference import reference_plan
+    from .scenario import preset_names
+    from .scenes import scene_suite
+
+    if not peers.available():
+        raise peers.PeersUnavailable(peers.INSTALL_HINT)
+    names = list(preset_names() if presets is None else presets)
+    suite = scene_suite(scenes)
+    witness = {g.scenario.name: g.witness_length for g in suite}
+    cases = [("presets", load_scenario(n)) for n in names] + [("generated", g.scenario) for g in suite]
+    ompl = list(peers.OMPL_PLANNERS)
+    bar = Bar(repeats * len(cases) + 1) if progress is not None else None
+    if bar is not None:
+        bar.show("compiling the kernel" if kernel.ENABLED else "numpy planner (numba not installed)")
+    compile_s = kernel.warm_up()
+    if bar is not None:
+        bar.step("kernel ready")
+    attempts: list[Attempt] = []
+    reach: list[dict[str, Any]] = []
+    skipped: list[str] = []
+    for rep in range(repeats):
+        seed = rep + 1
+        for group, sc in cases:
+            fds = attempt(group, sc, "fds", REGISTRY["fds"].plan)
+            attempts.append(fds)
+            if group == "presets" and rep == 0:
+                attempts.append(attempt(group, sc, "gradient", REGISTRY["gradient"].plan))
+                probe = reference_plan(sc.with_planner(max_iterations=1))
+                if probe.elapsed_ms / max(probe.iterations, 1) <= 100.0:
+                    attempts.append(attempt(group, sc, "reference", REGISTRY["reference"].plan))
+                else:
+                    skipped.append(sc.name)
+            for name in ompl:
+                attempts.append(
+                    attempt(group, sc, name, partial(peers.ompl_plan, planner=name, budget=budget, seed=seed), seed)
+                )
+            if fds.success:
+                r = peers.ompl_plan(sc, "rrtstar", budget=reach_budget, seed=seed, target_length=fds.length)
+                reached = bool(r.info["reached_target"]) and certify(sc, r.path)[0]
+                reach.append(
+                    {
+                        "group": group,
+                        "scene": sc.name,
+                        "seed": seed,
+                        "fds_ms": fds.ms,
+                        "reached": reached,
+                        "ms": r.elapsed_ms if reached else None,
+                    }
+                )
+            if bar is not None:
+                bar.step(f"round {seed}, {sc.name}")
+    if bar is not None:
+        bar.close()
+    best = best_known(attempts, witness)
+    _ratios(attempts, best)
+    order = ["fds", "reference", "gradient", *ompl]
+    by_group = summarise(attempts, lambda a: a.group)
+    by_group.sort(key=lambda r: (r["key"] != "presets", order.index(r["planner"])))
+    gen = [a for a in attempts if a.group == "generated"]
+    by_m = summarise(gen, lambda a: a.obstacles)
+    by_m.sort(key=lambda r: (order.index(r["planner"]), r["key"]))
+    out: dict[str, Any] = {
+        "machine": {**_machine(), "ompl": peers.ompl_version()},
+        "kernel_compile_s": compile_s,
+        "budget_s": budget,
+        "repeats": repeats,
+        "scenes": scenes,
+        "presets": names,
+        "reference_skipped": skipped,
+        "by_group": by_group,
+        "by_obstacles": by_m,
+        "rrtstar_reach": _reach_summary(reach, reach_budget),
+        "attempts": [_clean(asdict(a)) for a in attempts],
+    }
+    out["targets"] = peers_targets(by_group)
+    out["markdown"] = peers_markdown(out)
+    return out
+
+
+def _reach_summary(reach: list[dict[str, Any]], reach_budget: float) -> dict[str, Any]:
+    out: dict[str, Any] = {"budget_s": reach_budget}
+    for group in ("presets", "generated"):
+        rs = [r for r in reach if r["group"] == group]
+        hit = [r for r in rs if r["reached"]]
+        out[group] = {
+            "runs": len(rs),
+            "reached": len(hit),
+            "median_ms": _median([r["ms"] for r in hit]),
+            "median_over_fds": _median([r["ms"] / r["fds_ms"] for r in hit if r["fds_ms"] > 0]),
+        }
+    return out
+
+
+def peers_targets(by_group: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Issue 14's targets on the generated scenes: FDS's success, time and clearance against each peer."""
+    rows = {r["planner"]: r for r in by_group if r["key"] == "generated"}
+    fds = rows.get("fds")
+    if fds is None:
+        return []
+    out: list[dict[str, Any]] = []
+    peers_rows = [r for name, r in rows.items() if name != "fds"]
+    best_peer = max((r["success_rate"] for r in peers_rows), default=None)
+    out.append(
+        {
+            "target": "FDS's success rate >= every peer's",
+            "measured": fds["success_rate"],
+            "goal": best_peer,
+            "met": None if best_peer is None else fds["success_rate"] >= best_peer,
+        }
+    )
+    rc = rows.get("rrtconnect")
+    if rc is not None and rc["median_ms"] and fds["median_ms"] is not None:
+        ratio = fds["median_ms"] / rc["median_ms"]
+        out.append({"target": "median FDS time / RRTConnect + simplify <= 0.5", "measured": ratio, "goal": 0.5})
+        out[-1]["met"] = ratio <= 0.5
+    clear = [r["median_clearance"] for r in peers_rows if r["median_clearance"]]
+    if clear and fds["median_clearance"] is not None:
+        ratio = fds["median_clearance"] / max(clear)
+        out.append({"target": "median FDS clearance / every peer's >= 5", "measured": ratio, "goal": 5.0})
+        out[-1]["met"] = ratio >= 5.0
+    return out
+
+
+def peers_markdown(out: dict[str, Any]) -> str:
+    m = out["machine"]
+    lines = [
+        f"Every planner on the same scenes, interleaved in one loop ({m['kernel']}, OMPL {m['ompl']},"
+        f" {m['cores']} cores, {m['time']}): the {len(out['presets'])} presets and {out['scenes']} generated"
+        f" solvable scenes (10 x 10 and 100 x 100, 5-100 obstacles of all three kinds), {out['repeats']} rounds"
+        f" (OMPL's seed = the round). OMPL: exact validity and motion checks (fds_core.geometry), a budget of"
+        f" {out['budget_s']:g} s (RRTConnect stops at its first solution, then OMPL's simplifyMax; RRT*, BIT* and"
+        " PRM* use the whole budget). Success by exact geometry; length over the best path known for the scene;"
+        " clearance and length over successful runs. The literal loop and gradient descent run once, on the"
+        " presets only.",
+        "",
+        *_table(out["by_group"], "scenes", with_planner=True),
+    ]
+    if out["reference_skipped"]:
+        lines += ["", "Literal loop not run (over 0.1 s an iteration): " + ", ".join(out["reference_skipped"]) + "."]
+    rr = out["rrtstar_reach"]
+    lines += ["", f"RRT* run again until its path is shorter than FDS's (at most {rr['budget_s']:g} s):", ""]
+    lines += ["| scenes | reached | median ms | median × FDS's time |", "| --- | ---: | ---: | ---: |"]
+    for group in ("presets", "generated"):
+        g = rr[group]
+        lines.append(
+            f"| {group} | {g['reached']}/{g['runs']} | {_fmt(g['median_ms'], '.0f')}"
+            f" | {_fmt(g['median_over_fds'], '.1f')} |"
+        )
+    lines += ["", "Generated scenes by obstacle count:", "", *_table(out["by_obstacles"], "M", with_planner=True)]
+    if out["targets"]:
+        lines += ["", "| target (generated scenes) | measured | goal | met |", "| --- | ---: | ---: | --- |"]
+        for t in out["targets"]:
+            met = "–" if t["met"] is None else ("yes" if t["met"] else "no")
+            lines.append(f"| {t['target']} | {_fmt(t['measured'], '.3g')} | {_fmt(t['goal'], '.3g')} | {met} |")
+    return "\n".join(lines)
+
+
+def plot_peers(out: dict[str, Any], path: Path) -> bool:
+    """Success rate and median time against obstacle count, one line per planner (``bench_peers.png``)."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    rows = out["by_obstacles"]
+    if not rows:
+        return False
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for planner in dict.fromkeys(r["planner"] for r in rows):
+        rs = sorted((r for r in rows if r["planner"] == planner), key=lambda r: r["key"])
+        x = [r["key"] for r in rs]
+        axes[0].plot(x, [100 * r["success_rate"] for r in rs], "o-", label=planner)
+        axes[1].semilogy(x, [r["median_ms"] or float("nan") for r in rs], "o-", label=planner)
+    axes[0].set(xlabel="obstacles M", ylabel="success (%)", ylim=(0, 105), title="success on generated scenes")
+    axes[1].set(xlabel="obstacles M", ylabel="median planning ms", title="planning time")
+    for ax in axes:
+        ax.set_xscale("log")
+        ks = sorted({r["key"] for r in rows})
+        ax.set_xticks(ks, [str(k) for k in ks])
+        ax.minorticks_off()
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True

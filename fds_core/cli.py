@@ -189,6 +189,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
     progress = None if args.json else _progress
+    if args.success or args.peers:
+        return _bench_tables(args, progress)
     kw: dict[str, Any] = {}
     if args.quick:
         kw = {"sweep_n": (50, 100, 200), "sweep_m": (1, 10), "main_cases": bench.cases()[:1]}
@@ -210,6 +212,42 @@ def cmd_bench(args: argparse.Namespace) -> int:
         (d / "bench.md").write_text(md + "\n", encoding="utf-8")
         (d / "bench.json").write_text(json.dumps(out, indent=1), encoding="utf-8")
     print(json.dumps(out) if args.json else md)
+    return 0
+
+
+def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | None) -> int:
+    """``fds bench --success`` and/or ``--peers``: those tables only (each takes minutes in full)."""
+    from pathlib import Path
+
+    from . import bench, peers
+
+    if args.peers and not peers.available():
+        raise UsageError(f"--peers: {peers.INSTALL_HINT}")
+    out: dict[str, Any] = {}
+    # (key, heading, figure drawer, figure file) per section, in order.
+    sections: list[tuple[str, str, Callable[[dict[str, Any], Path], bool], str]] = []
+    if args.success:
+        kw: dict[str, Any] = {"ns": (20, 40), "ms": (1, 5), "scenes": 4, "per_m": 2} if args.quick else {}
+        out["success"] = bench.success(progress, **kw)
+        sections.append(("success", "Success on generated solvable scenes", bench.plot_success, "bench_success.png"))
+    if args.peers:
+        kw = {"repeats": 1, "budget": 0.05, "scenes": 2, "presets": ["paper-static"], "reach_budget": 0.5}
+        out["peers"] = bench.peers_bench(progress, **(kw if args.quick else {}))
+        sections.append(("peers", "FDS and OMPL's planners", bench.plot_peers, "bench_peers.png"))
+    d = Path(args.out) if args.out else None
+    if d is not None:
+        d.mkdir(parents=True, exist_ok=True)
+    parts = []
+    for key, heading, draw, name in sections:
+        part = f"## {heading}\n\n" + out[key]["markdown"]
+        if d is not None and draw(out[key], d / name):
+            part += f"\n\n![{heading}]({name})"
+        parts.append(part)
+    text = "\n\n".join(parts)
+    if d is not None:
+        (d / "bench.md").write_text(text + "\n", encoding="utf-8")
+        (d / "bench.json").write_text(json.dumps(out, indent=1), encoding="utf-8")
+    print(json.dumps(out) if args.json else text)
     return 0
 
 
@@ -253,6 +291,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-app", action="store_true", help="planners only, not the visualiser")
     p.add_argument("--out", help="also write bench.md, bench.json and bench_scaling.png into this folder")
     p.add_argument("--quick", action="store_true", help="a small subset (seconds, for a smoke test)")
+    p.add_argument(
+        "--success",
+        action="store_true",
+        help="only the success table: FDS on generated solvable scenes against N and M (bench_success.png)",
+    )
+    p.add_argument(
+        "--peers",
+        action="store_true",
+        help="only the peers' table: FDS against OMPL's planners on the same scenes (needs the peers extra)",
+    )
     p.set_defaults(func=cmd_bench)
     p = sub.add_parser("presets", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true")
