@@ -276,8 +276,8 @@ class SceneView:
                     "/dynamic/trail", polyline_segments(pts), colors=(30, 90, 230), thickness=0.005 * s
                 )
 
-    def show_compare(self, snap: Any) -> None:
-        """Another planner's path as a blue line over the surface (``None`` hides it)."""
+    def show_compare(self, snap: Any, color: tuple[int, int, int] = (40, 110, 255)) -> None:
+        """Another planner's path as a line over the surface in its own colour (``None`` hides it)."""
         with self._lock:
             if snap is None:
                 self.scene.remove_by_name("/compare")
@@ -287,7 +287,7 @@ class SceneView:
             z = field.node_energy(snap.path) * height_scale(field) + r
             pts = np.concatenate([snap.path, z[:, None]], axis=1)
             self.scene.add_line_segments(
-                "/compare/line", polyline_segments(pts), colors=(40, 110, 255), thickness=0.004 * field.bounds.size
+                "/compare/line", polyline_segments(pts), colors=color, thickness=0.004 * field.bounds.size
             )
 
 

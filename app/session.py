@@ -22,10 +22,10 @@ from typing import Any
 
 import numpy as np
 
+from fds_core import peers
+from fds_core import planners as planner_registry
 from fds_core.dynamics import Simulator, StepRecord, scenario_at, table1_csv
 from fds_core.energy import EnergyField
-from fds_core.gradient import gradient_iterate
-from fds_core.reference import reference_iterate
 from fds_core.scenario import (
     Circle,
     Polygon,
@@ -44,12 +44,11 @@ from .scene import SceneView, frame_camera
 
 Edit = Callable[[Scenario], Scenario]
 
-#: What the Compare folder can overlay: the literal loop of the paper, or gradient descent (refs. [6, 7]).
-COMPARE: dict[str, Planner] = {
-    # The literal loop always starts from the straight line, as the paper's does.
-    "reference (literal loop)": lambda field, cancel, path: reference_iterate(field, cancel),
-    "gradient descent": lambda field, cancel, path: gradient_iterate(field, path=path, cancel=cancel),
-}
+#: What the Compare folder can overlay: every planner of fds_core.planners but FDS itself: the literal
+#: loop of the paper, gradient descent (refs. [6, 7]) and, with the peers extra, OMPL's four.
+COMPARE: dict[str, Planner] = {p.label: p.iterate for p in planner_registry.available() if p.name != "fds"}
+#: Each overlay's own colour.
+COMPARE_COLORS: dict[str, tuple[int, int, int]] = {p.label: p.color for p in planner_registry.REGISTRY.values()}
 
 
 def _is_user(event: Any) -> bool:
@@ -241,7 +240,7 @@ class Session:
     def _on_compare_snapshot(self, snap: Snapshot) -> None:
         if self._closed or self.compare is None:
             return
-        self.view.show_compare(snap)
+        self.view.show_compare(snap, COMPARE_COLORS.get(self.compare_name, (40, 110, 255)))
         self.compare_md.content = _readout_table(snap, self.compare_name, paused=False)
         self.compare_latest = snap
 
@@ -311,6 +310,8 @@ class Session:
             self.compare_dropdown = gui.add_dropdown("Overlay", ("off", *COMPARE), initial_value="off")
             self.compare_dropdown.on_update(lambda e: self.set_compare(e.target.value) if _is_user(e) else None)
             self.compare_md = gui.add_markdown("")
+            if not peers.available():
+                gui.add_markdown(f"*{peers.INSTALL_HINT}*")
         with gui.add_folder("Obstacles"):
             row = gui.add_button_group("Add", ("circle", "rectangle", "polygon"))
             row.on_click(lambda e: self.edit(lambda s: edits.add_obstacle(s, e.target.value)))

@@ -81,15 +81,16 @@ def _ompl_iterate(name: str) -> Iterate:
 
 
 _ENERGY: list[PlannerSpec] = [
-    PlannerSpec("fds", "FDS", (230, 60, 40), _fds),
+    PlannerSpec("fds", "FDS", (255, 150, 40), _fds),  # the visualiser's own path colour
     PlannerSpec("reference", "reference (literal loop)", (40, 110, 255), _reference),
-    PlannerSpec("gradient", "gradient descent", (20, 160, 200), _gradient),
+    PlannerSpec("gradient", "gradient descent", (0, 230, 255), _gradient),
 ]
+#: Apart from FDS's orange, the obstacles' red, the markers and the surface's colour map.
 _OMPL_COLORS = {
-    "rrtconnect": (240, 150, 20),
-    "rrtstar": (160, 60, 200),
-    "bitstar": (30, 160, 70),
-    "prmstar": (200, 40, 140),
+    "rrtconnect": (255, 0, 200),
+    "rrtstar": (255, 255, 255),
+    "bitstar": (25, 25, 25),
+    "prmstar": (140, 70, 20),
 }
 _OMPL: list[PlannerSpec] = [
     PlannerSpec(name, f"OMPL {label}", _OMPL_COLORS[name], _ompl_iterate(name), ompl=True)

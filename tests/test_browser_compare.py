@@ -1,0 +1,146 @@
+"""Compare with OMPL's planners in a real headless Chromium (Debian's), driven by Playwright.
+
+The server runs in this process: the test checks the session's plans as well as what the page shows.
+Screenshots go to ``test-artifacts/``.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from app.server import App
+from app.session import COMPARE_COLORS
+from fds_core import peers, planners
+from fds_core.geometry import compile_shapes, segment_clearance
+from fds_core.scenario import load_scenario
+from fds_core.search import plan
+
+ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
+VIEWPORT = {"width": 1000, "height": 650}
+
+if CHROMIUM is None:
+    if os.environ.get("CI"):
+        raise RuntimeError("Chromium is missing in CI: scripts/test.sh installs Debian's chromium")
+    pytest.skip("no Chromium on this machine (scripts/test.sh installs Debian's chromium)", allow_module_level=True)
+if not peers.available() and os.environ.get("CI") != "true":
+    pytest.skip("the peers extra (ompl) is not installed: pip install '.[peers]'", allow_module_level=True)
+
+from playwright.sync_api import Page, sync_playwright  # noqa: E402
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def wait_for(cond: Any, timeout: float = 30.0, what: str = "condition") -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def served() -> Iterator[App]:
+    app = App(load_scenario("paper-static"), "127.0.0.1", free_port())
+    yield app
+    app.stop()
+
+
+@pytest.fixture(scope="module")
+def page(served: App) -> Iterator[Page]:
+    ARTIFACTS.mkdir(exist_ok=True)
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        ctx = browser.new_context(viewport=VIEWPORT)
+        pg = ctx.new_page()
+        pg.goto(f"http://127.0.0.1:{served.port}/")
+        pg.wait_for_selector("text=collision-free", timeout=60_000)
+        wait_for(lambda: len(served.sessions) == 1, what="a session")
+        close = pg.locator(".mantine-Notification-closeButton")
+        if close.count():  # "software WebGL" notice: not part of our view
+            close.first.click()
+        yield pg
+        ctx.close()
+        browser.close()
+
+
+def shot(page: Page, name: str) -> np.ndarray:
+    from PIL import Image
+
+    path = ARTIFACTS / name
+    page.screenshot(path=str(path))
+    return np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
+
+
+def near_colour(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 40) -> int:
+    """How many pixels of the 3-D view (left of the panel) are within ``tol`` of ``rgb`` in every channel."""
+    view = img[:, :590]
+    return int((np.abs(view - np.array(rgb)[None, None]) <= tol).all(axis=-1).sum())
+
+
+def choose_overlay(page: Page, label: str) -> None:
+    page.get_by_label("Overlay").click()
+    page.get_by_role("option", name=label, exact=True).click()
+
+
+def test_compare_with_an_ompl_planner_in_the_browser(page: Page, served: App) -> None:
+    s = next(iter(served.sessions.values()))
+    wait_for(lambda: s.latest is not None and s.latest.done, what="FDS's first plan")
+    label = planners.REGISTRY["rrtconnect"].label
+    colour = COMPARE_COLORS[label]
+    page.get_by_text("Compare", exact=True).click()  # open the folder
+    before = shot(page, "compare-before.png")
+    choose_overlay(page, label)
+    wait_for(lambda: s.compare_name == label, what="the choice reaching the server")
+    wait_for(lambda: s.compare_latest is not None and s.compare_latest.done, what="OMPL's plan")
+    snap = s.compare_latest
+    shapes = compile_shapes(s.scenario.obstacles)
+    assert snap.collision_free == bool(segment_clearance(shapes, snap.path[:-1], snap.path[1:]).min() > 0)
+    np.testing.assert_array_equal(snap.path, peers.ompl_plan(s.scenario, "rrtconnect").path)  # seed 1
+    wait_for(lambda: f"{snap.path_length:.4f}" in page.inner_text("body"), what="OMPL's readouts on the page")
+    body = page.inner_text("body")
+    assert label in body and "exact solution" in body
+    # Its path is drawn in its own colour (the scene had none of it before).
+    wait_for(lambda: near_colour(shot(page, "compare-ompl.png"), colour) > 50, what="the overlay in its colour")
+    assert near_colour(before, colour) < 50
+    # An edit re-plans both, in the background; FDS's own plan is what it would be without the overlay.
+    box = page.locator(
+        'xpath=//label[normalize-space(text())="x"]/ancestor::div[contains(@class, "mantine-Flex-root")][1]'
+        '//input[contains(@class, "NumberInput-input")]'
+    ).first
+    box.click()
+    box.fill("6.5")
+    box.press("Enter")
+    wait_for(lambda: s.scenario.obstacles[0].center[0] == pytest.approx(6.5), what="x reaching the server")
+    wait_for(lambda: s.compare_latest.scenario == s.scenario and s.compare_latest.done, what="OMPL's re-plan")
+    wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="FDS's re-plan")
+    np.testing.assert_allclose(s.latest.path, plan(s.scenario, path=s.latest.initial_path).path, atol=1e-12)
+    new = s.compare_latest
+    assert new.collision_free
+    wait_for(lambda: f"{new.path_length:.4f}" in page.inner_text("body"), what="the new readouts")
+    shot(page, "compare-ompl-edited.png")
+    choose_overlay(page, "off")
+    wait_for(lambda: s.compare is None, what="the overlay to go")
