@@ -235,10 +235,10 @@ def ompl_plan(
 ) -> PeerResult:
     """Plan ``scenario`` with one of OMPL's planners (see the module's docstring).
 
-        ``budget`` is in seconds; ``cancel`` is polled while OMPL plans (``stop_reason == "cancelled"``);
-        ``target_length`` stops an optimising planner as soon as its path is shorter.  PRM* polls ``cancel`` only
-    once its budget is spent (see ``ptc`` below).  Raises
-        :class:`PeersUnavailable` without OMPL, ``ValueError`` (naming the field) for a bad argument.
+    ``budget`` is in seconds; ``cancel`` is polled while OMPL plans (``stop_reason == "cancelled"``; PRM*
+    polls it only once its budget is spent, see ``ptc`` below); ``target_length`` stops an optimising
+    planner as soon as its path is shorter.  Raises :class:`PeersUnavailable` without OMPL, ``ValueError``
+    (naming the field) for a bad argument.
     """
     check_arguments(planner, budget, seed)
     if not available():
@@ -304,8 +304,6 @@ def ompl_plan(
         # gives one path whatever the machine's speed.
         ss.simplifySolution(0.0)
         simplify_ms = (time.perf_counter() - t1) * 1000.0
-        if cancelled:
-            reason = "cancelled"
     if have:
         path = np.array([[s[0], s[1]] for s in ss.getSolutionPath().getStates()], dtype=np.float64)
     else:
