@@ -152,6 +152,10 @@ def test_without_ompl_everything_says_how_to_get_it(monkeypatch, capsys):
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "pip install '.[peers]'" in err
     assert cli.main(["plan", "paper-static", "--json"]) == 0  # FDS itself still plans
+    capsys.readouterr()
+    assert cli.main(["bench", "--peers", "--quick"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--peers" in err and "pip install '.[peers]'" in err
 
 
 @pytest.mark.parametrize("name", OMPL)
