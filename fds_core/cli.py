@@ -15,6 +15,9 @@ from typing import Any, NoReturn
 
 from .scenario import PAPER_READING, Scenario, ScenarioError, load_scenario, preset_names, revalidate, scenario_schema
 
+#: ``fds plan --planner``: the energy planners, then OMPL's (fds_core.planners holds them all).
+PLANNER_NAMES = ["fds", "reference", "gradient", "rrtconnect", "rrtstar", "bitstar", "prmstar"]
+
 
 class UsageError(Exception):
     """Bad input from the command line: exit 2."""
@@ -35,7 +38,15 @@ def _add_plan_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-iterations", type=int, dest="max_iterations")
     p.add_argument("--collision-weight", type=float, dest="collision_weight")
     p.add_argument("--literal", action="store_true", help="use the paper's literal reading of every equation")
-    p.add_argument("--planner", choices=["fds", "reference"], default="fds", help="fds (default) or the literal loop")
+    p.add_argument(
+        "--planner",
+        choices=PLANNER_NAMES,
+        default="fds",
+        help="fds (default), reference (the literal loop), gradient; with the peers extra OMPL's "
+        + ", ".join(PLANNER_NAMES[3:]),
+    )
+    p.add_argument("--budget", type=float, help="OMPL planners: seconds to plan (default 0.2)")
+    p.add_argument("--seed", type=int, help="OMPL planners: the random seed, 1 or more (default 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -58,7 +69,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from .search import plan
 
     sc = scenario_from_args(args)
-    result = reference_plan(sc) if args.planner == "reference" else plan(sc)
+    if args.planner in PLANNER_NAMES[3:]:
+        return _plan_peer(args, sc)
+    if args.budget is not None or args.seed is not None:
+        raise UsageError(f"--budget and --seed apply to OMPL's planners, not to --planner {args.planner}")
+    if args.planner == "gradient":
+        from .gradient import gradient_plan
+
+        result = gradient_plan(sc)
+    else:
+        result = reference_plan(sc) if args.planner == "reference" else plan(sc)
     if args.json:
         print(json.dumps({"scenario": sc.name, **result.summary()}))
         return 0
@@ -72,6 +92,32 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"  energy         {result.initial_energy:.4f} -> {result.final_energy:.4f}"
         f"  (path {last.path:.4f}, collision {last.collision:.4f})"
     )
+    print(f"  path length    {result.path_length:.4f}")
+    print(f"  min clearance  {result.min_clearance:.4f} ({clear})")
+    print(f"  planning time  {result.elapsed_ms:.1f} ms")
+    return 0
+
+
+def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
+    from . import peers
+
+    budget = peers.DEFAULT_BUDGET_S if args.budget is None else args.budget
+    seed = peers.DEFAULT_SEED if args.seed is None else args.seed
+    try:
+        peers.check_arguments(args.planner, budget, seed)
+    except ValueError as e:
+        raise UsageError(f"--{e}") from None
+    if not peers.available():
+        raise UsageError(f"--planner {args.planner}: {peers.INSTALL_HINT}")
+    result = peers.ompl_plan(sc, args.planner, budget=budget, seed=seed)
+    if args.json:
+        print(json.dumps({"scenario": sc.name, **result.summary()}))
+        return 0
+    clear = "collision-free" if result.collision_free else "IN COLLISION"
+    its = result.planner_iterations
+    print(f"{sc.name}: OMPL {peers.OMPL_PLANNERS[args.planner]}, budget {budget:g} s, seed {seed}")
+    print(f"  status         {result.stop_reason.replace('_', ' ')}" + (f" ({its} iterations)" if its else ""))
+    print(f"  path           {len(result.path)} waypoints, energy {result.final_energy:.4f}")
     print(f"  path length    {result.path_length:.4f}")
     print(f"  min clearance  {result.min_clearance:.4f} ({clear})")
     print(f"  planning time  {result.elapsed_ms:.1f} ms")
@@ -143,6 +189,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
     progress = None if args.json else _progress
+    if args.success or args.peers:
+        return _bench_tables(args, progress)
     kw: dict[str, Any] = {}
     if args.quick:
         kw = {"sweep_n": (50, 100, 200), "sweep_m": (1, 10), "main_cases": bench.cases()[:1]}
@@ -164,6 +212,42 @@ def cmd_bench(args: argparse.Namespace) -> int:
         (d / "bench.md").write_text(md + "\n", encoding="utf-8")
         (d / "bench.json").write_text(json.dumps(out, indent=1), encoding="utf-8")
     print(json.dumps(out) if args.json else md)
+    return 0
+
+
+def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | None) -> int:
+    """``fds bench --success`` and/or ``--peers``: those tables only (each takes minutes in full)."""
+    from pathlib import Path
+
+    from . import bench, peers
+
+    if args.peers and not peers.available():
+        raise UsageError(f"--peers: {peers.INSTALL_HINT}")
+    out: dict[str, Any] = {}
+    # (key, heading, figure drawer, figure file) per section, in order.
+    sections: list[tuple[str, str, Callable[[dict[str, Any], Path], bool], str]] = []
+    if args.success:
+        kw: dict[str, Any] = {"ns": (20, 40), "ms": (1, 5), "scenes": 4, "per_m": 2} if args.quick else {}
+        out["success"] = bench.success(progress, **kw)
+        sections.append(("success", "Success on generated solvable scenes", bench.plot_success, "bench_success.png"))
+    if args.peers:
+        kw = {"repeats": 1, "budget": 0.05, "scenes": 2, "presets": ["paper-static"], "reach_budget": 0.5}
+        out["peers"] = bench.peers_bench(progress, **(kw if args.quick else {}))
+        sections.append(("peers", "FDS and OMPL's planners", bench.plot_peers, "bench_peers.png"))
+    d = Path(args.out) if args.out else None
+    if d is not None:
+        d.mkdir(parents=True, exist_ok=True)
+    parts = []
+    for key, heading, draw, name in sections:
+        part = f"## {heading}\n\n" + out[key]["markdown"]
+        if d is not None and draw(out[key], d / name):
+            part += f"\n\n![{heading}]({name})"
+        parts.append(part)
+    text = "\n\n".join(parts)
+    if d is not None:
+        (d / "bench.md").write_text(text + "\n", encoding="utf-8")
+        (d / "bench.json").write_text(json.dumps(out, indent=1), encoding="utf-8")
+    print(json.dumps(out) if args.json else text)
     return 0
 
 
@@ -240,6 +324,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-app", action="store_true", help="planners only, not the visualiser")
     p.add_argument("--out", help="also write bench.md, bench.json and bench_scaling.png into this folder")
     p.add_argument("--quick", action="store_true", help="a small subset (seconds, for a smoke test)")
+    p.add_argument(
+        "--success",
+        action="store_true",
+        help="only the success table: FDS on generated solvable scenes against N and M (bench_success.png)",
+    )
+    p.add_argument(
+        "--peers",
+        action="store_true",
+        help="only the peers' table: FDS against OMPL's planners on the same scenes (needs the peers extra)",
+    )
     p.set_defaults(func=cmd_bench)
     p = sub.add_parser("presets", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true")
