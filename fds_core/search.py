@@ -191,6 +191,7 @@ def initial_path(field: EnergyField, nodes: int) -> Array:
     else:
         # What _bumped(path, ±1, amp) returns, the shared bend computed once (multiplying by ±1 is exact).
         bump = amp * np.sin(np.pi * np.linspace(0.0, 1.0, len(path)))[:, None] * (np.array([-d[1], d[0]]) / norm)
+        bump[0] = bump[-1] = 0.0  # sin(π) is 1e-16, not 0: the ends stay exactly put
         left, right = _clip(field, path + bump), _clip(field, path - bump)
     e_left, e_right = _total(field, left), _total(field, right)
     tol = TIE_TOLERANCE * max(1.0, abs(e_left))

@@ -224,3 +224,11 @@ def test_kernel_and_numpy_agree_beyond_one_chunk(monkeypatch):
     assert fast.iterations == slow.iterations and fast.stop_reason == slow.stop_reason
     np.testing.assert_allclose(fast.energy_history, slow.energy_history, rtol=1e-9)
     np.testing.assert_allclose(fast.path, slow.path, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["paper-static", "rectangle", "polygon", "two-obstacles", "thin-wall"])
+def test_the_path_ends_exactly_at_start_and_goal(name):
+    """No rounding at the ends, whatever stage shaped the path (the symmetry bend's sin(π) is 1e-16)."""
+    sc = load_scenario(name)
+    r = plan(sc)
+    assert tuple(r.path[0]) == tuple(sc.start) and tuple(r.path[-1]) == tuple(sc.goal)
