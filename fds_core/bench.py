@@ -583,9 +583,9 @@ def markdown(out: dict[str, Any], runs: list[Run]) -> str:
         if still:
             lines += [
                 "",
-                "FDS moved no node at all in: " + "; ".join(still) + " (the path stays as it started: with many"
-                " nodes no single move pays for its springs unless the step is tiny, and each pass ends by the"
-                " stall rule; those rows time sweeps that reject every move).",
+                "FDS moved no node in: " + "; ".join(still) + " (its first iteration found nothing to improve"
+                " and ended the run: there the straight line misses every obstacle's support; those rows time"
+                " one quiet iteration).",
             ]
         ex = out["exponents"]
         j = ex["joint"]
