@@ -12,6 +12,7 @@ viser scene API (``client.scene``); nothing flows back.
 
 from __future__ import annotations
 
+import itertools
 import math
 import threading
 import time
@@ -39,6 +40,28 @@ _VIRIDIS = np.array(
     ],
     dtype=np.float64,
 )
+
+#: The colour scale's top, in units of g: one obstacle's inside is about 1; more (overlaps, the interior
+#: ramp) saturates at viridis' yellow.  Fixed, so two views (two scenes, two T) compare by colour.
+ENERGY_TOP = 1.0
+#: Ticks of the colour bar and the height axis, in units of g.
+ENERGY_TICKS = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+# One colour per thing drawn, shared by the scene, the legend and the help text.
+PATH_RGB = (255, 120, 20)
+PATH_LINE_RGB = (255, 150, 40)
+INITIAL_RGB = (180, 180, 200)
+START_RGB = (40, 200, 80)
+GOAL_RGB = (220, 50, 50)
+OBSTACLE_RGB = (230, 60, 40)
+ROBOT_RGB = (30, 90, 230)
+TRAIL_RGB = (110, 170, 255)
+VELOCITY_RGB = (255, 255, 255)
+#: The Compare overlays, one colour per planner (a planner not listed here gets the first).
+COMPARE_RGB: dict[str, tuple[int, int, int]] = {
+    "reference (literal loop)": (0, 230, 230),
+    "gradient descent": (255, 60, 200),
+}
 
 SURFACE_MIN_CELLS = 40
 SURFACE_MAX_CELLS = 160
@@ -78,10 +101,111 @@ def surface_mesh(field: EnergyField) -> trimesh.Trimesh:
     idx = np.arange((nx + 1) * (ny + 1)).reshape(ny + 1, nx + 1)
     a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]
     faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
-    top = max(float(G.max()), 1.0)
-    colors = viridis(G.ravel() / top)
+    colors = viridis(G.ravel() / ENERGY_TOP)
+    verts, faces, colors = _with_skirt(verts, faces, colors, nx + 1, ny + 1)
     rgba = np.concatenate([colors, np.full((len(colors), 1), 255, np.uint8)], axis=1)
     return trimesh.Trimesh(vertices=verts, faces=faces, vertex_colors=rgba, process=False)
+
+
+def _with_skirt(
+    verts: np.ndarray, faces: np.ndarray, colors: np.ndarray, nx: int, ny: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Close the surface's four edges down to the floor, so an obstacle on the map's border shows as a clean
+    cut through its energy, not a sheet that bends away at the edge."""
+    idx = np.arange(nx * ny).reshape(ny, nx)
+    rim = np.concatenate([idx[0, :], idx[1:, -1], idx[-1, -2::-1], idx[-2:0:-1, 0], idx[:1, 0]])
+    base = verts[rim].copy()
+    base[:, 2] = 0.0
+    k = len(verts)
+    j = np.arange(len(rim) - 1)
+    top0, top1, bot0, bot1 = rim[j], rim[j + 1], k + j, k + j + 1
+    side = np.concatenate([np.stack([top0, bot0, bot1], -1), np.stack([top0, bot1, top1], -1)])
+    return (
+        np.concatenate([verts, base]),
+        np.concatenate([faces, side]),
+        np.concatenate([colors, colors[rim]]),
+    )
+
+
+def surface_height(field: EnergyField, points: np.ndarray) -> np.ndarray:
+    """The drawn surface's height at ``points`` (n, 2): the mesh's own bilinear interpolation of its grid,
+    which can stand above the true ``g`` between grid points."""
+    nx, ny = surface_resolution(field)
+    X, Y, G = field.field_grid(nx + 1, ny + 1)
+    return _grid_height(X, Y, G, points) * height_scale(field)
+
+
+def _grid_height(X: np.ndarray, Y: np.ndarray, G: np.ndarray, points: np.ndarray) -> np.ndarray:
+    xs, ys = X[0], Y[:, 0]
+    p = np.asarray(points, dtype=np.float64)
+    fx = np.clip((p[:, 0] - xs[0]) / (xs[-1] - xs[0]) * (len(xs) - 1), 0, len(xs) - 1 - 1e-9)
+    fy = np.clip((p[:, 1] - ys[0]) / (ys[-1] - ys[0]) * (len(ys) - 1), 0, len(ys) - 1 - 1e-9)
+    i, j = fx.astype(int), fy.astype(int)
+    u, v = fx - i, fy - j
+    g00, g10, g01, g11 = G[j, i], G[j, i + 1], G[j + 1, i], G[j + 1, i + 1]
+    # The mesh splits each cell along its diagonal; the larger of the two readings keeps a line on top.
+    bilinear = (1 - u) * (1 - v) * g00 + u * (1 - v) * g10 + (1 - u) * v * g01 + u * v * g11
+    tri = np.where(u >= v, g00 + u * (g10 - g00) + v * (g11 - g10), g00 + v * (g01 - g00) + u * (g11 - g01))
+    return np.maximum(bilinear, tri)
+
+
+def densify(poly: np.ndarray, spacing: float) -> np.ndarray:
+    """A closed polyline with extra points so no piece is longer than ``spacing``."""
+    out = [poly[:1]]
+    for a, b in itertools.pairwise(poly):
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
+        t = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        out.append(a + t * (b - a))
+    return np.concatenate(out)
+
+
+def rgb_hex(rgb: tuple[int, ...]) -> str:
+    return "#{:02x}{:02x}{:02x}".format(*rgb)
+
+
+def colour_bar_html() -> str:
+    """The landscape's colour scale as HTML: viridis from g = 0 to g = ENERGY_TOP, ticks in units of g."""
+    stops = ", ".join(
+        f"{rgb_hex(tuple(int(c) for c in viridis(np.array([t]))[0]))} {t * 100:.0f}%" for t in np.linspace(0, 1, 9)
+    )
+    ticks = "".join(
+        f'<span style="position:absolute;left:{t / ENERGY_TOP * 100:.0f}%;'
+        f'transform:translateX(-{t / ENERGY_TOP * 100:.0f}%)">{t:g}{"+" if t == ENERGY_TOP else ""}</span>'
+        for t in ENERGY_TICKS
+    )
+    return (
+        '<div class="fds-colour-bar" style="font-size:0.75em;padding:0 0.6em">'
+        f'<div style="margin-bottom:2px">collision energy <i>g</i> (colour and height; {ENERGY_TOP:g}+ saturates)</div>'
+        '<div class="fds-colour-ramp" style="height:10px;border-radius:2px;'
+        f'background:linear-gradient(to right, {stops})"></div>'
+        f'<div style="position:relative;height:1.3em">{ticks}</div></div>'
+    )
+
+
+def legend_items(compare: str | None = None) -> list[tuple[str, tuple[int, int, int]]]:
+    items = [
+        ("path", PATH_RGB),
+        ("start", START_RGB),
+        ("goal", GOAL_RGB),
+        ("obstacle outline", OBSTACLE_RGB),
+        ("straight line", INITIAL_RGB),
+        ("overlay", COMPARE_RGB.get(compare or "", next(iter(COMPARE_RGB.values())))),
+        ("robot", ROBOT_RGB),
+        ("trail", TRAIL_RGB),
+        ("velocity", VELOCITY_RGB),
+    ]
+    return items
+
+
+def legend_html(compare: str | None = None) -> str:
+    """What each colour in the view stands for, as HTML swatches."""
+    cells = "".join(
+        f'<span style="display:inline-flex;align-items:center;margin:0 0.7em 0.2em 0;white-space:nowrap">'
+        f'<span style="display:inline-block;width:0.9em;height:0.9em;border-radius:50%;'
+        f'border:1px solid #888;background:{rgb_hex(rgb)};margin-right:0.3em"></span>{name}</span>'
+        for name, rgb in legend_items(compare)
+    )
+    return f'<div class="fds-legend" style="font-size:0.75em;padding:0 0.6em;line-height:1.3">{cells}</div>'
 
 
 def outline(ob: Any, segments: int = 64) -> np.ndarray:
@@ -91,6 +215,23 @@ def outline(ob: Any, segments: int = 64) -> np.ndarray:
         return np.stack([ob.center[0] + ob.radius * np.cos(t), ob.center[1] + ob.radius * np.sin(t)], axis=1)
     v = np.array(polygon_vertices(ob))
     return np.vstack([v, v[:1]])
+
+
+def _grid_at(field: EnergyField, points: np.ndarray) -> np.ndarray:
+    nx, ny = surface_resolution(field)
+    X, Y, G = field.field_grid(nx + 1, ny + 1)
+    return _grid_height(X, Y, G, points)
+
+
+def outline_points(field: EnergyField, ob: Any) -> np.ndarray:
+    """An obstacle's true outline in 3-D, riding just above the drawn surface wherever it is, whatever T is
+    (so a thin wall or a steep rim never hides its outline inside the mesh)."""
+    nx, ny = surface_resolution(field)
+    b = field.bounds
+    o = densify(outline(ob), min(b.width / nx, b.height / ny) / 2)
+    X, Y, G = field.field_grid(nx + 1, ny + 1)
+    g = np.maximum(field.node_energy(o), _grid_height(X, Y, G, o))
+    return np.concatenate([o, (g * height_scale(field) + 0.006 * b.size)[:, None]], axis=1)
 
 
 def obstacle_center(ob: Any) -> tuple[float, float]:
@@ -135,6 +276,7 @@ class SceneView:
         self._line_handle: Any = None
         self._initial_key: np.ndarray | None = None
         self._field: EnergyField | None = None
+        self.velocity_points: np.ndarray | None = None
         self.frames_sent = 0
 
     # -- the map ------------------------------------------------------------------
@@ -157,26 +299,37 @@ class SceneView:
                 self.scene.add_label("/axes/origin", f"({b.xmin:g}, {b.ymin:g})", position=(b.xmin, b.ymin, 0.0))
                 self.scene.add_label("/axes/xmax", f"x = {b.xmax:g}", position=(b.xmax, b.ymin, 0.0))
                 self.scene.add_label("/axes/ymax", f"y = {b.ymax:g}", position=(b.xmin, b.ymax, 0.0))
+                self._height_axis(field)
             okey = (tuple(sc.obstacles), b, field.T, field.settings.circle_form)
             if self._obstacles_key != okey:
                 self._obstacles_key = okey
                 self.scene.remove_by_name("/obstacles")
-                lift = 0.004 * b.size
                 for i, ob in enumerate(sc.obstacles):
-                    o = outline(ob)
-                    # Drawn on the landscape, so the true outline shows through the energy it raises.
-                    z = field.node_energy(o) * height_scale(field) + lift
-                    pts = np.concatenate([o, z[:, None]], axis=1)
                     self.scene.add_line_segments(
                         f"/obstacles/{i}",
-                        polyline_segments(pts),
-                        colors=(230, 60, 40),
-                        thickness=0.006 * b.size,
+                        polyline_segments(outline_points(field, ob)),
+                        colors=OBSTACLE_RGB,
+                        thickness=0.008 * b.size,
                     )
             r = 0.015 * b.size
-            self.scene.add_icosphere("/markers/start", radius=r, color=(40, 200, 80), position=(*sc.start, r))
-            self.scene.add_icosphere("/markers/goal", radius=r, color=(220, 50, 50), position=(*sc.goal, r))
+            ends = np.array([sc.start, sc.goal], dtype=np.float64)
+            z = np.maximum(field.node_energy(ends) * height_scale(field), 0.0) + r  # on the surface, as the path
+            self.scene.add_icosphere("/markers/start", radius=r, color=START_RGB, position=(*sc.start, float(z[0])))
+            self.scene.add_icosphere("/markers/goal", radius=r, color=GOAL_RGB, position=(*sc.goal, float(z[1])))
             self._update_surface(field, force_surface)
+
+    def _height_axis(self, field: EnergyField) -> None:
+        """A vertical scale at the map's far corner: the landscape's height in units of g."""
+        b = field.bounds
+        hs = height_scale(field)
+        x, y = b.xmax, b.ymax
+        tick = 0.015 * b.size
+        segs = [[(x, y, 0.0), (x, y, ENERGY_TOP * hs)]]
+        for t in ENERGY_TICKS:
+            segs.append([(x, y, t * hs), (x + tick, y, t * hs)])
+        for t in (0.5 * ENERGY_TOP, ENERGY_TOP):
+            self.scene.add_label(f"/axes/g/{t:g}", f"g = {t:g}", position=(x + tick, y, t * hs))
+        self.scene.add_line_segments("/axes/g/line", np.array(segs), colors=(60, 60, 60), thickness=0.002 * b.size)
 
     def flush_surface(self) -> None:
         """Send a surface held back by the rate limit (call when a drag ends or a run finishes)."""
@@ -216,7 +369,7 @@ class SceneView:
                     faces=_SPHERE.faces,
                     batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (len(path), 1)),
                     batched_positions=pts,
-                    batched_colors=(255, 120, 20),
+                    batched_colors=PATH_RGB,
                     cast_shadow=False,
                     receive_shadow=False,
                 )
@@ -228,37 +381,55 @@ class SceneView:
                 self._line_handle.points = segs
             else:
                 self._line_handle = self.scene.add_line_segments(
-                    "/path/line", segs, colors=(255, 150, 40), thickness=0.003 * b.size
+                    "/path/line", segs, colors=PATH_LINE_RGB, thickness=0.003 * b.size
                 )
             if self._initial_key is None or not np.array_equal(self._initial_key, initial):
                 self._initial_key = initial.copy()
                 floor = np.concatenate([initial, np.full((len(initial), 1), 0.002 * b.size)], axis=1)
                 self.scene.add_line_segments(
-                    "/path/initial", polyline_segments(floor), colors=(180, 180, 200), thickness=0.002 * b.size
+                    "/path/initial", polyline_segments(floor), colors=INITIAL_RGB, thickness=0.002 * b.size
                 )
             self.frames_sent += 1
 
-    def show_velocities(self, sc: Scenario) -> None:
-        """Each moving obstacle's velocity as an arrow from its centre, five steps long."""
+    def show_velocities(self, sc: Scenario, field: EnergyField | None = None, t: float = 0.0) -> None:
+        """Each moving obstacle's velocity as a white arrow from its centre, five steps long, riding above the
+        landscape (``t``: the dynamic run's time, for obstacles that follow waypoints)."""
+        from fds_core.dynamics import obstacle_at
+
         with self._lock:
-            self.scene.remove_by_name("/velocities")
             b = sc.bounds
+            field = field if field is not None else EnergyField(sc)
             starts, ends = [], []
             for ob in sc.obstacles:
-                if tuple(ob.velocity) == (0.0, 0.0):
+                if not ob.moving:
                     continue
-                x, y = obstacle_center(ob)
-                starts.append((x, y, 0.01 * b.size))
-                ends.append((x + 5 * ob.velocity[0], y + 5 * ob.velocity[1], 0.01 * b.size))
-            if starts:
-                self.scene.add_arrows(
-                    "/velocities/arrows",
-                    points=np.stack([np.array(starts), np.array(ends)], axis=1),
-                    colors=(60, 60, 220),
-                    shaft_radius=0.004 * b.size,
-                    head_radius=0.012 * b.size,
-                    head_length=0.03 * b.size,
-                )
+                here, there = obstacle_at(ob, t), obstacle_at(ob, t + 5.0)
+                x, y = obstacle_center(here)
+                x1, y1 = obstacle_center(there)
+                if (x1, y1) == (x, y):
+                    continue
+                starts.append((x, y))
+                ends.append((x1, y1))
+            if not starts:
+                self.scene.remove_by_name("/velocities")
+                self.velocity_points = None
+                return
+            xy = np.stack([np.array(starts), np.array(ends)], axis=1)  # (k, 2, 2)
+            flat = xy.reshape(-1, 2)
+            lift = 0.03 * b.size
+            top = np.maximum(field.node_energy(flat), _grid_at(field, flat)) * height_scale(field) + lift
+            # Level arrows, each above the highest point of the landscape under both its ends.
+            z = np.maximum(top[0::2], top[1::2])
+            pts = np.concatenate([xy, np.repeat(z[:, None, None], 2, axis=1)], axis=2)
+            self.velocity_points = pts
+            self.scene.add_arrows(
+                "/velocities/arrows",
+                points=pts,
+                colors=VELOCITY_RGB,
+                shaft_radius=0.006 * b.size,
+                head_radius=0.018 * b.size,
+                head_length=0.04 * b.size,
+            )
 
     def show_robot(self, field: EnergyField, trail: np.ndarray | None) -> None:
         """The robot of the dynamic run as a blue marker on the surface with its trail (``None`` hides both)."""
@@ -269,32 +440,40 @@ class SceneView:
             s = field.bounds.size
             r = 0.02 * s
             z = field.node_energy(trail) * height_scale(field)
-            self.scene.add_icosphere("/dynamic/robot", radius=r, color=(30, 90, 230), position=(*trail[-1], z[-1] + r))
+            self.scene.add_icosphere("/dynamic/robot", radius=r, color=ROBOT_RGB, position=(*trail[-1], z[-1] + r))
             if len(trail) > 1:
                 pts = np.concatenate([trail, (z + 0.004 * s)[:, None]], axis=1)
                 self.scene.add_line_segments(
-                    "/dynamic/trail", polyline_segments(pts), colors=(30, 90, 230), thickness=0.005 * s
+                    "/dynamic/trail", polyline_segments(pts), colors=TRAIL_RGB, thickness=0.005 * s
                 )
 
-    def show_compare(self, snap: Any) -> None:
-        """Another planner's path as a blue line over the surface (``None`` hides it)."""
+    def show_compare(self, snap: Any, rgb: tuple[int, int, int] | None = None) -> None:
+        """Another planner's path as a coloured line above the path's nodes (``None`` hides it)."""
         with self._lock:
             if snap is None:
                 self.scene.remove_by_name("/compare")
                 return
             field = snap.field
-            r = 0.008 * field.bounds.size
-            z = field.node_energy(snap.path) * height_scale(field) + r
+            s = field.bounds.size
+            # Above the orange nodes (radius <= 0.008 S), so an overlay that agrees with FDS still shows.
+            z = field.node_energy(snap.path) * height_scale(field) + 0.022 * s
             pts = np.concatenate([snap.path, z[:, None]], axis=1)
             self.scene.add_line_segments(
-                "/compare/line", polyline_segments(pts), colors=(40, 110, 255), thickness=0.004 * field.bounds.size
+                "/compare/line",
+                polyline_segments(pts),
+                colors=rgb or next(iter(COMPARE_RGB.values())),
+                thickness=0.005 * s,
             )
 
 
 #: The control panel's width in pixels (viser's "large" panel), kept clear when framing the map.
 PANEL_PX = 400
-#: The camera looks down at this angle above the horizon.
-ELEVATION = math.radians(42)
+#: The floating View panel (colour bar, legend, camera buttons) at the canvas's bottom left: width, height.
+VIEW_PANEL_PX = (390, 150)
+#: The camera looks down at this angle above the horizon: steep enough that a peak seldom hides the path.
+ELEVATION = math.radians(55)
+#: The top-down (2-D) view: straight down, but not exactly, so "up" on screen stays +y.
+TOP_DOWN = math.radians(89.9)
 
 
 def project(
@@ -315,7 +494,9 @@ def project(
     return np.stack([px, py], axis=1)
 
 
-def camera_pose(sc: Scenario, width: int, height: int, fov: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+def camera_pose(
+    sc: Scenario, width: int, height: int, fov: float, elevation: float = ELEVATION
+) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """A camera position and aim that show the whole map, its energy peaks included, left of the panel."""
     b = sc.bounds
     s = b.size
@@ -328,7 +509,7 @@ def camera_pose(sc: Scenario, width: int, height: int, fov: float) -> tuple[tupl
 
     def pose(d: float, shift: float) -> tuple[np.ndarray, np.ndarray]:
         look = np.array([cx + shift, cy, 0.0])
-        pos = look + d * np.array([0.0, -math.cos(ELEVATION), math.sin(ELEVATION)])
+        pos = look + d * np.array([0.0, -math.cos(elevation), math.sin(elevation)])
         return pos, look
 
     def fit(d: float) -> tuple[bool, float]:
@@ -348,7 +529,7 @@ def camera_pose(sc: Scenario, width: int, height: int, fov: float) -> tuple[tupl
             px[:, 0].min() >= margin
             and px[:, 0].max() <= free - margin
             and px[:, 1].min() >= margin
-            and px[:, 1].max() <= height - margin
+            and px[:, 1].max() <= height - max(margin, VIEW_PANEL_PX[1] + 16)  # clear of the View panel
         )
         return ok, shift
 
@@ -363,12 +544,13 @@ def camera_pose(sc: Scenario, width: int, height: int, fov: float) -> tuple[tupl
     return tuple(pos.tolist()), tuple(look.tolist())
 
 
-def frame_camera(camera: Any, sc: Scenario) -> None:
-    """Point a client's camera so the whole map is in view left of the control panel, whatever its size."""
+def frame_camera(camera: Any, sc: Scenario, top_down: bool = False) -> None:
+    """Point a client's camera so the whole map is in view left of the control panel, whatever its size
+    (``top_down``: straight down on the map, a 2-D view)."""
     w = int(getattr(camera, "image_width", 0) or 1280)
     h = int(getattr(camera, "image_height", 0) or 720)
     fov = float(getattr(camera, "fov", 0) or math.radians(75))
-    position, look_at = camera_pose(sc, w, h, fov)
+    position, look_at = camera_pose(sc, w, h, fov, TOP_DOWN if top_down else ELEVATION)
     camera.up_direction = (0.0, 0.0, 1.0)
     camera.position = position
     camera.look_at = look_at

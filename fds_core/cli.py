@@ -58,7 +58,21 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from .search import plan
 
     sc = scenario_from_args(args)
+    if args.out is not None:
+        from .export import check_out
+
+        try:
+            check_out(args.out)  # a bad name fails before the plan, not after
+        except ValueError as e:
+            raise UsageError(str(e)) from None
     result = reference_plan(sc) if args.planner == "reference" else plan(sc)
+    if args.out is not None:
+        from .export import write_path
+
+        try:
+            write_path(args.out, {"scenario": sc.name, **result.summary()})
+        except ValueError as e:
+            raise UsageError(str(e)) from None
     if args.json:
         print(json.dumps({"scenario": sc.name, **result.summary()}))
         return 0
@@ -191,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_serve)
     p = sub.add_parser("plan", help="plan once, headless")
     _add_plan_flags(p)
+    p.add_argument("--out", help="also write the path to this file: .csv (i,x,y) or .json (with the figures)")
     p.set_defaults(func=cmd_plan)
     p = sub.add_parser("simulate", help="the dynamic run: obstacles move, the robot advances and replans")
     p.add_argument("scenario", help="a preset name (e.g. paper-dynamic) or a scenario JSON file")

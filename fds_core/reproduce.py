@@ -169,7 +169,12 @@ def check_static_claims(runs: dict[str, PlanResult]) -> list[dict[str, Any]]:
         (
             "the variable step takes fewer iterations than λ = 0.03",
             v.iterations < b.iterations,
-            f"{v.iterations} vs {b.iterations}; it passes λ = 0.03's final energy at iteration {reach_b}",
+            f"{v.iterations} vs {b.iterations}; "
+            + (
+                f"it passes λ = 0.03's final energy at iteration {reach_b}"
+                if reach_b is not None
+                else "it never passes λ = 0.03's final energy"
+            ),
         ),
         (
             "the variable step reaches λ = 0.05's final energy sooner than λ = 0.05 does",

@@ -223,7 +223,7 @@ def test_dynamic_mode_plays_the_simulation_and_offers_table1() -> None:
         assert wait_for(lambda: len(a.sessions) == 1)
         s = next(iter(a.sessions.values()))
         s.player.step()
-        assert wait_for(lambda: "| step | 1 |" in s.dyn_md.content)
+        assert wait_for(lambda: "| time step | 1 |" in s.dyn_md.content)
         assert s.dynamic_active
         s.player.set_rate(50.0)
         s.player.play()

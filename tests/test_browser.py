@@ -130,8 +130,8 @@ def session(app: App) -> Any:
 
 def readout(page: Page, name: str) -> str:
     """The value shown in the readouts table for ``name``."""
-    text = page.inner_text("body")
-    m = re.search(rf"^{re.escape(name)}\s+(\S+)\s*$", text, flags=re.MULTILINE)
+    text = page.inner_text("body")  # table rows: cells separated by tabs, two name / value pairs a row
+    m = re.search(rf"(?:^|\t){re.escape(name)}\t+(\S+)[ \t]*(?:\t|$)", text, flags=re.MULTILINE)
     assert m, f"no readout {name!r} on the page"
     return m.group(1)
 
@@ -151,6 +151,13 @@ def set_number(page: Page, label: str, value: float, nth: int = 0) -> None:
     box.click()
     box.fill(str(value))
     box.press("Enter")
+
+
+def open_folder(page: Page, label: str, inside: str) -> None:
+    """Expand the GUI folder ``label`` (collapsed by default) unless ``inside``, a label in it, shows."""
+    if not page.get_by_text(inside, exact=True).first.is_visible():
+        page.get_by_text(label, exact=True).first.click()
+        page.get_by_text(inside, exact=True).first.wait_for(state="visible", timeout=10_000)
 
 
 def canvas_shot(page: Page, path: Path) -> np.ndarray:
@@ -234,6 +241,7 @@ def test_dragging_the_obstacle_gizmo_replans_around_it(page: Page, served: App) 
 
 def test_the_x_slider_moves_the_obstacle_and_its_gizmo(page: Page, served: App) -> None:
     s = session(served)
+    open_folder(page, "Obstacles", "Each obstacle")
     set_number(page, "x", 2.5)
     wait_for(lambda: s.scenario.obstacles[0].center[0] == pytest.approx(2.5), what="x reaching the server")
     wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the replan")
@@ -270,7 +278,7 @@ def test_dynamic_mode_plays_the_robot_and_fills_the_table(page: Page, served: Ap
     s = session(served)
     s.replace(load_scenario("paper-dynamic"), reframe=True)
     wait_for(lambda: s.latest is not None and s.latest.done and s.latest.scenario.name == "paper-dynamic", what="plan")
-    page.get_by_text("Dynamic", exact=True).click()  # open the folder
+    open_folder(page, "Dynamic", "Reset run")
     page.get_by_role("button", name="Play", exact=True).last.click()
     wait_for(lambda: s.player.simulator is not None and s.player.simulator.time >= 3, what="the robot to move")
     wait_for(lambda: "initial E" in page.inner_text("body"), what="the table")
