@@ -296,9 +296,13 @@ class SceneView:
                     section_size=step * 5,
                     position=((b.xmin + b.xmax) / 2, (b.ymin + b.ymax) / 2, -0.002 * b.size),
                 )
-                self.scene.add_label("/axes/origin", f"({b.xmin:g}, {b.ymin:g})", position=(b.xmin, b.ymin, 0.0))
-                self.scene.add_label("/axes/xmax", f"x = {b.xmax:g}", position=(b.xmax, b.ymin, 0.0))
-                self.scene.add_label("/axes/ymax", f"y = {b.ymax:g}", position=(b.xmin, b.ymax, 0.0))
+                # Just outside the map, so a label never covers a gizmo's arrow at a corner.
+                off = 0.04 * b.size
+                self.scene.add_label(
+                    "/axes/origin", f"({b.xmin:g}, {b.ymin:g})", position=(b.xmin - off, b.ymin - off, 0.0)
+                )
+                self.scene.add_label("/axes/xmax", f"x = {b.xmax:g}", position=(b.xmax, b.ymin - off, 0.0))
+                self.scene.add_label("/axes/ymax", f"y = {b.ymax:g}", position=(b.xmin - off, b.ymax, 0.0))
                 self._height_axis(field)
             okey = (tuple(sc.obstacles), b, field.T, field.settings.circle_form)
             if self._obstacles_key != okey:
@@ -469,7 +473,7 @@ class SceneView:
 #: The control panel's width in pixels (viser's "large" panel), kept clear when framing the map.
 PANEL_PX = 400
 #: The floating View panel (colour bar, legend, camera buttons) at the canvas's bottom left: width, height.
-VIEW_PANEL_PX = (390, 150)
+VIEW_PANEL_PX = (400, 195)
 #: The camera looks down at this angle above the horizon: steep enough that a peak seldom hides the path.
 ELEVATION = math.radians(55)
 #: The top-down (2-D) view: straight down, but not exactly, so "up" on screen stays +y.
@@ -529,7 +533,7 @@ def camera_pose(
             px[:, 0].min() >= margin
             and px[:, 0].max() <= free - margin
             and px[:, 1].min() >= margin
-            and px[:, 1].max() <= height - max(margin, VIEW_PANEL_PX[1] + 16)  # clear of the View panel
+            and px[:, 1].max() <= height - max(margin, VIEW_PANEL_PX[1] + 45)  # clear of the View panel
         )
         return ok, shift
 

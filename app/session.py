@@ -62,6 +62,8 @@ COMPARE: dict[str, Planner] = {
 HISTORY_LIMIT = 50
 #: Edits from one control closer together than this (a slider or gizmo being dragged) undo as one step.
 UNDO_COALESCE_S = 1.0
+#: The energy chart's height: with the readouts above it, in view at 1280 x 800.
+CHART_PX = 112
 #: Points the energy chart keeps across the session's runs (the oldest drop off).
 CHART_POINTS = 2000
 HELP_FILE = Path(__file__).resolve().parent.parent / "static" / "help.md"
@@ -362,6 +364,10 @@ class Session:
                 hint="Frame the map, look straight down, or download the 3-D view as a PNG at its size on screen",
             )
             view.on_click(self._on_view_group)
+            files = gui.add_button_group(
+                "Save", ("scenario", "path CSV", "path JSON"), hint="Download the scenario or the path as a file"
+            )
+            files.on_click(self._on_save_group)
         self.view_panel.float(x=12, y=-12, width=VIEW_PANEL_PX[0], height=VIEW_PANEL_PX[1])
         with gui.add_folder("Scenario"):
             names = preset_names()
@@ -375,8 +381,6 @@ class Session:
             self.scenario_md = gui.add_markdown("")
             history = gui.add_button_group("Edits", ("Undo", "Redo", "Reset"), hint="Undo / redo scenario edits")
             history.on_click(self._on_history)
-            files = gui.add_button_group("Save", ("scenario", "path CSV", "path JSON"), hint="Download as a file")
-            files.on_click(self._on_save_group)
             self.upload = gui.add_upload_button(
                 "Load scenario", mime_type="application/json", hint="Upload a scenario JSON file (see fds schema)"
             )
@@ -406,12 +410,12 @@ class Session:
                 ),
                 scales={"x": {"time": False}},
                 axes=(
-                    {"label": "iteration (this session's runs, newest right)", "size": 34, "labelSize": 14},
+                    {"label": "iteration (all runs, newest right)", "size": 34, "labelSize": 14},
                     {"label": "energy", "size": 46, "labelSize": 14},
                 ),
                 legend={"live": False},
-                padding=(14, 16, 0, 0),
-                aspect=2.6,
+                padding=(12, 16, 0, 0),
+                height=CHART_PX,
             )
         with gui.add_folder("Obstacles", expand_by_default=False):
             row = gui.add_button_group("Add", ("circle", "rectangle", "polygon"))
@@ -926,7 +930,12 @@ class Session:
         except Exception as e:  # the tab went away or never answered
             self._show_error(f"the view could not be rendered ({type(e).__name__})")
             return
-        body = iio.imwrite("<bytes>", np.asarray(img), extension=".png")
+        img = np.asarray(img)
+        if img.shape[:2] != (h, w):  # the browser renders below its canvas's size while frames are slow
+            rows = np.minimum((np.arange(h) * img.shape[0]) // h, img.shape[0] - 1)
+            cols = np.minimum((np.arange(w) * img.shape[1]) // w, img.shape[1] - 1)
+            img = img[rows][:, cols]
+        body = iio.imwrite("<bytes>", img, extension=".png")
         self.client.send_file_download(f"{self._file_stem()}-view.png", bytes(body), save_immediately=True)
 
     # -- messages --------------------------------------------------------------------
