@@ -308,15 +308,17 @@ def draw_static_figures(
         ax.fill(o[:, 0], o[:, 1], color="0.6")
     ax.plot(*sc.start, "go")
     ax.plot(*sc.goal, "r*", ms=12)
-    ax.set(title="(a) the obstacle", xlim=(0, 10), ylim=(0, 10), aspect="equal")
+    ax.set(title="(a) the obstacle", xlim=(0, 10), ylim=(0, 10), aspect="equal", xlabel="x", ylabel="y")
     ax = fig.add_subplot(1, 3, 2, projection="3d")
-    ax.plot_surface(X, Y, G, cmap="viridis", linewidth=0)
-    ax.set(title=f"(b) collision energy g, T = {field_default.T:g}")
+    surf = ax.plot_surface(X, Y, G, cmap="viridis", linewidth=0)
+    ax.set(title=f"(b) collision energy g, T = {field_default.T:g}", xlabel="x", ylabel="y", zlabel="g")
+    fig.colorbar(surf, ax=ax, shrink=0.6, pad=0.1, label="collision energy g")
     lit_field = EnergyField(sc, PlannerSettings.paper(T=lit_T))
     _, _, GL = lit_field.field_grid(160, 160)
     ax = fig.add_subplot(1, 3, 3, projection="3d")
-    ax.plot_surface(X, Y, GL, cmap="viridis", linewidth=0)
-    ax.set(title=f"(c) literal eq. (3), T = {lit_T:g}")
+    surf = ax.plot_surface(X, Y, GL, cmap="viridis", linewidth=0)
+    ax.set(title=f"(c) literal eq. (3), T = {lit_T:g}", xlabel="x", ylabel="y", zlabel="g")
+    fig.colorbar(surf, ax=ax, shrink=0.6, pad=0.1, label="collision energy g")
     fig.tight_layout()
     fig.savefig(out / "fig2_field.png", dpi=90)
     plt.close(fig)
@@ -328,13 +330,19 @@ def draw_static_figures(
             r = readings[reading][key]
             f = field_default if reading == "default" else lit_field
             _, _, Gr = f.field_grid(160, 160)
-            ax.contourf(X, Y, Gr, 20, cmap="viridis")
+            filled = ax.contourf(X, Y, Gr, 20, cmap="viridis")
+            fig.colorbar(filled, ax=ax, shrink=0.85, label="collision energy g")
             for ob in sc.obstacles:
                 o = _obstacle_outline(ob)
                 ax.plot(o[:, 0], o[:, 1], "w-", lw=1.5)
             ax.plot(r.initial_path[:, 0], r.initial_path[:, 1], "w--", lw=1, label="initial")
             ax.plot(r.path[:, 0], r.path[:, 1], "r.-", ms=4, label="final")
-            ax.set(title=f"{reading}: {LABELS[key]}, {r.iterations} it., E = {r.final_energy:.3f}", aspect="equal")
+            ax.set(
+                title=f"{reading}: {LABELS[key]}, {r.iterations} it., E = {r.final_energy:.3f}",
+                aspect="equal",
+                xlabel="x",
+                ylabel="y",
+            )
             ax.legend(loc="upper left", fontsize=8)
         fig.tight_layout()
         name = f"fig{num}_{key}.png"
@@ -536,13 +544,25 @@ def draw_dynamic_figures(out: Path, sc: Scenario, r: Any, crossing: int) -> list
     trail = np.array([sc.start] + [st.robot for st in steps])
     for ax, k in zip(axes, picks, strict=False):
         st = steps[k - 1]
-        ob = obstacle_at(sc.obstacles[0], k - 1.0)
+        # Where the obstacle was at each earlier step, fading with age, so the robot's trail is read
+        # against the disc of its own time, not against where the disc is now.
+        for j in range(k):
+            past = _obstacle_outline(obstacle_at(sc.obstacles[0], float(j)))
+            ax.plot(past[:, 0], past[:, 1], color="0.45", lw=0.8, alpha=0.12 + 0.5 * j / max(k, 1))
+        ob = obstacle_at(sc.obstacles[0], float(k))  # where it is after step k, as the step records it
         o = _obstacle_outline(ob)
-        ax.fill(o[:, 0], o[:, 1], color="0.6")
+        ax.fill(o[:, 0], o[:, 1], color="0.6", alpha=0.45, zorder=1, label="obstacle now (faded: before)")
         path = np.array(st.path)
-        ax.plot(path[:, 0], path[:, 1], "r.-", ms=3, label="plan")
-        ax.plot(trail[: k + 1, 0], trail[: k + 1, 1], "b-", lw=2, label="robot so far")
-        ax.set(title=f"step {k}: {st.iterations} iterations", xlim=(0, 2), ylim=(0, 2), aspect="equal")
+        ax.plot(path[:, 0], path[:, 1], "r.-", ms=3, label="plan", zorder=3)
+        ax.plot(trail[: k + 1, 0], trail[: k + 1, 1], "b-", lw=2, label="robot so far", zorder=4)
+        ax.set(
+            title=f"step {k}: {st.iterations} iterations",
+            xlim=(0, 2),
+            ylim=(0, 2),
+            aspect="equal",
+            xlabel="x",
+            ylabel="y",
+        )
         ax.legend(loc="upper left", fontsize=7)
     ax = axes[-1]
     first = np.array(steps[0].path)
@@ -551,7 +571,7 @@ def draw_dynamic_figures(out: Path, sc: Scenario, r: Any, crossing: int) -> list
     start_centre = _reference_centre(sc.obstacles[0])
     centres = np.array([start_centre] + [st.obstacle_centers[0] for st in steps], dtype=np.float64)
     ax.plot(centres[:, 0], centres[:, 1], "o", color="0.6", ms=3, label="obstacle centre")
-    ax.set(title="final vs initial path", xlim=(0, 2), ylim=(0, 2), aspect="equal")
+    ax.set(title="final vs initial path", xlim=(0, 2), ylim=(0, 2), aspect="equal", xlabel="x", ylabel="y")
     ax.legend(loc="upper left", fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "fig6_dynamic.png", dpi=90)
