@@ -12,7 +12,6 @@ viser scene API (``client.scene``); nothing flows back.
 
 from __future__ import annotations
 
-import itertools
 import math
 import threading
 import time
@@ -93,9 +92,15 @@ def height_scale(field: EnergyField) -> float:
     return HEIGHT_FRACTION * field.bounds.size
 
 
-def surface_mesh(field: EnergyField) -> trimesh.Trimesh:
+def surface_grid(field: EnergyField) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The energy at the surface mesh's vertices: (X, Y, G), each (ny + 1, nx + 1)."""
     nx, ny = surface_resolution(field)
-    X, Y, G = field.field_grid(nx + 1, ny + 1)
+    return field.field_grid(nx + 1, ny + 1)
+
+
+def surface_mesh(field: EnergyField, grid: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> trimesh.Trimesh:
+    nx, ny = surface_resolution(field)
+    X, Y, G = grid if grid is not None else surface_grid(field)
     z = G * height_scale(field)
     verts = np.stack([X.ravel(), Y.ravel(), z.ravel()], axis=1)
     idx = np.arange((nx + 1) * (ny + 1)).reshape(ny + 1, nx + 1)
@@ -128,10 +133,9 @@ def _with_skirt(
 
 
 def surface_height(field: EnergyField, points: np.ndarray) -> np.ndarray:
-    """The drawn surface's height at ``points`` (n, 2): the mesh's own bilinear interpolation of its grid,
-    which can stand above the true ``g`` between grid points."""
-    nx, ny = surface_resolution(field)
-    X, Y, G = field.field_grid(nx + 1, ny + 1)
+    """The drawn surface's height at ``points`` (n, 2): the mesh's own interpolation of its grid, which can
+    stand above the true ``g`` between grid points."""
+    X, Y, G = surface_grid(field)
     return _grid_height(X, Y, G, points) * height_scale(field)
 
 
@@ -150,13 +154,14 @@ def _grid_height(X: np.ndarray, Y: np.ndarray, G: np.ndarray, points: np.ndarray
 
 
 def densify(poly: np.ndarray, spacing: float) -> np.ndarray:
-    """A closed polyline with extra points so no piece is longer than ``spacing``."""
-    out = [poly[:1]]
-    for a, b in itertools.pairwise(poly):
-        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / spacing))
-        t = np.linspace(0.0, 1.0, n + 1)[1:, None]
-        out.append(a + t * (b - a))
-    return np.concatenate(out)
+    """A polyline with extra points so no piece is longer than ``spacing`` (its own points kept)."""
+    poly = np.asarray(poly, dtype=np.float64)
+    seg = np.diff(poly, axis=0)
+    n = np.maximum(1, np.ceil(np.linalg.norm(seg, axis=1) / spacing).astype(int))
+    idx = np.repeat(np.arange(len(seg)), n)
+    first = np.repeat(np.cumsum(n) - n, n)
+    t = (np.arange(int(n.sum())) - first) / np.repeat(n, n)
+    return np.vstack([poly[idx] + t[:, None] * seg[idx], poly[-1:]])
 
 
 def rgb_hex(rgb: tuple[int, ...]) -> str:
@@ -217,21 +222,34 @@ def outline(ob: Any, segments: int = 64) -> np.ndarray:
     return np.vstack([v, v[:1]])
 
 
-def _grid_at(field: EnergyField, points: np.ndarray) -> np.ndarray:
-    nx, ny = surface_resolution(field)
-    X, Y, G = field.field_grid(nx + 1, ny + 1)
-    return _grid_height(X, Y, G, points)
+Grid = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
-def outline_points(field: EnergyField, ob: Any) -> np.ndarray:
+def outline_points(field: EnergyField, ob: Any, grid: Grid | None = None) -> np.ndarray:
     """An obstacle's true outline in 3-D, riding just above the drawn surface wherever it is, whatever T is
-    (so a thin wall or a steep rim never hides its outline inside the mesh)."""
+    (so a thin wall or a steep rim never hides its outline inside the mesh).  ``grid``: the drawn surface's
+    :func:`surface_grid` (default: computed here)."""
+    return outlines_3d(field, [ob], grid if grid is not None else surface_grid(field))[0]
+
+
+def outlines_3d(field: EnergyField, obstacles: Any, grid: Grid | None) -> list[np.ndarray]:
+    """Every outline, densified to half a surface cell, lifted above the true energy and (given the drawn
+    surface's ``grid``) above the mesh too: one energy evaluation for all of them."""
     nx, ny = surface_resolution(field)
     b = field.bounds
-    o = densify(outline(ob), min(b.width / nx, b.height / ny) / 2)
-    X, Y, G = field.field_grid(nx + 1, ny + 1)
-    g = np.maximum(field.node_energy(o), _grid_height(X, Y, G, o))
-    return np.concatenate([o, (g * height_scale(field) + 0.006 * b.size)[:, None]], axis=1)
+    polys = [densify(outline(ob), min(b.width / nx, b.height / ny) / 2) for ob in obstacles]
+    if not polys:
+        return []
+    pts = np.concatenate(polys)
+    g = field.node_energy(pts)
+    if grid is not None:
+        g = np.maximum(g, _grid_height(*grid, pts))
+    z = g * height_scale(field) + 0.006 * b.size
+    out, k = [], 0
+    for poly in polys:
+        out.append(np.concatenate([poly, z[k : k + len(poly), None]], axis=1))
+        k += len(poly)
+    return out
 
 
 def obstacle_center(ob: Any) -> tuple[float, float]:
@@ -277,6 +295,9 @@ class SceneView:
         self._initial_key: np.ndarray | None = None
         self._field: EnergyField | None = None
         self.velocity_points: np.ndarray | None = None
+        self._grid: Grid | None = None  # the drawn surface's grid (for _surface_key)
+        self._outline_handles: dict[int, tuple[Any, np.ndarray]] = {}
+        self._markers_key: Any = None
         self.frames_sent = 0
 
     # -- the map ------------------------------------------------------------------
@@ -304,23 +325,42 @@ class SceneView:
                 self.scene.add_label("/axes/xmax", f"x = {b.xmax:g}", position=(b.xmax, b.ymin - off, 0.0))
                 self.scene.add_label("/axes/ymax", f"y = {b.ymax:g}", position=(b.xmin - off, b.ymax, 0.0))
                 self._height_axis(field)
-            okey = (tuple(sc.obstacles), b, field.T, field.settings.circle_form)
+            self._update_surface(field, force_surface)
+            # On the drawn surface's own grid once it shows this field; until then (a drag between surface
+            # updates) on the true energy, and again when the surface catches up.
+            grid = self._grid if self._surface_key == self._field_key(field) else None
+            okey = (tuple(sc.obstacles), b, field.T, field.settings.circle_form, id(grid))
             if self._obstacles_key != okey:
                 self._obstacles_key = okey
-                self.scene.remove_by_name("/obstacles")
-                for i, ob in enumerate(sc.obstacles):
-                    self.scene.add_line_segments(
-                        f"/obstacles/{i}",
-                        polyline_segments(outline_points(field, ob)),
-                        colors=OBSTACLE_RGB,
-                        thickness=0.008 * b.size,
-                    )
+                self._draw_outlines(sc, field, grid)
             r = 0.015 * b.size
             ends = np.array([sc.start, sc.goal], dtype=np.float64)
             z = np.maximum(field.node_energy(ends) * height_scale(field), 0.0) + r  # on the surface, as the path
-            self.scene.add_icosphere("/markers/start", radius=r, color=START_RGB, position=(*sc.start, float(z[0])))
-            self.scene.add_icosphere("/markers/goal", radius=r, color=GOAL_RGB, position=(*sc.goal, float(z[1])))
-            self._update_surface(field, force_surface)
+            mkey = (tuple(sc.start), tuple(sc.goal), r, float(z[0]), float(z[1]))
+            if self._markers_key != mkey:  # only when they move: re-adding costs as much as the path
+                self._markers_key = mkey
+                start = (*sc.start, float(z[0]))
+                goal = (*sc.goal, float(z[1]))
+                self.scene.add_icosphere("/markers/start", radius=r, color=START_RGB, position=start)
+                self.scene.add_icosphere("/markers/goal", radius=r, color=GOAL_RGB, position=goal)
+
+    def _draw_outlines(self, sc: Scenario, field: EnergyField, grid: Grid | None) -> None:
+        """Send only the outlines that moved (by more than a thousandth of the map) since last drawn."""
+        b = field.bounds
+        for i, pts in enumerate(outlines_3d(field, sc.obstacles, grid)):
+            old = self._outline_handles.get(i)
+            if old is not None and old[1].shape == pts.shape:
+                if np.abs(old[1] - pts).max() < 1e-3 * b.size:
+                    continue
+                old[0].points = polyline_segments(pts)
+                self._outline_handles[i] = (old[0], pts)
+                continue
+            handle = self.scene.add_line_segments(
+                f"/obstacles/{i}", polyline_segments(pts), colors=OBSTACLE_RGB, thickness=0.008 * b.size
+            )
+            self._outline_handles[i] = (handle, pts)
+        for i in [k for k in self._outline_handles if k >= len(sc.obstacles)]:
+            self._outline_handles.pop(i)[0].remove()
 
     def _height_axis(self, field: EnergyField) -> None:
         """A vertical scale at the map's far corner: the landscape's height in units of g."""
@@ -338,12 +378,17 @@ class SceneView:
     def flush_surface(self) -> None:
         """Send a surface held back by the rate limit (call when a drag ends or a run finishes)."""
         with self._lock:
-            if self._surface_pending is not None:
-                self._update_surface(self._surface_pending, force=True)
+            pending = self._surface_pending
+        if pending is not None:
+            self.show_scenario(pending.scenario, pending, force_surface=True)
+
+    @staticmethod
+    def _field_key(field: EnergyField) -> Any:
+        s = field.settings
+        return (tuple(field.scenario.obstacles), field.bounds, field.T, s.circle_form, s.second_layer, s.energy_units)
 
     def _update_surface(self, field: EnergyField, force: bool) -> None:
-        s = field.settings
-        key = (tuple(field.scenario.obstacles), field.bounds, field.T, s.circle_form, s.second_layer, s.energy_units)
+        key = self._field_key(field)
         if key == self._surface_key:
             self._surface_pending = None
             return
@@ -351,7 +396,10 @@ class SceneView:
         if not force and now - self._surface_sent < SURFACE_MIN_INTERVAL:
             self._surface_pending = field
             return
-        self.scene.add_mesh_trimesh("/surface", surface_mesh(field), cast_shadow=False, receive_shadow=False)
+        self._grid = surface_grid(field)
+        self.scene.add_mesh_trimesh(
+            "/surface", surface_mesh(field, self._grid), cast_shadow=False, receive_shadow=False
+        )
         self._surface_key = key
         self._surface_sent = now
         self._surface_pending = None
@@ -421,7 +469,10 @@ class SceneView:
             xy = np.stack([np.array(starts), np.array(ends)], axis=1)  # (k, 2, 2)
             flat = xy.reshape(-1, 2)
             lift = 0.03 * b.size
-            top = np.maximum(field.node_energy(flat), _grid_at(field, flat)) * height_scale(field) + lift
+            g = field.node_energy(flat)
+            if self._grid is not None and self._surface_key == self._field_key(field):
+                g = np.maximum(g, _grid_height(*self._grid, flat))
+            top = g * height_scale(field) + lift
             # Level arrows, each above the highest point of the landscape under both its ends.
             z = np.maximum(top[0::2], top[1::2])
             pts = np.concatenate([xy, np.repeat(z[:, None, None], 2, axis=1)], axis=2)
