@@ -148,8 +148,7 @@ def number_input(page: Page, label: str, nth: int = 0) -> Any:
 
 def set_number(page: Page, label: str, value: float, nth: int = 0) -> None:
     box = number_input(page, label, nth)
-    box.click()
-    box.fill(str(value))
+    box.fill(str(value))  # focuses the box itself: a folder still sliding open cannot take the click
     box.press("Enter")
 
 
