@@ -69,6 +69,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from .search import plan
 
     sc = scenario_from_args(args)
+    if args.out is not None:
+        from .export import check_out
+
+        try:
+            check_out(args.out)  # a bad name fails before the plan, not after
+        except ValueError as e:
+            raise UsageError(str(e)) from None
     if args.planner in PLANNER_NAMES[3:]:
         return _plan_peer(args, sc)
     if args.budget is not None or args.seed is not None:
@@ -79,6 +86,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         result = gradient_plan(sc)
     else:
         result = reference_plan(sc) if args.planner == "reference" else plan(sc)
+    _write_out(args, sc, result)
     if args.json:
         print(json.dumps({"scenario": sc.name, **result.summary()}))
         return 0
@@ -98,6 +106,18 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _write_out(args: argparse.Namespace, sc: Scenario, result: Any) -> None:
+    """``--out path.csv|path.json``: the plan's path (and, in JSON, its figures) to a file."""
+    if args.out is None:
+        return
+    from .export import write_path
+
+    try:
+        write_path(args.out, {"scenario": sc.name, **result.summary()})
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+
 def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
     from . import peers
 
@@ -110,6 +130,7 @@ def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
     if not peers.available():
         raise UsageError(f"--planner {args.planner}: {peers.INSTALL_HINT}")
     result = peers.ompl_plan(sc, args.planner, budget=budget, seed=seed)
+    _write_out(args, sc, result)
     if args.json:
         print(json.dumps({"scenario": sc.name, **result.summary()}))
         return 0
@@ -308,6 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_serve)
     p = sub.add_parser("plan", help="plan once, headless")
     _add_plan_flags(p)
+    p.add_argument("--out", help="also write the path to this file: .csv (i,x,y) or .json (with the figures)")
     p.set_defaults(func=cmd_plan)
     p = sub.add_parser("simulate", help="the dynamic run: obstacles move, the robot advances and replans")
     p.add_argument("scenario", help="a preset name (e.g. paper-dynamic) or a scenario JSON file")

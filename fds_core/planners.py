@@ -82,12 +82,13 @@ def _ompl_iterate(name: str) -> Iterate:
 
 _ENERGY: list[PlannerSpec] = [
     PlannerSpec("fds", "FDS", (255, 150, 40), _fds),  # the visualiser's own path colour
-    PlannerSpec("reference", "reference (literal loop)", (40, 110, 255), _reference),
-    PlannerSpec("gradient", "gradient descent", (0, 230, 255), _gradient),
+    # Cyan and magenta: apart from the robot's blue and its trail's light blue in Dynamic mode.
+    PlannerSpec("reference", "reference (literal loop)", (0, 230, 230), _reference),
+    PlannerSpec("gradient", "gradient descent", (255, 60, 200), _gradient),
 ]
 #: Apart from FDS's orange, the obstacles' red, the markers and the surface's colour map.
 _OMPL_COLORS = {
-    "rrtconnect": (255, 0, 200),
+    "rrtconnect": (150, 90, 255),
     "rrtstar": (255, 255, 255),
     "bitstar": (25, 25, 25),
     "prmstar": (140, 70, 20),
