@@ -23,6 +23,7 @@ import time
 import warnings
 from typing import Any
 
+from fds_core import backend
 from fds_core.scenario import MAX_FILE_BYTES, Scenario
 
 from .session import Session, _safe_name
@@ -247,7 +248,7 @@ def serve(scenario: Scenario, host: str | None = None, port: int | None = None) 
             f"fds: warning: listening on all interfaces ({host}); anyone who can reach this machine can use it",
             file=sys.stderr,
         )
-    print(f"FDS Planner: {scenario.name} at {app.url}  (Ctrl-C to stop)", flush=True)
+    print(f"FDS Planner: {scenario.name} at {app.url}  (planner: {backend.name()}; Ctrl-C to stop)", flush=True)
     stop = threading.Event()
 
     def on_signal(signum: int, frame: Any) -> None:

@@ -54,13 +54,20 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    from . import backend
     from .reference import reference_plan
     from .search import plan
 
     sc = scenario_from_args(args)
-    result = reference_plan(sc) if args.planner == "reference" else plan(sc)
+
+    def run(s: Scenario, cancel: Callable[[], bool] | None, seen: Callable[[Any], None] | None) -> Any:
+        return reference_plan(s) if args.planner == "reference" else plan(s, cancel=cancel, on_iteration=seen)
+
+    # numpy or the compiled kernel, whichever costs this one run less (fds_core.backend); elapsed_ms is
+    # the plan alone, load_ms everything before it (start-up, kernel loading)
+    result, engine, load_ms = backend.plan_once(sc, run)
     if args.json:
-        print(json.dumps({"scenario": sc.name, **result.summary()}))
+        print(json.dumps({"scenario": sc.name, **result.summary(), "load_ms": load_ms, "backend": engine}))
         return 0
     p = sc.planner
     mode = f"fixed step λ = {result.step:g}" if p.step_mode == "fixed" else f"variable step l̂ = max(G)·{result.l0:g}"
@@ -74,7 +81,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     )
     print(f"  path length    {result.path_length:.4f}")
     print(f"  min clearance  {result.min_clearance:.4f} ({clear})")
-    print(f"  planning time  {result.elapsed_ms:.1f} ms")
+    print(f"  planning time  {result.elapsed_ms:.1f} ms ({engine}), after {load_ms:.0f} ms of start-up")
     return 0
 
 

@@ -64,13 +64,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import backend as _backend
 from .geometry import Array
 
 if TYPE_CHECKING:
     from .energy import EnergyField
 
 numba: Any = None
-try:  # numba is optional: the `fast` extra
+try:  # numba is optional: the `fast` extra; fds_core.backend says when a process imports it
+    if not _backend.numba_wanted():
+        raise ImportError("numba not wanted yet")
     import numba as _numba
     from numba import types
     from numba.extending import intrinsic
@@ -89,8 +92,9 @@ try:  # numba is optional: the `fast` extra
 except ImportError:  # pragma: no cover - exercised when numba is absent
     HAVE_NUMBA = False
 
+#: The compiled kernel is on; until fds_core.backend loads it, a placeholder whose truth loads it.
 #: ``FDS_KERNEL=numpy`` forces the numpy fallback even with numba installed.
-ENABLED = HAVE_NUMBA and os.environ.get("FDS_KERNEL", "").lower() != "numpy"
+ENABLED: bool = _backend.enabled_flag(HAVE_NUMBA)
 
 FORMS = {"boundary": 0, "literal": 1, "squared": 2}
 MODES = {"line": 0, "mean": 1, "sum": 2}

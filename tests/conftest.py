@@ -12,7 +12,12 @@ from typing import Any
 
 from hypothesis import HealthCheck, settings
 
+from fds_core import backend
 from fds_core.scenario import Scenario
+
+# The tests plan with the compiled kernel wherever numba is installed, as a long-lived process does
+# (fds_core.backend defers it until a planner asks; test_fast flips kernel.ENABLED for the numpy side).
+backend.load()
 
 # Property tests: modest by default; FDS_HYPOTHESIS_PROFILE=stress runs many more examples.
 settings.register_profile("fds", max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])

@@ -1,0 +1,288 @@
+"""Which engine runs the planner — numba's compiled kernel or numpy — and when the kernel loads.
+
+Both engines take the same decisions (``tests/test_fast.py`` runs them side by side); they differ in cost.
+The kernel plans 25–140× faster, but a process pays to get it: importing numba (~0.2 s) and loading the
+compiled functions from numba's cache (~0.3–0.5 s; ~12 s to compile them the first time).  A one-off
+``fds plan paper-static`` plans in ~40 ms with numpy, so for it the kernel costs ten times what it saves.
+
+So :mod:`fds_core.kernel` does not import numba when ``fds_core`` is imported.  Its ``ENABLED`` flag starts
+as a placeholder that loads the kernel the first time a planner asks (``if kernel.ENABLED:``); a process
+that plans many times (the visualiser, ``fds bench``, a library user's loop) gets the kernel as before, and
+one that never plans (``fds presets``, ``fds schema``) never imports numba.  The ``fds plan`` command asks
+:func:`prepare` first, which chooses by the size of the problem (see :func:`choose`).
+
+``FDS_KERNEL`` (environment): ``numpy`` never loads the kernel; ``numba`` loads it with ``fds_core``;
+unset or ``auto``, as above.
+
+Loading swaps the kernel module's contents for a fresh execution of ``kernel.py`` with numba imported
+(one dict update under the GIL: a planner thread sees the old flag or the new kernel, never a mixture).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, cast
+
+if TYPE_CHECKING:
+    from .scenario import Scenario
+
+_T_IMPORT = time.perf_counter()
+_KERNEL = "fds_core.kernel"
+
+#: What loading the kernel from numba's cache costs a process, in seconds (import and load; measured on
+#: this project's 2-core machine: 0.5–0.7 s), and what compiling it costs when there is no cache yet.
+LOAD_SECONDS = 0.6
+COMPILE_SECONDS = 12.0
+#: The numpy planner's cost per iteration, in ms: a constant plus a term per (node, segment sample,
+#: obstacle neuron) — fitted on the same machine (0.45–25 ms per iteration over 20–400 nodes, 1–150
+#: neurons; within 20 %).
+NUMPY_MS_PER_ITERATION = 0.40
+NUMPY_MS_PER_NEURON_SAMPLE = 0.00038
+#: A plan whose first this-many iterations would cost numpy more than loading the kernel goes to the
+#: kernel at once (few plans converge sooner).
+MIN_ITERATIONS = 30
+
+
+def policy() -> str:
+    """``FDS_KERNEL``: ``numba``, ``numpy`` or ``auto`` (unset or anything else)."""
+    v = os.environ.get("FDS_KERNEL", "").strip().lower()
+    return v if v in ("numba", "numpy") else "auto"
+
+
+def installed() -> bool:
+    """Whether numba can be imported (without importing it)."""
+    try:
+        return importlib.util.find_spec("numba") is not None
+    except (ImportError, ValueError):  # pragma: no cover - a broken installation
+        return False
+
+
+class _Lock:
+    lock = threading.RLock()
+    loading = False  # True while kernel.py runs again, with numba, inside load()
+    load_seconds: float | None = None  # what load() took, once it has run
+
+
+def numba_wanted() -> bool:
+    """For kernel.py's import block: import numba now?"""
+    if policy() == "numpy":
+        return False
+    return _Lock.loading or policy() == "numba"
+
+
+class _Deferred:
+    """``kernel.ENABLED`` until the kernel has been loaded or declined: its truth loads it."""
+
+    def __bool__(self) -> bool:
+        return load() is not None
+
+    def __repr__(self) -> str:
+        return "<kernel not loaded yet: loads when a planner asks>"
+
+
+def enabled_flag(have_numba: bool) -> bool:
+    """For kernel.py's ``ENABLED`` line: the compiled kernel is on, off, or loads when first asked."""
+    if have_numba:
+        return policy() != "numpy"
+    if policy() == "auto" and not _Lock.loading and installed():
+        return cast(bool, _Deferred())
+    return False
+
+
+def _kernel() -> ModuleType:
+    mod = sys.modules.get(_KERNEL)
+    if mod is None:
+        import importlib
+
+        mod = importlib.import_module(_KERNEL)
+    return mod
+
+
+def loaded() -> bool:
+    """Whether this process plans with the compiled kernel now (without loading it)."""
+    mod = sys.modules.get(_KERNEL)
+    return mod is not None and mod.__dict__.get("ENABLED") is True
+
+
+def name() -> str:
+    """``numba`` or ``numpy``: the engine this process plans with, or will once a planner asks."""
+    mod = sys.modules.get(_KERNEL)
+    flag = mod.__dict__.get("ENABLED") if mod is not None else None
+    if isinstance(flag, _Deferred) or flag is None:
+        return "numba" if policy() != "numpy" and installed() else "numpy"
+    return "numba" if flag else "numpy"
+
+
+def load() -> float | None:
+    """Load the compiled kernel (import numba, load or compile every function); the seconds it took.
+
+    ``None`` when this process plans with numpy: numba missing, ``FDS_KERNEL=numpy``, or numpy chosen
+    before (:func:`use_numpy`).  Once per process; thread-safe (a second caller waits for the first).
+    """
+    mod = _kernel()
+    with _Lock.lock:
+        flag = mod.__dict__.get("ENABLED")
+        if flag is True:
+            if _Lock.load_seconds is None:
+                t0 = time.perf_counter()
+                mod.warm_up()
+                _Lock.load_seconds = time.perf_counter() - t0
+            return _Lock.load_seconds
+        if not isinstance(flag, _Deferred):
+            return None
+        t0 = time.perf_counter()
+        _Lock.loading = True
+        try:
+            spec = mod.__spec__
+            assert spec is not None and spec.loader is not None
+            fresh = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(fresh)
+        except ImportError:  # numba is there but does not import: plan with numpy
+            mod.__dict__["ENABLED"] = False
+            return None
+        finally:
+            _Lock.loading = False
+        if not fresh.ENABLED:  # pragma: no cover - FDS_KERNEL changed meanwhile
+            mod.__dict__["ENABLED"] = False
+            return None
+        fresh.warm_up()  # load every function from numba's cache (or compile them) now, not in a plan
+        mod.__dict__.update({k: v for k, v in fresh.__dict__.items() if k not in ("__spec__", "__loader__")})
+        _Lock.load_seconds = time.perf_counter() - t0
+        return _Lock.load_seconds
+
+
+def use_numpy() -> None:
+    """Plan with numpy in this process from now on (the kernel is not loaded)."""
+    mod = _kernel()
+    with _Lock.lock:
+        if not isinstance(mod.__dict__.get("ENABLED"), _Deferred):
+            return
+        mod.__dict__["ENABLED"] = False
+
+
+def cache_present() -> bool:
+    """Whether numba's cache holds the kernel already (index files where numba looks for them)."""
+    spec = importlib.util.find_spec(_KERNEL)
+    if spec is None or spec.origin is None:  # pragma: no cover
+        return False
+    src = spec.origin
+    dirs = []
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        base = os.environ["NUMBA_CACHE_DIR"]
+        # numba's subfolder for a file: its parent folder's name and a hash of the full path
+        dirs += [os.path.join(base, d) for d in _listdir(base)]
+    dirs.append(os.path.join(os.path.dirname(src), "__pycache__"))
+    cache_home = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    base = os.path.join(cache_home, "numba")
+    dirs += [os.path.join(base, d) for d in _listdir(base)]
+    return any(f.startswith("kernel.") and f.endswith(".nbi") for d in dirs for f in _listdir(d))
+
+
+def _listdir(d: str) -> list[str]:
+    try:
+        return os.listdir(d)
+    except OSError:
+        return []
+
+
+def numpy_ms_per_iteration(scenario: Scenario) -> float:
+    """The numpy planner's estimated cost of one iteration on ``scenario`` (see the constants above)."""
+    from .energy import EnergyField
+
+    field = EnergyField(scenario)
+    neurons = 0
+    for ob in scenario.obstacles:
+        kind = getattr(ob, "type", "circle")
+        if kind == "circle":
+            neurons += 1
+        elif kind == "rectangle":
+            neurons += 4
+        else:
+            neurons += len(getattr(ob, "vertices", ())) or 4
+    n = scenario.planner.nodes
+    return NUMPY_MS_PER_ITERATION + NUMPY_MS_PER_NEURON_SAMPLE * n * field.samples * max(neurons, 1)
+
+
+@dataclass
+class Choice:
+    """What :func:`choose` decided: the engine, and for numpy the iterations it may take before the
+    kernel would have been cheaper (``None``: no limit)."""
+
+    backend: str
+    budget: int | None = None
+    reason: str = ""
+
+
+def choose(scenario: Scenario) -> Choice:
+    """numpy or the kernel for one plan of ``scenario`` in this process, by what each would cost.
+
+    The kernel when it is loaded already; numpy when numba is missing or forced.  Otherwise the kernel
+    costs its load (``LOAD_SECONDS``, or ``COMPILE_SECONDS`` without a cache) and numpy its iterations
+    (:func:`numpy_ms_per_iteration`): if ``MIN_ITERATIONS`` of them cost more than the load, the kernel;
+    else numpy, for as many iterations as the load would cost — a plan still running then is worth the
+    kernel, and starts again on it (the same decisions, so the same result).  At worst that spends one
+    load's worth of time twice; a small plan never pays for numba at all.
+    """
+    if loaded():
+        return Choice("numba", reason="loaded")
+    if policy() == "numpy" or not installed():
+        return Choice("numpy", reason="numba not installed" if policy() != "numpy" else "FDS_KERNEL=numpy")
+    if policy() == "numba":
+        return Choice("numba", reason="FDS_KERNEL=numba")
+    load_s = LOAD_SECONDS if cache_present() else COMPILE_SECONDS
+    per_ms = numpy_ms_per_iteration(scenario)
+    if per_ms * MIN_ITERATIONS > load_s * 1000.0:
+        return Choice("numba", reason=f"{per_ms:.2f} ms per numpy iteration")
+    return Choice("numpy", budget=max(int(load_s * 1000.0 / per_ms), MIN_ITERATIONS), reason="small problem")
+
+
+def process_ms() -> float:
+    """Milliseconds since this process started (Linux: from /proc; elsewhere since fds_core was imported)."""
+    try:
+        with open("/proc/self/stat", encoding="ascii") as f:
+            after = f.read().rsplit(")", 1)[1].split()
+        start = int(after[19]) / os.sysconf("SC_CLK_TCK")  # field 22: start time, clock ticks since boot
+        now = time.clock_gettime(time.CLOCK_BOOTTIME)
+        if now >= start:
+            return (now - start) * 1000.0
+    except (OSError, ValueError, IndexError, AttributeError):  # pragma: no cover - not Linux
+        pass
+    return (time.perf_counter() - _T_IMPORT) * 1000.0
+
+
+def plan_once(scenario: Scenario, run: Any) -> tuple[Any, str, float]:
+    """Plan ``scenario`` once with the engine :func:`choose` picks: ``run(scenario, cancel, on_iteration)``
+    returns the result.  Returns the result, its backend and ``load_ms`` (from the process's start to
+    the start of the plan returned: start-up, kernel loading, and a numpy start abandoned for the kernel).
+    """
+    choice = choose(scenario)
+    if choice.backend == "numpy" and choice.budget is not None:
+        mod = _kernel()
+        with _Lock.lock:
+            deferred = mod.__dict__.get("ENABLED")
+            mod.__dict__["ENABLED"] = False  # numpy for this attempt; the kernel stays unloaded
+        count = [0]
+
+        def seen(_st: Any) -> None:
+            count[0] += 1
+
+        budget = choice.budget
+        load_ms = process_ms()
+        result = run(scenario, lambda: count[0] >= budget, seen)
+        if result.stop_reason != "cancelled":
+            return result, "numpy", load_ms
+        with _Lock.lock:  # a bigger plan than it looked: the kernel pays now
+            mod.__dict__["ENABLED"] = deferred
+    elif choice.backend == "numpy":
+        use_numpy()
+    if choice.backend == "numba" or choice.budget is not None:
+        load()
+    backend = name() if loaded() else "numpy"
+    load_ms = process_ms()
+    return run(scenario, None, None), backend, load_ms
