@@ -11,17 +11,29 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1
 
-# Install the project itself (not editable) from the pinned set in constraints.txt.
-# PIP_CONSTRAINT carries the pins into pip's isolated build of the wheel too, so
-# the build backend is pinned as well.  The sources are removed afterwards: the
-# installed package (static/presets/*.json included) is all that runs.
+# numba's cache of the compiled planner kernel, filled below at build time: a
+# fresh container loads the kernel from it (~0.5 s) instead of compiling it (~12 s).
+# Owned by root and read-only for the user below; fds_core copies it to a folder of
+# the user's on first use, since numba only uses a cache folder it can write to.
+ENV NUMBA_CACHE_DIR=/opt/fds-planner/numba-cache
+
+# Install the project itself (not editable) with its `fast` extra (numba, the
+# compiled kernel) from the pinned set in constraints.txt.  PIP_CONSTRAINT carries
+# the pins into pip's isolated build of the wheel too, so the build backend is
+# pinned as well.  Then compile the kernel into NUMBA_CACHE_DIR: the installed
+# kernel's (python -P: not the sources' in this folder, numba's cache is per file
+# path), as the ones the container runs.  The sources are
+# removed afterwards: the installed package (static/presets/*.json included) is
+# all that runs.
 WORKDIR /tmp/fds-src
 COPY constraints.txt pyproject.toml README.md ./
 COPY fds_core ./fds_core
 COPY app ./app
 COPY static ./static
 RUN PIP_CONSTRAINT=/tmp/fds-src/constraints.txt \
-        pip install --no-cache-dir -c constraints.txt . \
+        pip install --no-cache-dir -c constraints.txt ".[fast]" \
+    && python -P -c "from fds_core import backend; s = backend.load(); assert s, 'no kernel'; print(f'kernel compiled in {s:.1f} s')" \
+    && chmod -R a+rX,go-w "$NUMBA_CACHE_DIR" \
     && fds presets \
     && rm -rf /tmp/fds-src
 

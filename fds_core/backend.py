@@ -73,7 +73,41 @@ def numba_wanted() -> bool:
     """For kernel.py's import block: import numba now?"""
     if policy() == "numpy":
         return False
-    return _Lock.loading or policy() == "numba"
+    wanted = _Lock.loading or policy() == "numba"
+    if wanted and "numba" not in sys.modules:
+        writable_cache()
+    return wanted
+
+
+def writable_cache() -> str | None:
+    """Make ``NUMBA_CACHE_DIR`` usable when this process cannot write to it; the folder numba will use.
+
+    numba uses a cache folder only if it can write there (it checks with a temporary file), and otherwise
+    compiles again.  A read-only cache -- the Docker image's, compiled at build time and owned by root --
+    is copied once into a folder of this user's (``$TMPDIR/fds-numba-cache-UID``), which numba then loads
+    from and, on a machine whose CPU the cache does not fit, writes to.  Call before numba is imported.
+    """
+    src = os.environ.get("NUMBA_CACHE_DIR")
+    if not src or not os.path.isdir(src):
+        return src
+    dirs = [src] + [os.path.join(src, d) for d in _listdir(src) if os.path.isdir(os.path.join(src, d))]
+    if all(os.access(d, os.W_OK) for d in dirs):
+        return src
+    import shutil
+    import tempfile
+
+    dst = os.path.join(tempfile.gettempdir(), f"fds-numba-cache-{os.getuid()}")
+    if not os.path.isdir(dst):
+        part = f"{dst}.part-{os.getpid()}"
+        try:
+            shutil.copytree(src, part)
+            os.rename(part, dst)  # another process may have won the race: its copy is as good
+        except OSError:
+            shutil.rmtree(part, ignore_errors=True)
+    if os.path.isdir(dst):
+        os.environ["NUMBA_CACHE_DIR"] = dst
+        return dst
+    return src
 
 
 class _Deferred:

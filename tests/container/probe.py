@@ -3,6 +3,11 @@
     probe.py http URL [--wait SECONDS]
         GET URL until it answers 200 (retrying while the server starts, up to
         SECONDS); prints the status and the page's <title>.
+    probe.py kernel  < OUTPUT
+        Reads what kernel_check.py printed in a container (a plan's JSON, then
+        the cache's), prints the first plan's backend and load time, and holds
+        when the plan ran on numba's kernel loaded from the image's cache
+        (nothing compiled) as uid 10001.
     probe.py ws HOST PORT VERSION [PATH]
         Opens a websocket on PATH (default /) with the subprotocol viser-vVERSION, as viser's
         own client does; requires "101 Switching Protocols", a correct
@@ -140,10 +145,36 @@ def ws(host: str, port: int, version: str, path: str = "/") -> None:
         send_close(s)
 
 
+def kernel(text: str) -> None:
+    import json
+
+    lines = [ln for ln in text.splitlines() if ln.startswith("{")]
+    if len(lines) < 2:
+        fail(f"kernel_check.py printed no plan and cache report: {text!r}")
+    plan, info = json.loads(lines[-2]), json.loads(lines[-1])
+    print(
+        f"first plan in a fresh container: backend {plan['backend']}, load_ms {plan['load_ms']:.0f} (process start"
+        f" to plan: numba imported, its cache copied and loaded), planning {plan['elapsed_ms']:.1f} ms;"
+        f" {info['image_entries']} cache files in {info['image_cache']}, used from {info['used_cache']}"
+        f" by uid {info['uid']}"
+    )
+    bad = []
+    if plan["backend"] != "numba":
+        bad.append(f"backend {plan['backend']}")
+    if info["compiled"]:
+        bad.append(f"compiled in the container: {info['compiled']}")
+    if info["uid"] != 10001:
+        bad.append(f"uid {info['uid']}")
+    if bad:
+        fail("; ".join(bad))
+
+
 def main(argv: list[str]) -> None:
     if len(argv) >= 2 and argv[0] == "http":
         wait = float(argv[argv.index("--wait") + 1]) if "--wait" in argv else 0.0
         http(argv[1], wait)
+    elif argv == ["kernel"]:
+        kernel(sys.stdin.read())
     elif len(argv) in (4, 5) and argv[0] == "ws":
         ws(argv[1], int(argv[2]), *argv[3:])
     else:

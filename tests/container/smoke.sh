@@ -14,13 +14,17 @@
 #      python3-venv, imported, plus tests/container/standin/Containerfile (a venv
 #      at /usr/local, the host's CA bundle for pip) -- test scaffolding, cached in
 #      $FDS_CONTAINER_CACHE (default /var/cache/fds-container) between runs;
-#   4. docker build -t fds-planner .   (podman build --pull=never --format docker)
+#   4. docker build -t fds-planner .   (podman build --pull=never --format docker
+#      --network host: see docker() below)
 #   5. docker run -p 8080:8080 fds-planner   (detached, named), then checks: HTTP
 #      200, a websocket upgrade answered by viser, `podman healthcheck run`, the
 #      server's uid is not 0, the presets are installed, the installed versions
 #      are exactly constraints.txt, SIGTERM stops it within a few seconds;
-#   6. a scenario from a volume with --scenario, and `fds presets`, as the README says;
-#   7. removes every container, image and the temp storage it made.
+#   6. the compiled kernel: a fresh container plans on numba's kernel loaded from
+#      the image's cache (nothing compiled), as uid 10001; the first plan's load
+#      time and what numba costs the image are reported;
+#   7. a scenario from a volume with --scenario, and `fds presets`, as the README says;
+#   8. removes every container, image and the temp storage it made.
 #
 # Skips (exit 0, reason printed) only without root or without apt; with CI=true
 # it never skips: it fails instead.
@@ -195,8 +199,13 @@ pm 30 image exists "$BASE_REF" || die "no $BASE_REF after setting up the stand-i
 say "stand-in base ready in $(elapsed "$T")"
 
 # `docker` as the README uses it, on podman.  build: never pulls (the base is the
-# stand-in), docker image format (OCI would drop HEALTHCHECK).  run: a server
-# (-p given) runs detached under a name; host port 8080 if free, else another.
+# stand-in), docker image format (OCI would drop HEALTHCHECK), and the build's RUN
+# steps on the host's network (--network host: they resolve names with the host's
+# /etc/resolv.conf and connect as the host does; on podman's bridge they depend on
+# the machine-wide podman0 bridge, its NAT rules and IP forwarding, which this
+# throw-away configuration shares with every other podman user on the machine).
+# run: a server (-p given) runs detached under a name; host port 8080 if free,
+# else another.
 free_port() { "$PYTHON" -c 'import socket; s = socket.socket(); s.bind(("0.0.0.0", 0)); print(s.getsockname()[1])'; }
 HOST_PORT=8080
 if ! "$PYTHON" -c 'import socket; s = socket.socket(); s.bind(("0.0.0.0", 8080))' 2>/dev/null; then
@@ -208,7 +217,7 @@ docker() {
     local sub=$1
     shift
     case $sub in
-    build) pm 900 build --pull=never --format docker "$@" ;;
+    build) pm 900 build --pull=never --format docker --network host "$@" ;;
     run)
         local args=() try
         if [[ " $* " == *" -p "* ]]; then
@@ -287,7 +296,14 @@ wait_http || {
 }
 VISER_VERSION=$(pm 60 exec "$NAME" python -c 'import viser; print(viser.__version__)')
 "$PYTHON" "$HERE/probe.py" ws 127.0.0.1 "$HOST_PORT" "$VISER_VERSION" || die "no websocket session with viser"
+# More checks of the running server over the network go here, one line each
+# ("$PYTHON" "$HERE/<probe>.py" ... 127.0.0.1 "$HOST_PORT" || die "..."):
+
 pm 30 logs "$NAME" 2>&1 | grep -q 'FDS Planner: paper-static at http://0.0.0.0:8080' || die "unexpected startup log"
+pm 30 logs "$NAME" 2>&1 | grep -q '(planner: numba;' || {
+    pm 30 logs "$NAME" >&2
+    die "the server's banner does not name numba's compiled planner"
+}
 
 health=$(pm 60 healthcheck run "$NAME" 2>&1) || die "podman healthcheck run: ${health:-unhealthy}"
 status=$(pm 30 inspect "$NAME" --format '{{.State.Health.Status}}')
@@ -321,6 +337,23 @@ say "installed packages match constraints.txt ($(echo "$installed" | wc -l) pins
 stop_with_sigterm "$NAME"
 pm 30 rm "$NAME" >/dev/null
 say "server checks passed in $(elapsed "$T")"
+
+# ------------------------------------------------ the compiled kernel
+# The image ships numba's cache of the kernel, compiled at build time: a fresh
+# container loads it (copied once to a folder the user can write, as numba
+# requires) and compiles nothing.  One plan forced onto the kernel in a fresh
+# container (kernel_check.py), then the one-off plan as a user runs it.
+T=$(date +%s)
+out=$(pm 180 run --rm -e FDS_KERNEL=numba --entrypoint python fds-planner -c "$(cat "$HERE/kernel_check.py")") ||
+    die "a plan on the compiled kernel failed in a fresh container: $out"
+echo "$out" | "$PYTHON" "$HERE/probe.py" kernel || die "the image's planner is not the compiled kernel from its cache"
+out=$(pm 120 run --rm fds-planner plan paper-static --json) || die "fds plan paper-static failed in the image"
+echo "$out" | "$PYTHON" -c 'import json, sys; r = json.load(sys.stdin); print("a one-off fds plan paper-static in a fresh container: backend %s (its choice), load_ms %.0f, planning %.1f ms" % (r["backend"], r["load_ms"], r["elapsed_ms"]))'
+# shellcheck disable=SC2016  # expanded in the container
+sizes=$(pm 60 run --rm --entrypoint sh fds-planner -c 'cd "$(python -c "import sysconfig; print(sysconfig.get_paths()[\"purelib\"])")" && du -sk numba llvmlite "$NUMBA_CACHE_DIR"') ||
+    die "could not measure the kernel's share of the image"
+echo "$sizes" | awk '{ kb[NR] = $1 } END { printf "== container: what the compiled kernel costs the image: numba %.0f MB, llvmlite %.0f MB, its cache %.1f MB\n", kb[1] / 1e3, kb[2] / 1e3, kb[3] / 1e3 }'
+say "kernel checks passed in $(elapsed "$T")"
 
 # ------------------------------------------ a scenario from a volume
 T=$(date +%s)
