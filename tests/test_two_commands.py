@@ -1,0 +1,207 @@
+"""The README's two commands from one clone at the same time.
+
+With the first command's server running from its ``.venv``, the second command's install step
+(``scripts/test.sh``'s, into its own ``.venv-test``) must leave that environment exactly as it was, and the
+server must go on working: a real websocket client switches its preset and saves the scenario, as a
+browser tab would.  Everything runs for real in a copy of this tree: the README's install line, the
+server process, the test command's install step, viser's wire protocol over loopback.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import socket
+import subprocess
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import msgspec
+import viser
+import zstandard
+from conftest import TESTS
+from websockets.sync.client import connect
+from websockets.typing import Subprotocol
+
+from app.wsclient import camera_message
+
+ROOT = TESTS.parent
+SERVE = " && .venv/bin/fds serve"
+
+
+def readme_main_command() -> str:
+    """The README's first command, as printed (``... && .venv/bin/fds serve``)."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Two commands", 1)[1].split("\n## ", 1)[0]
+    lines = [ln for ln in re.findall(r"```bash\n(.*?)```", section, re.S)[0].splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].endswith(SERVE), lines
+    return lines[0]
+
+
+def snapshot(venv: Path) -> dict[str, tuple[int, int]]:
+    """Every file of a venv: (size, mtime in ns), by path."""
+    out = {}
+    for dirpath, _, files in os.walk(venv):
+        for f in files:
+            p = Path(dirpath) / f
+            if "__pycache__" in p.parts:  # the server's own imports may write bytecode
+                continue
+            st = p.lstat()
+            out[str(p.relative_to(venv))] = (st.st_size, st.st_mtime_ns)
+    return out
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class WireClient:
+    """A browser tab's websocket, decoding what viser sends (zstd-compressed msgpack, then raw buffers)."""
+
+    def __init__(self, port: int) -> None:
+        self.ws = connect(
+            f"ws://127.0.0.1:{port}", subprotocols=[Subprotocol(f"viser-v{viser.__version__}")], max_size=None
+        )
+        self.messages: list[dict[str, Any]] = []
+        self.lock = threading.Lock()
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
+        self.ws.send(camera_message())
+
+    def _read(self) -> None:
+        dec = zstandard.ZstdDecompressor()
+        try:
+            for frame in self.ws:
+                assert isinstance(frame, bytes)
+                n_inner = int.from_bytes(frame[:8], "little")
+                n_comp = int.from_bytes(frame[8:16], "little")
+                inner = dec.decompress(frame[16 : 16 + n_comp], max_output_size=n_inner)
+                batch = msgspec.msgpack.decode(inner)
+                with self.lock:
+                    self.messages.extend(batch["messages"])
+        except Exception:
+            pass
+
+    def wait_for(self, pred: Any, timeout: float = 60.0) -> dict[str, Any]:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                for m in self.messages:
+                    if pred(m):
+                        return m
+            time.sleep(0.05)
+        raise AssertionError("no such message from the server")
+
+    def send(self, message: dict[str, Any]) -> None:
+        self.ws.send(msgspec.msgpack.encode(message))
+
+    def all(self) -> list[dict[str, Any]]:
+        with self.lock:
+            return list(self.messages)
+
+    def close(self) -> None:
+        self.ws.close()
+        self.reader.join(timeout=5)
+
+
+def saved_scenario(client: WireClient) -> dict[str, Any]:
+    """Click *Save scenario* and read back the file the server sends."""
+    save = client.wait_for(lambda m: m.get("type") == "GuiButtonMessage" and m["props"]["label"] == "Save scenario")
+    client.send({"type": "GuiUpdateMessage", "uuid": save["uuid"], "updates": {"value": True}})
+    start = client.wait_for(lambda m: m.get("type") == "FileTransferStartDownload")
+    tid = start["transfer_uuid"]
+    deadline = time.monotonic() + 30
+    while True:
+        parts = {
+            m["part_index"]: m["content"]
+            for m in client.all()
+            if m.get("type") == "FileTransferPart" and m["transfer_uuid"] == tid
+        }
+        if len(parts) == start["part_count"]:
+            break
+        assert time.monotonic() < deadline, "the saved file did not arrive"
+        time.sleep(0.05)
+    body = b"".join(parts[i] for i in range(start["part_count"]))
+    out: dict[str, Any] = json.loads(body)
+    return out
+
+
+def test_the_test_command_leaves_the_running_servers_environment_alone(tmp_path: Path) -> None:
+    clone = tmp_path / "clone"
+    shutil.copytree(
+        ROOT,
+        clone,
+        ignore=shutil.ignore_patterns(
+            ".venv*", ".git", "__pycache__", "*.egg-info", "build", ".*_cache", ".hypothesis", "reproduction"
+        ),
+    )
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("VIRTUAL_ENV", "FDS_"))}
+    install = readme_main_command()[: -len(SERVE)]
+    subprocess.run(["bash", "-c", install], cwd=clone, env=env, check=True, capture_output=True, timeout=1200)
+    venv = clone / ".venv"
+    port = free_port()
+    server = subprocess.Popen(
+        [str(venv / "bin" / "fds"), "serve", "--port", str(port)],
+        cwd=clone,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        assert server.stdout is not None
+        lines: list[str] = []
+        threading.Thread(target=lambda: lines.extend(server.stdout or ()), daemon=True).start()
+        deadline = time.monotonic() + 120
+        while not any(ln.startswith("FDS Planner:") for ln in lines):
+            assert server.poll() is None and time.monotonic() < deadline, f"the server did not start: {lines}"
+            time.sleep(0.1)
+        banner = next(ln for ln in lines if ln.startswith("FDS Planner:"))
+        assert banner.startswith("FDS Planner: paper-static at http://") and f":{port}" in banner, banner
+        assert "(planner: numba;" in banner, banner  # the main command installs the fast extra
+        before = snapshot(venv)
+
+        # The test command's install step, in the same clone, while the server runs.
+        step = subprocess.run(
+            ["bash", "scripts/test.sh"],
+            cwd=clone,
+            env={**env, "FDS_TEST_ONLY": "install"},
+            capture_output=True,
+            text=True,
+            timeout=1800,
+        )
+        assert step.returncode == 0, step.stdout + step.stderr
+        assert "== install (.venv-test" in step.stdout and ": ok (" in step.stdout, step.stdout
+        assert (clone / ".venv-test" / "bin" / "pytest").exists()
+        after = snapshot(venv)
+        changed = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
+        assert not changed, f"the test command changed the main command's .venv: {changed[:10]}"
+
+        # The server still works: a tab switches the preset, and the scenario it saves is that preset.
+        client = WireClient(port)
+        try:
+            dropdown = client.wait_for(
+                lambda m: m.get("type") == "GuiDropdownMessage" and "rectangle" in m["props"]["options"]
+            )
+            client.send({"type": "GuiUpdateMessage", "uuid": dropdown["uuid"], "updates": {"value": "rectangle"}})
+            sc = saved_scenario(client)
+            assert sc["name"] == "rectangle", sc["name"]
+            preset = json.loads((ROOT / "static" / "presets" / "rectangle.json").read_text(encoding="utf-8"))
+            assert [o["type"] for o in sc["obstacles"]] == [o["type"] for o in preset["obstacles"]]
+            errors = [m for m in client.all() if "no preset or file named" in json.dumps(m, default=repr)]
+            assert not errors, errors[:1]
+        finally:
+            client.close()
+        assert server.poll() is None, "the server stopped"
+    finally:
+        server.terminate()
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
