@@ -158,9 +158,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from app import bench as app_bench
 
         out["app"] = app_bench.run(progress)
+    from .backend import startup
+
+    if progress is not None:
+        progress("start-up: one-off fds plan runs against the interpreter's floor")
+    out["startup"] = startup(3 if args.quick else 9)
     md = "## Planners\n\n" + out["planner"]["markdown"]
     if "app" in out:
         md += "\n\n## Visualiser\n\n" + out["app"]["markdown"]
+    md += "\n\n## Start-up\n\n" + out["startup"]["markdown"]
     if args.out:
         from pathlib import Path
 

@@ -168,3 +168,15 @@ def test_text_output_names_the_engine() -> None:
     last = proc.stdout.splitlines()[-1]
     assert last.startswith("  planning time ") and ("(numpy)" in last or "(numba)" in last), last
     assert "of start-up" in last
+
+
+def test_startup_figures_cover_the_floor_and_the_engines() -> None:
+    out = backend.startup(runs=1)
+    commands = [r["command"] for r in out["rows"]]
+    assert commands[0] == "import numpy, pydantic"
+    assert "fds plan paper-static" in commands and "fds plan paper-static, FDS_KERNEL=numpy" in commands
+    assert ("fds plan paper-static, FDS_KERNEL=numba" in commands) == backend.installed()
+    for r in out["rows"]:
+        assert r["wall_ms"] > 0 and r["cpu_ms"] > 0
+        assert f"`{r['command']}`" in out["markdown"]
+    assert out["rows"][0]["wall_x"] == 1.0
