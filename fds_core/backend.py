@@ -14,8 +14,9 @@ one that never plans (``fds presets``, ``fds schema``) never imports numba.  The
 ``FDS_KERNEL`` (environment): ``numpy`` never loads the kernel; ``numba`` loads it with ``fds_core``;
 unset or ``auto``, as above.
 
-Loading swaps the kernel module's contents for a fresh execution of ``kernel.py`` with numba imported
-(one dict update under the GIL: a planner thread sees the old flag or the new kernel, never a mixture).
+Loading runs ``kernel.py`` again in its own module, with numba imported (as ``importlib.reload`` would),
+under a lock; ``ENABLED`` stays a placeholder until the whole module is there, so a planner thread that
+asks meanwhile waits for it and gets the kernel, never a mixture.
 """
 
 from __future__ import annotations
@@ -123,6 +124,8 @@ class _Deferred:
 def enabled_flag(have_numba: bool) -> bool:
     """For kernel.py's ``ENABLED`` line: the compiled kernel is on, off, or loads when first asked."""
     if have_numba:
+        if _Lock.loading:  # load() sets True once the whole module is there
+            return cast(bool, _Deferred())
         return policy() != "numpy"
     if policy() == "auto" and not _Lock.loading and installed():
         return cast(bool, _Deferred())
@@ -168,25 +171,27 @@ def load() -> float | None:
                 mod.warm_up()
                 _Lock.load_seconds = time.perf_counter() - t0
             return _Lock.load_seconds
-        if not isinstance(flag, _Deferred):
+        if not isinstance(flag, _Deferred) or _Lock.loading:
             return None
         t0 = time.perf_counter()
         _Lock.loading = True
         try:
+            # kernel.py again, in its own module (as importlib.reload does), now with numba: every function
+            # then sees the same globals.  Meanwhile ENABLED is a placeholder again: a planner thread that
+            # asks waits here for the lock, then gets the kernel.
             spec = mod.__spec__
             assert spec is not None and spec.loader is not None
-            fresh = importlib.util.module_from_spec(spec)
-            spec.loader.exec_module(fresh)
-        except ImportError:  # numba is there but does not import: plan with numpy
-            mod.__dict__["ENABLED"] = False
-            return None
+            spec.loader.exec_module(mod)
+        except BaseException:
+            mod.__dict__["ENABLED"] = False  # what is defined still plans (numpy); say why all the same
+            raise
         finally:
             _Lock.loading = False
-        if not fresh.ENABLED:  # pragma: no cover - FDS_KERNEL changed meanwhile
+        if not mod.__dict__.get("HAVE_NUMBA"):  # numba is there but would not import: numpy
             mod.__dict__["ENABLED"] = False
             return None
-        fresh.warm_up()  # load every function from numba's cache (or compile them) now, not in a plan
-        mod.__dict__.update({k: v for k, v in fresh.__dict__.items() if k not in ("__spec__", "__loader__")})
+        mod.__dict__["ENABLED"] = True
+        mod.warm_up()  # load every function from numba's cache (or compile them) now, not in a plan
         _Lock.load_seconds = time.perf_counter() - t0
         return _Lock.load_seconds
 
