@@ -439,6 +439,7 @@ def plan(
     on_iteration: Callable[[PlanState], None] | None = None,
 ) -> PlanResult:
     """Plan a path for ``scenario`` with the default FDS planner; ``elapsed_ms`` counts planning only."""
+    bool(kernel.ENABLED)  # a first plan loads the kernel here (fds_core.backend), before the clock starts
     t0 = time.perf_counter()
     field = EnergyField(scenario, settings)
     return collect(field, iterate(field, path, cancel), t0, "fds", on_iteration)

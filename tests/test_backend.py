@@ -66,14 +66,20 @@ def test_importing_fds_core_does_not_import_numba() -> None:
 def test_a_library_plan_loads_the_kernel_when_it_asks() -> None:
     out = py(
         """
-        import sys
+        import sys, time
         from fds_core import backend, kernel, load_scenario, plan
         before = "numba" in sys.modules
-        r = plan(load_scenario("two-obstacles"))
-        print(before, "numba" in sys.modules, kernel.HAVE_NUMBA, kernel.ENABLED is True, backend.name())
+        sc = load_scenario("two-obstacles")
+        t0 = time.perf_counter()
+        r = plan(sc)
+        call_ms = (time.perf_counter() - t0) * 1000
+        # elapsed_ms is the plan alone: the load it triggered is not in it (both measured inside the call)
+        load_ms = backend.load() * 1000
+        print(before, "numba" in sys.modules, kernel.HAVE_NUMBA, kernel.ENABLED is True, backend.name(),
+              r.elapsed_ms + load_ms <= call_ms)
         """
     )
-    assert out.split() == ["False", "True", "True", "True", "numba"], out
+    assert out.split() == ["False", "True", "True", "True", "numba", "True"], out
 
 
 def test_fds_kernel_numpy_never_loads_numba() -> None:
