@@ -27,6 +27,7 @@ import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from fds_core import backend
 from fds_core.scenario import MAX_FILE_BYTES, Scenario
 
 from . import viser_adapter
@@ -259,7 +260,7 @@ def startup_messages(name: str, host: str, port: int, token: str | None) -> tupl
             f"fds: warning: no token (--no-token) while listening beyond loopback ({host}): anyone who can"
             " reach this machine can drive the visualiser"
         )
-    lines = [f"FDS Planner: {name} at {address(host, port, token)}  (Ctrl-C to stop)"]
+    lines = [f"FDS Planner: {name} at {address(host, port, token)}  (planner: {backend.name()}; Ctrl-C to stop)"]
     if is_wildcard(host):
         lines.append(f"FDS Planner: on this machine, open {address('127.0.0.1', port, token)}")
     return notes, lines

@@ -65,6 +65,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    from . import backend
     from .reference import reference_plan
     from .search import plan
 
@@ -80,15 +81,20 @@ def cmd_plan(args: argparse.Namespace) -> int:
         return _plan_peer(args, sc)
     if args.budget is not None or args.seed is not None:
         raise UsageError(f"--budget and --seed apply to OMPL's planners, not to --planner {args.planner}")
-    if args.planner == "gradient":
-        from .gradient import gradient_plan
 
-        result = gradient_plan(sc)
-    else:
-        result = reference_plan(sc) if args.planner == "reference" else plan(sc)
+    def run(s: Scenario, cancel: Callable[[], bool] | None, seen: Callable[[Any], None] | None) -> Any:
+        if args.planner == "gradient":
+            from .gradient import gradient_plan
+
+            return gradient_plan(s)
+        return reference_plan(s) if args.planner == "reference" else plan(s, cancel=cancel, on_iteration=seen)
+
+    # numpy or the compiled kernel, whichever costs this one run less (fds_core.backend); elapsed_ms is
+    # the plan alone, load_ms everything before it (start-up, kernel loading)
+    result, engine, load_ms = backend.plan_once(sc, run)
     _write_out(args, sc, result)
     if args.json:
-        print(json.dumps({"scenario": sc.name, **result.summary()}))
+        print(json.dumps({"scenario": sc.name, **result.summary(), "load_ms": load_ms, "backend": engine}))
         return 0
     p = sc.planner
     mode = f"fixed step λ = {result.step:g}" if p.step_mode == "fixed" else f"variable step l̂ = max(G)·{result.l0:g}"
@@ -102,7 +108,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     )
     print(f"  path length    {result.path_length:.4f}")
     print(f"  min clearance  {result.min_clearance:.4f} ({clear})")
-    print(f"  planning time  {result.elapsed_ms:.1f} ms")
+    print(f"  planning time  {result.elapsed_ms:.1f} ms ({engine}), after {load_ms:.0f} ms of start-up")
     return 0
 
 
@@ -220,9 +226,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from app import bench as app_bench
 
         out["app"] = app_bench.run(progress)
+    from .backend import startup
+
+    if progress is not None:
+        progress("start-up: one-off fds plan runs against the interpreter's floor")
+    out["startup"] = startup(3 if args.quick else 9)
     md = "## Planners\n\n" + out["planner"]["markdown"]
     if "app" in out:
         md += "\n\n## Visualiser\n\n" + out["app"]["markdown"]
+    md += "\n\n## Start-up\n\n" + out["startup"]["markdown"]
     if args.out:
         from pathlib import Path
 

@@ -64,13 +64,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import backend as _backend
 from .geometry import Array
 
 if TYPE_CHECKING:
     from .energy import EnergyField
 
 numba: Any = None
-try:  # numba is optional: the `fast` extra
+try:  # numba is optional: the `fast` extra; fds_core.backend says when a process imports it
+    if not _backend.numba_wanted():
+        raise ImportError("numba not wanted yet")
     import numba as _numba
     from numba import types
     from numba.extending import intrinsic
@@ -89,8 +92,9 @@ try:  # numba is optional: the `fast` extra
 except ImportError:  # pragma: no cover - exercised when numba is absent
     HAVE_NUMBA = False
 
+#: The compiled kernel is on; until fds_core.backend loads it, a placeholder whose truth loads it.
 #: ``FDS_KERNEL=numpy`` forces the numpy fallback even with numba installed.
-ENABLED = HAVE_NUMBA and os.environ.get("FDS_KERNEL", "").lower() != "numpy"
+ENABLED: bool = _backend.enabled_flag(HAVE_NUMBA)
 
 FORMS = {"boundary": 0, "literal": 1, "squared": 2}
 MODES = {"segments": 0, "line": 0, "mean": 1, "sum": 2}  # 0: sampled along the segments
@@ -1121,6 +1125,106 @@ def _run(
     return snaps.shape[0], False
 
 
+@_jit()
+def astar(
+    free: Any,
+    nx: int,
+    ny: int,
+    cell: float,
+    xs: Array,
+    ys: Array,
+    src: Any,
+    d0: Array,
+    is_target: Any,
+    goal: Array,
+    prev: Any,
+) -> int:
+    """The roadmap's search (:mod:`fds_core.roadmap`), compiled with the kernel.
+
+    A* over the 8-connected free cells (flat index ``i·ny + j``) from ``src`` (costs ``d0``) to the first
+    target cell popped; ``prev`` gets each reached cell's predecessor (-1 at a source).  The target's index,
+    or -1.  A binary heap in arrays, so that numba compiles it (plain Python runs it the same)."""
+    size = nx * ny
+    dist = np.full(size, np.inf)
+    done = np.zeros(size, dtype=np.bool_)
+    cap = 8 * size + len(src) + 1
+    hk = np.empty(cap)
+    hv = np.empty(cap, dtype=np.int64)
+    n = 0
+    gx, gy = goal[0], goal[1]
+    diag = cell * math.sqrt(2.0)
+    for s in range(len(src)):
+        c = src[s]
+        if d0[s] < dist[c]:
+            dist[c] = d0[s]
+            prev[c] = -1
+            h = math.hypot(xs[c // ny] - gx, ys[c % ny] - gy)
+            # push
+            i = n
+            n += 1
+            hk[i] = d0[s] + h
+            hv[i] = c
+            while i > 0:
+                p = (i - 1) // 2
+                if hk[p] <= hk[i]:
+                    break
+                hk[p], hk[i] = hk[i], hk[p]
+                hv[p], hv[i] = hv[i], hv[p]
+                i = p
+    while n > 0:
+        c = hv[0]
+        # pop
+        n -= 1
+        hk[0] = hk[n]
+        hv[0] = hv[n]
+        i = 0
+        while True:
+            a = 2 * i + 1
+            if a >= n:
+                break
+            if a + 1 < n and hk[a + 1] < hk[a]:
+                a += 1
+            if hk[i] <= hk[a]:
+                break
+            hk[a], hk[i] = hk[i], hk[a]
+            hv[a], hv[i] = hv[i], hv[a]
+            i = a
+        if done[c]:
+            continue
+        done[c] = True
+        if is_target[c]:
+            return c
+        ci = c // ny
+        cj = c % ny
+        for di in range(-1, 2):
+            for dj in range(-1, 2):
+                if di == 0 and dj == 0:
+                    continue
+                a_i = ci + di
+                a_j = cj + dj
+                if a_i < 0 or a_i >= nx or a_j < 0 or a_j >= ny:
+                    continue
+                q = a_i * ny + a_j
+                if not free[q] or done[q]:
+                    continue
+                nd = dist[c] + (diag if di != 0 and dj != 0 else cell)
+                if nd < dist[q]:
+                    dist[q] = nd
+                    prev[q] = c
+                    i = n
+                    n += 1
+                    hk[i] = nd + math.hypot(xs[a_i] - gx, ys[a_j] - gy)
+                    hv[i] = q
+                    while i > 0:
+                        p = (i - 1) // 2
+                        if hk[p] <= hk[i]:
+                            break
+                        hk[p], hk[i] = hk[i], hk[p]
+                        hv[p], hv[i] = hv[i], hv[p]
+                        i = p
+    return -1
+
+
 # -- the Python side ------------------------------------------------------------------------------------
 
 
@@ -1457,5 +1561,11 @@ def warm_up() -> float:
         path = np.linspace([0.0, 0.0], [10.0, 10.0], 6)
         State(f, f.with_temperature(0.5), path, bounds, 1e-12, 1e-4).run(path, 2)
         energies(f, path)
+    free = np.ones(9, dtype=np.bool_)
+    goal = np.array([2.0, 2.0])
+    target = np.zeros(9, dtype=np.bool_)
+    target[8] = True
+    xs = np.array([0.5, 1.5, 2.5])
+    astar(free, 3, 3, 1.0, xs, xs, np.array([0], dtype=np.int64), np.zeros(1), target, goal, np.full(9, -2))
     _compile_seconds = time.perf_counter() - t0
     return _compile_seconds

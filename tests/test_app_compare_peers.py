@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from app import edits
+from app.scene import COMPARE_RGB as COMPARE_COLORS
 from app.server import App
-from app.session import COMPARE, COMPARE_COLORS
+from app.session import COMPARE
 from app.wsclient import RawClient
 from fds_core import peers, planners
 from fds_core.geometry import compile_shapes, segment_clearance

@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from app.scene import COMPARE_RGB as COMPARE_COLORS
 from app.server import App
-from app.session import COMPARE_COLORS
 from fds_core import peers, planners
 from fds_core.geometry import compile_shapes, segment_clearance
 from fds_core.scenario import load_scenario
