@@ -63,7 +63,7 @@ HISTORY_LIMIT = 50
 #: Edits from one control closer together than this (a slider or gizmo being dragged) undo as one step.
 UNDO_COALESCE_S = 1.0
 #: The energy chart's height: with the readouts above it, in view at 1280 x 800.
-CHART_PX = 112
+CHART_PX = 118
 #: Points the energy chart keeps across the session's runs (the oldest drop off).
 CHART_POINTS = 2000
 HELP_FILE = Path(__file__).resolve().parent.parent / "static" / "help.md"
@@ -411,7 +411,7 @@ class Session:
                 scales={"x": {"time": False}},
                 axes=(
                     {"label": "iteration (all runs, newest right)", "size": 34, "labelSize": 14},
-                    {"label": "energy", "size": 46, "labelSize": 14},
+                    {"label": "energy", "size": 46, "labelSize": 14, "space": 16},
                 ),
                 legend={"live": False},
                 padding=(12, 16, 0, 0),

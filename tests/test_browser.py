@@ -192,7 +192,6 @@ def test_the_page_renders_the_energy_surface(page: Page, served: App) -> None:
     s = session(served)
     assert readout(page, "collision-free") == "yes"
     assert readout(page, "iteration") == str(s.latest.iteration)
-    shutil.copy(ARTIFACTS / "page.png", ARTIFACTS / "readme.png")
 
 
 def test_moving_the_T_slider_changes_the_readouts_and_the_view(page: Page, served: App) -> None:
