@@ -422,6 +422,7 @@ class SceneView:
                     batched_wxyzs=np.tile([1.0, 0.0, 0.0, 0.0], (len(path), 1)),
                     batched_positions=pts,
                     batched_colors=PATH_RGB,
+                    material="toon3",  # flat bands keep the orange of the legend under the scene light
                     cast_shadow=False,
                     receive_shadow=False,
                 )
