@@ -135,10 +135,14 @@ def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
         raise UsageError(f"--{e}") from None
     if not peers.available():
         raise UsageError(f"--planner {args.planner}: {peers.INSTALL_HINT}")
+    from . import backend
+
+    load_ms = backend.process_ms()
     result = peers.ompl_plan(sc, args.planner, budget=budget, seed=seed)
     _write_out(args, sc, result)
     if args.json:
-        print(json.dumps({"scenario": sc.name, **result.summary()}))
+        # backend "ompl": OMPL's own compiled planners; load_ms the start-up before the plan, as for FDS
+        print(json.dumps({"scenario": sc.name, **result.summary(), "load_ms": load_ms, "backend": "ompl"}))
         return 0
     clear = "collision-free" if result.collision_free else "IN COLLISION"
     its = result.planner_iterations

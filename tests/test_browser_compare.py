@@ -111,7 +111,9 @@ def test_compare_with_an_ompl_planner_in_the_browser(page: Page, served: App) ->
     wait_for(lambda: s.latest is not None and s.latest.done, what="FDS's first plan")
     label = planners.REGISTRY["rrtconnect"].label
     colour = COMPARE_COLORS[label]
-    page.get_by_text("Compare", exact=True).click()  # open the folder
+    if not page.get_by_text("Overlay", exact=True).first.is_visible():  # open the folder (collapsed)
+        page.get_by_text("Compare", exact=True).first.click()
+        page.get_by_text("Overlay", exact=True).first.wait_for(state="visible", timeout=10_000)
     before = shot(page, "compare-before.png")
     choose_overlay(page, label)
     wait_for(lambda: s.compare_name == label, what="the choice reaching the server")
@@ -131,8 +133,10 @@ def test_compare_with_an_ompl_planner_in_the_browser(page: Page, served: App) ->
         'xpath=//label[normalize-space(text())="x"]/ancestor::div[contains(@class, "mantine-Flex-root")][1]'
         '//input[contains(@class, "NumberInput-input")]'
     ).first
-    box.click()
-    box.fill("6.5")
+    if not box.is_visible():  # the Obstacles folder starts collapsed
+        page.get_by_text("Obstacles", exact=True).first.click()
+        box.wait_for(state="visible", timeout=10_000)
+    box.fill("6.5")  # focuses the box itself (a folder still sliding open cannot take a click)
     box.press("Enter")
     wait_for(lambda: s.scenario.obstacles[0].center[0] == pytest.approx(6.5), what="x reaching the server")
     wait_for(lambda: s.compare_latest.scenario == s.scenario and s.compare_latest.done, what="OMPL's re-plan")

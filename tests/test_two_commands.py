@@ -111,9 +111,15 @@ class WireClient:
 
 
 def saved_scenario(client: WireClient) -> dict[str, Any]:
-    """Click *Save scenario* and read back the file the server sends."""
-    save = client.wait_for(lambda m: m.get("type") == "GuiButtonMessage" and m["props"]["label"] == "Save scenario")
-    client.send({"type": "GuiUpdateMessage", "uuid": save["uuid"], "updates": {"value": True}})
+    """Click *Save: scenario* (the View panel's button group) and read back the file the server sends."""
+    save = client.wait_for(
+        lambda m: (
+            m.get("type") == "GuiButtonGroupMessage"
+            and m["props"]["label"] == "Save"
+            and "scenario" in m["props"]["options"]
+        )
+    )
+    client.send({"type": "GuiUpdateMessage", "uuid": save["uuid"], "updates": {"value": "scenario"}})
     start = client.wait_for(lambda m: m.get("type") == "FileTransferStartDownload")
     tid = start["transfer_uuid"]
     deadline = time.monotonic() + 30
