@@ -119,8 +119,9 @@ def saved_scenario(client: WireClient) -> dict[str, Any]:
             and "scenario" in m["props"]["options"]
         )
     )
+    before = {m["transfer_uuid"] for m in client.all() if m.get("type") == "FileTransferStartDownload"}
     client.send({"type": "GuiUpdateMessage", "uuid": save["uuid"], "updates": {"value": "scenario"}})
-    start = client.wait_for(lambda m: m.get("type") == "FileTransferStartDownload")
+    start = client.wait_for(lambda m: m.get("type") == "FileTransferStartDownload" and m["transfer_uuid"] not in before)
     tid = start["transfer_uuid"]
     deadline = time.monotonic() + 30
     while True:
@@ -196,7 +197,13 @@ def test_the_test_command_leaves_the_running_servers_environment_alone(tmp_path:
                 lambda m: m.get("type") == "GuiDropdownMessage" and "rectangle" in m["props"]["options"]
             )
             client.send({"type": "GuiUpdateMessage", "uuid": dropdown["uuid"], "updates": {"value": "rectangle"}})
-            sc = saved_scenario(client)
+            # viser runs callbacks in a thread pool: the save may overtake the switch, so ask until it has landed
+            deadline = time.monotonic() + 60
+            while True:
+                sc = saved_scenario(client)
+                if sc["name"] == "rectangle" or time.monotonic() > deadline:
+                    break
+                time.sleep(0.5)
             assert sc["name"] == "rectangle", sc["name"]
             preset = json.loads((ROOT / "static" / "presets" / "rectangle.json").read_text(encoding="utf-8"))
             assert [o["type"] for o in sc["obstacles"]] == [o["type"] for o in preset["obstacles"]]
