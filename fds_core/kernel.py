@@ -1514,6 +1514,88 @@ def _energies_many(
         _energies(paths[k], circ, reach, pn, pb, pk, par, out[k])
 
 
+@_jit()
+def _records(
+    paths: Array,
+    prev: Array,
+    circ: Array,
+    reach: Array,
+    pn: Array,
+    pb: Array,
+    pk: Any,
+    par: Array,
+    cache: Array,
+    gnode: Array,
+    out: Array,
+) -> None:
+    """Exact energies of each of ``paths`` in turn, each refreshing only what moved since the one before
+    (``prev``, the caches ``cache``/``gnode``: a :class:`Recorder`'s); ``prev`` ends as the last path."""
+    n = prev.shape[0]
+    dirty = np.zeros(n, dtype=np.int8)
+    rw = np.empty(_refresh_size(n, par))
+    iw = np.empty(n, np.int64)
+    line = int(par[P_MODE]) == 0
+    has = circ.shape[0] + pk.shape[0] > 0
+    for k in range(paths.shape[0]):
+        for i in range(n):
+            dirty[i] = 0
+        for i in range(n):
+            if paths[k, i, 0] != prev[i, 0] or paths[k, i, 1] != prev[i, 1]:
+                dirty[i] |= 3  # its g, and its density (mean, sum) or the segment it starts (line)
+                if line and i > 0:
+                    dirty[i - 1] |= 2
+                prev[i, 0] = paths[k, i, 0]
+                prev[i, 1] = paths[k, i, 1]
+        _refresh(prev, dirty, circ, reach, pn, pb, pk, par, cache, gnode, rw, iw)
+        _totals(prev, cache, gnode, par, has, out[k])
+
+
+class Recorder:
+    """Exact energies of a sequence of full paths that change a little each time (the multilevel search's
+    records): caches kept between calls, so each refreshes only the segments whose ends moved."""
+
+    def __init__(self, field: EnergyField, path: Array) -> None:
+        self.kf = KernelField.of(field)
+        n = len(path)
+        self.prev = np.ascontiguousarray(path, dtype=np.float64).copy()
+        self.cache = np.zeros(n)
+        self.gnode = np.zeros(n)
+        k = self.kf
+        _refresh(
+            self.prev,
+            np.full(n, 3, dtype=np.int8),
+            k.circ,
+            k.reach,
+            k.pn,
+            k.pb,
+            k.pk,
+            k.par,
+            self.cache,
+            self.gnode,
+            np.empty(_refresh_size(n, k.par)),
+            np.empty(n, dtype=np.int64),
+        )
+
+    def many(self, paths: Array) -> Array:
+        """(path, collision, total, max(G)) of each of ``paths`` (k, n, 2), in order: (k, 4)."""
+        k = self.kf
+        out = np.empty((len(paths), 4))
+        _records(
+            np.ascontiguousarray(paths, dtype=np.float64),
+            self.prev,
+            k.circ,
+            k.reach,
+            k.pn,
+            k.pb,
+            k.pk,
+            k.par,
+            self.cache,
+            self.gnode,
+            out,
+        )
+        return out
+
+
 def energies_many(field: EnergyField, paths: Array) -> Array:
     """(path, collision, total, max(G)) of each of ``paths`` (k, n, 2), exact: (k, 4)."""
     k = KernelField.of(field)

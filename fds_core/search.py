@@ -57,6 +57,8 @@ TIE_TOLERANCE = 1e-12
 STALL_WINDOW = 10
 #: The multilevel search's coarsest level has at most about this many nodes.
 COARSEST = 9
+#: Each coarser level has about this many times fewer segments.
+LEVEL_RATIO = 2
 #: At most this fraction of a level's segment length is its step.
 STEP_PER_SEGMENT = 0.25
 #: The kernel runs iterations in batches that take about this long (doubling from one), at most MAX_BATCH.
@@ -281,7 +283,7 @@ def level_counts(n: int) -> list[int]:
     counts = [n]
     seg = n - 1
     while seg > 2 * (COARSEST - 1):
-        seg = (seg + 1) // 2
+        seg = (seg + LEVEL_RATIO - 1) // LEVEL_RATIO
         counts.append(seg + 1)
     return counts[::-1]
 
@@ -444,6 +446,7 @@ class _Descent:
         bounds = np.concatenate([self.lo, self.hi])
         batch = FIRST_BATCH
         ks = kernel.State(search, search, path, bounds, self.tol, self.min_step, self.max_step(path))
+        recorder: kernel.Recorder | None = None
         while True:
             budget = s.max_iterations - self.iteration
             if budget <= 0:
@@ -457,7 +460,9 @@ class _Descent:
             cancel = self.cancel
             if view is not None and len(snaps):  # the full paths and their energies, the batch at once
                 fines = view.many(snaps)
-                full = kernel.energies_many(self.field, fines)
+                if recorder is None:
+                    recorder = kernel.Recorder(self.field, view.fine)
+                full = recorder.many(fines)
             for k, (total, path_e, coll, step, moved) in enumerate(recs.tolist()):
                 if cancel is not None and cancel():
                     path[:] = snaps[k - 1] if k else before
