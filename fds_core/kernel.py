@@ -1507,14 +1507,6 @@ class State:
 
 
 @_jit()
-def _energies_many(
-    paths: Array, circ: Array, reach: Array, pn: Array, pb: Array, pk: Any, par: Array, out: Array
-) -> None:
-    for k in range(paths.shape[0]):
-        _energies(paths[k], circ, reach, pn, pb, pk, par, out[k])
-
-
-@_jit()
 def _records(
     paths: Array,
     prev: Array,
@@ -1596,14 +1588,6 @@ class Recorder:
         return out
 
 
-def energies_many(field: EnergyField, paths: Array) -> Array:
-    """(path, collision, total, max(G)) of each of ``paths`` (k, n, 2), exact: (k, 4)."""
-    k = KernelField.of(field)
-    out = np.empty((len(paths), 4))
-    _energies_many(np.ascontiguousarray(paths, dtype=np.float64), k.circ, k.reach, k.pn, k.pb, k.pk, k.par, out)
-    return out
-
-
 def energies(field: EnergyField, path: Array) -> tuple[float, float, float, float]:
     """(path, collision, total, max(G)) of ``path``, exact, by the kernel."""
     k = KernelField.of(field)
@@ -1643,6 +1627,7 @@ def warm_up() -> float:
         path = np.linspace([0.0, 0.0], [10.0, 10.0], 6)
         State(f, f.with_temperature(0.5), path, bounds, 1e-12, 1e-4).run(path, 2)
         energies(f, path)
+        Recorder(f, path).many(path[None] + 0.01)
     free = np.ones(9, dtype=np.bool_)
     goal = np.array([2.0, 2.0])
     target = np.zeros(9, dtype=np.bool_)

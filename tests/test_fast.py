@@ -239,3 +239,16 @@ def test_energy_gradient_matches_finite_differences(update):
             m[i, d] -= h
             fd = (f.total(p) - f.total(m)) / (2 * h)
             assert g[i, d] == pytest.approx(fd, rel=1e-5, abs=1e-6)
+
+
+@pytest.mark.skipif(not kernel.HAVE_NUMBA, reason="needs numba (the fast extra)")
+def test_warm_up_compiles_every_kernel_function():
+    """The Docker image compiles the kernel at build time by warm_up(): a function it misses would compile in
+    every fresh container instead (the smoke test checks that nothing compiles there)."""
+    kernel.warm_up()
+    missed = [
+        name
+        for name, obj in vars(kernel).items()
+        if hasattr(obj, "signatures") and obj.targetoptions.get("inline") != "always" and not obj.signatures
+    ]
+    assert not missed, missed
