@@ -88,8 +88,12 @@ def test_an_ompl_overlay_plans_and_follows_every_edit(app) -> None:
         c.close()
 
 
-def test_a_stale_ompl_run_stops_early(app) -> None:
+def test_a_stale_ompl_run_stops_early(app, monkeypatch) -> None:
     """A newer scenario cancels the OMPL run in progress: it publishes nothing for the stale one."""
+    # A 5 s budget: the run for the first scenario is surely still going when the edit arrives, however
+    # busy the machine (with the default 0.2 s it could finish first); only the cancel can end it sooner.
+    orig = peers.ompl_plan
+    monkeypatch.setattr(peers, "ompl_plan", lambda *a, **k: orig(*a, **{**k, "budget": 5.0}))
     c = RawClient(app.port).connect()
     try:
         assert wait_for(lambda: len(app.sessions) == 1)
