@@ -61,7 +61,9 @@ def test_plan_json_has_the_interface_fields(paper_static):
     assert len(hist) == out["iterations"] + 1
     assert hist[0] == out["initial_energy"] and hist[-1] == out["final_energy"]
     assert out["final_energy"] < out["initial_energy"]
-    assert out["elapsed_ms"] >= 0
+    # Planning only: more than nothing, less than the whole process's start-up and kernel loading before it.
+    assert out["elapsed_ms"] > 0 and isinstance(out["load_ms"], float) and out["load_ms"] > 0
+    assert out["backend"] in ("numba", "numpy")
 
 
 def test_plan_json_path_runs_from_start_to_goal(paper_static):

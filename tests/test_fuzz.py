@@ -242,16 +242,14 @@ def test_random_files_through_load_scenario(value: Any, pad: int) -> None:
 def test_control_characters_in_a_key_stay_out_of_the_error_line(key: str) -> None:
     data = valid_dict()
     data[key] = 1
-    try:
+    with pytest.raises(ScenarioError) as e:  # an unknown field is an error: it must be raised, on one line
         parse_scenario_text(json.dumps(data))
-    except ScenarioError as e:
-        assert ERROR_LINE.match(str(e)), repr(str(e))
+    assert ERROR_LINE.match(str(e.value)), repr(str(e.value))
     data = valid_dict()
     data["obstacles"][0]["type"] = key
-    try:
+    with pytest.raises(ScenarioError) as e:
         parse_scenario_text(json.dumps(data))
-    except ScenarioError as e:
-        assert ERROR_LINE.match(str(e)), repr(str(e))
+    assert ERROR_LINE.match(str(e.value)), repr(str(e.value))
 
 
 def test_the_size_cap_holds_for_text_and_bytes() -> None:
