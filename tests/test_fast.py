@@ -242,13 +242,17 @@ def test_energy_gradient_matches_finite_differences(update):
 
 
 @pytest.mark.skipif(not kernel.HAVE_NUMBA, reason="needs numba (the fast extra)")
-def test_warm_up_compiles_every_kernel_function():
-    """The Docker image compiles the kernel at build time by warm_up(): a function it misses would compile in
-    every fresh container instead (the smoke test checks that nothing compiles there)."""
+def test_after_warm_up_a_plan_compiles_nothing():
+    """The Docker image compiles the kernel at build time by warm_up(): a compiled function a plan calls that
+    warm_up missed would compile in every fresh container instead (the smoke test checks that too)."""
     kernel.warm_up()
-    missed = [
-        name
-        for name, obj in vars(kernel).items()
-        if hasattr(obj, "signatures") and obj.targetoptions.get("inline") != "always" and not obj.signatures
-    ]
-    assert not missed, missed
+
+    def compiled() -> dict[str, int]:
+        return {n: len(o.signatures) for n, o in vars(kernel).items() if hasattr(o, "signatures")}
+
+    before = compiled()
+    for name in ("thin-wall", "paper-static", "polygon"):  # the global stage, multilevel, polygons
+        plan(load_scenario(name))
+    plan(load_scenario("paper-static").with_planner(step_mode="fixed", step=0.05, nodes=200))
+    after = compiled()
+    assert after == before, {n: (before.get(n), c) for n, c in after.items() if before.get(n) != c}
