@@ -1269,6 +1269,12 @@ class KernelField:
     pk: np.ndarray  # (P,) int64
     par: Array  # (N_PAR + 1,)
 
+    def refresh(self, path: Array, dirty: Any, cache: Array, gnode: Array) -> None:
+        """:func:`_refresh` on this field's arrays, with scratch memory of its own."""
+        n = len(path)
+        rw, iw = np.empty(_refresh_size(n, self.par)), np.empty(n, dtype=np.int64)
+        _refresh(path, dirty, self.circ, self.reach, self.pn, self.pb, self.pk, self.par, cache, gnode, rw, iw)
+
     @classmethod
     def of(cls, field: EnergyField) -> KernelField:
         cached = getattr(field, "_kernel_field", None)
@@ -1434,36 +1440,9 @@ class State:
         self.gnode_t = np.zeros(n)
         self.dirty_t = np.full(n, 2, dtype=np.int8)  # the record's field needs no max(G)
         if search is not field:
-            kt = self.kt
-            _refresh(
-                path,
-                self.dirty_t,
-                kt.circ,
-                kt.reach,
-                kt.pn,
-                kt.pb,
-                kt.pk,
-                kt.par,
-                self.cache_t,
-                self.gnode_t,
-                np.empty(_refresh_size(n, kt.par)),
-                np.empty(n, dtype=np.int64),
-            )
+            self.kt.refresh(path, self.dirty_t, self.cache_t, self.gnode_t)
         k = self.ks
-        _refresh(
-            path,
-            self.dirty,
-            k.circ,
-            k.reach,
-            k.pn,
-            k.pb,
-            k.pk,
-            k.par,
-            self.cache,
-            self.gnode,
-            np.empty(_refresh_size(n, k.par)),
-            np.empty(n, dtype=np.int64),
-        )
+        k.refresh(path, self.dirty, self.cache, self.gnode)
         _totals(path, self.cache, self.gnode, k.par, search.shapes.count > 0, self.out[4:8])
         self.win[0] = self.out[6]
         self.nt[0] = 1
@@ -1552,21 +1531,7 @@ class Recorder:
         self.prev = np.ascontiguousarray(path, dtype=np.float64).copy()
         self.cache = np.zeros(n)
         self.gnode = np.zeros(n)
-        k = self.kf
-        _refresh(
-            self.prev,
-            np.full(n, 3, dtype=np.int8),
-            k.circ,
-            k.reach,
-            k.pn,
-            k.pb,
-            k.pk,
-            k.par,
-            self.cache,
-            self.gnode,
-            np.empty(_refresh_size(n, k.par)),
-            np.empty(n, dtype=np.int64),
-        )
+        self.kf.refresh(self.prev, np.full(n, 3, dtype=np.int8), self.cache, self.gnode)
 
     def many(self, paths: Array) -> Array:
         """(path, collision, total, max(G)) of each of ``paths`` (k, n, 2), in order: (k, 4)."""
