@@ -7,12 +7,7 @@ Screenshots go to ``test-artifacts/``.
 from __future__ import annotations
 
 import os
-import shutil
-import socket
-import time
 from collections.abc import Iterator
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -24,42 +19,12 @@ from fds_core.geometry import compile_shapes, segment_clearance
 from fds_core.scenario import load_scenario
 from fds_core.search import plan
 
-ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--disable-quic",
-]
-VIEWPORT = {"width": 1000, "height": 650}
-
-if CHROMIUM is None:
-    if os.environ.get("CI"):
-        raise RuntimeError("Chromium is missing in CI: scripts/test.sh installs Debian's chromium")
-    pytest.skip("no Chromium on this machine (scripts/test.sh installs Debian's chromium)", allow_module_level=True)
 if not peers.available() and os.environ.get("CI") != "true":
     pytest.skip("the peers extra (ompl) is not installed: pip install '.[peers]'", allow_module_level=True)
 
-from playwright.sync_api import Page, sync_playwright  # noqa: E402
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(cond: Any, timeout: float = 30.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
+# The browser, its flags and the small helpers, shared with the other browser tests (skips as they do).
+from playwright.sync_api import Page, sync_playwright
+from test_browser import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, VIEWPORT, free_port, wait_for
 
 
 @pytest.fixture(scope="module")

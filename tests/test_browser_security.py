@@ -7,54 +7,23 @@ token asks for it and opens no session; a page from another origin cannot open a
 from __future__ import annotations
 
 import http.server
-import os
-import shutil
-import socket
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
 import viser
+from playwright.sync_api import sync_playwright
+
+# The browser, its flags and the small helpers, shared with the other browser tests (skips as they do).
+from test_browser import CHROMIUM, CHROMIUM_ARGS, free_port, wait_for
 
 from app.access import AccessPolicy
 from app.server import App
 from fds_core.scenario import load_scenario
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--disable-quic",
-]
 TOKEN = "browser-test-token-42"
-
-if CHROMIUM is None:
-    if os.environ.get("CI"):
-        raise RuntimeError("Chromium is missing in CI: scripts/test.sh installs Debian's chromium")
-    pytest.skip("no Chromium on this machine (scripts/test.sh installs Debian's chromium)", allow_module_level=True)
-
-from playwright.sync_api import sync_playwright  # noqa: E402
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(cond: Callable[[], bool], timeout: float = 30.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 @pytest.fixture(scope="module")
