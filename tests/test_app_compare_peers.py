@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import os
-import socket
 import threading
-import time
 
 import numpy as np
 import pytest
+from test_app_session import free_port
+from test_app_session import wait_for as _wait_for
 
 from app import edits
 from app.scene import COMPARE_RGB as COMPARE_COLORS
@@ -27,19 +27,9 @@ RRTCONNECT = planners.REGISTRY["rrtconnect"].label
 RRTSTAR = planners.REGISTRY["rrtstar"].label
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def wait_for(cond, timeout: float = 30.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return False
+    """test_app_session's, with more time: an OMPL plan runs its whole budget."""
+    return _wait_for(cond, timeout)
 
 
 @pytest.fixture
