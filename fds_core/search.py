@@ -164,19 +164,6 @@ def straight_path(start: Array, goal: Array, nodes: int) -> Array:
     return path
 
 
-def _bumped(path: Array, side: float, amplitude: float) -> Array:
-    start, goal = path[0], path[-1]
-    d = goal - start
-    norm = np.linalg.norm(d)
-    if norm == 0:
-        return path.copy()
-    left = np.array([-d[1], d[0]]) / norm
-    t = np.linspace(0.0, 1.0, len(path))
-    out = path + side * amplitude * np.sin(np.pi * t)[:, None] * left
-    out[0], out[-1] = path[0], path[-1]  # sin(π) is 1e-16, not 0: the ends stay exactly put
-    return out
-
-
 def initial_path(field: EnergyField, nodes: int) -> Array:
     """The straight line, bent a hair to its cheaper side when ``symmetry_break`` is on."""
     sc = field.scenario
@@ -191,7 +178,7 @@ def initial_path(field: EnergyField, nodes: int) -> Array:
     if norm == 0:
         left = right = _clip(field, path)
     else:
-        # What _bumped(path, ±1, amp) returns, the shared bend computed once (multiplying by ±1 is exact).
+        # A half-sine of amplitude amp to the left of start→goal; its mirror, -bump, to the right.
         bump = amp * np.sin(np.pi * np.linspace(0.0, 1.0, len(path)))[:, None] * (np.array([-d[1], d[0]]) / norm)
         bump[0] = bump[-1] = 0.0  # sin(π) is 1e-16, not 0: the ends stay exactly put
         left, right = _clip(field, path + bump), _clip(field, path - bump)
