@@ -272,6 +272,16 @@ cfg '{{json .Config.Env}}' | grep -q '"FDS_PORT=8080"' || die "image does not se
 cfg '{{json .Config.Healthcheck.Test}}' | grep -q '^\["CMD",' || die "no exec-form HEALTHCHECK in the image"
 
 wait_http() { "$PYTHON" "$HERE/probe.py" http "http://127.0.0.1:$HOST_PORT/" --wait 60; }
+# wait_log NAME PATTERN: the container's log shows PATTERN within 30 s (viser answers HTTP before the
+# start-up line is printed, so a single look right after wait_http can come too early)
+wait_log() {
+    local i
+    for i in $(seq 60); do
+        pm 30 logs "$1" 2>&1 | grep -q "$2" && return 0
+        sleep 0.5
+    done
+    return 1
+}
 stop_with_sigterm() {  # NAME: SIGTERM, then it must be gone within 5 s with status 0
     local t0 t1 code
     t0=$(date +%s%N)
@@ -296,6 +306,7 @@ wait_http || {
 }
 VISER_VERSION=$(pm 60 exec "$NAME" python -c 'import viser; print(viser.__version__)')
 # The image listens beyond loopback, so its websocket needs the token its start-up line prints (issue 15).
+wait_log "$NAME" 'FDS Planner: .*token=' || die "the server's start-up line prints no token"
 TOKEN=$(pm 30 logs "$NAME" 2>&1 | sed -n 's/.*FDS Planner: .*[?&]token=\([A-Za-z0-9._~-]*\).*/\1/p' | head -1)
 [ -n "$TOKEN" ] || die "the server's start-up line prints no token"
 "$PYTHON" "$HERE/probe.py" ws 127.0.0.1 "$HOST_PORT" "$VISER_VERSION" "/?token=$TOKEN" || die "no websocket session with viser"
@@ -304,7 +315,7 @@ TOKEN=$(pm 30 logs "$NAME" 2>&1 | sed -n 's/.*FDS Planner: .*[?&]token=\([A-Za-z
 
 # Origin/Host checks (issue 15): another site's page and a DNS-rebinding Host get 403; the page's own origin, with the token from the log, is served
 pm 30 logs "$NAME" 2>&1 | "$PYTHON" "$HERE/origin_check.py" "http://127.0.0.1:$HOST_PORT/" --log - --viser-version "$VISER_VERSION" || die "the container's server does not refuse other origins (or refuses its own page)"
-pm 30 logs "$NAME" 2>&1 | grep -q 'FDS Planner: paper-static at http://0.0.0.0:8080' || die "unexpected startup log"
+wait_log "$NAME" 'FDS Planner: paper-static at http://0.0.0.0:8080' || die "unexpected startup log"
 pm 30 logs "$NAME" 2>&1 | grep -q '(planner: numba;' || {
     pm 30 logs "$NAME" >&2
     die "the server's banner does not name numba's compiled planner"
@@ -379,7 +390,7 @@ wait_http || {
     pm 30 logs "$NAME" >&2
     die "no HTTP 200 with the mounted scenario"
 }
-pm 30 logs "$NAME" 2>&1 | grep -q 'FDS Planner: smoke-volume-scene at' || {
+wait_log "$NAME" 'FDS Planner: smoke-volume-scene at' || {
     pm 30 logs "$NAME" >&2
     die "the server did not load the mounted scenario"
 }
