@@ -21,8 +21,9 @@ import numpy as np
 
 from .energy import EnergyField
 from .geometry import Array
+from .records import IterationRecord, record
 from .scenario import PlannerSettings, Scenario
-from .search import STALL_WINDOW, IterationRecord, PlanResult, PlanState, _record, collect, initial_path
+from .search import STALL_WINDOW, PlanResult, PlanState, collect, initial_path
 
 #: Central-difference spacing, as a fraction of the map's longer side.
 H_FRACTION = 1e-6
@@ -46,7 +47,7 @@ def gradient_iterate(
     path = np.array(initial_path(field, s.nodes) if path is None else path, dtype=np.float64)
     b = field.bounds
     lo, hi = np.array([b.xmin, b.ymin]), np.array([b.xmax, b.ymax])
-    rec = _record(field, path, 0, 0.0, 0)
+    rec = record(field, path, 0, 0.0, 0)
     yield PlanState(0, path.copy(), rec, done=len(path) < 3, stop_reason="converged" if len(path) < 3 else "")
     if len(path) < 3:
         return
@@ -58,7 +59,7 @@ def gradient_iterate(
     for it in range(1, s.max_iterations + 1):
         if cancel is not None and cancel():
             yield PlanState(
-                it - 1, path.copy(), _record(field, path, it - 1, 0.0, 0), done=True, stop_reason="cancelled"
+                it - 1, path.copy(), record(field, path, it - 1, 0.0, 0), done=True, stop_reason="cancelled"
             )
             return
         g = gradient(field, path)
@@ -76,7 +77,7 @@ def gradient_iterate(
                 alpha *= 1.2
             else:
                 alpha *= 0.5
-        rec = _record(field, path, it, step, moved)
+        rec = record(field, path, it, step, moved)
         totals.append(rec.total)
         stop = ""
         if norm == 0 or alpha < min_alpha:

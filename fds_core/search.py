@@ -46,6 +46,8 @@ import numpy as np
 from . import kernel
 from .energy import EnergyField
 from .geometry import Array, path_clearance, path_length
+from .records import IterationRecord
+from .records import record as _record
 from .roadmap import resample, seed_path
 from .scenario import PlannerSettings, Scenario
 
@@ -65,19 +67,6 @@ STEP_PER_SEGMENT = 0.25
 BATCH_SECONDS = 0.004
 FIRST_BATCH = 1
 MAX_BATCH = 256
-
-
-@dataclass(frozen=True)
-class IterationRecord:
-    iteration: int  # 0 is the initial path
-    total: float
-    path: float
-    collision: float
-    step: float  # the step used in this iteration (0 for the initial path)
-    moved: int  # nodes moved in this iteration
-
-    def as_dict(self) -> dict[str, float | int]:
-        return dict(self.__dict__)
 
 
 @dataclass
@@ -200,14 +189,6 @@ def _total(field: EnergyField, path: Array) -> float:
     if kernel.ENABLED:
         return kernel.energies(field, path)[2]
     return field.total(path)
-
-
-def _record(field: EnergyField, path: Array, iteration: int, step: float, moved: int) -> IterationRecord:
-    if kernel.ENABLED:
-        L, C, E, _ = kernel.energies(field, path)
-        return IterationRecord(iteration, E, L, C, step, moved)
-    e = field.energies(path)
-    return IterationRecord(iteration, e.total, e.path, e.collision, step, moved)
 
 
 def iterate(

@@ -1,0 +1,36 @@
+"""What every energy planner records per iteration: the path's energies, the step and the nodes moved.
+
+:class:`IterationRecord` is one entry of a run's history; :func:`record` measures a path into one, with
+the compiled kernel when it is loaded (:mod:`fds_core.backend`) and with numpy otherwise (the same value,
+to rounding).  FDS (:mod:`fds_core.search`) and gradient descent (:mod:`fds_core.gradient`) share it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from . import kernel
+from .energy import EnergyField
+from .geometry import Array
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    iteration: int  # 0 is the initial path
+    total: float
+    path: float
+    collision: float
+    step: float  # the step used in this iteration (0 for the initial path)
+    moved: int  # nodes moved in this iteration
+
+    def as_dict(self) -> dict[str, float | int]:
+        return dict(self.__dict__)
+
+
+def record(field: EnergyField, path: Array, iteration: int, step: float, moved: int) -> IterationRecord:
+    """``path``'s energies on ``field`` as the record of ``iteration`` (``step`` used, ``moved`` nodes)."""
+    if kernel.ENABLED:
+        L, C, E, _ = kernel.energies(field, path)
+        return IterationRecord(iteration, E, L, C, step, moved)
+    e = field.energies(path)
+    return IterationRecord(iteration, e.total, e.path, e.collision, step, moved)
