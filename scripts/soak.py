@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import math
 import random
-import socket
 import sys
 import threading
 import time
@@ -35,6 +34,7 @@ from app.server import App
 from app.session import Session
 from app.wsclient import RawClient, camera_message
 from fds_core.scenario import load_scenario
+from tests.support import free_port, wait_for
 
 
 def rss_mb() -> float:
@@ -42,21 +42,6 @@ def rss_mb() -> float:
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024.0
     return float("nan")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def wait_for(cond, timeout: float) -> bool:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return bool(cond())
 
 
 def drag(session: Session, x: float, y: float) -> bytes:

@@ -7,8 +7,7 @@ import threading
 
 import numpy as np
 import pytest
-from test_app_session import free_port
-from test_app_session import wait_for as _wait_for
+from support import free_port, wait_for
 
 from app import edits
 from app.scene import COMPARE_RGB as COMPARE_COLORS
@@ -25,11 +24,6 @@ if not peers.available() and os.environ.get("CI") != "true":
 
 RRTCONNECT = planners.REGISTRY["rrtconnect"].label
 RRTSTAR = planners.REGISTRY["rrtstar"].label
-
-
-def wait_for(cond, timeout: float = 30.0) -> bool:
-    """test_app_session's, with more time: an OMPL plan runs its whole budget."""
-    return _wait_for(cond, timeout)
 
 
 @pytest.fixture

@@ -6,6 +6,7 @@ import threading
 import time
 
 import numpy as np
+from support import wait_for
 
 from app.replanner import Replanner, Snapshot
 from fds_core.scenario import load_scenario
@@ -24,15 +25,6 @@ class Recorder:
     def done(self) -> list[Snapshot]:
         with self.lock:
             return [s for s in self.snaps if s.done]
-
-
-def wait_for(cond, timeout: float = 20.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 def test_a_run_streams_and_ends_on_the_same_plan_as_plan() -> None:

@@ -7,13 +7,12 @@ import csv
 import io
 import json
 import re
-import socket
-import time
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 import pytest
+from support import free_port, wait_for
 from viser import UploadedFile
 
 from app import edits, scene
@@ -24,21 +23,6 @@ from fds_core.energy import EnergyField
 from fds_core.geometry import path_length
 from fds_core.scenario import load_scenario
 from fds_core.search import plan
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(cond: Any, timeout: float = 30.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return True
-        time.sleep(0.02)
-    return False
 
 
 @pytest.fixture

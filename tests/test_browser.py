@@ -8,65 +8,29 @@ Screenshots go to ``test-artifacts/``.
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
-import socket
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from support import VIEWPORT, chromium, expect, free_port, need_chromium, open_tab, session, settle, shot
 
 from app.scene import project
 from app.server import App
 from fds_core.scenario import load_scenario
 from fds_core.search import plan
 
-ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-    "--disable-quic",
-]
-VIEWPORT = {"width": 1000, "height": 650}
+need_chromium()
 
-if CHROMIUM is None:
-    if os.environ.get("CI"):
-        raise RuntimeError("Chromium is missing in CI: scripts/test.sh installs Debian's chromium")
-    pytest.skip("no Chromium on this machine (scripts/test.sh installs Debian's chromium)", allow_module_level=True)
-
-from playwright.sync_api import Page, sync_playwright  # noqa: E402
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_for(cond: Any, timeout: float = 30.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if cond():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
+from playwright.sync_api import Page  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
-    with sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+    with chromium() as b:
         yield b
-        b.close()
 
 
 @pytest.fixture(scope="module")
@@ -79,17 +43,8 @@ def served() -> Iterator[App]:
 @pytest.fixture(scope="module")
 def tab(browser: Any, served: App) -> Iterator[Page]:
     """One browser tab for the module (loading the page costs seconds in software WebGL)."""
-    ARTIFACTS.mkdir(exist_ok=True)
-    ctx = browser.new_context(viewport=VIEWPORT)
-    pg = ctx.new_page()
-    pg.goto(f"http://127.0.0.1:{served.port}/")
-    pg.wait_for_selector("text=collision-free", timeout=60_000)
-    wait_for(lambda: len(served.sessions) == 1, what="a session")
-    close = pg.locator(".mantine-Notification-closeButton")
-    if close.count():  # "software WebGL" notice: not part of our view
-        close.first.click()
-    yield pg
-    ctx.close()
+    with open_tab(browser, served, viewport=VIEWPORT) as pg:
+        yield pg
 
 
 @pytest.fixture
@@ -99,33 +54,10 @@ def page(tab: Page, served: App) -> Page:
     paper = load_scenario("paper-static")
     if s.scenario != paper:
         s.replace(paper, reframe=True)
-    wait_for(lambda: s.latest is not None and s.latest.done and s.latest.scenario == paper, what="the plan")
-    wait_for(lambda: readout(tab, "iteration") == str(s.latest.iteration), what="the readouts")
+    expect(lambda: s.latest is not None and s.latest.done and s.latest.scenario == paper, what="the plan")
+    expect(lambda: readout(tab, "iteration") == str(s.latest.iteration), what="the readouts")
     settle(tab)
     return tab
-
-
-def settle(page: Page, timeout: float = 15.0) -> None:
-    """Wait until two screenshots half a second apart agree (the scene has faded in and stopped moving)."""
-    from io import BytesIO
-
-    from PIL import Image
-
-    def shot() -> np.ndarray:
-        return np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB"), dtype=np.int16)
-
-    deadline = time.monotonic() + timeout
-    last = shot()
-    while time.monotonic() < deadline:
-        time.sleep(0.5)
-        now = shot()
-        if (np.abs(now - last).sum(axis=-1) > 30).mean() < 0.001:
-            return
-        last = now
-
-
-def session(app: App) -> Any:
-    return next(iter(app.sessions.values()))
 
 
 def readout(page: Page, name: str) -> str:
@@ -159,13 +91,6 @@ def open_folder(page: Page, label: str, inside: str) -> None:
         page.get_by_text(inside, exact=True).first.wait_for(state="visible", timeout=10_000)
 
 
-def canvas_shot(page: Page, path: Path) -> np.ndarray:
-    from PIL import Image
-
-    page.screenshot(path=str(path))
-    return np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
-
-
 def to_screen(camera: Any, p: tuple[float, float, float]) -> tuple[float, float]:
     """World point -> page pixel, with the client's own camera as the browser reported it."""
     px = project(
@@ -181,7 +106,7 @@ def to_screen(camera: Any, p: tuple[float, float, float]) -> tuple[float, float]
 
 
 def test_the_page_renders_the_energy_surface(page: Page, served: App) -> None:
-    img = canvas_shot(page, ARTIFACTS / "page.png")
+    img = shot(page, "page.png")
     scene = img[:, :600]  # left of the control panel
     colours = np.unique(scene.reshape(-1, 3) // 8, axis=0)
     assert len(colours) > 100, "the 3-D view is not blank"
@@ -197,16 +122,16 @@ def test_the_page_renders_the_energy_surface(page: Page, served: App) -> None:
 def test_moving_the_T_slider_changes_the_readouts_and_the_view(page: Page, served: App) -> None:
     s = session(served)
     before_energy = readout(page, "energy")
-    before = canvas_shot(page, ARTIFACTS / "T-before.png")
+    before = shot(page, "T-before.png")
     set_number(page, "T", 0.6)
-    wait_for(lambda: s.scenario.planner.T == pytest.approx(0.6), what="T reaching the server")
-    wait_for(lambda: s.latest.done and s.latest.field.T == pytest.approx(0.6), what="the replan at T = 0.6")
-    wait_for(lambda: readout(page, "energy") == f"{s.latest.record.total:.4f}", what="the readout")
+    expect(lambda: s.scenario.planner.T == pytest.approx(0.6), what="T reaching the server")
+    expect(lambda: s.latest.done and s.latest.field.T == pytest.approx(0.6), what="the replan at T = 0.6")
+    expect(lambda: readout(page, "energy") == f"{s.latest.record.total:.4f}", what="the readout")
     assert readout(page, "energy") != before_energy
     expected = plan(s.scenario, path=s.latest.initial_path)  # warm-started from the path shown before
     np.testing.assert_allclose(s.latest.path, expected.path, atol=1e-12)
     settle(page)
-    after = canvas_shot(page, ARTIFACTS / "T-after.png")
+    after = shot(page, "T-after.png")
     changed = (np.abs(after[:, :600] - before[:, :600]).sum(axis=-1) > 30).mean()
     assert changed > 0.01, f"the view changed ({changed:.3%} of pixels)"
 
@@ -224,28 +149,28 @@ def test_dragging_the_obstacle_gizmo_replans_around_it(page: Page, served: App) 
     for k in range(1, steps + 1):
         page.mouse.move(x0 + (x1 - x0) * k / steps, y0 + (y1 - y0) * k / steps)
     page.mouse.up()
-    wait_for(lambda: s.scenario.obstacles[0].center[0] > cx + 1.0, what="the obstacle to move right")
+    expect(lambda: s.scenario.obstacles[0].center[0] > cx + 1.0, what="the obstacle to move right")
     moved = s.scenario.obstacles[0].center
     assert moved[1] == pytest.approx(cy, abs=0.05), "the drag was along x only"
-    wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the replan")
+    expect(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the replan")
     expected = plan(s.scenario, path=s.latest.initial_path)
     np.testing.assert_allclose(s.latest.path, expected.path, atol=1e-12)
     assert s.latest.collision_free
-    wait_for(lambda: readout(page, "path length") == f"{expected.path_length:.4f}", what="the readout")
+    expect(lambda: readout(page, "path length") == f"{expected.path_length:.4f}", what="the readout")
     # The x slider followed the gizmo.
     assert float(number_input(page, "x").input_value()) == pytest.approx(moved[0], abs=0.02)
-    canvas_shot(page, ARTIFACTS / "dragged.png")
+    shot(page, "dragged.png")
 
 
 def test_the_x_slider_moves_the_obstacle_and_its_gizmo(page: Page, served: App) -> None:
     s = session(served)
     open_folder(page, "Obstacles", "Each obstacle")
     set_number(page, "x", 2.5)
-    wait_for(lambda: s.scenario.obstacles[0].center[0] == pytest.approx(2.5), what="x reaching the server")
-    wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the replan")
+    expect(lambda: s.scenario.obstacles[0].center[0] == pytest.approx(2.5), what="x reaching the server")
+    expect(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the replan")
     np.testing.assert_allclose(s.latest.path, plan(s.scenario, path=s.latest.initial_path).path, atol=1e-12)
     assert s._gizmos["obstacle-0"].position[0] == pytest.approx(2.5)
-    wait_for(lambda: readout(page, "path length") == f"{s.latest.path_length:.4f}", what="the readouts")
+    expect(lambda: readout(page, "path length") == f"{s.latest.path_length:.4f}", what="the readouts")
     assert readout(page, "collision-free") == ("yes" if s.latest.collision_free else "no")
     assert s.latest.collision_free
 
@@ -263,27 +188,27 @@ def test_a_bad_upload_shows_an_error_and_keeps_the_scenario(page: Page, served: 
     assert "obstacles[0].radius" in body
     assert str(tmp_path) not in body, "no server or client path is shown"
     assert s.scenario == before
-    canvas_shot(page, ARTIFACTS / "bad-upload.png")
+    shot(page, "bad-upload.png")
     # A good file then loads.
     good = tmp_path / "good.json"
     good.write_text(load_scenario("two-obstacles").model_dump_json())
     page.locator("input[type=file]").set_input_files(str(good))
-    wait_for(lambda: s.scenario.name == "two-obstacles", what="the good upload")
-    wait_for(lambda: "not loaded" not in page.inner_text("body"), what="the error to clear")
+    expect(lambda: s.scenario.name == "two-obstacles", what="the good upload")
+    expect(lambda: "not loaded" not in page.inner_text("body"), what="the error to clear")
 
 
 def test_dynamic_mode_plays_the_robot_and_fills_the_table(page: Page, served: App) -> None:
     s = session(served)
     s.replace(load_scenario("paper-dynamic"), reframe=True)
-    wait_for(lambda: s.latest is not None and s.latest.done and s.latest.scenario.name == "paper-dynamic", what="plan")
+    expect(lambda: s.latest is not None and s.latest.done and s.latest.scenario.name == "paper-dynamic", what="plan")
     open_folder(page, "Dynamic", "Reset run")
     page.get_by_role("button", name="Play", exact=True).last.click()
-    wait_for(lambda: s.player.simulator is not None and s.player.simulator.time >= 3, what="the robot to move")
-    wait_for(lambda: "initial E" in page.inner_text("body"), what="the table")
+    expect(lambda: s.player.simulator is not None and s.player.simulator.time >= 3, what="the robot to move")
+    expect(lambda: "initial E" in page.inner_text("body"), what="the table")
     first = s.player.simulator.result.steps[0].robot
     assert first != list(load_scenario("paper-dynamic").start), "the robot left the start"
     body = page.inner_text("body")
     assert re.search(r"^1\s+\d+\s+[\d.]+\s+[\d.]+\s*$", body, flags=re.MULTILINE), "step 1's row is in the table"
-    canvas_shot(page, ARTIFACTS / "dynamic.png")
-    wait_for(lambda: s.player.simulator.result.reached_goal, timeout=60, what="the goal")
+    shot(page, "dynamic.png")
+    expect(lambda: s.player.simulator.result.reached_goal, timeout=60, what="the goal")
     assert all(st.safe for st in s.player.simulator.result.steps)

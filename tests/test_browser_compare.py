@@ -11,6 +11,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from support import VIEWPORT, chromium, expect, free_port, need_chromium, open_tab, shot
 
 from app.scene import COMPARE_RGB as COMPARE_COLORS
 from app.server import App
@@ -23,8 +24,9 @@ if not peers.available() and os.environ.get("CI") != "true":
     pytest.skip("the peers extra (ompl) is not installed: pip install '.[peers]'", allow_module_level=True)
 
 # The browser, its flags and the small helpers, shared with the other browser tests (skips as they do).
-from playwright.sync_api import Page, sync_playwright
-from test_browser import ARTIFACTS, CHROMIUM, CHROMIUM_ARGS, VIEWPORT, free_port, wait_for
+need_chromium()
+
+from playwright.sync_api import Page  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -36,28 +38,8 @@ def served() -> Iterator[App]:
 
 @pytest.fixture(scope="module")
 def page(served: App) -> Iterator[Page]:
-    ARTIFACTS.mkdir(exist_ok=True)
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        ctx = browser.new_context(viewport=VIEWPORT)
-        pg = ctx.new_page()
-        pg.goto(f"http://127.0.0.1:{served.port}/")
-        pg.wait_for_selector("text=collision-free", timeout=60_000)
-        wait_for(lambda: len(served.sessions) == 1, what="a session")
-        close = pg.locator(".mantine-Notification-closeButton")
-        if close.count():  # "software WebGL" notice: not part of our view
-            close.first.click()
+    with chromium() as browser, open_tab(browser, served, viewport=VIEWPORT) as pg:
         yield pg
-        ctx.close()
-        browser.close()
-
-
-def shot(page: Page, name: str) -> np.ndarray:
-    from PIL import Image
-
-    path = ARTIFACTS / name
-    page.screenshot(path=str(path))
-    return np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
 
 
 def near_colour(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 40) -> int:
@@ -73,7 +55,7 @@ def choose_overlay(page: Page, label: str) -> None:
 
 def test_compare_with_an_ompl_planner_in_the_browser(page: Page, served: App) -> None:
     s = next(iter(served.sessions.values()))
-    wait_for(lambda: s.latest is not None and s.latest.done, what="FDS's first plan")
+    expect(lambda: s.latest is not None and s.latest.done, what="FDS's first plan")
     label = planners.REGISTRY["rrtconnect"].label
     colour = COMPARE_COLORS[label]
     if not page.get_by_text("Overlay", exact=True).first.is_visible():  # open the folder (collapsed)
@@ -81,17 +63,17 @@ def test_compare_with_an_ompl_planner_in_the_browser(page: Page, served: App) ->
         page.get_by_text("Overlay", exact=True).first.wait_for(state="visible", timeout=10_000)
     before = shot(page, "compare-before.png")
     choose_overlay(page, label)
-    wait_for(lambda: s.compare_name == label, what="the choice reaching the server")
-    wait_for(lambda: s.compare_latest is not None and s.compare_latest.done, what="OMPL's plan")
+    expect(lambda: s.compare_name == label, what="the choice reaching the server")
+    expect(lambda: s.compare_latest is not None and s.compare_latest.done, what="OMPL's plan")
     snap = s.compare_latest
     shapes = compile_shapes(s.scenario.obstacles)
     assert snap.collision_free == bool(segment_clearance(shapes, snap.path[:-1], snap.path[1:]).min() > 0)
     np.testing.assert_array_equal(snap.path, peers.ompl_plan(s.scenario, "rrtconnect").path)  # seed 1
-    wait_for(lambda: f"{snap.path_length:.4f}" in page.inner_text("body"), what="OMPL's readouts on the page")
+    expect(lambda: f"{snap.path_length:.4f}" in page.inner_text("body"), what="OMPL's readouts on the page")
     body = page.inner_text("body")
     assert label in body and "exact solution" in body
     # Its path is drawn in its own colour (the scene had none of it before).
-    wait_for(lambda: near_colour(shot(page, "compare-ompl.png"), colour) > 50, what="the overlay in its colour")
+    expect(lambda: near_colour(shot(page, "compare-ompl.png"), colour) > 50, what="the overlay in its colour")
     assert near_colour(before, colour) < 50
     # An edit re-plans both, in the background; FDS's own plan is what it would be without the overlay.
     box = page.locator(
@@ -103,13 +85,13 @@ def test_compare_with_an_ompl_planner_in_the_browser(page: Page, served: App) ->
         box.wait_for(state="visible", timeout=10_000)
     box.fill("6.5")  # focuses the box itself (a folder still sliding open cannot take a click)
     box.press("Enter")
-    wait_for(lambda: s.scenario.obstacles[0].center[0] == pytest.approx(6.5), what="x reaching the server")
-    wait_for(lambda: s.compare_latest.scenario == s.scenario and s.compare_latest.done, what="OMPL's re-plan")
-    wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="FDS's re-plan")
+    expect(lambda: s.scenario.obstacles[0].center[0] == pytest.approx(6.5), what="x reaching the server")
+    expect(lambda: s.compare_latest.scenario == s.scenario and s.compare_latest.done, what="OMPL's re-plan")
+    expect(lambda: s.latest.done and s.latest.scenario == s.scenario, what="FDS's re-plan")
     np.testing.assert_allclose(s.latest.path, plan(s.scenario, path=s.latest.initial_path).path, atol=1e-12)
     new = s.compare_latest
     assert new.collision_free
-    wait_for(lambda: f"{new.path_length:.4f}" in page.inner_text("body"), what="the new readouts")
+    expect(lambda: f"{new.path_length:.4f}" in page.inner_text("body"), what="the new readouts")
     shot(page, "compare-ompl-edited.png")
     choose_overlay(page, "off")
-    wait_for(lambda: s.compare is None, what="the overlay to go")
+    expect(lambda: s.compare is None, what="the overlay to go")

@@ -14,10 +14,7 @@ from typing import Any
 
 import pytest
 import viser
-from playwright.sync_api import sync_playwright
-
-# The browser, its flags and the small helpers, shared with the other browser tests (skips as they do).
-from test_browser import CHROMIUM, CHROMIUM_ARGS, free_port, wait_for
+from support import chromium, expect, free_port, need_chromium
 
 from app.access import AccessPolicy
 from app.server import App
@@ -26,12 +23,14 @@ from fds_core.scenario import load_scenario
 TOKEN = "browser-test-token-42"
 
 
+# The browser, its flags and the small helpers, shared with the other browser tests (skips as they do).
+need_chromium()
+
+
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
-    with sync_playwright() as pw:
-        b = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+    with chromium() as b:
         yield b
-        b.close()
 
 
 class Served:
@@ -67,7 +66,7 @@ def test_the_url_with_the_token_opens_the_visualiser_and_the_cookie_keeps_it(bro
         page = ctx.new_page()
         page.goto(f"http://127.0.0.1:{tokened.port}/?token={TOKEN}")
         page.wait_for_selector("text=collision-free", timeout=60_000)
-        wait_for(lambda: len(tokened.app.sessions) == 1, what="a session")
+        expect(lambda: len(tokened.app.sessions) == 1, what="a session")
         (cookie,) = [c for c in ctx.cookies() if c["name"].startswith("fds_token")]
         assert cookie["value"] == TOKEN and cookie["httpOnly"] and cookie["sameSite"] == "Strict"
         assert page.evaluate("document.cookie") == ""  # not readable from scripts
@@ -75,10 +74,10 @@ def test_the_url_with_the_token_opens_the_visualiser_and_the_cookie_keeps_it(bro
         again = ctx.new_page()
         again.goto(f"http://127.0.0.1:{tokened.port}/")
         again.wait_for_selector("text=collision-free", timeout=60_000)
-        wait_for(lambda: len(tokened.app.sessions) == 2, what="a second session")
+        expect(lambda: len(tokened.app.sessions) == 2, what="a second session")
     finally:
         ctx.close()
-    wait_for(lambda: len(tokened.app.sessions) == 0, what="the sessions to close")
+    expect(lambda: len(tokened.app.sessions) == 0, what="the sessions to close")
 
 
 def test_the_page_without_the_token_asks_for_it_and_opens_no_session(browser: Any, tokened: Served) -> None:
@@ -101,10 +100,10 @@ def test_the_page_without_the_token_asks_for_it_and_opens_no_session(browser: An
         page.fill("input[name=token]", TOKEN)
         page.click("button[type=submit]")
         page.wait_for_selector("text=collision-free", timeout=60_000)
-        wait_for(lambda: len(tokened.app.sessions) == 1, what="a session")
+        expect(lambda: len(tokened.app.sessions) == 1, what="a session")
     finally:
         ctx.close()
-    wait_for(lambda: len(tokened.app.sessions) == 0, what="the session to close")
+    expect(lambda: len(tokened.app.sessions) == 0, what="the session to close")
 
 
 class _ForeignPage(http.server.BaseHTTPRequestHandler):
@@ -148,7 +147,7 @@ def test_a_page_from_another_origin_cannot_open_a_websocket(
         page = ctx.new_page()
         before = target.app.gate.refused
         page.goto(f"http://localhost:{site.server_address[1]}/")
-        wait_for(lambda: page.evaluate("window.result") != "pending", what="the websocket's fate")
+        expect(lambda: page.evaluate("window.result") != "pending", what="the websocket's fate")
         assert page.evaluate("window.result").startswith("refused"), page.evaluate("window.result")
         assert page.evaluate("window.bytes || 0") == 0  # no scene data reached the page
         assert target.app.gate.refused == before + 1
@@ -188,9 +187,9 @@ def test_another_site_cannot_frame_the_visualiser(browser: Any, local: Served) -
     try:
         page = ctx.new_page()
         page.goto(f"http://localhost:{site.server_address[1]}/")
-        wait_for(lambda: len(page.frames) == 2, what="the frame")
+        expect(lambda: len(page.frames) == 2, what="the frame")
         frame = page.frames[1]
-        wait_for(lambda: frame.url != "about:blank", what="the frame's navigation")
+        expect(lambda: frame.url != "about:blank", what="the frame's navigation")
         time.sleep(3.0)  # a visualiser that loaded would have opened its websocket and its session by now
         assert len(local.app.sessions) == 0  # (without frame-ancestors, this very page opens one)
     finally:

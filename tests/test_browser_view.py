@@ -16,17 +16,19 @@ from typing import Any
 
 import numpy as np
 import pytest
-from test_browser import CHROMIUM, CHROMIUM_ARGS, free_port, open_folder, readout, set_number, wait_for
+from support import chromium, expect, free_port, need_chromium, open_tab, session, settle, shot
+from test_browser import open_folder, readout, set_number
 
 from app.scene import OBSTACLE_RGB, VELOCITY_RGB, project
 from app.server import App
 from fds_core.scenario import load_scenario
 from fds_core.search import plan
 
-ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 W, H = 1280, 800
 
-from playwright.sync_api import Page, sync_playwright  # noqa: E402
+need_chromium()
+
+from playwright.sync_api import Page  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -38,51 +40,9 @@ def served() -> Iterator[App]:
 
 @pytest.fixture(scope="module")
 def tab(served: App) -> Iterator[Page]:
-    ARTIFACTS.mkdir(exist_ok=True)
-    with sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        ctx = browser.new_context(viewport={"width": W, "height": H}, accept_downloads=True)
-        pg = ctx.new_page()
-        pg.goto(f"http://127.0.0.1:{served.port}/")
-        pg.wait_for_selector("text=collision-free", timeout=60_000)
-        wait_for(lambda: len(served.sessions) == 1, what="a session")
-        close = pg.locator(".mantine-Notification-closeButton")
-        if close.count():  # "software WebGL" notice: not part of our view
-            close.first.click()
+    view = {"width": W, "height": H}
+    with chromium() as browser, open_tab(browser, served, viewport=view, accept_downloads=True) as pg:
         yield pg
-        ctx.close()
-        browser.close()
-
-
-def session(app: App) -> Any:
-    return next(iter(app.sessions.values()))
-
-
-def shot(page: Page, name: str) -> np.ndarray:
-    from PIL import Image
-
-    path = ARTIFACTS / name
-    page.screenshot(path=str(path))
-    return np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
-
-
-def settle(page: Page, timeout: float = 15.0) -> None:
-    """Until two screenshots half a second apart agree."""
-    from io import BytesIO
-
-    from PIL import Image
-
-    def grab() -> np.ndarray:
-        return np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB"), dtype=np.int16)
-
-    deadline = time.monotonic() + timeout
-    last = grab()
-    while time.monotonic() < deadline:
-        time.sleep(0.5)
-        now = grab()
-        if (np.abs(now - last).sum(axis=-1) > 30).mean() < 0.001:
-            return
-        last = now
 
 
 def to_screen(s: Any, points: Any) -> np.ndarray:
@@ -95,8 +55,8 @@ def show(s: Any, page: Page, name: str) -> None:
     sc = load_scenario(name)
     if s.scenario != sc:
         s.replace(sc, reframe=True, source="preset")
-    wait_for(lambda: s.latest is not None and s.latest.done and s.latest.scenario == sc, what="the plan")
-    wait_for(lambda: readout(page, "iteration") == str(s.latest.iteration), what="the readouts")
+    expect(lambda: s.latest is not None and s.latest.done and s.latest.scenario == sc, what="the plan")
+    expect(lambda: readout(page, "iteration") == str(s.latest.iteration), what="the readouts")
     settle(page)
 
 
@@ -171,14 +131,14 @@ def test_after_a_preset_switch_the_start_gizmo_is_at_the_new_start(tab: Page, se
     s = session(served)
     show(s, tab, "narrow-passage")
     choose(tab, "Preset", "paper-static")
-    wait_for(lambda: s.scenario.name == "paper-static", what="the preset")
-    wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the plan")
+    expect(lambda: s.scenario.name == "paper-static", what="the preset")
+    expect(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the plan")
     settle(tab)
     assert tuple(s.scenario.start) == (0.0, 0.0)
     arm = 0.6 * 0.12 * s.scenario.bounds.size  # a point on the start gizmo's x arrow
     a, b = to_screen(s, [(arm, 0.0, 0.0), (arm + 1.5, 0.0, 0.0)])
     drag(tab, a, b)
-    wait_for(lambda: s.scenario.start[0] > 0.7, what="the start to follow its gizmo from (0, 0)")
+    expect(lambda: s.scenario.start[0] > 0.7, what="the start to follow its gizmo from (0, 0)")
     assert s.scenario.start[1] == pytest.approx(0.0, abs=0.05)
     # Nothing answers at narrow-passage's old start (1, 5): no stray gizmo there.
     before = s.scenario
@@ -219,8 +179,8 @@ def test_a_loaded_file_is_named_in_the_preset_box(tab: Page, served: App, tmp_pa
     f = tmp_path / "mine.json"
     f.write_text(json.dumps(data))
     tab.locator("input[type=file]").set_input_files(str(f))
-    wait_for(lambda: s.scenario.name == "my-field", what="the upload")
-    wait_for(lambda: dropdown_value(tab, "Preset") == "my-field (file)", what="the Preset box")
+    expect(lambda: s.scenario.name == "my-field", what="the upload")
+    expect(lambda: dropdown_value(tab, "Preset") == "my-field (file)", what="the Preset box")
     body = tab.inner_text("body")
     assert "my-field" in body and "from file mine.json" in body
 
@@ -234,7 +194,7 @@ def test_a_released_gizmo_is_not_left_highlighted(tab: Page, served: App) -> Non
     arm = 0.6 * 0.12 * S
     a, b = to_screen(s, [(arm, 0.0, 0.0), (arm + 1.0, 0.0, 0.0)])
     drag(tab, a, b)
-    wait_for(lambda: s.scenario.start[0] > 0.5, what="the drag")
+    expect(lambda: s.scenario.start[0] > 0.5, what="the drag")
     tab.mouse.move(W // 2, 40)
     time.sleep(1.5)
     img = shot(tab, "gizmo-released.png")
@@ -263,15 +223,15 @@ def test_top_down_and_reset_view(tab: Page, served: App) -> None:
     show(s, tab, "paper-static")
     tab.get_by_role("button", name="Top-down", exact=True).click()
     cam = s.client.camera
-    wait_for(lambda: abs(cam.position[0] - cam.look_at[0]) < 0.05 and cam.position[2] > 5.0, what="top-down")
-    wait_for(lambda: abs(cam.position[1] - cam.look_at[1]) < 0.05, what="straight down")
+    expect(lambda: abs(cam.position[0] - cam.look_at[0]) < 0.05 and cam.position[2] > 5.0, what="top-down")
+    expect(lambda: abs(cam.position[1] - cam.look_at[1]) < 0.05, what="straight down")
     settle(tab)
     img = shot(tab, "top-down.png")
     # Every path node is on screen, none hidden behind a peak: the orange shows at each.
     nodes = to_screen(s, np.concatenate([s.latest.path, np.zeros((len(s.latest.path), 1))], axis=1))
     assert ((nodes[:, 0] > 0) & (nodes[:, 0] < W - 400) & (nodes[:, 1] > 0) & (nodes[:, 1] < H)).all()
     tab.get_by_role("button", name="Reset view", exact=True).click()
-    wait_for(lambda: cam.position[1] < cam.look_at[1] - 1.0, what="the framed view")
+    expect(lambda: cam.position[1] < cam.look_at[1] - 1.0, what="the framed view")
     assert img.shape[:2] == (H, W)
 
 
@@ -281,10 +241,10 @@ def test_the_thin_wall_is_plainly_outlined_at_any_T(tab: Page, served: App, T: f
     s = session(served)
     show(s, tab, "thin-wall")
     s.edit(lambda sc: sc.with_planner(T=T))
-    wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the plan")
+    expect(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the plan")
     tab.get_by_role("button", name="Top-down", exact=True).click()
     cam = s.client.camera
-    wait_for(lambda: abs(cam.position[1] - cam.look_at[1]) < 0.05, what="top-down")
+    expect(lambda: abs(cam.position[1] - cam.look_at[1]) < 0.05, what="top-down")
     settle(tab)
     img = shot(tab, f"thin-wall-T{T:g}.png")
     wall = s.scenario.obstacles[0]
@@ -312,12 +272,12 @@ def test_step_sizes_are_enabled_only_in_their_mode_and_vx_only_when_moving(tab: 
     assert s.scenario.planner.step_mode == "variable"
     assert disabled("λ") and not disabled("l0")
     choose(tab, "Step mode", "fixed")
-    wait_for(lambda: s.scenario.planner.step_mode == "fixed", what="the mode")
-    wait_for(lambda: not disabled("λ") and disabled("l0"), what="the controls")
+    expect(lambda: s.scenario.planner.step_mode == "fixed", what="the mode")
+    expect(lambda: not disabled("λ") and disabled("l0"), what="the controls")
     open_folder(tab, "Obstacles", "Each obstacle")
     assert not tab.get_by_text("vx", exact=True).first.is_visible()
     s.replace(load_scenario("paper-dynamic"), reframe=True, source="preset")
-    wait_for(lambda: tab.get_by_text("vx", exact=True).first.is_visible(), what="vx for a moving obstacle")
+    expect(lambda: tab.get_by_text("vx", exact=True).first.is_visible(), what="vx for a moving obstacle")
 
 
 # -- 10 -----------------------------------------------------------------------------------------
@@ -325,13 +285,13 @@ def test_replan_from_the_straight_line(tab: Page, served: App) -> None:
     s = session(served)
     show(s, tab, "paper-static")
     s.edit(lambda sc: sc.with_planner(step_mode="fixed", step=0.1))
-    wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the warm plan")
+    expect(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the warm plan")
     warm = s.latest
     tab.get_by_role("button", name="From straight line", exact=True).click()
-    wait_for(lambda: s.latest.run > warm.run and s.latest.done, what="the cold plan")
+    expect(lambda: s.latest.run > warm.run and s.latest.done, what="the cold plan")
     cold = plan(s.scenario)
     np.testing.assert_allclose(s.latest.path, cold.path, atol=1e-12)
-    wait_for(lambda: readout(tab, "iteration") == str(cold.iterations), what="the readouts")
+    expect(lambda: readout(tab, "iteration") == str(cold.iterations), what="the readouts")
 
 
 # -- 11 -----------------------------------------------------------------------------------------
@@ -357,7 +317,7 @@ def test_the_gradient_overlay_shows_over_the_path(tab: Page, served: App) -> Non
     s = session(served)
     show(s, tab, "paper-static")
     s.set_compare("gradient descent")
-    wait_for(lambda: s.compare_latest is not None and s.compare_latest.done, what="the overlay")
+    expect(lambda: s.compare_latest is not None and s.compare_latest.done, what="the overlay")
     settle(tab)
     img = shot(tab, "compare.png")
     line = s.client.scene._handle_from_node_name["/compare/line"]
@@ -398,11 +358,11 @@ def test_undo_and_redo_buttons(tab: Page, served: App) -> None:
     show(s, tab, "paper-static")
     before = s.scenario
     set_number(tab, "T", 0.6)
-    wait_for(lambda: s.scenario.planner.T == pytest.approx(0.6), what="T")
+    expect(lambda: s.scenario.planner.T == pytest.approx(0.6), what="T")
     tab.get_by_role("button", name="Undo", exact=True).click()
-    wait_for(lambda: s.scenario == before, what="undo")
+    expect(lambda: s.scenario == before, what="undo")
     tab.get_by_role("button", name="Redo", exact=True).click()
-    wait_for(lambda: s.scenario.planner.T == pytest.approx(0.6), what="redo")
+    expect(lambda: s.scenario.planner.T == pytest.approx(0.6), what="redo")
 
 
 # -- 18 -----------------------------------------------------------------------------------------

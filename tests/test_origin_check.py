@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -12,6 +11,7 @@ from collections.abc import Iterator
 import pytest
 import viser
 from conftest import TESTS
+from support import free_port
 
 from app.access import AccessPolicy
 from app.server import App
@@ -19,12 +19,6 @@ from fds_core.scenario import load_scenario
 
 SCRIPT = TESTS / "container" / "origin_check.py"
 TOKEN = "origin-check-token-7"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def check(*args: str, stdin: str = "") -> subprocess.CompletedProcess[str]:

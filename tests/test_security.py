@@ -8,7 +8,6 @@ sends are exactly that answer's head and body, no websocket frame, so no scene d
 from __future__ import annotations
 
 import signal
-import socket
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -18,18 +17,13 @@ from conftest import TESTS, assert_usage_error, run_fds
 from hypothesis import given
 from hypothesis import strategies as st
 from rawhttp import Answer, request, websocket
+from support import free_port
 
 from app.access import AccessError, AccessPolicy, Request, normalize_origin, split_host
 from app.server import App, startup_messages
 from fds_core.scenario import load_scenario
 
 SERVED_FOR = 1.5  # seconds a served websocket is read: the scene arrives well within it
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Served:

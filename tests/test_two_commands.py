@@ -13,7 +13,6 @@ import json
 import os
 import re
 import shutil
-import socket
 import subprocess
 import threading
 import time
@@ -24,6 +23,7 @@ import msgspec
 import viser
 import zstandard
 from conftest import TESTS
+from support import free_port
 from websockets.sync.client import connect
 from websockets.typing import Subprotocol
 
@@ -53,12 +53,6 @@ def snapshot(venv: Path) -> dict[str, tuple[int, int]]:
             st = p.lstat()
             out[str(p.relative_to(venv))] = (st.st_size, st.st_mtime_ns)
     return out
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class WireClient:

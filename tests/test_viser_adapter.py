@@ -18,16 +18,11 @@ import pytest
 import viser
 import websockets
 from rawhttp import request, websocket
+from support import free_port
 
 from app import access, viser_adapter
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_pyproject_bounds_viser_as_the_adapter_says() -> None:

@@ -1,0 +1,154 @@
+"""Helpers the tests share: a free port, waiting for a condition, the command line's choices, and the
+browser tests' Chromium (Debian's, driven by Playwright) with its tab, screenshots and settling.
+
+Only the standard library is imported here at first, so ``scripts/soak.py`` uses it too; Playwright and
+pytest are imported by the browser helpers that need them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import socket
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import numpy as np
+    from playwright.sync_api import Browser, Page
+
+    from app.server import App
+
+ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
+
+
+def free_port() -> int:
+    """A loopback port nothing listens on (the OS's pick)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_for(cond: Callable[[], object], timeout: float = 30.0, interval: float = 0.02) -> bool:
+    """Ask ``cond`` every ``interval`` seconds until it holds; whether it did within ``timeout``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(interval)
+    return bool(cond())
+
+
+def expect(cond: Callable[[], object], timeout: float = 30.0, what: str = "condition") -> None:
+    """:func:`wait_for`, failing the test (naming ``what``) when ``cond`` does not come to hold."""
+    if not wait_for(cond, timeout, interval=0.05):
+        raise AssertionError(f"timed out waiting for {what}")
+
+
+def choices(parser: argparse.ArgumentParser, command: str, dest: str) -> list[str]:
+    """What the command line offers for ``fds COMMAND --DEST`` (read from the parser itself)."""
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    action = next(a for a in sub.choices[command]._actions if a.dest == dest)
+    return list(action.choices or [])
+
+
+# -- the browser tests ----------------------------------------------------------------------------------------
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
+VIEWPORT = {"width": 1000, "height": 650}
+
+
+def need_chromium() -> None:
+    """Skip the calling test module on a machine without Chromium (in CI, fail: it must be there)."""
+    if CHROMIUM is None:
+        if os.environ.get("CI"):
+            raise RuntimeError("Chromium is missing in CI: scripts/test.sh installs Debian's chromium")
+        import pytest
+
+        pytest.skip("no Chromium on this machine (scripts/test.sh installs Debian's chromium)", allow_module_level=True)
+
+
+@contextmanager
+def chromium() -> Iterator[Browser]:
+    """Debian's Chromium, headless, with the tests' flags."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            yield browser
+        finally:
+            browser.close()
+
+
+@contextmanager
+def open_tab(browser: Browser, app: App, **context: Any) -> Iterator[Page]:
+    """A tab on ``app``'s page once its first plan shows and its session is open, with the "software
+    WebGL" notice (not part of the view) closed.  ``context``: Playwright's context options."""
+    ARTIFACTS.mkdir(exist_ok=True)
+    ctx = browser.new_context(**context)
+    try:
+        page = ctx.new_page()
+        page.goto(f"http://127.0.0.1:{app.port}/")
+        page.wait_for_selector("text=collision-free", timeout=60_000)
+        expect(lambda: len(app.sessions) == 1, what="a session")
+        close = page.locator(".mantine-Notification-closeButton")
+        if close.count():
+            from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+            try:
+                close.first.click(timeout=10_000)
+            except PlaywrightTimeout:  # it closed by itself meanwhile (on a loaded machine)
+                if close.count():
+                    raise
+        yield page
+    finally:
+        ctx.close()
+
+
+def session(app: App) -> Any:
+    """The app's one session (the tab's)."""
+    return next(iter(app.sessions.values()))
+
+
+def shot(page: Page, name: str) -> np.ndarray:
+    """A screenshot saved as ``test-artifacts/NAME``, as RGB values (int16, so differences may be negative)."""
+    import numpy as np
+    from PIL import Image
+
+    path = ARTIFACTS / name
+    page.screenshot(path=str(path))
+    return np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
+
+
+def settle(page: Page, timeout: float = 15.0) -> None:
+    """Wait until two screenshots half a second apart agree (the scene has faded in and stopped moving)."""
+    from io import BytesIO
+
+    import numpy as np
+    from PIL import Image
+
+    def grab() -> np.ndarray:
+        return np.asarray(Image.open(BytesIO(page.screenshot())).convert("RGB"), dtype=np.int16)
+
+    deadline = time.monotonic() + timeout
+    last = grab()
+    while time.monotonic() < deadline:
+        time.sleep(0.5)
+        now = grab()
+        if (np.abs(now - last).sum(axis=-1) > 30).mean() < 0.001:
+            return
+        last = now
