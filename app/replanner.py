@@ -18,23 +18,16 @@ from __future__ import annotations
 import threading
 import time
 import traceback
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from fds_core.energy import EnergyField
 from fds_core.geometry import path_clearance, path_length
+from fds_core.planners import Planner
 from fds_core.scenario import Scenario
-from fds_core.search import IterationRecord, PlanState, iterate
-
-#: A planner as the replanner runs it: states per iteration from a field and an optional warm-start
-#: path (``None``: the planner's own initial path), stopping when ``cancel`` says so.
-Planner = Callable[[EnergyField, Callable[[], bool], "np.ndarray | None"], Iterator[PlanState]]
-
-
-def _fds(field: EnergyField, cancel: Callable[[], bool], path: np.ndarray | None) -> Iterator[PlanState]:
-    return iterate(field, path=path, cancel=cancel)
+from fds_core.search import IterationRecord, iterate
 
 
 @dataclass(frozen=True)
@@ -73,7 +66,7 @@ class Replanner:
         on_error: Callable[[Failure], None] | None = None,
         rate_hz: float = 30.0,
         name: str = "replanner",
-        planner: Planner = _fds,
+        planner: Planner = iterate,
     ) -> None:
         self._planner = planner
         self._publish = publish
@@ -214,7 +207,7 @@ class Replanner:
                 return not ok
             return False
 
-        for state in self._planner(field, cancel, warm):
+        for state in self._planner(field, warm, cancel):
             if initial is None:
                 initial = state.path
             if state.done and history and history[-1].iteration == state.iteration:

@@ -37,13 +37,13 @@ import numpy as np
 from . import kernel
 from .energy import EnergyField
 from .geometry import Array
-from .gradient import gradient_plan
-from .reference import reference_plan
+from .planners import REGISTRY, PlannerSpec, available
 from .scenario import Scenario, load_scenario
 from .scenes import random_scene
-from .search import PlanResult, initial_path, plan
-
-Progress = Callable[[str], None] | None
+from .search import PlanResult, initial_path
+from .text import Progress
+from .text import fmt as _fmt
+from .text import say as _say
 
 REFERENCE_BUDGET_S = 30.0
 SWEEP_REFERENCE_BUDGET_S = 4.0
@@ -51,13 +51,6 @@ SWEEP_N = (50, 100, 200, 400, 800, 1600)
 SWEEP_M = (1, 10, 30, 100)
 #: The cutoff the sweep's extra rows use (a multiple of T; see fds_core.kernel).
 BENCH_CUTOFF = 12.0
-
-TARGETS = {
-    "paper_static_ms": 2.0,
-    "reference_ratio_30x200": 100.0,
-    "big_case_ms": 200.0,
-    "quality_ratio_paper_static": 1.02,
-}
 
 
 @dataclass
@@ -89,6 +82,17 @@ def timed(
         result = fn()
         times.append(result.elapsed_ms)
     return result, times
+
+
+#: The planner under test; the others of fds_core.planners run beside it.
+_FDS = REGISTRY["fds"]
+
+
+def compared() -> list[PlannerSpec]:
+    """The energy planners that run beside FDS on its energy (its main cases, the optimum's ratios): every
+    one of :mod:`fds_core.planners` but FDS, OMPL's (``--peers``) and the literal loop, which
+    :func:`_reference` runs on a time budget as the baseline."""
+    return [p for p in available() if not p.ompl and p.name not in ("fds", "reference")]
 
 
 def _run(case: str, name: str, sc: Scenario, fn: Callable[[], PlanResult], **kw: Any) -> Run:
@@ -149,7 +153,7 @@ def _reference(case: str, sc: Scenario, fds: Run, budget_s: float, progress: Pro
         f.total(path)
     per_it = (time.perf_counter() - t0) / 3 * 1000 * 5 * max(ref_sc.planner.nodes - 2, 1)
     if per_it / 1000 < min(budget_s, 2.0):
-        probe = reference_plan(ref_sc.with_planner(max_iterations=1))
+        probe = REGISTRY["reference"].plan(ref_sc.with_planner(max_iterations=1))
         per_it = probe.elapsed_ms / max(probe.iterations, 1)
     estimate_s = per_it / 1000 * max(fds.iterations, 1)
     if estimate_s > budget_s:
@@ -158,7 +162,7 @@ def _reference(case: str, sc: Scenario, fds: Run, budget_s: float, progress: Pro
         n, m = sc.planner.nodes, len(sc.obstacles)
         return Run(case, "reference", ms, 1, fds.iterations, per_it, float("nan"), False, n, m, estimated=True)
     _say(progress, f"{case}: reference (literal loop, ~{estimate_s:.1f} s)")
-    return _run(case, "reference", sc, partial(reference_plan, ref_sc), min_total_s=0.0, max_repeats=1)
+    return _run(case, "reference", sc, partial(REGISTRY["reference"].plan, ref_sc), min_total_s=0.0, max_repeats=1)
 
 
 # -- the optimum: L-BFGS on the same energy, with its analytic gradient ------------------------------------
@@ -331,11 +335,6 @@ class Bar:
             self.stream.flush()
 
 
-def _say(progress: Progress, msg: str) -> None:
-    if progress is not None:
-        progress(msg)
-
-
 def run(
     progress: Progress = None,
     sweep_n: Sequence[int] = SWEEP_N,
@@ -361,10 +360,11 @@ def run(
     optima: dict[str, Any] = {}
     for case, sc in main:
         _say(say, f"{case}: fds")
-        fds = _run(case, "fds", sc, partial(plan, sc), min_total_s=0.5, max_repeats=15)
+        fds = _run(case, "fds", sc, partial(_FDS.plan, sc), min_total_s=0.5, max_repeats=15)
         runs.append(fds)
-        _say(say, f"{case}: gradient descent")
-        runs.append(_run(case, "gradient", sc, partial(gradient_plan, sc), min_total_s=0.3, max_repeats=3))
+        for spec in compared():
+            _say(say, f"{case}: {spec.label}")
+            runs.append(_run(case, spec.name, sc, partial(spec.plan, sc), min_total_s=0.3, max_repeats=3))
         runs.append(_reference(case, sc, fds, REFERENCE_BUDGET_S, say))
         _say(say, f"{case}: L-BFGS optimum")
         opt = optimum(sc)
@@ -373,14 +373,14 @@ def run(
         step(case)
     for case, sc in sweep:
         _say(say, f"sweep {case}")
-        fds = _run(case, "fds", sc, partial(plan, sc), min_total_s=0.3, max_repeats=5)
+        fds = _run(case, "fds", sc, partial(_FDS.plan, sc), min_total_s=0.3, max_repeats=5)
         runs.append(fds)
         runs.append(_reference(case, sc, fds, SWEEP_REFERENCE_BUDGET_S, say))
         step(case)
     for case, sc in cut_cases:
         _say(say, f"sweep {case}")
         cut_sc = sc.with_planner(cutoff=BENCH_CUTOFF)
-        runs.append(_run(case, "fds+cutoff", cut_sc, partial(plan, cut_sc), min_total_s=0.3, max_repeats=3))
+        runs.append(_run(case, "fds+cutoff", cut_sc, partial(_FDS.plan, cut_sc), min_total_s=0.3, max_repeats=3))
         step(case)
     if bar is not None:
         bar.close()
@@ -435,7 +435,7 @@ def quality(runs: list[Run], optima: dict[str, Any]) -> dict[str, dict[str, floa
     for case, opt in optima.items():
         out[case] = {}
         for r in runs:
-            if r.case == case and r.planner in ("fds", "gradient") and opt["energy"] > 0:
+            if r.case == case and r.planner in ("fds", *(p.name for p in compared())) and opt["energy"] > 0:
                 out[case][r.planner] = r.final_energy / opt["energy"]
     return out
 
@@ -524,10 +524,6 @@ def targets(out: dict[str, Any], runs: list[Run]) -> list[dict[str, Any]]:
     return rows
 
 
-def _fmt(x: float | None, spec: str = ".2f") -> str:
-    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, spec)
-
-
 def markdown(out: dict[str, Any], runs: list[Run]) -> str:
     lines = [
         f"Kernel: {out['machine']['kernel']}, compiled (or loaded from its cache) in {out['kernel_compile_s']:.1f} s.",
@@ -546,17 +542,16 @@ def markdown(out: dict[str, Any], runs: list[Run]) -> str:
             f" | {_fmt(r.final_energy, '.4f')} | {'–' if r.estimated else ('yes' if r.collision_free else 'no')} |"
         )
     if out["optimum"]:
+        names = ["fds", *(p.name for p in compared())]
         lines += [
             "",
-            "| case | L-BFGS optimum | its ms | fds / optimum | gradient / optimum |",
-            "| --- | ---: | ---: | ---: | ---: |",
+            "| case | L-BFGS optimum | its ms | " + " | ".join(f"{n} / optimum" for n in names) + " |",
+            "| --- | ---: | ---: |" + " ---: |" * len(names),
         ]
         for case, opt in out["optimum"].items():
             q = out["quality"].get(case, {})
-            lines.append(
-                f"| {case} | {opt['energy']:.4f} | {opt['ms']:.0f} | {_fmt(q.get('fds'), '.4f')}"
-                f" | {_fmt(q.get('gradient'), '.4f')} |"
-            )
+            ratios_q = " | ".join(_fmt(q.get(n), ".4f") for n in names)
+            lines.append(f"| {case} | {opt['energy']:.4f} | {opt['ms']:.0f} | {ratios_q} |")
     ratios, per_it = out["speed_ratio_reference_over_fds"], out["speed_ratio_per_iteration"]
     if per_it:
         lines += [
@@ -806,17 +801,13 @@ def summarise(attempts: Sequence[Attempt], key: Callable[[Attempt], Any]) -> lis
     return rows
 
 
-def _fds_default(sc: Scenario) -> PlanResult:
-    return plan(sc)
-
-
 def success(
     progress: Progress = None,
     ns: Sequence[int] = SUCCESS_N,
     ms: Sequence[int] = SUCCESS_M,
     scenes: int = SUCCESS_SCENES,
     per_m: int = SUCCESS_PER_M,
-    planner: PlanFn = _fds_default,
+    planner: PlanFn = _FDS.plan,
 ) -> dict[str, Any]:
     """The default FDS planner on generated solvable scenes: success by exact geometry against N and M.
 
@@ -976,8 +967,6 @@ def peers_bench(
     Raises :class:`fds_core.peers.PeersUnavailable` without OMPL.
     """
     from . import peers
-    from .planners import REGISTRY
-    from .reference import reference_plan
     from .scenario import preset_names
     from .scenes import scene_suite
 
@@ -987,7 +976,7 @@ def peers_bench(
     suite = scene_suite(scenes)
     witness = {g.scenario.name: g.witness_length for g in suite}
     cases = [("presets", load_scenario(n)) for n in names] + [("generated", g.scenario) for g in suite]
-    ompl = list(peers.OMPL_PLANNERS)
+    ompl = [p for p in available() if p.ompl]
     bar = Bar(repeats * len(cases) + 1) if progress is not None else None
     if bar is not None:
         bar.show("compiling the kernel" if kernel.ENABLED else "numpy planner (numba not installed)")
@@ -1000,19 +989,19 @@ def peers_bench(
     for rep in range(repeats):
         seed = rep + 1
         for group, sc in cases:
-            fds = attempt(group, sc, "fds", REGISTRY["fds"].plan)
+            fds = attempt(group, sc, "fds", _FDS.plan)
             attempts.append(fds)
             if group == "presets" and rep == 0:
-                attempts.append(attempt(group, sc, "gradient", REGISTRY["gradient"].plan))
-                probe = reference_plan(sc.with_planner(max_iterations=1))
+                for spec in compared():
+                    attempts.append(attempt(group, sc, spec.name, spec.plan))
+                literal = REGISTRY["reference"]
+                probe = literal.plan(sc.with_planner(max_iterations=1))
                 if probe.elapsed_ms / max(probe.iterations, 1) <= 100.0:
-                    attempts.append(attempt(group, sc, "reference", REGISTRY["reference"].plan))
+                    attempts.append(attempt(group, sc, "reference", literal.plan))
                 else:
                     skipped.append(sc.name)
-            for name in ompl:
-                attempts.append(
-                    attempt(group, sc, name, partial(peers.ompl_plan, planner=name, budget=budget, seed=seed), seed)
-                )
+            for spec in ompl:
+                attempts.append(attempt(group, sc, spec.name, partial(spec.plan, budget=budget, seed=seed), seed))
             if fds.success:
                 r = peers.ompl_plan(sc, "rrtstar", budget=reach_budget, seed=seed, target_length=fds.length)
                 reached = bool(r.info["reached_target"]) and certify(sc, r.path)[0]
@@ -1032,7 +1021,7 @@ def peers_bench(
         bar.close()
     best = best_known(attempts, witness)
     _ratios(attempts, best)
-    order = ["fds", "reference", "gradient", *ompl]
+    order = list(REGISTRY)
     by_group = summarise(attempts, lambda a: a.group)
     by_group.sort(key=lambda r: (r["key"] != "presets", order.index(r["planner"])))
     gen = [a for a in attempts if a.group == "generated"]

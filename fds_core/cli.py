@@ -15,9 +15,6 @@ from typing import Any, NoReturn
 
 from .scenario import PAPER_READING, Scenario, ScenarioError, load_scenario, preset_names, revalidate, scenario_schema
 
-#: ``fds plan --planner``: the energy planners, then OMPL's (fds_core.planners holds them all).
-PLANNER_NAMES = ["fds", "reference", "gradient", "rrtconnect", "rrtstar", "bitstar", "prmstar"]
-
 
 class UsageError(Exception):
     """Bad input from the command line: exit 2."""
@@ -38,12 +35,16 @@ def _add_plan_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-iterations", type=int, dest="max_iterations")
     p.add_argument("--collision-weight", type=float, dest="collision_weight")
     p.add_argument("--literal", action="store_true", help="use the paper's literal reading of every equation")
+    from .planners import REGISTRY
+
     p.add_argument(
         "--planner",
-        choices=PLANNER_NAMES,
+        choices=list(REGISTRY),
         default="fds",
-        help="fds (default), reference (the literal loop), gradient; with the peers extra OMPL's "
-        + ", ".join(PLANNER_NAMES[3:]),
+        help="the planner (default fds): "
+        + ", ".join(f"{s.name} ({s.label})" for s in REGISTRY.values() if not s.ompl)
+        + "; with the peers extra "
+        + ", ".join(f"{s.name} ({s.label})" for s in REGISTRY.values() if s.ompl),
     )
     p.add_argument("--budget", type=float, help="OMPL planners: seconds to plan (default 0.2)")
     p.add_argument("--seed", type=int, help="OMPL planners: the random seed, 1 or more (default 1)")
@@ -66,9 +67,9 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     from . import backend
-    from .reference import reference_plan
-    from .search import plan
+    from .planners import REGISTRY
 
+    spec = REGISTRY[args.planner]
     sc = scenario_from_args(args)
     if args.out is not None:
         from .export import check_out
@@ -77,21 +78,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
             check_out(args.out)  # a bad name fails before the plan, not after
         except ValueError as e:
             raise UsageError(str(e)) from None
-    if args.planner in PLANNER_NAMES[3:]:
+    if spec.ompl:
         return _plan_peer(args, sc)
     if args.budget is not None or args.seed is not None:
         raise UsageError(f"--budget and --seed apply to OMPL's planners, not to --planner {args.planner}")
-
-    def run(s: Scenario, cancel: Callable[[], bool] | None, seen: Callable[[Any], None] | None) -> Any:
-        if args.planner == "gradient":
-            from .gradient import gradient_plan
-
-            return gradient_plan(s)
-        return reference_plan(s) if args.planner == "reference" else plan(s, cancel=cancel, on_iteration=seen)
-
     # numpy or the compiled kernel, whichever costs this one run less (fds_core.backend); elapsed_ms is
     # the plan alone, load_ms everything before it (start-up, kernel loading)
-    result, engine, load_ms = backend.plan_once(sc, run)
+    result, engine, load_ms = backend.plan_once(sc, spec.plan)
     _write_out(args, sc, result)
     if args.json:
         print(json.dumps({"scenario": sc.name, **result.summary(), "load_ms": load_ms, "backend": engine}))

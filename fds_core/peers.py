@@ -27,10 +27,11 @@ with the seed, the budget and OMPL's status in ``extras``.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -39,7 +40,7 @@ from numpy.typing import NDArray
 from .energy import EnergyField
 from .geometry import Array, compile_shapes, path_clearance, path_length, segment_clearance, signed_distance
 from .scenario import Scenario
-from .search import IterationRecord, PlanResult
+from .search import IterationRecord, PlanResult, PlanState
 
 _ob: Any = None
 _og: Any = None
@@ -91,7 +92,7 @@ class PeerResult(PlanResult):
     """A :class:`PlanResult` from OMPL: its own iteration count (or None) and its run's facts."""
 
     planner_iterations: int | None = None
-    info: dict[str, object] = field(default_factory=dict)
+    info: dict[str, object] = dataclasses.field(default_factory=dict)
 
     def summary(self) -> dict[str, object]:
         """``fds plan --json``: FDS's keys, ``iterations`` the planner's own count (or null), plus its facts."""
@@ -354,6 +355,24 @@ def ompl_plan(
     )
     del ss, algorithm, si, validator  # OMPL's objects hold Python callbacks: let them go now
     return result
+
+
+@dataclass(frozen=True)
+class OmplPlanner:
+    """One of OMPL's planners as a :class:`fds_core.planners.Planner`: it has no iterations to show, so a
+    run yields one state, the path it returns.  It plans afresh (``path`` is not read) for ``budget``
+    seconds with ``seed``; ``cancel`` is polled as :func:`ompl_plan` says.
+    """
+
+    name: str
+    budget: float = DEFAULT_BUDGET_S
+    seed: int = DEFAULT_SEED
+
+    def __call__(
+        self, field: EnergyField, path: Array | None = None, cancel: Callable[[], bool] | None = None
+    ) -> Iterator[PlanState]:
+        r = ompl_plan(field.scenario, self.name, budget=self.budget, seed=self.seed, cancel=cancel)
+        yield PlanState(0, r.path, r.history[-1], done=True, stop_reason=r.stop_reason, clearance=r.min_clearance)
 
 
 def _vertex_count(ss: Any) -> int | None:

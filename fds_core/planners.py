@@ -1,11 +1,18 @@
 """Every planner the project offers, in one registry: ``fds plan --planner``, ``fds bench`` and the
 browser's Compare menu all read it.
 
-Each :class:`PlannerSpec` plans a scenario into a :class:`~fds_core.search.PlanResult` (``plan``), and
-yields its states for the visualiser's background replanner (``iterate``: per iteration for the
-energy-based planners, one final state for OMPL's).  OMPL's four are listed only when the ``peers``
-extra is installed (:func:`available`); :func:`names` lists them all, :func:`get` says how to install the
-extra when one of them is asked for without it.
+A planner is a function of one shape, :class:`Planner`: the states of one run on an energy field, from an
+optional warm-start path, stopping when asked.  Each planner's own module provides one
+(:func:`fds_core.search.iterate`, :func:`fds_core.reference.reference_iterate`,
+:func:`fds_core.gradient.gradient_iterate`, :class:`fds_core.peers.OmplPlanner`), and the registry holds
+it as it is.  A :class:`PlannerSpec` adds the name, the label and the colour the CLI, the bench and the
+browser show, and plans a scenario into a :class:`~fds_core.search.PlanResult` (:meth:`PlannerSpec.plan`).
+
+Adding a planner: write its module with a function of :class:`Planner`'s shape, and give it one
+:class:`PlannerSpec` below; the CLI's choices, the bench's tables and the Compare menu follow.
+
+OMPL's four are listed only when the ``peers`` extra is installed (:func:`available`); :func:`names`
+lists them all, :func:`get` says how to install the extra when one of them is asked for without it.
 """
 
 from __future__ import annotations
@@ -13,8 +20,9 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Protocol
 
-from . import peers
+from . import kernel, peers
 from .energy import EnergyField
 from .geometry import Array
 from .gradient import gradient_iterate
@@ -23,8 +31,21 @@ from .scenario import Scenario
 from .search import PlanResult, PlanState, collect, iterate
 
 Cancel = Callable[[], bool]
-#: As the replanner runs a planner: states from a field, a cancel flag and an optional warm-start path.
-Iterate = Callable[[EnergyField, Cancel, "Array | None"], Iterator[PlanState]]
+
+
+class Planner(Protocol):
+    """One run of a planner on ``field``, as the CLI, the bench and the visualiser's replanner run it.
+
+    Yields the state of the initial path first, then one per iteration; the last state has ``done`` set
+    and holds the path the run returns.  ``path`` is a warm start (its ends are the start and goal), which
+    a planner may take (FDS, gradient descent) or not (the literal loop and OMPL's start afresh);
+    ``None``: the planner's own initial path.  ``cancel`` is asked before every iteration: when it
+    answers true the run ends with ``stop_reason == "cancelled"``.
+    """
+
+    def __call__(
+        self, field: EnergyField, path: Array | None = None, cancel: Cancel | None = None
+    ) -> Iterator[PlanState]: ...
 
 
 @dataclass(frozen=True)
@@ -32,17 +53,23 @@ class PlannerSpec:
     name: str  # the CLI's --planner value
     label: str  # what the browser and the tables show
     color: tuple[int, int, int]  # the path's colour in the browser
-    iterate: Iterate
+    iterate: Planner
     ompl: bool = False  # needs the peers extra
 
     def plan(
         self,
         scenario: Scenario,
         cancel: Cancel | None = None,
+        on_iteration: Callable[[PlanState], None] | None = None,
+        *,
         budget: float | None = None,
         seed: int | None = None,
     ) -> PlanResult:
-        """Plan ``scenario``; ``budget`` (seconds) and ``seed`` apply to OMPL's planners only."""
+        """Plan ``scenario``; ``elapsed_ms`` counts planning only.
+
+        ``on_iteration`` sees every state (the energy planners'); ``budget`` (seconds) and ``seed`` apply
+        to OMPL's planners only, whose result is OMPL's own (:class:`~fds_core.peers.PeerResult`).
+        """
         if self.ompl:
             return peers.ompl_plan(
                 scenario,
@@ -51,40 +78,17 @@ class PlannerSpec:
                 seed=peers.DEFAULT_SEED if seed is None else seed,
                 cancel=cancel,
             )
+        bool(kernel.ENABLED)  # a first plan loads the kernel here (fds_core.backend), before the clock starts
         t0 = time.perf_counter()
         f = EnergyField(scenario)
-        return collect(f, self.iterate(f, cancel or _never, None), t0, self.name)
-
-
-def _never() -> bool:
-    return False
-
-
-def _fds(f: EnergyField, cancel: Cancel, path: Array | None) -> Iterator[PlanState]:
-    return iterate(f, path=path, cancel=cancel)
-
-
-def _reference(f: EnergyField, cancel: Cancel, path: Array | None) -> Iterator[PlanState]:
-    return reference_iterate(f, cancel)  # the literal loop always starts from the straight line, as the paper's
-
-
-def _gradient(f: EnergyField, cancel: Cancel, path: Array | None) -> Iterator[PlanState]:
-    return gradient_iterate(f, path=path, cancel=cancel)
-
-
-def _ompl_iterate(name: str) -> Iterate:
-    def run(f: EnergyField, cancel: Cancel, path: Array | None) -> Iterator[PlanState]:
-        r = peers.ompl_plan(f.scenario, name, cancel=cancel)
-        yield PlanState(0, r.path, r.history[-1], done=True, stop_reason=r.stop_reason, clearance=r.min_clearance)
-
-    return run
+        return collect(f, self.iterate(f, None, cancel), t0, self.name, on_iteration)
 
 
 _ENERGY: list[PlannerSpec] = [
-    PlannerSpec("fds", "FDS", (255, 150, 40), _fds),  # the visualiser's own path colour
+    PlannerSpec("fds", "FDS", (255, 150, 40), iterate),  # the visualiser's own path colour
     # Cyan and magenta: apart from the robot's blue and its trail's light blue in Dynamic mode.
-    PlannerSpec("reference", "reference (literal loop)", (0, 230, 230), _reference),
-    PlannerSpec("gradient", "gradient descent", (255, 60, 200), _gradient),
+    PlannerSpec("reference", "reference (literal loop)", (0, 230, 230), reference_iterate),
+    PlannerSpec("gradient", "gradient descent", (255, 60, 200), gradient_iterate),
 ]
 #: Apart from FDS's orange, the obstacles' red, the markers and the surface's colour map.
 _OMPL_COLORS = {
@@ -94,7 +98,7 @@ _OMPL_COLORS = {
     "prmstar": (140, 70, 20),
 }
 _OMPL: list[PlannerSpec] = [
-    PlannerSpec(name, f"OMPL {label}", _OMPL_COLORS[name], _ompl_iterate(name), ompl=True)
+    PlannerSpec(name, f"OMPL {label}", _OMPL_COLORS[name], peers.OmplPlanner(name), ompl=True)
     for name, label in peers.OMPL_PLANNERS.items()
 ]
 REGISTRY: dict[str, PlannerSpec] = {p.name: p for p in [*_ENERGY, *_OMPL]}

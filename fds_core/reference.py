@@ -28,15 +28,23 @@ from collections.abc import Callable, Iterator
 import numpy as np
 
 from .energy import EnergyField
+from .geometry import Array
 from .scenario import PlannerSettings, Scenario
 from .search import TIE_TOLERANCE, IterationRecord, PlanResult, PlanState, collect, straight_path
 
 
-def reference_iterate(field: EnergyField, cancel: Callable[[], bool] | None = None) -> Iterator[PlanState]:
-    """The literal loop, yielding the state after the initial path and after every iteration."""
+def reference_iterate(
+    field: EnergyField, path: Array | None = None, cancel: Callable[[], bool] | None = None
+) -> Iterator[PlanState]:
+    """The literal loop, yielding the state after the initial path and after every iteration.
+
+    A :class:`fds_core.planners.Planner`: it starts from the straight line, as the paper's loop does, and
+    takes no warm start (``path`` is not read).
+    """
     s = field.settings
     b = field.bounds
     sc = field.scenario
+    del path  # the literal loop always starts from the straight line
     path = straight_path(np.array(sc.start), np.array(sc.goal), s.nodes)
 
     def state(iteration: int, step: float, moved: int, stop: str = "") -> PlanState:

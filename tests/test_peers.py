@@ -7,6 +7,7 @@ import os
 
 import numpy as np
 import pytest
+from support import choices
 
 from fds_core import cli, peers, planners
 from fds_core.geometry import compile_shapes, path_clearance, segment_clearance, signed_distance
@@ -130,8 +131,9 @@ def test_bad_arguments_name_the_field(kw, word):
 
 
 def test_registry_lists_every_planner_once():
-    assert planners.names() == cli.PLANNER_NAMES
-    assert [p.name for p in planners.available()] == cli.PLANNER_NAMES
+    every = ["fds", "reference", "gradient", "rrtconnect", "rrtstar", "bitstar", "prmstar"]
+    assert planners.names() == every == choices(cli.build_parser(), "plan", "planner")
+    assert [p.name for p in planners.available()] == every
     assert len({p.color for p in planners.REGISTRY.values()}) == len(planners.REGISTRY)  # own colours
     r = planners.get("bitstar").plan(load_scenario("paper-static"), budget=0.05, seed=3)
     assert r.planner == "bitstar" and r.info["seed"] == 3
