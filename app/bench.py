@@ -19,12 +19,12 @@ from typing import Any
 
 from fds_core.scenario import Scenario, load_scenario
 from fds_core.scenes import random_scene
+from fds_core.text import Progress
+from fds_core.text import say as _say
 
 from . import edits
 from .server import App
 from .wsclient import RawClient
-
-Progress = Callable[[str], None] | None
 
 
 def _free_port() -> int:
@@ -54,11 +54,6 @@ def _wait(cond: Callable[[], bool], timeout: float = 60.0) -> bool:
 
 def _client(port: int) -> RawClient:
     return RawClient(port).connect()
-
-
-def _say(progress: Progress, msg: str) -> None:
-    if progress is not None:
-        progress(msg)
 
 
 def _converged(s: Any, target: Scenario) -> bool:

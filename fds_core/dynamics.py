@@ -26,7 +26,6 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,8 +34,7 @@ import numpy as np
 from .geometry import Array, compile_shapes, segment_clearance
 from .scenario import Obstacle, Scenario, revalidate
 from .search import plan
-
-Progress = Callable[[str], None] | None
+from .text import Progress
 
 
 def _reference_point(ob: Obstacle) -> np.ndarray:

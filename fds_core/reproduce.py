@@ -12,6 +12,7 @@ import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -21,8 +22,8 @@ from .energy import EnergyField
 from .geometry import polygon_vertices
 from .scenario import Circle, PlannerSettings, Scenario, load_scenario
 from .search import PlanResult, plan, straight_path
-
-Progress = Callable[[str], None] | None
+from .text import Progress, fmt
+from .text import say as _say
 
 #: The paper's numbers for §3.1–3.2 (static scene, Figs. 3–5).
 PAPER_STATIC = {
@@ -46,11 +47,6 @@ class Section:
     markdown: str
     results: dict[str, Any]
     figures: list[str] = field(default_factory=list)
-
-
-def _say(progress: Progress, msg: str) -> None:
-    if progress is not None:
-        progress(msg)
 
 
 def run_summary(r: PlanResult) -> dict[str, Any]:
@@ -261,8 +257,8 @@ def orderings_markdown(table: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _fmt(x: float | None, digits: int = 4) -> str:
-    return "—" if x is None else f"{x:.{digits}f}"
+#: The report's cells: four decimals, an em dash where there is no number.
+_fmt = partial(fmt, spec=".4f", missing="—")
 
 
 def static_markdown(
