@@ -39,7 +39,6 @@ class RawClient:
         self.url = f"ws://{host}:{port}"
         self.ws: ClientConnection | None = None
         self.received = 0
-        self.bytes = 0
         self._reader: threading.Thread | None = None
 
     def connect(self, send_camera: bool = True) -> RawClient:
@@ -59,9 +58,8 @@ class RawClient:
     def _drain(self) -> None:
         assert self.ws is not None
         try:
-            for msg in self.ws:
+            for _msg in self.ws:
                 self.received += 1
-                self.bytes += len(msg)
         except Exception:
             pass
 
