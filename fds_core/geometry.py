@@ -190,19 +190,25 @@ def penetration_length(shapes: Shapes, A: Array, B: Array) -> Array:
     if len(shapes.edge_counts):
         eA = edge_values(shapes, A)  # (s, P, K): value at t=0
         slope = np.einsum("sd,pkd->spk", D, shapes.normals)  # d/dt of n·p + b
-        # Inside where eA + t*slope >= 0 for every edge.
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_cross = -eA / slope
-        enter = np.where(slope > 0, t_cross, -np.inf)  # becomes inside after t_cross
-        leave = np.where(slope < 0, t_cross, np.inf)  # stops being inside after t_cross
-        parallel_out = (slope == 0) & (eA < 0)
-        t_in = np.maximum(enter.max(axis=-1), 0.0)
-        t_out = np.minimum(leave.min(axis=-1), 1.0)
-        blocked = parallel_out.any(axis=-1)
-        poly = np.where(blocked, 0.0, np.maximum(t_out - t_in, 0.0)) * seg_len[:, None]
+        poly = _inside_fraction(eA, slope) * seg_len[:, None]
     else:
         poly = np.zeros((len(A), 0))
     return shapes.to_scenario_order(circ, poly)
+
+
+def _inside_fraction(e0: Array, slope: Array) -> Array:
+    """Cyrus–Beck clipping: the fraction of a segment ``A + t(B - A)``, ``t`` in [0, 1], inside a convex
+    polygon, from each edge's value at ``A`` (``e0 = n·A + b``, inside where positive) and its slope in
+    ``t`` (``n·(B - A)``); the edges along the last axis.  The segment is inside where
+    ``e0 + t·slope >= 0`` for every edge."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_cross = -e0 / slope
+    enter = np.where(slope > 0, t_cross, -np.inf)  # becomes inside after t_cross
+    leave = np.where(slope < 0, t_cross, np.inf)  # stops being inside after t_cross
+    blocked = ((slope == 0) & (e0 < 0)).any(axis=-1)  # parallel to an edge, outside it
+    t_in = np.maximum(enter.max(axis=-1), 0.0)
+    t_out = np.minimum(leave.min(axis=-1), 1.0)
+    return np.where(blocked, 0.0, np.maximum(t_out - t_in, 0.0))
 
 
 def _segment_segment_distance(a0: Array, a1: Array, b0: Array, b1: Array) -> Array:
@@ -311,14 +317,7 @@ def _pair_polygon_clearance(shapes: Shapes, A: Array, B: Array, s_idx: np.ndarra
     eA = np.einsum("hd,hkd->hk", As, n) + off
     eB = np.einsum("hd,hkd->hk", Bs, n) + off
     slope = np.einsum("hd,hkd->hk", Bs - As, n)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_cross = -eA / slope
-    enter = np.where(slope > 0, t_cross, -np.inf)
-    leave = np.where(slope < 0, t_cross, np.inf)
-    blocked = ((slope == 0) & (eA < 0)).any(axis=-1)
-    t_in = np.maximum(enter.max(axis=-1), 0.0)
-    t_out = np.minimum(leave.min(axis=-1), 1.0)
-    pen = np.where(blocked, 0.0, np.maximum(t_out - t_in, 0.0)) * np.linalg.norm(Bs - As, axis=-1)
+    pen = _inside_fraction(eA, slope) * np.linalg.norm(Bs - As, axis=-1)
     hit = (pen > 0) | (eA.min(axis=-1) > 0) | (eB.min(axis=-1) > 0)
     for h in np.nonzero(hit)[0].tolist():
         out[h] = -_max_depth_on_segment(shapes, int(p_idx[h]), As[h], Bs[h])
