@@ -620,14 +620,29 @@ def markdown(out: dict[str, Any], runs: list[Run]) -> str:
     return "\n".join(lines)
 
 
-def plot(out: dict[str, Any], path: Path) -> bool:
-    """The sweep's cost per iteration against N (one line per M) and against M (one per N), log-log."""
+def _pyplot() -> Any:
+    """matplotlib's pyplot, drawing to files only; None without matplotlib (the figures are optional)."""
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
+        return None
+    return plt
+
+
+def _save(plt: Any, fig: Any, path: Path) -> bool:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def plot(out: dict[str, Any], path: Path) -> bool:
+    """The sweep's cost per iteration against N (one line per M) and against M (one per N), log-log."""
+    plt = _pyplot()
+    if plt is None:
         return False
     sweep = [r for r in out["planner"] if r["planner"] == "fds" and r["case"].startswith("N=")]
     if not sweep:
@@ -657,10 +672,7 @@ def plot(out: dict[str, Any], path: Path) -> bool:
     for ax in axes:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return True
+    return _save(plt, fig, path)
 
 
 # -- success on generated solvable scenes (``fds bench --success``) and the peers (``--peers``) ------------------
@@ -919,12 +931,8 @@ def success_markdown(out: dict[str, Any]) -> str:
 
 def plot_success(out: dict[str, Any], path: Path) -> bool:
     """Success rate and median time against N and against M (``bench_success.png``)."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = _pyplot()
+    if plt is None:
         return False
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for ax, rows, label in ((axes[0], out["by_nodes"], "nodes N"), (axes[1], out["by_obstacles"], "obstacles M")):
@@ -943,10 +951,7 @@ def plot_success(out: dict[str, Any], path: Path) -> bool:
         h1, l1 = ax.get_legend_handles_labels()
         h2, l2 = tx.get_legend_handles_labels()
         ax.legend(h1 + h2, l1 + l2, fontsize=8, loc="lower left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return True
+    return _save(plt, fig, path)
 
 
 def peers_bench(
@@ -1125,12 +1130,8 @@ def peers_markdown(out: dict[str, Any]) -> str:
 
 def plot_peers(out: dict[str, Any], path: Path) -> bool:
     """Success rate and median time against obstacle count, one line per planner (``bench_peers.png``)."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = _pyplot()
+    if plt is None:
         return False
     rows = out["by_obstacles"]
     if not rows:
@@ -1150,7 +1151,4 @@ def plot_peers(out: dict[str, Any], path: Path) -> bool:
         ax.minorticks_off()
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return True
+    return _save(plt, fig, path)
