@@ -69,6 +69,22 @@ def _masked_frame(payload: bytes, opcode: int = 0x2) -> bytes:
     return bytes([0x80 | opcode]) + length + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
 
 
+def _read_for(s: socket.socket, seconds: float) -> bytes:
+    """Every byte the server sends within ``seconds``, or until it closes."""
+    data = b""
+    s.settimeout(0.2)
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            chunk = s.recv(65536)
+        except TimeoutError:
+            continue
+        if not chunk:
+            break
+        data += chunk
+    return data
+
+
 def request(port: int, headers: list[tuple[str, str]], path: str = "/", read_for: float = 5.0) -> Answer:
     """``GET path`` with exactly ``headers``; reads until the server closes (it does after an answer)."""
     lines = [f"GET {path} HTTP/1.1", *(f"{k}: {v}" for k, v in headers), "", ""]
@@ -76,16 +92,7 @@ def request(port: int, headers: list[tuple[str, str]], path: str = "/", read_for
         s.sendall("\r\n".join(lines).encode("latin-1"))
         head, data = _read_head(s)
         status, hdrs = _parse(head)
-        s.settimeout(0.2)
-        deadline = time.monotonic() + read_for
-        while time.monotonic() < deadline:
-            try:
-                chunk = s.recv(65536)
-            except TimeoutError:
-                continue
-            if not chunk:
-                break
-            data += chunk
+        data += _read_for(s, read_for)
     n = int(hdrs["content-length"][-1]) if "content-length" in hdrs else len(data)
     return Answer(status, hdrs, data[:n], len(head), len(head) + len(data))
 
@@ -113,19 +120,9 @@ def websocket(
         s.sendall("\r\n".join(lines).encode("latin-1"))
         head, rest = _read_head(s)
         status, hdrs = _parse(head)
-        data = rest
         if status == 101:
             s.sendall(_masked_frame(camera_message()))
-        s.settimeout(0.2)
-        deadline = time.monotonic() + read_for
-        while time.monotonic() < deadline:
-            try:
-                chunk = s.recv(65536)
-            except TimeoutError:
-                continue
-            if not chunk:
-                break
-            data += chunk
+        data = rest + _read_for(s, read_for)
         if status == 101:
             try:
                 s.sendall(_masked_frame(b"\x03\xe8", opcode=0x8))

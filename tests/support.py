@@ -49,6 +49,45 @@ def expect(cond: Callable[[], object], timeout: float = 30.0, what: str = "condi
         raise AssertionError(f"timed out waiting for {what}")
 
 
+class Served:
+    """A running app, the lines it logged and its port."""
+
+    def __init__(self, app: App, logs: list[str]) -> None:
+        self.app, self.logs, self.port = app, logs, app.port
+
+
+def serve_logged(**policy: object) -> Iterator[Served]:
+    """paper-static served on a free loopback port, under the access ``policy`` given
+    (:meth:`AccessPolicy.build`'s keywords; the app's default without any), every refusal logged; for
+    ``yield from`` in a fixture, which stops the app after."""
+    from app.access import AccessPolicy
+    from app.server import App
+    from fds_core.scenario import load_scenario
+
+    port = free_port()
+    logs: list[str] = []
+    access = AccessPolicy.build("127.0.0.1", port, **policy) if policy else None  # type: ignore[arg-type]
+    app = App(load_scenario("paper-static"), "127.0.0.1", port, access=access, log=logs.append)
+    app.gate.quiet = 0.0  # every refusal logged: each test checks its own line
+    try:
+        yield Served(app, logs)
+    finally:
+        app.stop()
+
+
+@contextmanager
+def serving(preset: str, **options: Any) -> Iterator[App]:
+    """The visualiser on ``preset``, on a free loopback port, in this process; stopped after."""
+    from app.server import App
+    from fds_core.scenario import load_scenario
+
+    app = App(load_scenario(preset), "127.0.0.1", free_port(), **options)
+    try:
+        yield app
+    finally:
+        app.stop()
+
+
 def choices(parser: argparse.ArgumentParser, command: str, dest: str) -> list[str]:
     """What the command line offers for ``fds COMMAND --DEST`` (read from the parser itself)."""
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from support import VIEWPORT, chromium, expect, free_port, need_chromium, open_tab, session, settle, shot
+from support import VIEWPORT, chromium, expect, need_chromium, open_tab, serving, session, settle, shot
 
 from app.scene import project
 from app.server import App
@@ -35,9 +35,8 @@ def browser() -> Iterator[Any]:
 
 @pytest.fixture(scope="module")
 def served() -> Iterator[App]:
-    app = App(load_scenario("paper-static"), "127.0.0.1", free_port())
-    yield app
-    app.stop()
+    with serving("paper-static") as app:
+        yield app
 
 
 @pytest.fixture(scope="module")

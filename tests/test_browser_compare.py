@@ -11,13 +11,12 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from support import VIEWPORT, chromium, expect, free_port, need_chromium, open_tab, shot
+from support import VIEWPORT, chromium, expect, need_chromium, open_tab, serving, shot
 
 from app.scene import COMPARE_RGB as COMPARE_COLORS
 from app.server import App
 from fds_core import peers, planners
 from fds_core.geometry import compile_shapes, segment_clearance
-from fds_core.scenario import load_scenario
 from fds_core.search import plan
 
 if not peers.available() and os.environ.get("CI") != "true":
@@ -31,9 +30,8 @@ from playwright.sync_api import Page  # noqa: E402
 
 @pytest.fixture(scope="module")
 def served() -> Iterator[App]:
-    app = App(load_scenario("paper-static"), "127.0.0.1", free_port())
-    yield app
-    app.stop()
+    with serving("paper-static") as app:
+        yield app
 
 
 @pytest.fixture(scope="module")

@@ -14,11 +14,7 @@ from typing import Any
 
 import pytest
 import viser
-from support import chromium, expect, free_port, need_chromium
-
-from app.access import AccessPolicy
-from app.server import App
-from fds_core.scenario import load_scenario
+from support import Served, chromium, expect, need_chromium, serve_logged
 
 TOKEN = "browser-test-token-42"
 
@@ -33,31 +29,14 @@ def browser() -> Iterator[Any]:
         yield b
 
 
-class Served:
-    def __init__(self, app: App, logs: list[str]) -> None:
-        self.app, self.logs, self.port = app, logs, app.port
-
-
-def _serve(token: str | None) -> Iterator[Served]:
-    port = free_port()
-    logs: list[str] = []
-    policy = AccessPolicy.build("127.0.0.1", port, token=token)
-    app = App(load_scenario("paper-static"), "127.0.0.1", port, access=policy, log=logs.append)
-    app.gate.quiet = 0.0
-    try:
-        yield Served(app, logs)
-    finally:
-        app.stop()
-
-
 @pytest.fixture(scope="module")
 def tokened() -> Iterator[Served]:
-    yield from _serve(TOKEN)
+    yield from serve_logged(token=TOKEN)
 
 
 @pytest.fixture(scope="module")
 def local() -> Iterator[Served]:
-    yield from _serve(None)
+    yield from serve_logged(token=None)
 
 
 def test_the_url_with_the_token_opens_the_visualiser_and_the_cookie_keeps_it(browser: Any, tokened: Served) -> None:

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from support import chromium, expect, free_port, need_chromium, open_tab, session, settle, shot
+from support import chromium, expect, need_chromium, open_tab, serving, session, settle, shot
 from test_browser import open_folder, readout, set_number
 
 from app.scene import OBSTACLE_RGB, VELOCITY_RGB, project
@@ -33,9 +33,8 @@ from playwright.sync_api import Page  # noqa: E402
 
 @pytest.fixture(scope="module")
 def served() -> Iterator[App]:
-    app = App(load_scenario("narrow-passage"), "127.0.0.1", free_port())
-    yield app
-    app.stop()
+    with serving("narrow-passage") as app:
+        yield app
 
 
 @pytest.fixture(scope="module")

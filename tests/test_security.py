@@ -17,30 +17,13 @@ from conftest import TESTS, assert_usage_error, run_fds
 from hypothesis import given
 from hypothesis import strategies as st
 from rawhttp import Answer, request, websocket
-from support import free_port
+from support import Served, free_port
+from support import serve_logged as _start
 
 from app.access import AccessError, AccessPolicy, Request, normalize_origin, split_host
-from app.server import App, startup_messages
-from fds_core.scenario import load_scenario
+from app.server import startup_messages
 
 SERVED_FOR = 1.5  # seconds a served websocket is read: the scene arrives well within it
-
-
-class Served:
-    def __init__(self, app: App, logs: list[str]) -> None:
-        self.app, self.logs, self.port = app, logs, app.port
-
-
-def _start(**policy: object) -> Iterator[Served]:
-    port = free_port()
-    logs: list[str] = []
-    access = AccessPolicy.build("127.0.0.1", port, **policy) if policy else None  # type: ignore[arg-type]
-    app = App(load_scenario("paper-static"), "127.0.0.1", port, access=access, log=logs.append)
-    app.gate.quiet = 0.0  # every refusal logged: each test checks its own line
-    try:
-        yield Served(app, logs)
-    finally:
-        app.stop()
 
 
 @pytest.fixture(scope="module")
