@@ -335,6 +335,16 @@ class Bar:
             self.stream.flush()
 
 
+def _warm_up(bar: Bar | None) -> float:
+    """Compile (or load) the kernel, saying so on the bar; the seconds it took."""
+    if bar is not None:
+        bar.show("compiling the kernel" if kernel.ENABLED else "numpy planner (numba not installed)")
+    compile_s = kernel.warm_up()
+    if bar is not None:
+        bar.step("kernel ready")
+    return compile_s
+
+
 def run(
     progress: Progress = None,
     sweep_n: Sequence[int] = SWEEP_N,
@@ -353,9 +363,7 @@ def run(
         if bar is not None:
             bar.step(msg)
 
-    _say(say, "compiling the kernel" if kernel.ENABLED else "numpy planner (numba not installed)")
-    compile_s = kernel.warm_up()
-    step("kernel ready")
+    compile_s = _warm_up(bar)
     runs: list[Run] = []
     optima: dict[str, Any] = {}
     for case, sc in main:
@@ -840,11 +848,7 @@ def success(
     cases = [(f"N={n}", g.scenario.with_planner(nodes=n)) for n in ns for g in suite]
     cases += [(f"M={len(g.scenario.obstacles)}", g.scenario) for g in by_m]
     bar = Bar(len(cases) + 1) if progress is not None else None
-    if bar is not None:
-        bar.show("compiling the kernel" if kernel.ENABLED else "numpy planner (numba not installed)")
-    compile_s = kernel.warm_up()
-    if bar is not None:
-        bar.step("kernel ready")
+    compile_s = _warm_up(bar)
     attempts: list[Attempt] = []
     for group, sc in cases:
         attempts.append(attempt(group, sc, "fds", planner))
@@ -983,11 +987,7 @@ def peers_bench(
     cases = [("presets", load_scenario(n)) for n in names] + [("generated", g.scenario) for g in suite]
     ompl = [p for p in available() if p.ompl]
     bar = Bar(repeats * len(cases) + 1) if progress is not None else None
-    if bar is not None:
-        bar.show("compiling the kernel" if kernel.ENABLED else "numpy planner (numba not installed)")
-    compile_s = kernel.warm_up()
-    if bar is not None:
-        bar.step("kernel ready")
+    compile_s = _warm_up(bar)
     attempts: list[Attempt] = []
     reach: list[dict[str, Any]] = []
     skipped: list[str] = []
