@@ -6,10 +6,11 @@ import math
 import os
 import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+import pytest
 from hypothesis import HealthCheck, settings
 
 from fds_core import backend
@@ -52,6 +53,15 @@ def scenario(
         **extra,
     }
     return Scenario.model_validate(data)
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    """Debian's Chromium for one browser test module (:func:`support.chromium`)."""
+    from support import chromium
+
+    with chromium() as b:
+        yield b
 
 
 def run_fds(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:

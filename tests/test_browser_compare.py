@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import pytest
-from support import VIEWPORT, chromium, expect, need_chromium, open_tab, serving, shot
+from support import VIEWPORT, expect, need_chromium, open_tab, serving, shot
 
 from app.scene import COMPARE_RGB as COMPARE_COLORS
 from app.server import App
@@ -35,8 +36,8 @@ def served() -> Iterator[App]:
 
 
 @pytest.fixture(scope="module")
-def page(served: App) -> Iterator[Page]:
-    with chromium() as browser, open_tab(browser, served, viewport=VIEWPORT) as pg:
+def page(browser: Any, served: App) -> Iterator[Page]:
+    with open_tab(browser, served, viewport=VIEWPORT) as pg:
         yield pg
 
 

@@ -14,19 +14,13 @@ from typing import Any
 
 import pytest
 import viser
-from support import Served, chromium, expect, need_chromium, serve_logged
+from support import Served, expect, need_chromium, serve_logged
 
 TOKEN = "browser-test-token-42"
 
 
 # The browser, its flags and the small helpers, shared with the other browser tests (skips as they do).
 need_chromium()
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Any]:
-    with chromium() as b:
-        yield b
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from support import chromium, expect, need_chromium, open_tab, serving, session, settle, shot
+from support import expect, need_chromium, open_tab, serving, session, settle, shot
 from test_browser import open_folder, readout, set_number
 
 from app.scene import OBSTACLE_RGB, VELOCITY_RGB, project
@@ -38,9 +38,8 @@ def served() -> Iterator[App]:
 
 
 @pytest.fixture(scope="module")
-def tab(served: App) -> Iterator[Page]:
-    view = {"width": W, "height": H}
-    with chromium() as browser, open_tab(browser, served, viewport=view, accept_downloads=True) as pg:
+def tab(browser: Any, served: App) -> Iterator[Page]:
+    with open_tab(browser, served, viewport={"width": W, "height": H}, accept_downloads=True) as pg:
         yield pg
 
 
