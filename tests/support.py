@@ -146,13 +146,7 @@ def open_tab(browser: Browser, app: App, **context: Any) -> Iterator[Page]:
         expect(lambda: len(app.sessions) == 1, what="a session")
         close = page.locator(".mantine-Notification-closeButton")
         if close.count():
-            from playwright.sync_api import TimeoutError as PlaywrightTimeout
-
-            try:
-                close.first.click(timeout=10_000)
-            except PlaywrightTimeout:  # it closed by itself meanwhile (on a loaded machine)
-                if close.count():
-                    raise
+            close.first.click()
         yield page
     finally:
         ctx.close()
