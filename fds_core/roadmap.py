@@ -5,7 +5,7 @@ in a local minimum that still crosses an obstacle.  This module finds, by exact 
 that avoids every obstacle with a margin, for FDS to start from again; FDS then shapes it (smooths it,
 spaces its nodes and keeps its clearance).
 
-How (:func:`seed_path`):
+How (:func:`seed_paths`):
 
 1. a grid of ``resolution`` cells along the map's longer side; a cell is free when the exact signed
    distance from its centre to every obstacle exceeds the margin (at least half the cell's diagonal, so
@@ -15,12 +15,12 @@ How (:func:`seed_path`):
 3. Dijkstra's shortest path over the 8-connected free cells;
 4. string pulling: from each kept vertex, the farthest later vertex reachable by one segment whose
    exact clearance is at least the margin;
-5. the margin starts at ``T`` (the width of the energy's soft edge, so FDS starts where the energy
-   is low) and shrinks to the grid's own when no path exists at it; a finer grid is tried last.
+5. the margins ``T`` (the width of the energy's soft edge, so FDS starts where the energy is low),
+   ``T/2`` and the grid's own each give a path where one exists, and FDS shapes every distinct one; a
+   finer grid is tried only when the first finds none.
 
 No path at any of these: the start or the goal lies inside an obstacle, or is enclosed (or the only
-passage is narrower than the finest grid's margin); :func:`seed_path` then returns ``None`` and says
-why.
+passage is narrower than the finest grid's margin); :func:`seed_paths` then says why.
 """
 
 from __future__ import annotations
@@ -47,30 +47,68 @@ class Seed:
     margin: float = 0.0
 
 
-def seed_path(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: float) -> Seed:
-    """A collision-free polyline from ``start`` to ``goal`` that keeps a margin (see the module's doc)."""
+def seed_paths(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: float) -> list[Seed]:
+    """Collision-free polylines from ``start`` to ``goal``, one per margin that finds a distinct one, widest
+    margin first (see the module's doc); or a single :class:`Seed` without a path that says why none.
+
+    Every margin is tried on the grid that first finds a path, not only the widest: a wide margin can
+    force a long detour round a cluster that a narrower one threads, and which of them FDS turns into the
+    better path is for the energy to decide (:func:`fds_core.search.iterate` shapes each and keeps the
+    best).  A narrower margin's path that takes the same route as a wider one's (:func:`same_route`) is
+    left out: FDS would shape both into the same path.
+    """
     start = np.asarray(start, dtype=np.float64)
     goal = np.asarray(goal, dtype=np.float64)
     if shapes.count == 0:
-        return Seed(np.stack([start, goal]), "", math.inf)
+        return [Seed(np.stack([start, goal]), "", math.inf)]
     ends = signed_distance(shapes, np.stack([start, goal])).min(axis=1)
     if ends[0] <= 0:
-        return Seed(None, "the start lies inside an obstacle")
+        return [Seed(None, "the start lies inside an obstacle")]
     if ends[1] <= 0:
-        return Seed(None, "the goal lies inside an obstacle")
-    if float(segment_clearance(shapes, start[None], goal[None]).min()) > 0:
-        return Seed(np.stack([start, goal]), "", float(segment_clearance(shapes, start[None], goal[None]).min()))
+        return [Seed(None, "the goal lies inside an obstacle")]
+    direct = float(segment_clearance(shapes, start[None], goal[None]).min())
+    if direct > 0:
+        return [Seed(np.stack([start, goal]), "", direct)]
     for res in RESOLUTIONS:
         cell = bounds.size / res
         floor = 0.75 * cell  # > half the diagonal (0.707 cell): neighbouring free centres see each other
         margins = sorted({max(T, floor), max(T / 2, floor), floor}, reverse=True)
         grid = _Grid(shapes, bounds, res, margins[0])
+        found: list[Seed] = []
         for margin in margins:
             cells = grid.search(start, goal, margin)
             if cells is not None:
                 poly = _pull(shapes, cells, margin)
-                return Seed(poly, "", margin)
-    return Seed(None, "no collision-free path: the start or the goal is enclosed by obstacles")
+                if not any(
+                    len(s.path) == len(poly) and np.array_equal(s.path, poly) for s in found if s.path is not None
+                ):
+                    found.append(Seed(poly, "", margin))
+        if found:
+            return found
+    return [Seed(None, "no collision-free path: the start or the goal is enclosed by obstacles")]
+
+
+def same_route(shapes: Shapes, a: Array, b: Array) -> bool:
+    """Whether two collision-free paths with the same ends pass every obstacle on the same side.
+
+    They do when the closed loop ``a`` then ``b`` backwards winds round no obstacle: each obstacle is
+    connected and neither path enters it, so the loop's winding number about any of its points is that
+    about its reference point (a circle's centre, a convex polygon's vertex mean).
+    """
+    n_p = shapes.vertices.shape[0]
+    refs = [shapes.centers]
+    if n_p:
+        counts = shapes.edge_counts.astype(np.float64)
+        mask = np.arange(shapes.vertices.shape[1])[None, :] < shapes.edge_counts[:, None]
+        refs.append((shapes.vertices * mask[..., None]).sum(axis=1) / counts[:, None])
+    q = np.concatenate(refs)
+    if len(q) == 0:
+        return True
+    loop = np.concatenate([np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)[::-1]])
+    ang = np.arctan2(loop[None, :, 1] - q[:, None, 1], loop[None, :, 0] - q[:, None, 0])
+    turn = np.diff(np.concatenate([ang, ang[:, :1]], axis=1), axis=1)
+    turn = (turn + np.pi) % (2 * np.pi) - np.pi
+    return bool(np.all(np.abs(turn.sum(axis=1)) < np.pi))
 
 
 class _Grid:

@@ -46,7 +46,7 @@ import numpy as np
 from . import kernel
 from .energy import EnergyField
 from .geometry import Array, path_clearance, path_length
-from .roadmap import resample, seed_path
+from .roadmap import Seed, resample, seed_paths
 from .scenario import PlannerSettings, Scenario
 
 #: The four directions of eq. (6): j = 0, 1, 2, 3 -> +x, +y, -x, -y.
@@ -226,10 +226,11 @@ def iterate(
     With ``multilevel`` the search runs on coarser copies of the path first
     (:func:`level_counts`; each level's moves carried to the full path by
     interpolation), then on the path itself.  If that ends on a path that
-    enters an obstacle (exact geometry) and ``global_stage`` is on, a
-    roadmap's collision-free path (:mod:`fds_core.roadmap`) seeds the search
-    again; the run ends on the best path found: collision-free first, then
-    lowest energy.  Every energy recorded is the full path's, at its ``N``.
+    enters an obstacle (exact geometry) and ``global_stage`` is on, each of
+    a roadmap's collision-free paths (:mod:`fds_core.roadmap`, one per
+    margin) seeds the search again (:func:`_shape_seeds`); the run ends on
+    the best path found: collision-free first, then lowest energy.  Every
+    energy recorded is the full path's, at its ``N``.
     """
     s = field.settings
     start_path = np.array(initial_path(field, s.nodes) if path is None else path, dtype=np.float64)
@@ -243,22 +244,16 @@ def iterate(
     reason = yield from run.levels(current)
     best = (current, run.last_record or first, path_clearance(field.shapes, current))
     note = ""
+    if reason == "blocked":
+        reason = "converged"
     if reason == "converged" and best[2] <= 0 and s.global_stage:
-        seed = seed_path(field.shapes, field.bounds, current[0], current[-1], field.T)
-        if seed.path is None:
-            reason, note = "no_path", seed.reason
+        seeds = seed_paths(field.shapes, field.bounds, current[0], current[-1], field.T)
+        if seeds[0].path is None:
+            reason, note = "no_path", seeds[0].reason
         else:
-            seeded = _clip(field, resample(seed.path, len(current)))
-            run.iteration += 1
-            rec = _record(field, seeded, run.iteration, 0.0, len(seeded) - 2)
-            yield PlanState(run.iteration, seeded.copy(), rec)
-            candidates = [(seeded.copy(), rec, path_clearance(field.shapes, seeded))]
-            reason = yield from run.levels(seeded)
-            if run.last_record is not None:
-                candidates.append((seeded, run.last_record, path_clearance(field.shapes, seeded)))
-            for cand in candidates:
-                if _better(cand, best):
-                    best = cand
+            reason, shaped = yield from _shape_seeds(run, seeds, len(current))
+            if shaped is not None and _better(shaped, best):
+                best = shaped
     if best[2] <= 0 and reason == "converged":
         reason = "in_collision"
     yield PlanState(run.iteration, best[0].copy(), best[1], done=True, stop_reason=reason, clearance=best[2], note=note)
@@ -311,13 +306,64 @@ class _Prolongation:
         return out
 
 
-def _better(a: tuple[Array, IterationRecord, float], b: tuple[Array, IterationRecord, float]) -> bool:
-    """Collision-free first, then lower energy (each: path, record, exact clearance)."""
+#: The global stage compares its seeds' routes at the last level of fewer than ``ROUTE_NODES`` nodes (40 is
+#: the paper's node count), and the direct pass ends there if its route is settled in collision.
+ROUTE_NODES = 40
+
+Candidate = tuple[Array, "IterationRecord", float]  # a path, its full record, its exact clearance
+
+
+def _better(a: Candidate, b: Candidate) -> bool:
+    """Collision-free first, then lower energy."""
     safe_a = a[2] > 0
     safe_b = b[2] > 0
     if safe_a != safe_b:
         return safe_a
     return a[1].total < b[1].total
+
+
+def _shape_seeds(run: _Descent, seeds: list[Seed], n: int) -> Generator[PlanState, None, tuple[str, Candidate | None]]:
+    """The global stage's FDS: every seed through the route levels, then the best route through the rest.
+
+    The routes are compared at the route level (:meth:`_Descent.route_level`), collision-free first,
+    then by that level's energy: which way round a cluster the path goes is settled where the paper's
+    node counts settle it, whatever N is.  (At the full path's N the energy's balance tilts toward
+    clearance as N grows, since its collision term sums over segments while its path term falls as
+    ``1/(N − 1)``: at 320 nodes a detour 11 % longer would win.)  Returns why the last pass stopped and
+    the shaped path (or its seed, should FDS have left it in collision).
+    """
+    field = run.field
+    counts = level_counts(n) if field.settings.multilevel else [n]
+    # The route level, or the first level with as many nodes as the longest seed has vertices: a seed's
+    # coarse copy there keeps every vertex (resample), so it cannot cut a corner through a thin wall.
+    level = run.route_level(n)
+    while level < len(counts) - 1 and counts[level] < max(len(sd.path) for sd in seeds if sd.path is not None):
+        level += 1
+    routes: list[tuple[Candidate, float, Candidate]] = []
+    reason = "converged"
+    for seed in seeds:
+        assert seed.path is not None
+        seeded = _clip(field, resample(seed.path, n))
+        run.iteration += 1
+        rec = _record(field, seeded, run.iteration, 0.0, n - 2)
+        yield PlanState(run.iteration, seeded.copy(), rec)
+        start: Candidate = (seeded.copy(), rec, path_clearance(field.shapes, seeded))
+        base = _clip(field, resample(seed.path, counts[level])) if counts[level] < n else None
+        reason = yield from run.levels(seeded, direct=False, first=level, last=level, base=base)
+        shaped_rec = run.last_record or rec
+        if base is not None:  # the full path is the level's polyline itself (resample keeps its vertices)
+            seeded[:] = _clip(field, resample(run.level_path, n))
+            shaped_rec = _record(field, seeded, run.iteration, shaped_rec.step, shaped_rec.moved)
+        routes.append(((seeded, shaped_rec, path_clearance(field.shapes, seeded)), run.level_total, start))
+        if reason != "converged":
+            break
+    shaped, _, start = min(routes, key=lambda r: (r[0][2] <= 0, r[1]))
+    if reason == "converged":
+        before = run.iteration
+        reason = yield from run.levels(shaped[0], direct=False, first=level + 1)
+        if run.iteration > before and run.last_record is not None:
+            shaped = (shaped[0], run.last_record, path_clearance(field.shapes, shaped[0]))
+    return reason, shaped if _better(shaped, start) or shaped[2] > 0 else start
 
 
 class _Descent:
@@ -333,6 +379,8 @@ class _Descent:
         self.hi = np.array([b.xmax, b.ymax])
         self.min_step = MIN_STEP_FRACTION * b.size
         self.last_record: IterationRecord | None = None
+        self.level_total = math.inf  # the last level's energy of its own path (see :meth:`levels`)
+        self.level_path: Array = np.empty((0, 2))  # and that path (the level's nodes)
         self._level_fields: dict[int, EnergyField] = {}
 
     def level_field(self, n: int) -> EnergyField:
@@ -348,23 +396,64 @@ class _Descent:
             self._level_fields[n] = f.for_nodes(n, samples)
         return self._level_fields[n]
 
-    def levels(self, path: Array) -> Generator[PlanState, None, str]:
-        """Move ``path`` in place through every level (see :func:`iterate`); return why it stopped."""
+    def route_level(self, n: int) -> int:
+        """The index, in :func:`level_counts`, of the last level of fewer than ``ROUTE_NODES`` nodes (the
+        path itself when it has fewer)."""
+        if not self.field.settings.multilevel:
+            return 0
+        counts = level_counts(n)
+        return max(0, sum(1 for m in counts if m < ROUTE_NODES) - 1)
+
+    def levels(
+        self, path: Array, direct: bool = True, first: int = 0, last: int | None = None, base: Array | None = None
+    ) -> Generator[PlanState, None, str]:
+        """Move ``path`` in place through the levels ``first`` to ``last`` (default: every level, see
+        :func:`iterate`); return why it stopped.  :attr:`level_total` is then the last level's energy of
+        its own path, and :attr:`level_path` that path.  ``base`` is the coarse copy the level ``first``
+        starts from (default: the path sampled at that level's node count, :func:`sample_path`).
+
+        On the ``direct`` pass (from the initial or a warm-start path), two early endings:
+
+        * a first coarsest iteration that moves nothing ends the pass at once (a warm start that is
+          already settled: a quiet dynamic step);
+        * with ``global_stage`` on, a pass whose route is settled in collision ends with ``"blocked"``:
+          after the route level (:meth:`route_level`), if the full path still enters an obstacle.  Finer
+          levels would only push the path out node by node (at 1600 nodes they do, into a fold 1.2
+          times the length); the roadmap's routes serve better.
+
+        A roadmap's seed is not settled, and its coarse copy cuts its corners, so its pass goes through
+        every level whatever the coarsest does."""
         n = len(path)
         counts = level_counts(n) if self.field.settings.multilevel else [n]
+        route = self.route_level(n)
         reason = "converged"
         for level, m in enumerate(counts):
+            if level < first:
+                continue
+            if last is not None and level > last:
+                break
             if m == n:
-                return (yield from self.descend(self.field, path, None))
-            coarse = sample_path(path, m)
+                reason = yield from self.descend(self.field, path, None)
+                self.level_total = self.last_record.total if self.last_record else _total(self.field, path)
+                self.level_path = path
+                return reason
+            coarse = base.copy() if base is not None and level == first else sample_path(path, m)
             view = _Prolongation(self.field, path.copy(), coarse.copy())
-            first = self.iteration
-            reason = yield from self.descend(self.level_field(m), coarse, view)
+            start = self.iteration
+            search = self.level_field(m)
+            reason = yield from self.descend(search, coarse, view)
             path[:] = view(coarse)
+            self.level_total, self.level_path = _total(search, coarse), coarse
             if reason != "converged":
                 return reason
-            if level == 0 and self.iteration == first + 1 and self.last_record and self.last_record.moved == 0:
+            if not direct:
+                continue
+            settled = self.iteration == start + 1 and self.last_record is not None and self.last_record.moved == 0
+            if level == 0 and settled:
                 return reason  # the run's first iteration moved nothing: it ends at once
+            blocked = level == route and self.field.settings.global_stage
+            if blocked and path_clearance(self.field.shapes, path) <= 0:
+                return "blocked"
         return reason
 
     def max_step(self, path: Array) -> float:

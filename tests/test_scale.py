@@ -16,8 +16,9 @@ from hypothesis import strategies as st
 from fds_core import kernel
 from fds_core.energy import EnergyField
 from fds_core.geometry import compile_shapes, path_clearance, path_length, signed_distance
+from fds_core.roadmap import same_route
 from fds_core.scenario import load_scenario
-from fds_core.scenes import scene_suite
+from fds_core.scenes import generated_scene, scene_suite
 from fds_core.search import iterate, plan, straight_path
 
 # -- the accept decision does not depend on N -----------------------------------------------------------
@@ -193,6 +194,40 @@ def test_a_wall_across_the_middle_is_passed_by_the_global_stage():
     full = plan(sc)
     assert not direct.collision_free and direct.stop_reason == "in_collision"
     assert full.collision_free and full.stop_reason == "converged"
+
+
+def test_same_route_tells_the_two_sides_of_an_obstacle_apart():
+    sh = compile_shapes(scenario([{"type": "circle", "center": [5.0, 5.0], "radius": 1.0}]).obstacles)
+    above = np.array([[0.0, 0.0], [3.0, 7.0], [10.0, 10.0]])
+    below = np.array([[0.0, 0.0], [7.0, 3.0], [10.0, 10.0]])
+    wider = np.array([[0.0, 0.0], [1.0, 9.0], [10.0, 10.0]])
+    assert not same_route(sh, above, below)
+    assert same_route(sh, above, wider) and same_route(sh, below, below)
+
+
+def test_the_route_through_a_crowd_does_not_depend_on_n():
+    """100 obstacles on a 10 x 10 map, where a margin of T forces a detour 10 % longer than a passage that
+    FDS widens: the planner takes the passage, at 40 nodes and at 320 alike, no longer than the
+    generator's own witness path (the shortest known)."""
+    g = generated_scene(98, size=10.0, obstacles=100)
+    paths = []
+    for nodes in (40, 320):
+        r = plan(g.scenario.with_planner(nodes=nodes))
+        assert r.collision_free, (nodes, r.stop_reason)
+        assert path_length(r.path) <= g.witness_length, (nodes, path_length(r.path), g.witness_length)
+        paths.append(r.path)
+    assert same_route(compile_shapes(g.scenario.obstacles), *paths)
+
+
+def test_a_long_path_is_not_pushed_out_of_collision_into_a_fold():
+    """At 1600 nodes the direct pass's route, settled at the coarse levels, crosses an obstacle; refining it
+    would push it out node by node into a fold 1.2 times the length.  The route is replaced by the
+    roadmap's instead, and the path is as short as at 40 nodes."""
+    g = generated_scene(65, size=100.0, obstacles=20)
+    short = plan(g.scenario)
+    long = plan(g.scenario.with_planner(nodes=1600))
+    assert short.collision_free and long.collision_free
+    assert path_length(long.path) <= 1.01 * path_length(short.path)
 
 
 def test_an_enclosed_start_says_no_path():
