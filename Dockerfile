@@ -23,8 +23,8 @@ ENV NUMBA_CACHE_DIR=/opt/fds-planner/numba-cache
 # pinned as well.  Then compile the kernel into NUMBA_CACHE_DIR: the installed
 # kernel's (python -P: not the sources' in this folder, numba's cache is per file
 # path), as the ones the container runs.  The sources are
-# removed afterwards: the installed package (static/presets/*.json included) is
-# all that runs.
+# removed afterwards: the installed packages (fds_core, and fds_planner.app and
+# fds_planner.static with the presets) are all that runs.
 WORKDIR /tmp/fds-src
 COPY constraints.txt pyproject.toml README.md ./
 COPY fds_core ./fds_core

@@ -1,4 +1,4 @@
-"""``python -m app``: the same as ``fds serve``."""
+"""``python -m fds_planner.app`` (installed; ``python -m app`` in a checkout): the same as ``fds serve``."""
 
 import sys
 

@@ -227,7 +227,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         kw = {"sweep_n": (50, 100, 200), "sweep_m": (1, 10), "main_cases": bench.cases()[:1]}
     out: dict[str, Any] = {"planner": bench.run(progress, **kw)}
     if not args.no_app:
-        from app import bench as app_bench
+        from fds_planner.app import bench as app_bench
 
         out["app"] = app_bench.run(progress)
     from .backend import startup
@@ -290,7 +290,7 @@ def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | No
 
 def cmd_serve(args: argparse.Namespace) -> int:
     try:
-        from app.server import serve
+        from fds_planner.app.server import serve
     except ImportError as e:  # viser is a core dependency; say so rather than trace back
         print(f"fds: internal error: the visualiser cannot start ({e})", file=sys.stderr)
         return 1

@@ -370,7 +370,11 @@ def parse_scenario_text(text: str | bytes, source: str = "scenario") -> Scenario
     return revalidate(data)
 
 
-PRESET_DIR = Path(__file__).resolve().parent.parent / "static" / "presets"
+# Installed, the presets are fds_planner/static/presets beside fds_core/ (pyproject's package-dir);
+# in a checkout, editable install or not, they are static/presets beside fds_core/.
+_INSTALLED_PRESETS = Path(__file__).resolve().parent.parent / "fds_planner" / "static" / "presets"
+_CHECKOUT_PRESETS = Path(__file__).resolve().parent.parent / "static" / "presets"
+PRESET_DIR = _INSTALLED_PRESETS if _INSTALLED_PRESETS.is_dir() else _CHECKOUT_PRESETS
 
 
 def preset_names() -> list[str]:

@@ -339,6 +339,15 @@ have=$(pm 60 exec "$NAME" fds presets | awk '{ print $1 }' | sort)
 [ "$want" = "$have" ] || die "fds presets in the image lists [$have], the repo has [$want]"
 pm 60 exec "$NAME" python -c 'import fds_core, sys; sys.exit("/site-packages/" not in fds_core.__file__)' ||
     die "fds_core is not installed into site-packages (editable or from the source tree?)"
+# The visualiser and its data install as fds_planner.app and fds_planner.static: no top-level `app` or
+# `static` in site-packages to collide with another project's; `python -m fds_planner.app` is `fds serve`.
+pm 60 exec "$NAME" python -c '
+import importlib.util, sys
+import fds_planner.app.server, fds_planner.static
+sys.exit([n for n in ("app", "static") if importlib.util.find_spec(n)] or None)' ||
+    die "the image installs a top-level app or static package, or lacks fds_planner.app / fds_planner.static"
+pm 60 exec "$NAME" python -m fds_planner.app --help >/dev/null || die "python -m fds_planner.app --help failed"
+say "installed as fds_core and fds_planner.{app,static}; python -m fds_planner.app answers"
 
 # The installed distributions are exactly the pinned set (build backend aside).
 norm() { tr 'A-Z_' 'a-z-' | sed 's/[[:space:]]//g' | grep -v '^$' | sort; }
