@@ -1,7 +1,7 @@
 # FDS Planner: the visualiser (`fds serve`) in an image.
 #   docker build -t fds-planner .
 #   docker run -p 8080:8080 fds-planner
-# then open http://localhost:8080.  See the README's "Docker" section.
+# then open http://localhost:8080.  See docs/deployment.md.
 FROM python:3.11-slim-bookworm
 
 # No .pyc files written at run time (the code is read-only for the user below),

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The Docker image, built and run for real: the README's docker commands, run by
+# The Docker image, built and run for real: docs/deployment.md's docker commands, run by
 # Debian's podman (these machines have no Docker engine and reach no container
 # registry).
 #
@@ -23,7 +23,7 @@
 #   6. the compiled kernel: a fresh container plans on numba's kernel loaded from
 #      the image's cache (nothing compiled), as uid 10001; the first plan's load
 #      time and what numba costs the image are reported;
-#   7. a scenario from a volume with --scenario, and `fds presets`, as the README says;
+#   7. a scenario from a volume with --scenario, and `fds presets`, as docs/deployment.md says;
 #   8. removes every container, image and the temp storage it made.
 #
 # Skips (exit 0, reason printed) only without root or without apt; with CI=true
@@ -51,23 +51,25 @@ elapsed() { echo "$(($(date +%s) - $1)) s"; }
 [ "$(id -u)" = 0 ] || skip "needs root (rootful podman, debootstrap, apt-get), running as uid $(id -u)"
 command -v apt-get >/dev/null 2>&1 || skip "needs apt-get to install podman, runc and debootstrap"
 
-# ------------------------------------------- the README's docker commands
-# The README's lines, verbatim; the test runs each through `docker` below.
-README_BUILD='docker build -t fds-planner .'
-README_RUN='docker run -p 8080:8080 fds-planner'
+# ------------------------------------------- the documented docker commands
+# docs/deployment.md's lines, verbatim (the README links there); the test runs each through `docker` below.
+DOCS=docs/deployment.md
+DOC_BUILD='docker build -t fds-planner .'
+DOC_RUN='docker run -p 8080:8080 fds-planner'
 # shellcheck disable=SC2016  # the literal text, $PWD unexpanded
-README_SCENARIO='docker run -p 8080:8080 -v "$PWD/scenes:/scenes:ro" fds-planner serve --scenario /scenes/my-scene.json'
-README_PRESETS='docker run --rm fds-planner presets'
+DOC_SCENARIO='docker run -p 8080:8080 -v "$PWD/scenes:/scenes:ro" fds-planner serve --scenario /scenes/my-scene.json'
+DOC_PRESETS='docker run --rm fds-planner presets'
 # shellcheck disable=SC2016
-README_PLAN='docker run --rm -v "$PWD/scenes:/scenes:ro" fds-planner plan /scenes/my-scene.json --json'
-README_LINES=("$README_BUILD" "$README_RUN" "$README_SCENARIO" "$README_PRESETS" "$README_PLAN")
-for line in "${README_LINES[@]}"; do
-    grep -qxF "$line" README.md || die "README.md has no line: $line"
+DOC_PLAN='docker run --rm -v "$PWD/scenes:/scenes:ro" fds-planner plan /scenes/my-scene.json --json'
+DOC_LINES=("$DOC_BUILD" "$DOC_RUN" "$DOC_SCENARIO" "$DOC_PRESETS" "$DOC_PLAN")
+for line in "${DOC_LINES[@]}"; do
+    grep -qxF "$line" "$DOCS" || die "$DOCS has no line: $line"
 done
-# ... and the README has no docker command that this test does not run.
+# ... and neither it nor the README has a docker command on a line of its own, nor the README one in
+# backquotes, that this test does not run.
 while IFS= read -r line; do
-    printf '%s\n' "${README_LINES[@]}" | grep -qxF "$line" || die "README.md's '$line' is not run by this test"
-done < <(grep -E '^docker ' README.md)
+    printf '%s\n' "${DOC_LINES[@]}" | grep -qxF "$line" || die "'$line' (README.md or $DOCS) is not run by this test"
+done < <(grep -hE '^docker ' README.md "$DOCS"; grep -oE '`docker [^`]*`' README.md | tr -d '`')
 
 # One run at a time on a machine: runs in parallel would share the cache, host
 # port 8080 and podman's default bridge (each with its own IP allocations).
@@ -198,7 +200,7 @@ fi
 pm 30 image exists "$BASE_REF" || die "no $BASE_REF after setting up the stand-in"
 say "stand-in base ready in $(elapsed "$T")"
 
-# `docker` as the README uses it, on podman.  build: never pulls (the base is the
+# `docker` as docs/deployment.md uses it, on podman.  build: never pulls (the base is the
 # stand-in), docker image format (OCI would drop HEALTHCHECK), and the build's RUN
 # steps on the host's network (--network host: they resolve names with the host's
 # /etc/resolv.conf and connect as the host does; on podman's bridge they depend on
@@ -244,12 +246,12 @@ docker() {
             pm 120 run "${args[@]}"
         fi
         ;;
-    *) die "docker $sub: not used by the README" ;;
+    *) die "docker $sub: not used by docs/deployment.md" ;;
     esac
 }
 
 T=$(date +%s)
-say "$README_BUILD"
+say "$DOC_BUILD"
 docker build -t fds-planner . >"$WORK/build.log" 2>&1 || {
     tail -40 "$WORK/build.log" >&2
     die "docker build failed"
@@ -298,7 +300,7 @@ stop_with_sigterm() {  # NAME: SIGTERM, then it must be gone within 5 s with sta
 # ------------------------------------------------------------ the server
 T=$(date +%s)
 NAME=fds-smoke-serve
-say "$README_RUN"
+say "$DOC_RUN"
 docker run -p 8080:8080 fds-planner
 wait_http || {
     pm 30 logs "$NAME" >&2
@@ -391,7 +393,7 @@ json.dump(sc, open(sys.argv[1], "w"))
 EOF
 chmod 755 "$WORK/readme/scenes" && chmod 644 "$WORK/readme/scenes/my-scene.json"
 NAME=fds-smoke-scenario
-say "$README_SCENARIO"
+say "$DOC_SCENARIO"
 cd "$WORK/readme"
 docker run -p 8080:8080 -v "$PWD/scenes:/scenes:ro" fds-planner serve --scenario /scenes/my-scene.json
 cd "$ROOT"
@@ -406,10 +408,10 @@ wait_log "$NAME" 'FDS Planner: smoke-volume-scene at' || {
 stop_with_sigterm "$NAME"
 pm 30 rm "$NAME" >/dev/null
 
-say "$README_PRESETS"
+say "$DOC_PRESETS"
 out=$(docker run --rm fds-planner presets) || die "docker run --rm fds-planner presets failed"
 echo "$out" | grep -q '^paper-static' || die "fds presets printed no paper-static: $out"
-say "$README_PLAN"
+say "$DOC_PLAN"
 out=$(cd "$WORK/readme" && docker run --rm -v "$PWD/scenes:/scenes:ro" fds-planner plan /scenes/my-scene.json --json) ||
     die "fds plan on the mounted scenario failed"
 echo "$out" | "$PYTHON" -c 'import json, sys; r = json.load(sys.stdin); print("plan:", r["scenario"], r["iterations"], "iterations, collision-free:", r["collision_free"]); sys.exit(r["scenario"] != "smoke-volume-scene")' ||
