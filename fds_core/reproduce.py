@@ -2,8 +2,14 @@
 
 Each section of the paper is a function that runs its experiments, draws its
 figures into the output folder and returns a :class:`Section` (markdown and
-JSON-ready results).  §3.1–3.2 (static, fixed and variable step) is here;
-further sections (§3.3, the dynamic environment) append to ``SECTIONS``.
+JSON-ready results): §3.1–3.2 (static, fixed and variable step) and §3.3 (the
+dynamic environment), in that order in :data:`SECTIONS`.
+
+The report states nothing it has not computed: every parameter it names comes
+from the scenario it ran, every result from the runs, and every comparison in
+its prose is worded from the numbers it compares (:func:`_cmp`), so the text
+cannot contradict its own tables.  Only the paper's own numbers are constants
+(:data:`PAPER_STATIC`, :data:`PAPER_TABLE1`).
 """
 
 from __future__ import annotations
@@ -69,6 +75,11 @@ def run_summary(r: PlanResult) -> dict[str, Any]:
     }
 
 
+#: The grid :func:`calibrate_literal` searches: T (the paper's raw units) and node counts.
+CALIBRATION_T = (0.25, 0.5, 1.0, 2.0)
+CALIBRATION_NODES = range(10, 161)
+
+
 def calibrate_literal(sc: Scenario, target: float) -> dict[str, Any]:
     """Under the literal reading, which (nodes, T) give the paper's initial energy?
 
@@ -76,8 +87,8 @@ def calibrate_literal(sc: Scenario, target: float) -> dict[str, Any]:
     the target, and the lower bound ``200/(N-1)`` every path's eq. (7) energy
     obeys on the paper's diagonal (Cauchy–Schwarz: ``Σ|Δ|² >= length²/n_seg``).
     """
-    temps = [0.25, 0.5, 1.0, 2.0]
-    nodes = list(range(10, 161))
+    temps = list(CALIBRATION_T)
+    nodes = list(CALIBRATION_NODES)
     table: dict[str, list[float]] = {}
     best: list[dict[str, float]] = []
     for T in temps:
@@ -90,17 +101,24 @@ def calibrate_literal(sc: Scenario, target: float) -> dict[str, Any]:
         n_star = nodes[int(arr.argmin())]
         best.append({"T": T, "nodes": n_star, "initial_energy": row[nodes.index(n_star)]})
     length2 = (sc.goal[0] - sc.start[0]) ** 2 + (sc.goal[1] - sc.start[1]) ** 2
-    return {"temperatures": temps, "nodes": nodes, "initial_energy": table, "best": best, "length2": length2}
+    pick = min(best, key=lambda b: abs(b["initial_energy"] - target))
+    return {
+        "temperatures": temps,
+        "nodes": nodes,
+        "initial_energy": table,
+        "best": best,
+        "pick": pick,
+        "length2": length2,
+    }
 
 
 def static_section(out: Path, progress: Progress = None) -> Section:
     """§3.1–3.2 on ``paper-static``: λ = 0.05, λ = 0.03 and the variable step with l0 = 1."""
     sc = load_scenario("paper-static")
-    target = PAPER_STATIC["initial_energy"]
-    _say(progress, "§3.1–3.2: calibrating the literal reading against the initial energy 15.51")
-    cal = calibrate_literal(sc, float(target))  # type: ignore[arg-type]
-    lit_pick = next(b for b in cal["best"] if b["T"] == 0.5)
-    lit_nodes, lit_T = int(lit_pick["nodes"]), float(lit_pick["T"])
+    target = float(PAPER_STATIC["initial_energy"])  # type: ignore[arg-type]
+    _say(progress, f"§3.1–3.2: calibrating the literal reading against the initial energy {target:g}")
+    cal = calibrate_literal(sc, target)
+    lit_nodes, lit_T = int(cal["pick"]["nodes"]), float(cal["pick"]["T"])
 
     readings: dict[str, dict[str, PlanResult]] = {"default": {}, "literal": {}}
     for name, over in RUNS.items():
@@ -117,6 +135,7 @@ def static_section(out: Path, progress: Progress = None) -> Section:
     _say(progress, "§3.1–3.2: the orderings over N and T (default reading)")
     robust = orderings_table(sc)
     figures = draw_static_figures(out, sc, readings, cal, lit_T)
+    facts = literal_facts(sc, cal, lit_T)
     results = {
         "paper": PAPER_STATIC,
         "default": {
@@ -130,10 +149,15 @@ def static_section(out: Path, progress: Progress = None) -> Section:
             "variable_with_halving": run_summary(literal_halving),
             "claims": claims["literal"],
         },
-        "calibration": {"best": cal["best"], "path_energy_lower_bound": cal["length2"]},
+        "calibration": {
+            "best": cal["best"],
+            "pick": cal["pick"],
+            "path_energy_lower_bound": cal["length2"],
+            "literal_facts": facts,
+        },
         "orderings": robust,
     }
-    md = static_markdown(readings, claims, cal, lit_nodes, lit_T, literal_halving, figures)
+    md = static_markdown(sc, readings, claims, cal, facts, literal_halving, figures)
     md += "\n\n" + orderings_markdown(robust)
     return Section("§3.1–3.2 Static environment", md, results, figures)
 
@@ -265,35 +289,98 @@ def _fmt(x: float | None, digits: int = 4) -> str:
     return "—" if x is None else f"{x:.{digits}f}"
 
 
+def _cmp(a: float, b: float, lower: str = "lower", higher: str = "higher", level: str = "level with") -> str:
+    """The word that makes "a <word> b" true of the numbers as the report prints them (4 decimals)."""
+    x, y = round(a, 4), round(b, 4)
+    return lower if x < y else higher if x > y else level
+
+
+def _pt(p: Any) -> str:
+    return "(" + ", ".join(f"{float(c):g}" for c in p) + ")"
+
+
+def _scene_sentence(sc: Scenario) -> str:
+    """What the scene is, read from the scenario: bounds, each obstacle, start and goal."""
+    b = sc.bounds
+    where = (
+        f"x, y in [{b.xmin:g}, {b.xmax:g}]"
+        if (b.xmin, b.xmax) == (b.ymin, b.ymax)
+        else f"x in [{b.xmin:g}, {b.xmax:g}], y in [{b.ymin:g}, {b.ymax:g}]"
+    )
+    obs = []
+    for ob in sc.obstacles:
+        if isinstance(ob, Circle):
+            obs.append(f"a circle of radius {ob.radius:g} at {_pt(ob.center)}")
+        else:
+            obs.append(f"a {ob.type}")
+    return f"{where}, {' and '.join(obs) or 'no obstacle'}, from {_pt(sc.start)} to {_pt(sc.goal)}"
+
+
+def _paper_finals() -> list[float]:
+    return [float(PAPER_STATIC[k]["final_energy"]) for k in RUNS]  # type: ignore[index]
+
+
+def literal_facts(sc: Scenario, cal: dict[str, Any], lit_T: float) -> dict[str, Any]:
+    """What the literal reading's failure rests on, computed: where its circle energy is 0.5 (at each
+    calibration T), how many nodes eq. (7)'s floor needs for the paper's final energies, and the straight
+    path's literal energy at that many nodes."""
+    circle = next((ob for ob in sc.obstacles if isinstance(ob, Circle)), None)
+    half: dict[str, float] = {}
+    if circle is not None:
+        d = np.linspace(0.0, 2.0 * circle.radius, 4001)
+        ray = np.stack([circle.center[0] + d, np.full_like(d, circle.center[1])], axis=1)
+        for T in cal["temperatures"]:
+            g = EnergyField(sc, PlannerSettings.paper(T=T)).node_energy(ray)
+            i = int(np.argmax(g < 0.5))  # the first sample below 0.5; the crossing is interpolated
+            half[str(T)] = float(np.interp(0.5, [g[i], g[i - 1]], [d[i], d[i - 1]])) if i > 0 else 0.0
+    lb = float(cal["length2"])
+    worst = max(_paper_finals())
+    need = math.floor(lb / worst + 1.0)  # N − 1 > lb / worst: more than `need` nodes
+    e_need = EnergyField(sc, PlannerSettings.paper(nodes=need + 1, T=lit_T)).total(
+        straight_path(np.array(sc.start), np.array(sc.goal), need + 1)
+    )
+    return {
+        "radius": None if circle is None else float(circle.radius),
+        "half_energy_distance": half,
+        "paper_worst_final": worst,
+        "nodes_needed": need,
+        "initial_energy_at_nodes_needed": float(e_need),
+    }
+
+
 def static_markdown(
+    sc: Scenario,
     readings: dict[str, dict[str, PlanResult]],
     claims: dict[str, list[dict[str, Any]]],
     cal: dict[str, Any],
-    lit_nodes: int,
-    lit_T: float,
+    facts: dict[str, Any],
     literal_halving: PlanResult,
     figures: list[str],
 ) -> str:
     P = PAPER_STATIC
+    target = float(P["initial_energy"])  # type: ignore[arg-type]
     d, lit = readings["default"], readings["literal"]
+    lit_nodes, lit_T = int(cal["pick"]["nodes"]), float(cal["pick"]["T"])
+    S, T, N = sc.bounds.size, d["variable"].T, sc.planner.nodes
+    support = sc.planner.support
+    vanish = "with its far-field floor as printed" if support is None else f"rescaled to vanish {support:g}T outside it"
     lines = [
-        "Scene `paper-static`: x, y in [0, 10], a circle of radius 2 at (5, 5), from (0, 0) to (10, 10).",
+        f"Scene `{sc.name}`: {_scene_sentence(sc)}.",
         "The paper gives neither T nor the number of nodes for this test.",
         "",
         "Two readings are run with the same search:",
         "",
-        f"* **default** — the project's reading (docs: the readings table): T = {d['variable'].T:g} (S/50), 40"
-        " nodes, circle energy 0.5 on the circle, each obstacle's energy rescaled to vanish 2T outside it,"
+        f"* **default** — the project's reading (docs: the readings table): T = {T:g} (S/{S / T:g}), {N}"
+        f" nodes, circle energy 0.5 on the circle, each obstacle's energy {vanish},"
         " eq. (7) in map units against the segments' summed mean energy (the paper's per-move balance),"
-        " interior ramp, multilevel FDS, l̂ = max(G)·l0 with max(G) at least 0.01;",
+        f" interior ramp, multilevel FDS, l̂ = max(G)·l0 with max(G) at least {sc.planner.min_G:g};",
         f"* **literal** — every equation as printed (eq. 3 `u = r − d²`, eq. 7 raw, eq. 5 summed over nodes),"
-        f" with N = {lit_nodes} nodes and T = {lit_T:g}, the calibration below that makes the initial energy"
-        " 15.51.",
+        f" with N = {lit_nodes} nodes and T = {lit_T:g}: of the calibration below, the pair whose straight path's"
+        f" initial energy ({lit['variable'].initial_energy:.4f}) is nearest the paper's {target:g}.",
         "",
         "| | paper | default | literal |",
         "| --- | --- | --- | --- |",
-        f"| initial energy | {P['initial_energy']} | {d['variable'].initial_energy:.4f}"
-        f" | {lit['variable'].initial_energy:.4f} |",
+        f"| initial energy | {target:g} | {d['variable'].initial_energy:.4f} | {lit['variable'].initial_energy:.4f} |",
     ]
     for key in RUNS:
         p = P[key]
@@ -318,36 +405,111 @@ def static_markdown(
     for cd, cl in zip(claims["default"], claims["literal"], strict=False):
         mark = lambda c: ("holds" if c["holds"] else "**fails**") + f" ({c['evidence']})"  # noqa: E731
         lines.append(f"| {cd['claim']} | {mark(cd)} | {mark(cl)} |")
-    lb = cal["length2"]
-    best = ", ".join(f"T = {b['T']:g}: N = {b['nodes']} ({b['initial_energy']:.2f})" for b in cal["best"])
-    lines += [
-        "",
-        "### Why the paper's numbers cannot all hold under one reading",
-        "",
-        f"Under eq. (7) as printed, any path from (0, 0) to (10, 10) with N nodes has path energy at least"
-        f" {lb:g}/(N − 1) (Cauchy–Schwarz: Σ|Δp|² ≥ length²/segments), so final energies below 1 need more than"
-        f" {int(lb) + 1} nodes. But the straight initial path's energy at that many nodes is far above 15.51:"
-        " every node within 1.22 of the centre carries at least 0.5 of collision energy, whatever T.",
-        f"Calibration (`fig_calibration.png`): the node count whose initial energy is nearest 15.51 — {best}."
-        f" At N = {lit_nodes} the floor on the final energy is {lb / (lit_nodes - 1):.3f},"
-        f" {lb / (lit_nodes - 1) / P['variable']['final_energy']:.1f} times the paper's 0.5595.",  # type: ignore[index]
-        "",
-        "The literal reading has two more problems the runs show. Its circle energy is 0.5 at d = 1.22, well"
-        " inside the radius-2 obstacle, so its final paths pass through the obstacle (negative clearance)."
-        " And its variable step l̂ = max(G)·1 starts near 1: no move of that size lowers the energy, so the"
-        f" literal method stops after {lit['variable'].iterations} iteration(s) with the straight path. Halving"
-        f" the stalled step (with the stopping tolerance) lets it go on:"
-        f" {literal_halving.iterations}"
-        f" iterations, final energy {literal_halving.final_energy:.4f} (`adaptive_step`, an option).",
-        "",
-        "The default reading keeps the paper's qualitative story: a smaller fixed step ends lower in more"
-        " iterations, and the variable step, whose l̂ = max(G)·1 shrinks by itself as the path leaves the"
-        " floor-free field, ends lowest in the fewest iterations. The table below says how far that holds"
-        " away from N = 40 and T = S/50.",
-        "",
-    ]
+    lines += ["", "### Why the paper's numbers cannot all hold under one reading", ""]
+    lines += _why_not_one_reading(sc, readings, cal, facts, literal_halving)
+    lines += ["", _default_story(readings, claims["default"], sc), ""]
     lines += [f"![{Path(f).stem}]({f})" for f in figures]
     return "\n".join(lines)
+
+
+def _why_not_one_reading(
+    sc: Scenario,
+    readings: dict[str, dict[str, PlanResult]],
+    cal: dict[str, Any],
+    facts: dict[str, Any],
+    literal_halving: PlanResult,
+) -> list[str]:
+    """The calibration's argument and the literal reading's two failures, each worded from its numbers."""
+    target = float(PAPER_STATIC["initial_energy"])  # type: ignore[arg-type]
+    lit = readings["literal"]
+    lit_nodes = int(cal["pick"]["nodes"])
+    lb, need, worst = float(cal["length2"]), int(facts["nodes_needed"]), float(facts["paper_worst_final"])
+    e_need = float(facts["initial_energy_at_nodes_needed"])
+    best_final = min(_paper_finals())
+    half = list(facts["half_energy_distance"].values())
+    if half and max(half) - min(half) < 0.005:
+        dist, whatever = f"{half[0]:.2f}", ", whatever T"
+    elif half:
+        dist, whatever = f"{min(half):.2f} to {max(half):.2f}", f" (T = {', '.join(facts['half_energy_distance'])})"
+    else:
+        dist, whatever = "", ""
+    best = ", ".join(f"T = {b['T']:g}: N = {b['nodes']} ({b['initial_energy']:.2f})" for b in cal["best"])
+    floor_at_pick = lb / (lit_nodes - 1)
+    out = [
+        f"Under eq. (7) as printed, any path from {_pt(sc.start)} to {_pt(sc.goal)} with N nodes has path energy"
+        f" at least {lb:g}/(N − 1) (Cauchy–Schwarz: Σ|Δp|² ≥ length²/segments), so the paper's final energies"
+        f" (at most {worst:g}) need more than {need} nodes. But the straight initial path's literal energy at"
+        f" {need + 1} nodes is {e_need:.2f}, {_cmp(e_need, target, 'below', 'above', 'level with')} the paper's"
+        f" {target:g}"
+        + (
+            f": every node within {dist} of the centre carries at least 0.5 of collision energy{whatever}."
+            if dist
+            else "."
+        ),
+        f"Calibration (`fig_calibration.png`): the node count whose initial energy is nearest {target:g} — {best}."
+        f" At N = {lit_nodes} the floor on the final energy is {floor_at_pick:.3f},"
+        f" {floor_at_pick / best_final:.1f} times the paper's lowest, {best_final:g}.",
+        "",
+    ]
+    through = [k for k, r in lit.items() if r.min_clearance < 0]
+    radius = facts["radius"]
+    if dist and radius is not None:
+        inside = "inside" if max(half) < radius else "outside"
+        first = f"Its circle energy is 0.5 at d = {dist}, {inside} the radius-{radius:g} obstacle"
+    else:
+        first = "Its circle energy"
+    if through:
+        which = "all its final paths" if len(through) == len(lit) else ", ".join(LABELS[k] for k in through)
+        first += f", and {which} pass through the obstacle (negative clearance)."
+    else:
+        first += ", yet every one of its final paths avoids the obstacle."
+    v = lit["variable"]
+    s1 = v.history[1].step if len(v.history) > 1 else float("nan")
+    moved = not np.allclose(v.path, v.initial_path)
+    second = (
+        f" Its variable step l̂ = max(G)·{RUNS['variable']['l0']:g} starts at {s1:.2f}, and the literal method stops"
+        f" after {v.iterations} iteration(s) ({v.stop_reason}) "
+        + ("having moved the path." if moved else "with the straight path: no move of that size lowers the energy.")
+    )
+    third = (
+        f" Halving the stalled step (with the stopping tolerance) lets it go on: {literal_halving.iterations}"
+        f" iterations, final energy {literal_halving.final_energy:.4f} (`adaptive_step`, an option)."
+    )
+    out.append("The literal reading has two more problems the runs show. " + first + second + third)
+    return out
+
+
+def _default_story(readings: dict[str, dict[str, PlanResult]], claims: list[dict[str, Any]], sc: Scenario) -> str:
+    """How much of the paper's qualitative story the default reading keeps, from its claims and runs."""
+    d = readings["default"]
+    held = [c for c in claims if c["holds"]]
+    lowest = min(RUNS, key=lambda k: d[k].final_energy)
+    fewest = min(RUNS, key=lambda k: d[k].iterations)
+    steps = [h.step for h in d["variable"].history[1:]]
+    S, T = sc.bounds.size, d["variable"].T
+    lead = (
+        "The default reading keeps the paper's qualitative story: every claim above holds."
+        if len(held) == len(claims)
+        else f"The default reading keeps {len(held)} of the paper's {len(claims)} claims above; "
+        + "; ".join(c["claim"] for c in claims if not c["holds"])
+        + " fails."
+    )
+    ranks = (
+        f"{LABELS[lowest]} ends lowest in the fewest iterations"
+        if lowest == fewest
+        else f"{LABELS[lowest]} ends lowest and {LABELS[fewest]} takes the fewest iterations"
+    )
+    annealed = (
+        f"; the variable step's l̂ goes from {steps[0]:.3g} to {steps[-1]:.3g} by itself as the path leaves the field."
+        if steps
+        else "."
+    )
+    story = f" Of the three runs, {ranks}{annealed}"
+    return (
+        lead
+        + story
+        + f" The table below says how far the orderings hold away from N = {sc.planner.nodes} and T = S/{S / T:g}."
+    )
 
 
 def _obstacle_outline(ob: Any) -> np.ndarray:
@@ -356,6 +518,12 @@ def _obstacle_outline(ob: Any) -> np.ndarray:
         return np.stack([ob.center[0] + ob.radius * np.cos(t), ob.center[1] + ob.radius * np.sin(t)], 1)
     v = np.array(polygon_vertices(ob))
     return np.vstack([v, v[:1]])
+
+
+def _limits(sc: Scenario) -> dict[str, tuple[float, float]]:
+    """A map figure's axis limits: the scenario's bounds."""
+    b = sc.bounds
+    return {"xlim": (b.xmin, b.xmax), "ylim": (b.ymin, b.ymax)}
 
 
 def draw_static_figures(
@@ -380,7 +548,7 @@ def draw_static_figures(
         ax.fill(o[:, 0], o[:, 1], color="0.6")
     ax.plot(*sc.start, "go")
     ax.plot(*sc.goal, "r*", ms=12)
-    ax.set(title="(a) the obstacle", xlim=(0, 10), ylim=(0, 10), aspect="equal", xlabel="x", ylabel="y")
+    ax.set(title="(a) the obstacle", **_limits(sc), aspect="equal", xlabel="x", ylabel="y")
     ax = fig.add_subplot(1, 3, 2, projection="3d")
     surf = ax.plot_surface(X, Y, G, cmap="viridis", linewidth=0)
     ax.set(title=f"(b) collision energy g, T = {field_default.T:g}", xlabel="x", ylabel="y", zlabel="g")
@@ -437,9 +605,10 @@ def draw_static_figures(
     nodes = np.array(cal["nodes"])
     for T in cal["temperatures"]:
         ax.plot(nodes, cal["initial_energy"][str(T)], label=f"literal E₀, T = {T:g}")
-    ax.plot(nodes, cal["length2"] / (nodes - 1), "k:", label="floor of any final energy, 200/(N−1)")
-    ax.axhline(PAPER_STATIC["initial_energy"], color="r", ls="--", label="paper E₀ = 15.51")  # type: ignore[arg-type]
-    ax.axhline(PAPER_STATIC["variable"]["final_energy"], color="m", ls="--", label="paper final 0.5595")  # type: ignore[index]
+    ax.plot(nodes, cal["length2"] / (nodes - 1), "k:", label=f"floor of any final energy, {cal['length2']:g}/(N−1)")
+    e0, final = float(PAPER_STATIC["initial_energy"]), min(_paper_finals())  # type: ignore[arg-type]
+    ax.axhline(e0, color="r", ls="--", label=f"paper E₀ = {e0:g}")
+    ax.axhline(final, color="m", ls="--", label=f"paper's lowest final {final:g}")
     ax.set(xlabel="nodes N", ylabel="energy", yscale="log", title="Calibrating the literal reading")
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -506,17 +675,62 @@ def _crossing_step(sc: Scenario, result: Any) -> int:
     return int(np.argmin(dist)) + 1
 
 
-def dynamic_section(out: Path, progress: Progress = None) -> Section:
-    """§3.3 on ``paper-dynamic``: Table 1 paper vs ours, snapshots, the paper's claims checked."""
+def _paper_steps() -> int:
+    return len(PAPER_TABLE1["iterations"])
+
+
+def _peak(values: list[Any]) -> tuple[int, Any]:
+    """The 1-based step of the largest value, and the value (the first, on a tie)."""
+    i = max(range(len(values)), key=lambda j: (values[j], -j))
+    return i + 1, values[i]
+
+
+def _rise_and_fall(energies: list[float]) -> bool:
+    """Rises to a peak strictly inside the run and falls after it: first and last both below the peak."""
+    k, top = _peak(energies)
+    return 1 < k < len(energies) and energies[0] < top and energies[-1] < top
+
+
+def _edge_distance(sc: Scenario, p: list[float]) -> float:
+    b = sc.bounds
+    return min(p[0] - b.xmin, b.xmax - p[0], p[1] - b.ymin, b.ymax - p[1])
+
+
+def _dynamic_scene(sc: Scenario, robot_speed: float) -> str:
+    """The §3.3 scene, read from the scenario: its map, each obstacle's motion, the robot, the planner."""
+    pl = sc.planner
+    obs = []
+    for ob in sc.obstacles:
+        what = f"a circle of radius {ob.radius:g}" if isinstance(ob, Circle) else f"a {ob.type}"
+        start = _pt(_reference_centre(ob))
+        v = getattr(ob, "velocity", None)
+        obs.append(f"{what} starting at {start} moves {_pt(v)} per step" if v and any(v) else f"{what} at {start}")
+    units = " (the paper's raw units)" if pl.energy_units == "raw" else " (map units)"
+    step = f"l̂ = max(G)·{pl.l0:g}" if pl.step_mode == "variable" else f"λ = {pl.step:g}"
+    support = "no support cut-off" if pl.support is None else f"support {pl.support:g}·T"
+    b = sc.bounds
+    return (
+        f"x in [{b.xmin:g}, {b.xmax:g}], y in [{b.ymin:g}, {b.ymax:g}]; {'; '.join(obs)}; the robot goes from"
+        f" {_pt(sc.start)} to {_pt(sc.goal)} at {robot_speed:g} per step; T = {pl.T:g}{units},"
+        f" {step}, {pl.nodes} nodes, {support}"
+    )
+
+
+def dynamic_section(out: Path, progress: Progress = None, sc: Scenario | None = None) -> Section:
+    """§3.3 on ``paper-dynamic`` (or ``sc``): Table 1 paper vs ours, snapshots, the paper's claims checked."""
     from .dynamics import simulate
 
-    sc = load_scenario("paper-dynamic")
-    _say(progress, "§3.3: simulating paper-dynamic")
+    sc = load_scenario("paper-dynamic") if sc is None else sc
+    _say(progress, f"§3.3: simulating {sc.name}")
     r = simulate(sc)
     steps = r.steps
+    P = PAPER_TABLE1
+    n_paper = _paper_steps()
     crossing = _crossing_step(sc, r)
     peak = max(steps, key=lambda st: st.iterations)
+    paper_peak_step, paper_peak = _peak(P["iterations"])
     replanned = [st for st in steps if st.iterations > min(x.iterations for x in steps)]
+    initial = [st.initial_energy for st in steps]
     claims = [
         {
             "claim": "the robot never touches the obstacle (exact, swept between steps)",
@@ -524,10 +738,10 @@ def dynamic_section(out: Path, progress: Progress = None) -> Section:
             "evidence": f"min clearance {r.min_clearance:.4f} over {len(steps)} steps, {r.waits} wait(s)",
         },
         {
-            "claim": "iterations peak as the obstacle crosses the path",
-            "holds": bool(abs(peak.step - crossing) <= 4),
+            "claim": f"iterations peak as the obstacle crosses the path (within {PEAK_WINDOW} steps)",
+            "holds": bool(abs(peak.step - crossing) <= PEAK_WINDOW),
             "evidence": f"peak {peak.iterations} at step {peak.step}; the obstacle crosses the start–goal line"
-            f" at step {crossing} (paper: peak 173 at step 4)",
+            f" at step {crossing} (paper: peak {paper_peak} at step {paper_peak_step})",
         },
         {
             "claim": "the energy falls at the critical moments (every step that replans)",
@@ -536,19 +750,23 @@ def dynamic_section(out: Path, progress: Progress = None) -> Section:
             f" replanning steps end lower",
         },
         {
+            "claim": "the initial energies rise while the obstacle crosses and fall once it has passed",
+            "holds": _rise_and_fall(initial),
+            "evidence": f"{initial[0]:.4f} at step 1, {max(initial):.4f} at step {_peak(initial)[0]},"
+            f" {initial[-1]:.4f} at step {len(steps)}",
+        },
+        {
             "claim": "the robot reaches the goal",
             "holds": bool(r.reached_goal),
-            "evidence": f"in {len(steps)} steps (paper: 19)",
+            "evidence": f"in {len(steps)} steps (paper: {n_paper})",
         },
     ]
     figures = draw_dynamic_figures(out, sc, r, crossing)
-    P = PAPER_TABLE1
+    paper_e_step, _ = _peak(P["initial_energy"])
     lines = [
-        "Scene `paper-dynamic`: x, y in [0, 2]; a circle of radius 0.2 starting at (2, 0) moves (−0.1, 0.1) per"
-        " step along the diagonal towards (0, 2); the robot goes from (0, 0) to (2, 2) at 0.16 per step;"
-        f" T = 0.28 (the paper's raw units), l̂ = max(G)·0.02, 40 nodes, support {sc.planner.support:g}·T. The"
-        " paper gives neither the robot's speed nor the obstacle's: at these the paper's run takes 19 steps"
-        f" with the crossing mid-run; ours takes {len(steps)}.",
+        f"Scene `{sc.name}`: {_dynamic_scene(sc, r.robot_speed)}. The paper gives neither the robot's speed nor"
+        f" the obstacle's: at its own the paper's run takes {n_paper} steps, its initial energy peaking at step"
+        f" {paper_e_step}; ours takes {len(steps)}, ours peaking at step {_peak(initial)[0]}.",
         "Each step the robot replans warm-started from the rest of its previous plan, moves, and the obstacle"
         " moves; safety is checked with exact geometry swept over the step.",
         "",
@@ -557,16 +775,13 @@ def dynamic_section(out: Path, progress: Progress = None) -> Section:
         "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: |",
     ]
     for i, st in enumerate(steps):
-        pi = P["iterations"][i] if i < 19 else None
-        pe0 = P["initial_energy"][i] if i < 19 else None
-        pe1 = P["final_energy"][i] if i < 19 else None
+        pi = P["iterations"][i] if i < n_paper else None
+        pe0 = P["initial_energy"][i] if i < n_paper else None
+        pe1 = P["final_energy"][i] if i < n_paper else None
         lines.append(
             f"| {st.step} | {pi if pi is not None else '—'} | {st.iterations} | {_fmt(pe0)} | {st.initial_energy:.4f}"
             f" | {_fmt(pe1)} | {st.final_energy:.4f} | ({st.robot[0]:.3f}, {st.robot[1]:.3f}) | {st.clearance:.4f} |"
         )
-    quiet = sum(st.iterations == 1 for st in steps)
-    peak_e = max(st.initial_energy for st in steps)
-    end_e = steps[-2].final_energy if len(steps) > 1 else steps[-1].final_energy
     lines += [
         "",
         "### The paper's claims, one by one",
@@ -575,14 +790,7 @@ def dynamic_section(out: Path, progress: Progress = None) -> Section:
         "| --- | --- |",
         *[f"| {c['claim']} | {'holds' if c['holds'] else '**fails**'} ({c['evidence']}) |" for c in claims],
         "",
-        "Energies are in our reading (eq. (7) in map units against the segments' summed collision energy,"
-        " weight 1, and no floor: each obstacle's energy is 0 beyond its support), so like the paper's they"
-        f" rise while the obstacle crosses (ours to {peak_e:.2f}, the paper's to 1.66) and fall to the path's"
-        f" own spring energy once it has passed (ours {end_e:.4f} the step before the goal, the paper's 0.006)."
-        f" {quiet} of our {len(steps)} steps are quiet (one iteration: the first moves nothing and ends the"
-        " run, as in the paper's Table 1). Where ours differ is the crossing: the robot goes round the side"
-        " of the obstacle it meets first, is pressed against the map's edge as the obstacle heads the same"
-        " way, and the small step l̂ = max(G)·0.02 takes hundreds of iterations a step there.",
+        _dynamic_story(sc, r, crossing),
         "",
     ]
     lines += [f"![{Path(f).stem}]({f})" for f in figures]
@@ -593,6 +801,62 @@ def dynamic_section(out: Path, progress: Progress = None) -> Section:
         "claims": claims,
     }
     return Section("§3.3 Dynamic environment", "\n".join(lines), results, figures)
+
+
+#: How many steps from the crossing the iterations' peak may lie and still count as "at the crossing".
+PEAK_WINDOW = 4
+
+
+def _dynamic_story(sc: Scenario, r: Any, crossing: int) -> str:
+    """The paragraph after the claims: the energies against the paper's, and where ours differ, each
+    number from the run or from the paper's table and each comparison worded from them."""
+    steps = r.steps
+    P = PAPER_TABLE1
+    paper_top = max(P["initial_energy"])
+    paper_end = next(e for e in reversed(P["final_energy"]) if e is not None)
+    top = max(st.initial_energy for st in steps)
+    end_e = steps[-2].final_energy if len(steps) > 1 else steps[-1].final_energy
+    quiet = sum(st.iterations == 1 for st in steps)
+    paper_quiet = sum(i == 1 for i in P["iterations"])
+    initial = [st.initial_energy for st in steps]
+    both = "like the paper's they" if _rise_and_fall(initial) and _rise_and_fall(P["initial_energy"]) else "they"
+    peak = max(steps, key=lambda st: st.iterations)
+    # Which side of the obstacle the robot passes, against the way the obstacle heads, at the crossing.
+    a, b = np.array(sc.start, dtype=np.float64), np.array(sc.goal, dtype=np.float64)
+    d = (b - a) / np.linalg.norm(b - a)
+    at = steps[crossing - 1]
+    side = float(np.cross(d, np.array(at.robot) - np.array(at.obstacle_centers[0])))
+    v = getattr(sc.obstacles[0], "velocity", None) or [0.0, 0.0]
+    heading = float(np.cross(d, np.array(v, dtype=np.float64)))
+    same_way = side * heading > 0
+    # How near the map's edge the robot comes away from the start and the goal (which may lie on it).
+    away = [
+        st
+        for st in steps
+        if min(np.linalg.norm(np.array(st.robot) - a), np.linalg.norm(np.array(st.robot) - b)) > 2 * r.robot_speed
+    ]
+    edge = min(away, key=lambda st: _edge_distance(sc, st.robot), default=None)
+    gap = None if edge is None else _edge_distance(sc, edge.robot)
+    if edge is None or gap is None:
+        where = ""
+    elif gap <= 0.005 * sc.bounds.size:
+        where = f" and is pressed against the map's edge (step {edge.step})"
+    else:
+        where = f" and comes within {gap:.3f} of the map's edge (step {edge.step})"
+    pl = sc.planner
+    step = f"l̂ = max(G)·{pl.l0:g}" if pl.step_mode == "variable" else f"λ = {pl.step:g}"
+    return (
+        "Energies are in our reading (eq. (7) in map units against the segments' summed collision energy,"
+        " weight 1, and no floor: each obstacle's energy is 0 beyond its support), so"
+        f" {both} rise while the obstacle crosses (ours to {top:.2f}, the paper's to {paper_top:.2f}) and fall"
+        f" once it has passed (ours {end_e:.4f} the step before the goal, the paper's {paper_end:.4f} at its"
+        f" last step). {quiet} of our {len(steps)} steps are quiet (one iteration: the first moves nothing and"
+        f" ends the run), {paper_quiet} of the paper's {len(P['iterations'])}. Where ours differ is the crossing:"
+        " the robot passes the obstacle on the side "
+        + ("the obstacle heads for" if same_way else "away from the obstacle's heading")
+        + where
+        + f", and the step {step} takes up to {peak.iterations} iterations a step there (step {peak.step})."
+    )
 
 
 def _reference_centre(ob: Any) -> list[float]:
@@ -630,8 +894,7 @@ def draw_dynamic_figures(out: Path, sc: Scenario, r: Any, crossing: int) -> list
         ax.plot(trail[: k + 1, 0], trail[: k + 1, 1], "b-", lw=2, label="robot so far", zorder=4)
         ax.set(
             title=f"step {k}: {st.iterations} iterations",
-            xlim=(0, 2),
-            ylim=(0, 2),
+            **_limits(sc),
             aspect="equal",
             xlabel="x",
             ylabel="y",
@@ -644,7 +907,7 @@ def draw_dynamic_figures(out: Path, sc: Scenario, r: Any, crossing: int) -> list
     start_centre = _reference_centre(sc.obstacles[0])
     centres = np.array([start_centre] + [st.obstacle_centers[0] for st in steps], dtype=np.float64)
     ax.plot(centres[:, 0], centres[:, 1], "o", color="0.6", ms=3, label="obstacle centre")
-    ax.set(title="final vs initial path", xlim=(0, 2), ylim=(0, 2), aspect="equal", xlabel="x", ylabel="y")
+    ax.set(title="final vs initial path", **_limits(sc), aspect="equal", xlabel="x", ylabel="y")
     ax.legend(loc="upper left", fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "fig6_dynamic.png", dpi=90)
@@ -652,12 +915,13 @@ def draw_dynamic_figures(out: Path, sc: Scenario, r: Any, crossing: int) -> list
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.8))
     x = [st.step for st in steps]
-    a1.plot(range(1, 20), PAPER_TABLE1["iterations"], "k--o", ms=3, label="paper")
+    paper_x = range(1, _paper_steps() + 1)
+    a1.plot(paper_x, PAPER_TABLE1["iterations"], "k--o", ms=3, label="paper")
     a1.plot(x, [st.iterations for st in steps], "r-o", ms=3, label="ours")
     a1.axvline(crossing, color="0.7", ls=":", label="obstacle crosses")
     a1.set(xlabel="step", ylabel="iterations", title="Table 1: iterations")
     a1.legend(fontsize=8)
-    a2.plot(range(1, 20), PAPER_TABLE1["initial_energy"], "k--", label="paper, initial")
+    a2.plot(paper_x, PAPER_TABLE1["initial_energy"], "k--", label="paper, initial")
     a2.plot(x, [st.initial_energy for st in steps], "r--", label="ours, initial")
     a2.plot(x, [st.final_energy for st in steps], "r-", label="ours, final")
     a2.set(xlabel="step", ylabel="energy", title="Table 1: energies")
