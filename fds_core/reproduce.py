@@ -667,11 +667,16 @@ PAPER_TABLE1: dict[str, list[Any]] = {
 }
 
 
+def _cross(u: np.ndarray, v: np.ndarray) -> float:
+    """The 2-D cross product ``u × v``: positive when ``v`` points to the left of ``u``."""
+    return float(u[0] * v[1] - u[1] * v[0])
+
+
 def _crossing_step(sc: Scenario, result: Any) -> int:
     """The step after which the obstacle's centre is nearest the straight start–goal line."""
     a, b = np.array(sc.start, dtype=np.float64), np.array(sc.goal, dtype=np.float64)
     d = (b - a) / np.linalg.norm(b - a)
-    dist = [abs(float(np.cross(d, np.array(st.obstacle_centers[0]) - a))) for st in result.steps]
+    dist = [abs(_cross(d, np.array(st.obstacle_centers[0]) - a)) for st in result.steps]
     return int(np.argmin(dist)) + 1
 
 
@@ -825,9 +830,9 @@ def _dynamic_story(sc: Scenario, r: Any, crossing: int) -> str:
     a, b = np.array(sc.start, dtype=np.float64), np.array(sc.goal, dtype=np.float64)
     d = (b - a) / np.linalg.norm(b - a)
     at = steps[crossing - 1]
-    side = float(np.cross(d, np.array(at.robot) - np.array(at.obstacle_centers[0])))
+    side = _cross(d, np.array(at.robot) - np.array(at.obstacle_centers[0]))
     v = getattr(sc.obstacles[0], "velocity", None) or [0.0, 0.0]
-    heading = float(np.cross(d, np.array(v, dtype=np.float64)))
+    heading = _cross(d, np.array(v, dtype=np.float64))
     same_way = side * heading > 0
     # How near the map's edge the robot comes away from the start and the goal (which may lie on it).
     away = [

@@ -80,3 +80,28 @@ def test_fig6_draws_the_obstacle_where_it_was(tmp_path: Path, saved: dict[str, F
             np.testing.assert_allclose(c, obstacle_at(sc.obstacles[0], float(j)).center, atol=1e-9)
         assert all(np.linalg.norm(np.subtract(c, now)) > 0 for c in centres)
     assert [a.get_xlabel() for a in saved["fig_table1.png"].axes] == ["step", "step"]
+
+
+def test_map_figures_span_the_scenarios_bounds(tmp_path: Path, saved: dict[str, Figure]) -> None:
+    """The axis limits of every map panel are the scenario's bounds, on a map that is not the paper's."""
+    from fds_core.scenario import revalidate
+
+    data = load_scenario("paper-static").model_dump()
+    data["bounds"] = {"xmin": -1.0, "xmax": 12.0, "ymin": -0.5, "ymax": 11.0}
+    sc = revalidate(data)
+    runs = {key: plan(sc.with_planner(**over)) for key, over in reproduce.RUNS.items()}
+    cal = {"nodes": [20, 40], "temperatures": [0.2], "initial_energy": {"0.2": [10.0, 15.0]}, "length2": 200.0}
+    reproduce.draw_static_figures(tmp_path, sc, {"default": runs, "literal": runs}, cal, 0.2)
+    (panel,) = [ax for ax in saved["fig2_field.png"].axes if ax.get_title() == "(a) the obstacle"]
+    assert panel.get_xlim() == (-1.0, 12.0) and panel.get_ylim() == (-0.5, 11.0)
+
+    dyn = load_scenario("paper-dynamic").model_dump()
+    dyn["bounds"] = {"xmin": 0.0, "xmax": 2.5, "ymin": -0.5, "ymax": 2.0}
+    sd = revalidate(dyn)
+    r = simulate(sd)
+    reproduce.draw_dynamic_figures(tmp_path, sd, r, reproduce._crossing_step(sd, r))
+    for ax in saved["fig6_dynamic.png"].axes:
+        assert ax.get_xlim() == (0.0, 2.5) and ax.get_ylim() == (-0.5, 2.0), ax.get_title()
+    (iterations, _) = saved["fig_table1.png"].axes
+    paper = [ln for ln in iterations.lines if ln.get_label() == "paper"]
+    assert len(paper[0].get_xdata()) == len(reproduce.PAPER_TABLE1["iterations"])
