@@ -115,14 +115,15 @@ def test_obstacle_energy_lies_strictly_between_zero_and_one(obs, T, units, layer
     support=st.floats(0.5, 6.0),
     pts=st.lists(st.tuples(st.floats(-5.0, 15.0), st.floats(-5.0, 15.0)), min_size=1, max_size=30),
 )
-def test_supported_energy_is_zero_beyond_its_support_and_below_one(obs, T, support, pts):
-    """The default field: each obstacle's energy in [0, 1), 0.5 on its boundary's flat parts, exactly 0
-    farther than ``support·T`` outside it (measured by exact geometry), however far."""
+def test_supported_energy_is_zero_beyond_its_support_and_at_most_one(obs, T, support, pts):
+    """The default field: each obstacle's energy in [0, 1], 0.5 on its boundary's flat parts, exactly 0
+    farther than ``support·T`` outside it (measured by exact geometry), however far.  (Below 1 in exact
+    arithmetic; 48 T deep inside a circle the sigmoid rounds to 1.0, as hypothesis found.)"""
     sc = scenario(obs)
     field = EnergyField(sc, PlannerSettings(T=T, interior_slope=0.0, support=support))
     P = np.array(pts)
     o = field.obstacle_energy(P)
-    assert np.all(o >= 0.0) and np.all(o < 1.0)
+    assert np.all(o >= 0.0) and np.all(o <= 1.0)
     far = signed_distance(compile_shapes(sc.obstacles), P) > support * field.T * (1 + 1e-9)
     assert np.all(o[far] == 0.0)
 
