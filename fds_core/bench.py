@@ -1051,7 +1051,8 @@ def peers_bench(
         "rrtstar_reach": _reach_summary(reach, reach_budget),
         "attempts": [_clean(asdict(a)) for a in attempts],
     }
-    out["targets"] = peers_targets(by_group)
+    out["clearance_ratios"] = clearance_ratios(attempts)
+    out["targets"] = peers_targets(by_group, out["clearance_ratios"])
     out["markdown"] = peers_markdown(out)
     return out
 
@@ -1070,7 +1071,28 @@ def _reach_summary(reach: list[dict[str, Any]], reach_budget: float) -> dict[str
     return out
 
 
-def peers_targets(by_group: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+def clearance_ratios(attempts: Sequence[Attempt]) -> dict[str, float | None]:
+    """Per peer, on the generated scenes: the median, over the runs where both FDS and the peer solved the
+    scene, of FDS's clearance over the peer's on that scene.
+
+    Per scene, because the suite mixes 10 x 10 and 100 x 100 maps: a median of raw clearances over both
+    sizes lands on whichever size holds the middle run, so a ratio of two such medians compares a 10 x 10
+    scene with a 100 x 100 one.
+    """
+    fds = {a.scene: a for a in attempts if a.group == "generated" and a.planner == "fds" and a.success}
+    out: dict[str, float | None] = {}
+    for name in dict.fromkeys(a.planner for a in attempts if a.group == "generated" and a.planner != "fds"):
+        ratios = []
+        for a in attempts:
+            mine = fds.get(a.scene)
+            if a.group == "generated" and a.planner == name and a.success and mine is not None:
+                if mine.clearance is not None and a.clearance:
+                    ratios.append(mine.clearance / a.clearance)
+        out[name] = _median(ratios)
+    return out
+
+
+def peers_targets(by_group: Sequence[dict[str, Any]], ratios: dict[str, float | None]) -> list[dict[str, Any]]:
     """Issue 14's targets on the generated scenes: FDS's success, time and clearance against each peer."""
     rows = {r["planner"]: r for r in by_group if r["key"] == "generated"}
     fds = rows.get("fds")
@@ -1095,8 +1117,15 @@ def peers_targets(by_group: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     clear = [r["median_clearance"] for r in peers_rows if r["median_clearance"]]
     if clear and fds["median_clearance"] is not None:
         ratio = fds["median_clearance"] / max(clear)
-        out.append({"target": "median FDS clearance / every peer's >= 5", "measured": ratio, "goal": 5.0})
-        out[-1]["met"] = ratio >= 5.0
+        out.append(
+            {"target": "median FDS clearance / every peer's >= 5 (medians over both map sizes)", "measured": ratio}
+        )
+        out[-1].update(goal=5.0, met=ratio >= 5.0)
+    per_scene = [r for r in ratios.values() if r is not None]
+    if per_scene:
+        worst = min(per_scene)
+        out.append({"target": "FDS clearance / every peer's, per scene, median >= 5", "measured": worst, "goal": 5.0})
+        out[-1]["met"] = worst >= 5.0
     return out
 
 
@@ -1126,6 +1155,14 @@ def peers_markdown(out: dict[str, Any]) -> str:
             f" | {_fmt(g['median_over_fds'], '.1f')} |"
         )
     lines += ["", "Generated scenes by obstacle count:", "", *_table(out["by_obstacles"], "M", with_planner=True)]
+    cr = {k: v for k, v in out.get("clearance_ratios", {}).items() if v is not None}
+    if cr:
+        lines += [
+            "",
+            "FDS's clearance over each peer's on the same scene (median over the generated scenes both solved): "
+            + ", ".join(f"{k} {v:.1f}×" for k, v in cr.items())
+            + ".",
+        ]
     if out["targets"]:
         lines += ["", "| target (generated scenes) | measured | goal | met |", "| --- | ---: | ---: | --- |"]
         for t in out["targets"]:

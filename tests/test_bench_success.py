@@ -143,6 +143,26 @@ def test_best_known_takes_the_shortest_success():
     assert bench.best_known(runs[2:], {"s": 16.0}) == {"s": 16.0}  # the witness when nothing else succeeded
 
 
+def test_clearance_is_compared_scene_by_scene():
+    """FDS's clearance over a peer's, scene by scene (one 10 x 10 scene, one 100 x 100): ratios 2 and 10, so
+    the median is 6 and the failed run counts for neither side."""
+
+    def run(scene, planner, ok, clearance, size):
+        return bench.Attempt("generated", scene, planner, 40, 5, size, None, ok, clearance, 15.0, 3, 1.0, "x")
+
+    runs = [
+        run("small", "fds", True, 0.4, 10.0),
+        run("big", "fds", True, 4.0, 100.0),
+        run("small", "rrtconnect", True, 0.2, 10.0),
+        run("big", "rrtconnect", True, 0.4, 100.0),
+        run("big", "rrtconnect", False, -0.1, 100.0),
+    ]
+    assert bench.clearance_ratios(runs) == {"rrtconnect": pytest.approx(6.0)}
+    rows = bench.summarise(runs, lambda a: a.group)
+    per_scene = [t for t in bench.peers_targets(rows, {"rrtconnect": 6.0}) if "per scene" in t["target"]]
+    assert per_scene[0]["measured"] == 6.0 and per_scene[0]["met"] is True
+
+
 def test_cli_bench_success_quick(tmp_path, capsys):
     assert cli.main(["bench", "--success", "--quick", "--json", "--out", str(tmp_path)]) == 0
     out = json.loads(capsys.readouterr().out)
