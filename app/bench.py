@@ -73,7 +73,7 @@ def latency(app: App, sc: Scenario, repeats: int = 7) -> dict[str, float]:
         s = next(iter(app.sessions.values()))
         s.replace(sc, reframe=True)
         _wait(lambda: s.latest is not None and s.latest.done and s.latest.scenario == sc)
-        x0, y0 = edits.obstacle_position(sc.obstacles[0])
+        x0, y0 = sc.obstacles[0].reference_point()
         times, plans = [], []
         for k in range(repeats):
             dx = 0.05 * sc.bounds.size * (1 if k % 2 == 0 else 0)
@@ -98,7 +98,7 @@ def drag_rate(app: App, sc: Scenario, seconds: float = 3.0, events_hz: float = 6
         s = next(iter(app.sessions.values()))
         s.replace(sc, reframe=True)
         _wait(lambda: s.latest is not None and s.latest.done)
-        x0, y0 = edits.obstacle_position(sc.obstacles[0])
+        x0, y0 = sc.obstacles[0].reference_point()
         start_frames = s.view.frames_sent
         t0 = time.perf_counter()
         n = 0

@@ -15,15 +15,15 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import trimesh
 
 from fds_core.energy import EnergyField
-from fds_core.geometry import polygon_vertices
 from fds_core.planners import REGISTRY
-from fds_core.scenario import Circle, Scenario
+from fds_core.scenario import Obstacle, Scenario
 
 # viridis at 9 stops (matplotlib's), interpolated: no matplotlib needed at run time.
 _VIRIDIS = np.array(
@@ -211,31 +211,22 @@ def legend_html(compare: str | None = None) -> str:
     return f'<div class="fds-legend" style="font-size:0.75em;padding:0 0.6em;line-height:1.3">{cells}</div>'
 
 
-def outline(ob: Any, segments: int = 64) -> np.ndarray:
-    """The obstacle's boundary as a closed (k+1, 2) polyline."""
-    if isinstance(ob, Circle):
-        t = np.linspace(0.0, 2 * math.pi, segments + 1)
-        return np.stack([ob.center[0] + ob.radius * np.cos(t), ob.center[1] + ob.radius * np.sin(t)], axis=1)
-    v = np.array(polygon_vertices(ob))
-    return np.vstack([v, v[:1]])
-
-
 Grid = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
-def outline_points(field: EnergyField, ob: Any, grid: Grid | None = None) -> np.ndarray:
+def outline_points(field: EnergyField, ob: Obstacle, grid: Grid | None = None) -> np.ndarray:
     """An obstacle's true outline in 3-D, riding just above the drawn surface wherever it is, whatever T is
     (so a thin wall or a steep rim never hides its outline inside the mesh).  ``grid``: the drawn surface's
     :func:`surface_grid` (default: computed here)."""
     return outlines_3d(field, [ob], grid if grid is not None else surface_grid(field))[0]
 
 
-def outlines_3d(field: EnergyField, obstacles: Any, grid: Grid | None) -> list[np.ndarray]:
+def outlines_3d(field: EnergyField, obstacles: Sequence[Obstacle], grid: Grid | None) -> list[np.ndarray]:
     """Every outline, densified to half a surface cell, lifted above the true energy and (given the drawn
     surface's ``grid``) above the mesh too: one energy evaluation for all of them."""
     nx, ny = surface_resolution(field)
     b = field.bounds
-    polys = [densify(outline(ob), min(b.width / nx, b.height / ny) / 2) for ob in obstacles]
+    polys = [densify(ob.outline(), min(b.width / nx, b.height / ny) / 2) for ob in obstacles]
     if not polys:
         return []
     pts = np.concatenate(polys)
@@ -248,13 +239,6 @@ def outlines_3d(field: EnergyField, obstacles: Any, grid: Grid | None) -> list[n
         out.append(np.concatenate([poly, z[k : k + len(poly), None]], axis=1))
         k += len(poly)
     return out
-
-
-def obstacle_center(ob: Any) -> tuple[float, float]:
-    if isinstance(ob, Circle) or hasattr(ob, "center"):
-        return float(ob.center[0]), float(ob.center[1])
-    v = np.array(ob.vertices, dtype=np.float64)
-    return float(v[:, 0].mean()), float(v[:, 1].mean())
 
 
 def polyline_segments(points: np.ndarray) -> np.ndarray:
@@ -455,8 +439,8 @@ class SceneView:
                 if not ob.moving:
                     continue
                 here, there = obstacle_at(ob, t), obstacle_at(ob, t + 5.0)
-                x, y = obstacle_center(here)
-                x1, y1 = obstacle_center(there)
+                x, y = here.reference_point()
+                x1, y1 = there.reference_point()
                 if (x1, y1) == (x, y):
                     continue
                 starts.append((x, y))

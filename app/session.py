@@ -32,9 +32,7 @@ from fds_core.dynamics import Simulator, StepRecord, scenario_at, table1_csv
 from fds_core.energy import EnergyField
 from fds_core.export import path_csv, path_json
 from fds_core.scenario import (
-    Circle,
-    Polygon,
-    Rectangle,
+    OBSTACLE_TYPES,
     Scenario,
     ScenarioError,
     load_scenario,
@@ -414,7 +412,7 @@ class Session:
                 height=CHART_PX,
             )
         with gui.add_folder("Obstacles", expand_by_default=False):
-            row = gui.add_button_group("Add", ("circle", "rectangle", "polygon"))
+            row = gui.add_button_group("Add", tuple(OBSTACLE_TYPES))
             row.on_click(lambda e: self.edit(lambda s: edits.add_obstacle(s, e.target.value)))
             self.velocity_toggle = gui.add_checkbox(
                 "Velocities",
@@ -559,86 +557,28 @@ class Session:
         b = sc.bounds
         S = b.size
         limits = ((b.xmin, b.xmax), (b.ymin, b.ymax), (0.0, 0.0))
-        vmax = S / 10
         show_v = bool(self.velocity_toggle.value)
         for i, ob in enumerate(sc.obstacles):
-            x, y = edits.obstacle_position(ob)
+            x, y = ob.reference_point()
             with self.obstacle_folder:
-                folder = self.gui.add_folder(f"{i + 1}: {type(ob).__name__.lower()}")
+                folder = self.gui.add_folder(f"{i + 1}: {ob.type}")
             with folder:
                 ctl: dict[str, Any] = {"folder": folder}
-                ctl["x"] = self.gui.add_slider(
-                    "x", min=b.xmin, max=b.xmax, step=S / 500, initial_value=x, hint="Centre x, map units"
-                )
-                ctl["y"] = self.gui.add_slider(
-                    "y", min=b.ymin, max=b.ymax, step=S / 500, initial_value=y, hint="Centre y, map units"
-                )
-                if isinstance(ob, Circle):
-                    ctl["radius"] = self.gui.add_slider(
-                        "radius",
-                        min=S / 200,
-                        max=S / 2,
-                        step=S / 500,
-                        initial_value=_fit(ob.radius, S / 200, S / 2),
-                        hint="Map units",
+                for control in ob.controls():
+                    lo, hi, step = control.limits(b)
+                    handle = self.gui.add_slider(
+                        control.label,
+                        min=lo,
+                        max=hi,
+                        step=step,
+                        initial_value=_fit(control.value(ob), lo, hi),
+                        hint=control.hint,
+                        visible=show_v or not control.motion,
                     )
-                elif isinstance(ob, Rectangle):
-                    ctl["width"] = self.gui.add_slider(
-                        "width",
-                        min=S / 200,
-                        max=S,
-                        step=S / 500,
-                        initial_value=_fit(ob.size[0], S / 200, S),
-                        hint="Map units",
-                    )
-                    ctl["height"] = self.gui.add_slider(
-                        "height",
-                        min=S / 200,
-                        max=S,
-                        step=S / 500,
-                        initial_value=_fit(ob.size[1], S / 200, S),
-                        hint="Map units",
-                    )
-                    ctl["angle"] = self.gui.add_slider(
-                        "angle",
-                        min=-180.0,
-                        max=180.0,
-                        step=1.0,
-                        initial_value=_angle(ob.angle),
-                        hint="Degrees, counter-clockwise",
-                    )
-                elif isinstance(ob, Polygon):
-                    ctl["extent"] = self.gui.add_slider(
-                        "size",
-                        min=S / 200,
-                        max=S / 2,
-                        step=S / 500,
-                        initial_value=_fit(edits.polygon_extent(ob), S / 200, S / 2),
-                        hint="Largest distance from the centre to a vertex, map units",
-                    )
-                ctl["vx"] = self.gui.add_slider(
-                    "vx",
-                    min=-vmax,
-                    max=vmax,
-                    step=S / 1000,
-                    initial_value=_fit(ob.velocity[0], -vmax, vmax),
-                    hint="Velocity x, map units per time step (Dynamic run)",
-                    visible=show_v,
-                )
-                ctl["vy"] = self.gui.add_slider(
-                    "vy",
-                    min=-vmax,
-                    max=vmax,
-                    step=S / 1000,
-                    initial_value=_fit(ob.velocity[1], -vmax, vmax),
-                    hint="Velocity y, map units per time step (Dynamic run)",
-                    visible=show_v,
-                )
+                    handle.on_update(self._obstacle_callback(i, control.key))
+                    ctl[control.key] = handle
                 remove = self.gui.add_button("Remove")
                 remove.on_click(self._remove_callback(i))
-            for key in ("x", "y", "radius", "width", "height", "angle", "extent", "vx", "vy"):
-                if key in ctl:
-                    ctl[key].on_update(self._obstacle_callback(i, key))
             self._obstacle_controls.append(ctl)
             self._fit_gizmo(f"obstacle-{i}", (x, y), limits, S, partial(self._move_obstacle, i))
         for name in [n for n in self._gizmos if n.startswith("obstacle-")]:
@@ -704,28 +644,7 @@ class Session:
             if not _is_user(event):
                 return
             v = float(event.target.value)
-            if key in ("x", "y"):
-                with self._lock:
-                    if i >= len(self.scenario.obstacles):
-                        return
-                    x, y = edits.obstacle_position(self.scenario.obstacles[i])
-                x, y = (v, y) if key == "x" else (x, v)
-                self._edit_index(i, lambda s: edits.move_obstacle(s, i, x, y), key=(i, key))
-            elif key in ("vx", "vy"):
-                with self._lock:
-                    if i >= len(self.scenario.obstacles):
-                        return
-                    vx, vy = self.scenario.obstacles[i].velocity
-                vx, vy = (v, vy) if key == "vx" else (vx, v)
-                self._edit_index(i, lambda s: edits.set_velocity(s, i, vx, vy), key=(i, key))
-            elif key == "extent":
-
-                def scale(s: Scenario) -> Scenario:
-                    return edits.resize_obstacle(s, i, scale=v / edits.polygon_extent(s.obstacles[i]))
-
-                self._edit_index(i, scale, key=(i, key))
-            else:
-                self._edit_index(i, lambda s: edits.resize_obstacle(s, i, **{key: v}), key=(i, key))
+            self._edit_index(i, lambda s: edits.set_control(s, i, key, v), key=(i, key))
 
         return cb
 
@@ -759,18 +678,10 @@ class Session:
         c["l0"].disabled = p.step_mode != "variable"
         for i, ob in enumerate(sc.obstacles):
             ctl = self._obstacle_controls[i]
-            x, y = edits.obstacle_position(ob)
-            ctl["x"].value, ctl["y"].value = x, y
-            if isinstance(ob, Circle):
-                ctl["radius"].value = _fit(ob.radius, ctl["radius"].min, ctl["radius"].max)
-            elif isinstance(ob, Rectangle):
-                ctl["width"].value = _fit(ob.size[0], ctl["width"].min, ctl["width"].max)
-                ctl["height"].value = _fit(ob.size[1], ctl["height"].min, ctl["height"].max)
-                ctl["angle"].value = _angle(ob.angle)
-            elif isinstance(ob, Polygon):
-                ctl["extent"].value = _fit(edits.polygon_extent(ob), ctl["extent"].min, ctl["extent"].max)
-            ctl["vx"].value = _fit(ob.velocity[0], ctl["vx"].min, ctl["vx"].max)
-            ctl["vy"].value = _fit(ob.velocity[1], ctl["vy"].min, ctl["vy"].max)
+            for control in ob.controls():
+                handle = ctl[control.key]
+                handle.value = _fit(control.value(ob), handle.min, handle.max)
+            x, y = ob.reference_point()
             _place(self._gizmos[f"obstacle-{i}"], x, y)
         _place(self._gizmos["start"], *sc.start)
         _place(self._gizmos["goal"], *sc.goal)
@@ -1004,10 +915,6 @@ def _readout_table(snap: Snapshot, planner: str, paused: bool) -> str:
 
 def _fit(v: float, lo: float, hi: float) -> float:
     return float(min(max(v, lo), hi))
-
-
-def _angle(a: float) -> float:
-    return float((a + 180.0) % 360.0 - 180.0)
 
 
 def _place(gizmo: Any, x: float, y: float) -> None:

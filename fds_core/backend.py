@@ -237,13 +237,7 @@ def numpy_ms_per_iteration(scenario: Scenario) -> float:
     field = EnergyField(scenario)
     neurons = 0
     for ob in scenario.obstacles:
-        kind = getattr(ob, "type", "circle")
-        if kind == "circle":
-            neurons += 1
-        elif kind == "rectangle":
-            neurons += 4
-        else:
-            neurons += len(getattr(ob, "vertices", ())) or 4
+        neurons += len(ob.polygon() or [ob])  # a neuron per edge; a circle is one
     n = scenario.planner.nodes
     return NUMPY_MS_PER_ITERATION + NUMPY_MS_PER_NEURON_SAMPLE * n * field.samples * max(neurons, 1)
 

@@ -39,18 +39,12 @@ from .search import plan
 Progress = Callable[[str], None] | None
 
 
-def _reference_point(ob: Obstacle) -> np.ndarray:
-    if hasattr(ob, "center"):
-        return np.array(ob.center, dtype=np.float64)
-    return np.array(ob.vertices, dtype=np.float64).mean(axis=0)
-
-
 def displacement(ob: Obstacle, t: float) -> np.ndarray:
     """How far the obstacle has moved at time ``t`` (steps): (2,)."""
     if ob.waypoints is None:
         return np.array(ob.velocity, dtype=np.float64) * t
     assert ob.speed is not None
-    pts = np.vstack([_reference_point(ob), np.array(ob.waypoints, dtype=np.float64)])
+    pts = np.vstack([np.array(ob.reference_point()), np.array(ob.waypoints, dtype=np.float64)])
     for a, b in itertools.pairwise(pts):
         leg = float(np.linalg.norm(b - a))
         duration = leg / ob.speed if leg > 0 else 1.0  # a repeated waypoint: wait there one step
@@ -65,7 +59,7 @@ def _breaks(ob: Obstacle, t0: float, t1: float) -> list[float]:
     if ob.waypoints is None:
         return []
     assert ob.speed is not None
-    pts = np.vstack([_reference_point(ob), np.array(ob.waypoints, dtype=np.float64)])
+    pts = np.vstack([np.array(ob.reference_point()), np.array(ob.waypoints, dtype=np.float64)])
     legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     times = np.cumsum(np.where(legs > 0, legs / ob.speed, 1.0))
     return [float(t) for t in times if t0 < t < t1]
@@ -73,12 +67,7 @@ def _breaks(ob: Obstacle, t0: float, t1: float) -> list[float]:
 
 def obstacle_at(ob: Obstacle, t: float) -> Obstacle:
     d = displacement(ob, t)
-    data = ob.model_dump()
-    if "center" in data:
-        data["center"] = [data["center"][0] + d[0], data["center"][1] + d[1]]
-    else:
-        data["vertices"] = [[x + d[0], y + d[1]] for x, y in data["vertices"]]
-    return type(ob).model_validate(data)
+    return ob.translated(float(d[0]), float(d[1]))
 
 
 def scenario_at(sc: Scenario, t: float, start: Array | None = None) -> Scenario:
@@ -262,7 +251,7 @@ class Simulator:
                 robot = goal.copy()
         self.robot = robot
         self.ahead = np.vstack([robot, rest[1:]]) if len(rest) > 1 else np.array([robot, goal])
-        centres = [(_reference_point(ob) + displacement(ob, k + 1.0)).tolist() for ob in sc.obstacles]
+        centres = [(np.array(ob.reference_point()) + displacement(ob, k + 1.0)).tolist() for ob in sc.obstacles]
         record = StepRecord(
             step=k + 1,
             iterations=result.iterations,

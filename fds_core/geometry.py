@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .scenario import Circle, Obstacle, Polygon, Rectangle
+from .scenario import Circle, Obstacle
 
 Array = NDArray[np.float64]
 
@@ -76,18 +76,12 @@ def min_width(shapes: Shapes) -> Array:
     return shapes.to_scenario_order(2 * shapes.radii, widths)
 
 
-def polygon_vertices(ob: Obstacle) -> list[tuple[float, float]]:
-    """Counter-clockwise vertices of a rectangle or polygon."""
-    if isinstance(ob, Rectangle):
-        return ob.corners()
-    if isinstance(ob, Polygon):
-        return ob.counter_clockwise()
-    raise TypeError(f"{type(ob).__name__} has no vertices")
-
-
 def compile_shapes(obstacles: Sequence[Obstacle]) -> Shapes:
+    """Circles as circles; every other shape as the convex polygon it gives (:meth:`Shape.polygon`)."""
     circles = [(i, ob) for i, ob in enumerate(obstacles) if isinstance(ob, Circle)]
-    polys = [(i, polygon_vertices(ob)) for i, ob in enumerate(obstacles) if not isinstance(ob, Circle)]
+    polys = [(i, v) for i, ob in enumerate(obstacles) if (v := ob.polygon()) is not None]
+    if len(circles) + len(polys) != len(obstacles):
+        raise TypeError("an obstacle is neither a circle nor a convex polygon: compile_shapes has no arrays for it")
     k_max = max((len(v) for _, v in polys), default=3)
     P = len(polys)
     normals = np.zeros((P, k_max, 2))

@@ -9,7 +9,6 @@ further sections (§3.3, the dynamic environment) append to ``SECTIONS``.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,8 +17,7 @@ from typing import Any
 import numpy as np
 
 from .energy import EnergyField
-from .geometry import polygon_vertices
-from .scenario import Circle, PlannerSettings, Scenario, load_scenario
+from .scenario import PlannerSettings, Scenario, load_scenario
 from .search import PlanResult, plan, straight_path
 
 Progress = Callable[[str], None] | None
@@ -350,14 +348,6 @@ def static_markdown(
     return "\n".join(lines)
 
 
-def _obstacle_outline(ob: Any) -> np.ndarray:
-    if isinstance(ob, Circle):
-        t = np.linspace(0, 2 * math.pi, 100)
-        return np.stack([ob.center[0] + ob.radius * np.cos(t), ob.center[1] + ob.radius * np.sin(t)], 1)
-    v = np.array(polygon_vertices(ob))
-    return np.vstack([v, v[:1]])
-
-
 def draw_static_figures(
     out: Path,
     sc: Scenario,
@@ -376,7 +366,7 @@ def draw_static_figures(
     fig = plt.figure(figsize=(12, 4.2))
     ax = fig.add_subplot(1, 3, 1)
     for ob in sc.obstacles:
-        o = _obstacle_outline(ob)
+        o = ob.outline(99)
         ax.fill(o[:, 0], o[:, 1], color="0.6")
     ax.plot(*sc.start, "go")
     ax.plot(*sc.goal, "r*", ms=12)
@@ -405,7 +395,7 @@ def draw_static_figures(
             filled = ax.contourf(X, Y, Gr, 20, cmap="viridis")
             fig.colorbar(filled, ax=ax, shrink=0.85, label="collision energy g")
             for ob in sc.obstacles:
-                o = _obstacle_outline(ob)
+                o = ob.outline(99)
                 ax.plot(o[:, 0], o[:, 1], "w-", lw=1.5)
             ax.plot(r.initial_path[:, 0], r.initial_path[:, 1], "w--", lw=1, label="initial")
             ax.plot(r.path[:, 0], r.path[:, 1], "r.-", ms=4, label="final")
@@ -595,14 +585,6 @@ def dynamic_section(out: Path, progress: Progress = None) -> Section:
     return Section("§3.3 Dynamic environment", "\n".join(lines), results, figures)
 
 
-def _reference_centre(ob: Any) -> list[float]:
-    """An obstacle's reference point: its centre, or a polygon's vertex mean."""
-    if hasattr(ob, "center"):
-        return [float(ob.center[0]), float(ob.center[1])]
-    v = np.array(ob.vertices, dtype=np.float64)
-    return v.mean(axis=0).tolist()
-
-
 def draw_dynamic_figures(out: Path, sc: Scenario, r: Any, crossing: int) -> list[str]:
     import matplotlib
 
@@ -620,10 +602,10 @@ def draw_dynamic_figures(out: Path, sc: Scenario, r: Any, crossing: int) -> list
         # Where the obstacle was at each earlier step, fading with age, so the robot's trail is read
         # against the disc of its own time, not against where the disc is now.
         for j in range(k):
-            past = _obstacle_outline(obstacle_at(sc.obstacles[0], float(j)))
+            past = obstacle_at(sc.obstacles[0], float(j)).outline(99)
             ax.plot(past[:, 0], past[:, 1], color="0.45", lw=0.8, alpha=0.12 + 0.5 * j / max(k, 1))
         ob = obstacle_at(sc.obstacles[0], float(k))  # where it is after step k, as the step records it
-        o = _obstacle_outline(ob)
+        o = ob.outline(99)
         ax.fill(o[:, 0], o[:, 1], color="0.6", alpha=0.45, zorder=1, label="obstacle now (faded: before)")
         path = np.array(st.path)
         ax.plot(path[:, 0], path[:, 1], "r.-", ms=3, label="plan", zorder=3)
@@ -641,7 +623,7 @@ def draw_dynamic_figures(out: Path, sc: Scenario, r: Any, crossing: int) -> list
     first = np.array(steps[0].path)
     ax.plot(first[:, 0], first[:, 1], "k--", label="initial path")
     ax.plot(trail[:, 0], trail[:, 1], "b.-", label="final path (robot)")
-    start_centre = _reference_centre(sc.obstacles[0])
+    start_centre = list(sc.obstacles[0].reference_point())
     centres = np.array([start_centre] + [st.obstacle_centers[0] for st in steps], dtype=np.float64)
     ax.plot(centres[:, 0], centres[:, 1], "o", color="0.6", ms=3, label="obstacle centre")
     ax.set(title="final vs initial path", xlim=(0, 2), ylim=(0, 2), aspect="equal", xlabel="x", ylabel="y")

@@ -15,10 +15,13 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal, Self, get_args
 
+import numpy as np
+from numpy.typing import NDArray
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -38,6 +41,7 @@ MAX_FILE_BYTES = 1_000_000
 
 Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
 Point = tuple[Coordinate, Coordinate]
+Array = NDArray[np.float64]
 
 
 class _Model(BaseModel):
@@ -80,19 +84,63 @@ class Bounds(_Model):
     def contains(self, p: tuple[float, float]) -> bool:
         return self.xmin <= p[0] <= self.xmax and self.ymin <= p[1] <= self.ymax
 
+    def clamp(self, x: float, y: float) -> tuple[float, float]:
+        """The nearest point inside the bounds (a dragged gizmo or a slider stops at the edge)."""
+        return min(max(float(x), self.xmin), self.xmax), min(max(float(y), self.ymin), self.ymax)
 
-class _Moving(_Model):
-    """How an obstacle moves in ``fds simulate``: a constant ``velocity`` (units per time step), or
-    ``waypoints`` its reference point (centre, or a polygon's vertex mean) visits in order at ``speed``
-    units per step, stopping at the last (a waypoint repeated: it waits there one step).  Neither: it
-    stands still."""
+
+@dataclass(frozen=True)
+class Control:
+    """One slider an obstacle shows in the browser's Obstacles folder, and the edit it makes.
+
+    The app builds its per-obstacle sliders from :meth:`Shape.controls` and nothing else, so a shape's
+    controls live with the shape.  ``limits(bounds)``: (min, max, step) on that map; ``value(ob)``: what
+    the slider shows; ``apply(ob, v, bounds)``: the obstacle with the slider at ``v`` (validated;
+    positions clamped into the bounds, as a dragged gizmo is).  ``motion``: a velocity, shown only while
+    the Velocities box is ticked.
+    """
+
+    key: str
+    label: str
+    hint: str
+    limits: Callable[[Bounds], tuple[float, float, float]]
+    # Any: a type's own controls take that type (a Circle's reads .radius), which Shape cannot spell.
+    value: Callable[[Any], float]
+    apply: Callable[[Any, float, Bounds], Shape]
+    motion: bool = False
+
+
+def _fraction(low: float, high: float, step: float) -> Callable[[Bounds], tuple[float, float, float]]:
+    """Slider limits as fractions of the map's longer side S."""
+    return lambda b: (low * b.size, high * b.size, step * b.size)
+
+
+def _wrap_degrees(a: float) -> float:
+    return float((a + 180.0) % 360.0 - 180.0)
+
+
+class Shape(_Model):
+    """What every obstacle is and does, whatever its outline: how it moves in ``fds simulate``, its
+    reference point, its outline, its copies moved or scaled, and its sliders in the browser.
+
+    Motion: a constant ``velocity`` (units per time step), or ``waypoints`` its reference point visits
+    in order at ``speed`` units per step, stopping at the last (a waypoint repeated: it waits there one
+    step).  Neither: it stands still.
+
+    A subclass gives :meth:`reference_point`, :meth:`polygon` (its convex outline, or ``None`` for a
+    primitive the energy compiles itself: the circle), :meth:`translated`, :meth:`scaled`,
+    :meth:`example` and its own :attr:`CONTROLS`; the rest follows.  docs/extending.md walks through it.
+    """
 
     velocity: Point = (0.0, 0.0)
     waypoints: list[Point] | None = Field(default=None, min_length=1, max_length=1000)
     speed: float | None = Field(default=None, gt=0, le=MAX_COORDINATE)
 
+    #: The sliders of this type, between the common x / y and vx / vy (see :meth:`controls`).
+    CONTROLS: ClassVar[tuple[Control, ...]] = ()
+
     @model_validator(mode="after")
-    def _one_motion(self) -> _Moving:
+    def _one_motion(self) -> Self:
         if self.waypoints is not None:
             if tuple(self.velocity) != (0.0, 0.0):
                 raise ValueError("give either velocity or waypoints, not both")
@@ -106,23 +154,183 @@ class _Moving(_Model):
     def moving(self) -> bool:
         return self.waypoints is not None or tuple(self.velocity) != (0.0, 0.0)
 
+    # -- what a shape gives ------------------------------------------------------------------
+    def reference_point(self) -> tuple[float, float]:
+        """The point that stands for the obstacle: where its gizmo sits, what waypoints move, what
+        ``fds simulate`` reports as its centre."""
+        raise NotImplementedError
 
-class Circle(_Moving):
-    type: Literal["circle"] = "circle"
+    def polygon(self) -> list[tuple[float, float]] | None:
+        """The outline as a convex polygon, counter-clockwise (what the energy and the exact geometry
+        compile); ``None`` for a shape compiled as its own primitive (a circle)."""
+        raise NotImplementedError
+
+    def translated(self, dx: float, dy: float) -> Self:
+        """A copy moved by (dx, dy), validated (its waypoints stay where they are)."""
+        raise NotImplementedError
+
+    def scaled(self, k: float) -> Self:
+        """A copy ``k`` times the size about its reference point, validated."""
+        raise NotImplementedError
+
+    @classmethod
+    def example(cls, x: float, y: float, r: float) -> Self:
+        """A default obstacle of this type about ``r`` in radius at (x, y): what the Add button adds."""
+        raise NotImplementedError
+
+    # -- what follows -------------------------------------------------------------------------
+    def outline(self, segments: int = 64) -> Array:
+        """The boundary as a closed polyline (k + 1, 2), first point repeated last."""
+        v = np.array(self.polygon(), dtype=np.float64)
+        return np.vstack([v, v[:1]])
+
+    def extent(self) -> float:
+        """The largest distance from the reference point to the outline."""
+        cx, cy = self.reference_point()
+        return max(math.hypot(vx - cx, vy - cy) for vx, vy in self.polygon() or ())
+
+    def moved_to(self, x: float, y: float) -> Self:
+        """A copy with its reference point at (x, y)."""
+        cx, cy = self.reference_point()
+        return self.translated(x - cx, y - cy)
+
+    def with_velocity(self, vx: float, vy: float) -> Self:
+        """A copy moving at a constant (vx, vy) units per time step (its waypoints dropped)."""
+        return self._replace(velocity=(float(vx), float(vy)), waypoints=None, speed=None)
+
+    @classmethod
+    def controls(cls) -> tuple[Control, ...]:
+        """Every slider an obstacle of this type shows: x, y, its own, then vx, vy."""
+        return (*POSITION_CONTROLS, *cls.CONTROLS, *VELOCITY_CONTROLS)
+
+    def _replace(self, **update: Any) -> Self:
+        return type(self).model_validate({**self.model_dump(), **update})
+
+
+class _Centred(Shape):
+    """A shape placed by its ``center``, the reference point."""
+
     center: Point
+
+    def reference_point(self) -> tuple[float, float]:
+        return float(self.center[0]), float(self.center[1])
+
+    def translated(self, dx: float, dy: float) -> Self:
+        return self._replace(center=(self.center[0] + dx, self.center[1] + dy))
+
+    def moved_to(self, x: float, y: float) -> Self:
+        return self._replace(center=(float(x), float(y)))
+
+
+POSITION_CONTROLS = (
+    Control(
+        "x",
+        "x",
+        "Centre x, map units",
+        lambda b: (b.xmin, b.xmax, b.size / 500),
+        lambda ob: ob.reference_point()[0],
+        lambda ob, v, b: ob.moved_to(*b.clamp(v, ob.reference_point()[1])),
+    ),
+    Control(
+        "y",
+        "y",
+        "Centre y, map units",
+        lambda b: (b.ymin, b.ymax, b.size / 500),
+        lambda ob: ob.reference_point()[1],
+        lambda ob, v, b: ob.moved_to(*b.clamp(ob.reference_point()[0], v)),
+    ),
+)
+VELOCITY_CONTROLS = (
+    Control(
+        "vx",
+        "vx",
+        "Velocity x, map units per time step (Dynamic run)",
+        _fraction(-0.1, 0.1, 0.001),
+        lambda ob: ob.velocity[0],
+        lambda ob, v, b: ob.with_velocity(v, ob.velocity[1]),
+        motion=True,
+    ),
+    Control(
+        "vy",
+        "vy",
+        "Velocity y, map units per time step (Dynamic run)",
+        _fraction(-0.1, 0.1, 0.001),
+        lambda ob: ob.velocity[1],
+        lambda ob, v, b: ob.with_velocity(ob.velocity[0], v),
+        motion=True,
+    ),
+)
+
+
+class Circle(_Centred):
+    type: Literal["circle"] = "circle"
     radius: float = Field(gt=0, le=MAX_COORDINATE)
 
+    CONTROLS = (
+        Control(
+            "radius",
+            "radius",
+            "Map units",
+            _fraction(1 / 200, 1 / 2, 1 / 500),
+            lambda ob: ob.radius,
+            lambda ob, v, b: ob._replace(radius=v),
+        ),
+    )
 
-class Rectangle(_Moving):
+    def polygon(self) -> None:
+        return None  # the energy and the geometry compile circles as circles
+
+    def outline(self, segments: int = 64) -> Array:
+        t = np.linspace(0.0, 2 * math.pi, segments + 1)
+        return np.stack([self.center[0] + self.radius * np.cos(t), self.center[1] + self.radius * np.sin(t)], axis=1)
+
+    def extent(self) -> float:
+        return float(self.radius)
+
+    def scaled(self, k: float) -> Circle:
+        return self._replace(radius=self.radius * k)
+
+    @classmethod
+    def example(cls, x: float, y: float, r: float) -> Circle:
+        return cls(center=(x, y), radius=r)
+
+
+class Rectangle(_Centred):
     """A rectangle of ``size`` = (width, height), turned ``angle`` degrees counter-clockwise."""
 
     type: Literal["rectangle"] = "rectangle"
-    center: Point
     size: tuple[
         Annotated[float, Field(gt=0, le=MAX_COORDINATE)],
         Annotated[float, Field(gt=0, le=MAX_COORDINATE)],
     ]
     angle: float = Field(default=0.0, ge=-360_000, le=360_000)
+
+    CONTROLS = (
+        Control(
+            "width",
+            "width",
+            "Map units",
+            _fraction(1 / 200, 1, 1 / 500),
+            lambda ob: ob.size[0],
+            lambda ob, v, b: ob._replace(size=(v, ob.size[1])),
+        ),
+        Control(
+            "height",
+            "height",
+            "Map units",
+            _fraction(1 / 200, 1, 1 / 500),
+            lambda ob: ob.size[1],
+            lambda ob, v, b: ob._replace(size=(ob.size[0], v)),
+        ),
+        Control(
+            "angle",
+            "angle",
+            "Degrees, counter-clockwise",
+            lambda b: (-180.0, 180.0, 1.0),
+            lambda ob: _wrap_degrees(ob.angle),
+            lambda ob, v, b: ob._replace(angle=v),
+        ),
+    )
 
     def corners(self) -> list[tuple[float, float]]:
         """Corners counter-clockwise, starting bottom-left before rotation."""
@@ -134,12 +342,33 @@ class Rectangle(_Moving):
             out.append((self.center[0] + c * dx - s * dy, self.center[1] + s * dx + c * dy))
         return out
 
+    def polygon(self) -> list[tuple[float, float]]:
+        return self.corners()
 
-class Polygon(_Moving):
-    """A convex polygon, vertices in either winding."""
+    def scaled(self, k: float) -> Rectangle:
+        return self._replace(size=(self.size[0] * k, self.size[1] * k))
+
+    @classmethod
+    def example(cls, x: float, y: float, r: float) -> Rectangle:
+        return cls(center=(x, y), size=(2 * r, r), angle=0.0)
+
+
+class Polygon(Shape):
+    """A convex polygon, vertices in either winding; its reference point is its vertex mean."""
 
     type: Literal["polygon"] = "polygon"
     vertices: list[Point] = Field(min_length=3, max_length=MAX_POLYGON_VERTICES)
+
+    CONTROLS = (
+        Control(
+            "extent",
+            "size",
+            "Largest distance from the centre to a vertex, map units",
+            _fraction(1 / 200, 1 / 2, 1 / 500),
+            lambda ob: ob.extent(),
+            lambda ob, v, b: ob.scaled(v / ob.extent()),
+        ),
+    )
 
     @field_validator("vertices")
     @classmethod
@@ -175,8 +404,31 @@ class Polygon(_Moving):
         area2 = sum(v[i][0] * v[(i + 1) % len(v)][1] - v[(i + 1) % len(v)][0] * v[i][1] for i in range(len(v)))
         return v if area2 > 0 else v[::-1]
 
+    def reference_point(self) -> tuple[float, float]:
+        cx, cy = np.array(self.vertices, dtype=np.float64).mean(axis=0)
+        return float(cx), float(cy)
 
+    def polygon(self) -> list[tuple[float, float]]:
+        return self.counter_clockwise()
+
+    def translated(self, dx: float, dy: float) -> Polygon:
+        return self._replace(vertices=[(x + dx, y + dy) for x, y in self.vertices])
+
+    def scaled(self, k: float) -> Polygon:
+        cx, cy = self.reference_point()
+        return self._replace(vertices=[(cx + k * (x - cx), cy + k * (y - cy)) for x, y in self.vertices])
+
+    @classmethod
+    def example(cls, x: float, y: float, r: float) -> Polygon:
+        return cls(vertices=[(x - r, y - r), (x + r, y - r), (x + 0.3 * r, y + r)])
+
+
+#: Every obstacle type, told apart by ``type``.  A new shape is a class above and one more member here.
 Obstacle = Annotated[Circle | Rectangle | Polygon, Field(discriminator="type")]
+#: The obstacle types by their ``type`` tag, in the union's order (the app's Add buttons list them).
+OBSTACLE_TYPES: dict[str, type[Shape]] = {
+    cls.model_fields["type"].default: cls for cls in get_args(get_args(Obstacle)[0])
+}
 
 StepMode = Literal["fixed", "variable"]
 
@@ -314,13 +566,14 @@ class ScenarioError(ValueError):
     """A scenario that cannot be used; ``str()`` is one line naming the field."""
 
 
-def format_validation_error(err: ValidationError) -> str:
+def format_validation_error(err: ValidationError, root: str = "") -> str:
+    """One line naming the first bad field (``root``: where the validated part sits, "obstacles[2]")."""
     first = err.errors()[0]
-    loc = ""
+    loc = root
     for part in first["loc"]:
         if isinstance(part, int):
             loc += f"[{part}]"
-        elif part in ("circle", "rectangle", "polygon") and loc.endswith("]"):
+        elif part in OBSTACLE_TYPES and loc.endswith("]"):
             continue  # the tagged-union branch pydantic adds to the path
         else:
             name = str(part) or "''"

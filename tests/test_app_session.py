@@ -138,7 +138,7 @@ def test_a_bad_edit_keeps_the_scenario(app) -> None:
         assert wait_for(lambda: len(app.sessions) == 1)
         s = next(iter(app.sessions.values()))
         before = s.scenario
-        assert not s.edit(lambda sc: edits.resize_obstacle(sc, 0, radius=-2.0))
+        assert not s.edit(lambda sc: edits.set_control(sc, 0, "radius", -2.0))
         assert "obstacles[0].radius" in s.error
         assert s.scenario == before
         assert not s.edit(lambda sc: edits.set_planner(sc, nodes=1))
@@ -163,7 +163,7 @@ def test_port_taken_is_refused_not_moved(app) -> None:
 def test_edits_map_gui_values_onto_the_scenario() -> None:
     sc = load_scenario("polygon")
     moved = edits.move_obstacle(sc, 0, 5.0, 5.0)
-    x, y = edits.obstacle_position(moved.obstacles[0])
+    x, y = moved.obstacles[0].reference_point()
     assert (x, y) == pytest.approx((5.0, 5.0))
     # Moving a polygon translates it: its shape is kept.
     a = np.array(sc.obstacles[0].vertices)
@@ -172,9 +172,9 @@ def test_edits_map_gui_values_onto_the_scenario() -> None:
     # Positions are clamped into the bounds.
     far = edits.move_obstacle(load_scenario("paper-static"), 0, 50.0, -3.0)
     assert far.obstacles[0].center == (10.0, 0.0)
-    scaled = edits.resize_obstacle(sc, 0, scale=2.0)
-    assert edits.polygon_extent(scaled.obstacles[0]) == pytest.approx(2 * edits.polygon_extent(sc.obstacles[0]))
-    rect = edits.resize_obstacle(load_scenario("rectangle"), 0, width=3.0, angle=45.0)
+    scaled = edits.set_control(sc, 0, "extent", 2 * sc.obstacles[0].extent())
+    assert scaled.obstacles[0].extent() == pytest.approx(2 * sc.obstacles[0].extent())
+    rect = edits.set_control(edits.set_control(load_scenario("rectangle"), 0, "width", 3.0), 0, "angle", 45.0)
     assert rect.obstacles[0].size[0] == 3.0 and rect.obstacles[0].angle == 45.0
     grown = edits.add_obstacle(sc, "circle")
     assert len(grown.obstacles) == len(sc.obstacles) + 1

@@ -331,7 +331,7 @@ def test_a_client_sending_garbage_does_not_disturb_the_others(app: App) -> None:
                 assert good.error == "", (what, good.error)
         probe.check()
         # The good session: exactly its own edits, planned as a fresh plan from its warm start would be.
-        assert edits.obstacle_position(good.scenario.obstacles[0]) == (3.0 + 0.1 * (len(frames) - 1), 6.0)
+        assert good.scenario.obstacles[0].reference_point() == (3.0 + 0.1 * (len(frames) - 1), 6.0)
         assert good.scenario.planner.T is None, "another client's message reached this session"
         assert_shows_plan(good, plan(good.scenario, path=good.latest.initial_path))  # type: ignore[union-attr]
         print(f"\n{len(frames)} garbage frames; the server dropped the sender {closed_by_server} times")
