@@ -61,7 +61,10 @@ def test_an_ompl_overlay_plans_and_follows_every_edit(app) -> None:
         shapes = compile_shapes(s.scenario.obstacles)
         assert snap.collision_free == bool(segment_clearance(shapes, snap.path[:-1], snap.path[1:]).min() > 0)
         assert snap.collision_free and snap.stop_reason == "exact_solution"
-        assert RRTCONNECT in s.compare_md.content and "collision-free | yes" in s.compare_md.content
+        assert (
+            RRTCONNECT in s.compare_panel.readout_md.content
+            and "collision-free | yes" in s.compare_panel.readout_md.content
+        )
         # Edits in a burst: the newest scenario wins for both planners, FDS's plan unchanged by the overlay.
         s.set_compare(RRTSTAR)
         for x in (4.0, 4.5, 5.5, 6.0):
@@ -70,9 +73,9 @@ def test_an_ompl_overlay_plans_and_follows_every_edit(app) -> None:
         assert s.compare_latest.done and s.compare_latest.collision_free
         assert wait_for(lambda: s.latest is not None and s.latest.done and s.latest.scenario == s.scenario)
         np.testing.assert_allclose(s.latest.path, plan(s.scenario, path=s.latest.initial_path).path, atol=1e-12)
-        assert RRTSTAR.replace("*", "\\*") in s.compare_md.content  # markdown-escaped
+        assert RRTSTAR.replace("*", "\\*") in s.compare_panel.readout_md.content  # markdown-escaped
         s.set_compare("off")
-        assert s.compare is None and s.compare_md.content == ""
+        assert s.compare is None and s.compare_panel.readout_md.content == ""
         assert wait_for(lambda: not any(t.name.endswith("-compare") for t in threading.enumerate()))
     finally:
         c.close()

@@ -7,7 +7,6 @@ import subprocess
 import sys
 import threading
 import time
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -95,7 +94,7 @@ def test_moving_the_obstacle_replans_around_its_new_position(app) -> None:
         np.testing.assert_allclose(s.latest.path, expected.path, atol=1e-12)
         assert s.latest.collision_free
         # The readouts show the new run's numbers.
-        assert wait_for(lambda: f"{expected.path_length:.4f}" in s.readout_md.content)
+        assert wait_for(lambda: f"{expected.path_length:.4f}" in s.run_panel.readout_md.content)
     finally:
         c.close()
 
@@ -120,13 +119,13 @@ def test_a_bad_upload_shows_its_error_and_changes_nothing(app) -> None:
                 "obstacles[0].radius",
             ),
         ]:
-            s._on_upload(SimpleNamespace(target=SimpleNamespace(value=UploadedFile(name, content))))
+            s.load_file(UploadedFile(name, content))
             assert field in s.error and "not loaded" in s.error
             assert "/etc/secret" not in s.error, "the browser never sees server-side paths"
             assert s.scenario == before
         # A good upload replaces the scenario and clears the error.
         good = load_scenario("two-obstacles").model_dump_json().encode()
-        s._on_upload(SimpleNamespace(target=SimpleNamespace(value=UploadedFile("good.json", good))))
+        s.load_file(UploadedFile("good.json", good))
         assert s.scenario.name == "two-obstacles" and s.error == ""
     finally:
         c.close()
@@ -196,7 +195,7 @@ def test_compare_overlays_another_planner_and_follows_edits(app) -> None:
         s.set_compare("gradient descent")
         assert wait_for(lambda: s.compare_latest is not None and s.compare_latest.done)
         np.testing.assert_allclose(s.compare_latest.path, gradient_plan(s.scenario).path, atol=1e-12)
-        assert "gradient descent" in s.compare_md.content
+        assert "gradient descent" in s.compare_panel.readout_md.content
         s.edit(lambda sc: edits.move_obstacle(sc, 0, 6.0, 4.0))
         assert wait_for(lambda: s.compare_latest.done and s.compare_latest.scenario == s.scenario)
         warm = s.compare_latest.initial_path
@@ -208,7 +207,7 @@ def test_compare_overlays_another_planner_and_follows_edits(app) -> None:
         assert wait_for(lambda: s.compare_latest is not None and s.compare_latest.done, timeout=60)
         np.testing.assert_allclose(s.compare_latest.path, reference_plan(small).path, atol=1e-12)
         s.set_compare("off")
-        assert s.compare is None and s.compare_md.content == ""
+        assert s.compare is None and s.compare_panel.readout_md.content == ""
         assert wait_for(lambda: not any(t.name.endswith("-compare") for t in threading.enumerate()))
     finally:
         c.close()
@@ -223,7 +222,7 @@ def test_dynamic_mode_plays_the_simulation_and_offers_table1() -> None:
         assert wait_for(lambda: len(a.sessions) == 1)
         s = next(iter(a.sessions.values()))
         s.player.step()
-        assert wait_for(lambda: "| time step | 1 |" in s.dyn_md.content)
+        assert wait_for(lambda: "| time step | 1 |" in s.dynamic_panel.status_md.content)
         assert s.dynamic_active
         s.player.set_rate(50.0)
         s.player.play()
@@ -232,8 +231,8 @@ def test_dynamic_mode_plays_the_simulation_and_offers_table1() -> None:
         got = s.player.simulator.result
         assert [st.iterations for st in got.steps] == [st.iterations for st in expected.steps]
         np.testing.assert_allclose([st.robot for st in got.steps], [st.robot for st in expected.steps], atol=1e-12)
-        assert wait_for(lambda: "reached the goal" in s.dyn_md.content)
-        assert f"| {len(expected.steps)} |" in s.table_md.content
+        assert wait_for(lambda: "reached the goal" in s.dynamic_panel.status_md.content)
+        assert f"| {len(expected.steps)} |" in s.dynamic_panel.table_md.content
         # Editing the scenario starts the run over and gives the view back to the static plan.
         s.edit(lambda sc: edits.set_velocity(sc, 0, -0.05, 0.1))
         assert not s.dynamic_active and s.player.simulator.time == 0

@@ -90,18 +90,18 @@ def test_a_loaded_file_is_named_in_the_preset_box_and_under_it(session) -> None:
     s = session
     data = load_scenario("two-obstacles").model_dump(mode="json")
     data["name"] = "my-field"
-    s._on_upload(SimpleNamespace(target=SimpleNamespace(value=UploadedFile("mine.json", json.dumps(data).encode()))))
+    s.load_file(UploadedFile("mine.json", json.dumps(data).encode()))
     assert s.scenario.name == "my-field"
-    assert s.preset_dropdown.value == "my-field (file)"
-    assert "my-field (file)" in s.preset_dropdown.options
-    assert "my-field" in s.scenario_md.content and "mine.json" in s.scenario_md.content
+    assert s.scenario_panel.preset_dropdown.value == "my-field (file)"
+    assert "my-field (file)" in s.scenario_panel.preset_dropdown.options
+    assert "my-field" in s.scenario_panel.name_md.content and "mine.json" in s.scenario_panel.name_md.content
     s.edit(lambda sc: edits.move_obstacle(sc, 0, 2.0, 7.0))
-    assert "edited" in s.scenario_md.content
+    assert "edited" in s.scenario_panel.name_md.content
     # Choosing a preset again puts the box back to the presets alone.
-    s._on_preset(SimpleNamespace(client=object(), target=SimpleNamespace(value="rectangle")))
-    assert s.scenario.name == "rectangle" and s.preset_dropdown.value == "rectangle"
-    assert "my-field (file)" not in s.preset_dropdown.options
-    assert "**rectangle** (preset)" in s.scenario_md.content
+    s.load_preset("rectangle")
+    assert s.scenario.name == "rectangle" and s.scenario_panel.preset_dropdown.value == "rectangle"
+    assert "my-field (file)" not in s.scenario_panel.preset_dropdown.options
+    assert "**rectangle** (preset)" in s.scenario_panel.name_md.content
 
 
 # -- 6: a fixed colour scale ----------------------------------------------------------------------
@@ -189,7 +189,7 @@ def test_every_outline_rides_above_the_drawn_surface_at_any_T(T: float) -> None:
 # -- 9: controls ----------------------------------------------------------------------------------
 def test_controls_have_units_and_only_the_relevant_ones_are_enabled(session) -> None:
     s = session
-    c = s.planner_controls
+    c = s.planner_panel.controls
     for key in ("T", "step", "l0"):
         assert "map units" in (c[key].hint or ""), key
     assert all(h.hint for h in c.values())
@@ -198,17 +198,17 @@ def test_controls_have_units_and_only_the_relevant_ones_are_enabled(session) -> 
     s.edit(lambda sc: edits.set_planner(sc, step_mode="fixed"))
     assert not c["step"].disabled and c["l0"].disabled
     # vx / vy only for a scenario that moves (or when asked for).
-    ctl = s._obstacle_controls[0]
+    ctl = s.obstacles_panel.controls[0]
     assert not ctl["vx"].visible and not ctl["vy"].visible
     s.replace(load_scenario("paper-dynamic"), source="preset")
-    ctl = s._obstacle_controls[0]
+    ctl = s.obstacles_panel.controls[0]
     assert ctl["vx"].visible and ctl["vy"].visible
     s.replace(load_scenario("paper-static"), source="preset")
-    assert not s._obstacle_controls[0]["vx"].visible
-    s.velocity_toggle.value = True
-    assert s._obstacle_controls[0]["vx"].visible
+    assert not s.obstacles_panel.controls[0]["vx"].visible
+    s.obstacles_panel.velocity_toggle.value = True
+    assert s.obstacles_panel.controls[0]["vx"].visible
     # "step" no longer names two things.
-    assert "step size" in s.readout_md.content and "| step |" not in s.readout_md.content
+    assert "step size" in s.run_panel.readout_md.content and "| step |" not in s.run_panel.readout_md.content
 
 
 # -- 10: re-plan from the straight line -----------------------------------------------------------
@@ -234,17 +234,17 @@ def test_the_energy_chart_keeps_earlier_runs(session) -> None:
     first = s.latest
     s.edit(lambda sc: edits.move_obstacle(sc, 0, 5.3, 5.0))
     assert wait_for(lambda: converged(s))
-    x, total, path, collision = s.chart.data
+    x, total, path, collision = s.run_panel.chart.data
     n1 = len(first.history)
     assert len(x) == n1 + len(s.latest.history), "the first run's curve stays, the new run follows it"
     np.testing.assert_allclose(total[:n1], [h.total for h in first.history])
     np.testing.assert_allclose(total[n1:], [h.total for h in s.latest.history])
     assert (np.diff(x) > 0).all()
     np.testing.assert_allclose(path + collision * 0, path)
-    props = s.chart
+    props = s.run_panel.chart
     assert props.axes[0]["label"] and props.axes[1]["label"] == "energy"
     assert props.legend == {"live": False}
-    assert all(a.get("label") for a in s.dyn_chart.axes), "both per-step axes are labelled"
+    assert all(a.get("label") for a in s.dynamic_panel.chart.axes), "both per-step axes are labelled"
 
 
 # -- 13: colours ----------------------------------------------------------------------------------
@@ -267,7 +267,7 @@ def test_overlays_trail_and_path_have_their_own_colours_and_the_overlay_sits_abo
     # Dynamic mode hides the overlay; resetting the run brings it back.
     s.player.step()
     assert wait_for(lambda: s.dynamic_active and "/compare/line" not in s.client.scene._handle_from_node_name)
-    s._on_dyn_reset(None)
+    s.reset_dynamic()
     assert wait_for(lambda: "/compare/line" in s.client.scene._handle_from_node_name)
 
 
@@ -276,8 +276,8 @@ def test_the_path_downloads_as_csv_and_json(session) -> None:
     s = session
     sent: list[tuple[str, bytes]] = []
     s.client.send_file_download = lambda name, body, **kw: sent.append((name, body))
-    s._on_save_group(SimpleNamespace(target=SimpleNamespace(value="path CSV")))
-    s._on_save_group(SimpleNamespace(target=SimpleNamespace(value="path JSON")))
+    s._on_save("path CSV")
+    s._on_save("path JSON")
     (csv_name, csv_body), (json_name, json_body) = sent
     assert csv_name == "paper-static-path.csv" and json_name == "paper-static-path.json"
     rows = list(csv.reader(io.StringIO(csv_body.decode())))
@@ -332,7 +332,7 @@ def test_the_help_names_every_control_and_colour(session) -> None:
     text = help_text()
     assert s_in(text, "landscape") and "colour bar" in text
     s = session
-    labels = [h.label for h in s.planner_controls.values()]
+    labels = [h.label for h in s.planner_panel.controls.values()]
     labels += ["Undo", "Redo", "Reset", "Load scenario", "From straight line", "Top-down", "Reset view"]
     labels += ["Save PNG", "Velocities", "Reset run", "Compare", "path"]
     for label in labels:

@@ -244,7 +244,7 @@ def test_the_x_slider_moves_the_obstacle_and_its_gizmo(page: Page, served: App) 
     wait_for(lambda: s.scenario.obstacles[0].center[0] == pytest.approx(2.5), what="x reaching the server")
     wait_for(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the replan")
     np.testing.assert_allclose(s.latest.path, plan(s.scenario, path=s.latest.initial_path).path, atol=1e-12)
-    assert s._gizmos["obstacle-0"].position[0] == pytest.approx(2.5)
+    assert s.obstacles_panel.gizmos["obstacle-0"].position[0] == pytest.approx(2.5)
     wait_for(lambda: readout(page, "path length") == f"{s.latest.path_length:.4f}", what="the readouts")
     assert readout(page, "collision-free") == ("yes" if s.latest.collision_free else "no")
     assert s.latest.collision_free

@@ -176,7 +176,7 @@ def assert_shows_plan(s: Session, expected: Any) -> None:
     assert snap is not None
     np.testing.assert_allclose(snap.path, expected.path, atol=1e-12)
     assert np.all(np.isfinite(snap.path))
-    md = s.readout_md.content
+    md = s.run_panel.readout_md.content
     for figure in (expected.final_energy, expected.path_length, expected.min_clearance):
         assert f"{figure:.4f}" in md, (figure, md)
     assert f"| iteration | {expected.history[-1].iteration} |" in md, md
@@ -271,8 +271,8 @@ def test_forty_clients_at_once_are_all_served_and_leave_nothing_behind(app: App)
 
 def _garbage(good: Session, bad: Session) -> list[tuple[str, bytes | str]]:
     rng = random.Random(7)
-    t_bad = bad.planner_controls["T"]
-    nodes_bad = bad.planner_controls["nodes"]
+    t_bad = bad.planner_panel.controls["T"]
+    nodes_bad = bad.planner_panel.controls["nodes"]
     frames: list[tuple[str, bytes | str]] = [
         ("random bytes", bytes(rng.randrange(256) for _ in range(64))),
         ("random bytes, long", bytes(rng.randrange(256) for _ in range(200_000))),
@@ -297,7 +297,7 @@ def _garbage(good: Session, bad: Session) -> list[tuple[str, bytes | str]]:
         ("gizmo: NaN", gizmo_message(bad, "/gizmos/obstacle-0", float("nan"), 1.0)),
         ("gizmo: unknown", gizmo_message(bad, "/gizmos/nothing", 1.0, 1.0)),
         ("gizmo: short position", gizmo_message(bad, "/gizmos/goal", 1.0, 1.0).replace(b"\x93", b"\x92", 1)),
-        ("another session's slider", slider_message(good.planner_controls["T"], 0.9)),
+        ("another session's slider", slider_message(good.planner_panel.controls["T"], 0.9)),
         ("another session's gizmo", gizmo_message(good, "/gizmos/obstacle-0", 1.0, 1.0)),
         ("a camera message with garbage", encode({"type": "ViewerCameraMessage", "wxyz": "x"})),
     ]
@@ -359,11 +359,11 @@ def test_bad_values_from_a_real_client_show_an_error_and_change_nothing(app: App
         before = s.scenario
         for value, field in [(float("nan"), "planner.T"), (1e300, "planner.T"), (-1.0, "planner.T")]:
             s.error = ""
-            c.send_raw(slider_message(s.planner_controls["T"], value))
+            c.send_raw(slider_message(s.planner_panel.controls["T"], value))
             assert wait_for(lambda: s.error != "", 10), value
             assert field in s.error and s.scenario == before
-            assert field in s.error_md.content
-        c.send_raw(slider_message(s.planner_controls["nodes"], 10**9))
+            assert field in s.scenario_panel.error_md.content
+        c.send_raw(slider_message(s.planner_panel.controls["nodes"], 10**9))
         assert wait_for(lambda: "planner.nodes" in s.error, 10)
         assert s.scenario == before
     finally:
@@ -376,7 +376,7 @@ def test_bad_values_from_a_real_client_show_an_error_and_change_nothing(app: App
 def _upload(client: RawClient, s: Session, name: str, body: bytes, parts: int, declared: int | None = None) -> str:
     """Send a file to the session's *Load scenario* button as the browser does: a start, then its parts."""
     transfer = f"t-{random.random()}"
-    button = s.upload._impl.uuid
+    button = s.scenario_panel.upload._impl.uuid
     client.send_raw(
         encode(
             {
@@ -455,8 +455,8 @@ def test_a_thousand_changes_in_ten_seconds_end_on_the_plan_of_the_last(app: App)
         s = new_session(app, set())
         assert wait_for(lambda: settled(s))
         initial = s.scenario
-        t_slider = s.planner_controls["T"]
-        w_slider = s.planner_controls["collision_weight"]
+        t_slider = s.planner_panel.controls["T"]
+        w_slider = s.planner_panel.controls["collision_weight"]
         n, seconds = 1000, 10.0
         messages: list[bytes] = []
         final_T = final_w = 0.0
@@ -525,7 +525,7 @@ def test_an_exception_in_a_planning_run_shows_in_that_session_and_all_goes_on(ap
             s1.edit(lambda sc: edits.move_obstacle(sc, 0, 4.0, 6.0))
             assert wait_for(lambda: "injected fault" in s1.error, 30)
             assert "planning failed" in s1.error and "RuntimeError" in s1.error
-            assert "injected fault" in s1.error_md.content, "the error is shown in the GUI"
+            assert "injected fault" in s1.scenario_panel.error_md.content, "the error is shown in the GUI"
             assert s1.replanner.alive
             # The other session is untouched and goes on planning.
             assert s2.error == ""
@@ -535,7 +535,7 @@ def test_an_exception_in_a_planning_run_shows_in_that_session_and_all_goes_on(ap
             # The next change in the failing session plans normally and clears the error.
             s1.edit(lambda sc: edits.move_obstacle(sc, 0, 4.5, 6.0))
             assert wait_for(lambda: settled(s1, s1.scenario), 30)
-            assert s1.error == "" and s1.error_md.content == ""
+            assert s1.error == "" and s1.scenario_panel.error_md.content == ""
             assert_shows_plan(s1, plan(s1.scenario, path=s1.latest.initial_path))  # type: ignore[union-attr]
         probe.check()
         # And the server takes a new client.

@@ -1,0 +1,26 @@
+"""The session's GUI, one panel per folder, each built the way viser's own examples build GUIs: handles
+made once in ``__init__``, typed with viser's handle classes, updated by assigning their properties.
+
+A panel owns its widgets and shows what it is given (a scenario, a snapshot, a step); a person's input
+goes out through the callables the session passes in (``edit``, ``load_preset``, ...).  Nothing a panel
+shows flows back: the session builds a new Scenario from the event and submits it.
+"""
+
+from .compare import ComparePanel
+from .dynamic import DynamicPanel
+from .obstacles import ObstaclesPanel
+from .planner import PlannerPanel
+from .run import RunPanel, readout_table
+from .scenario import ScenarioPanel
+from .view import ViewPanel
+
+__all__ = [
+    "ComparePanel",
+    "DynamicPanel",
+    "ObstaclesPanel",
+    "PlannerPanel",
+    "RunPanel",
+    "ScenarioPanel",
+    "ViewPanel",
+    "readout_table",
+]
