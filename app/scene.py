@@ -15,15 +15,20 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Sequence
-from typing import Any
+from collections.abc import Hashable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import trimesh
+import viser
+from numpy.typing import ArrayLike
 
 from fds_core.energy import EnergyField
 from fds_core.planners import REGISTRY
-from fds_core.scenario import Obstacle, Scenario
+from fds_core.scenario import Bounds, Obstacle, Scenario
+
+if TYPE_CHECKING:
+    from .replanner import Snapshot
 
 # viridis at 9 stops (matplotlib's), interpolated: no matplotlib needed at run time.
 _VIRIDIS = np.array(
@@ -262,24 +267,24 @@ _SPHERE = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
 class SceneView:
     """Owns one client's scene handles and updates them from scenarios and snapshots."""
 
-    def __init__(self, scene: Any) -> None:
+    def __init__(self, scene: viser.SceneApi) -> None:
         self.scene = scene
         self._lock = threading.Lock()
-        self._surface_key: Any = None
+        self._surface_key: Hashable = None
         self._surface_sent = 0.0
         self._surface_pending: EnergyField | None = None
-        self._bounds_key: Any = None
-        self._obstacles_key: Any = None
-        self._nodes_handle: Any = None
+        self._bounds_key: Bounds | None = None
+        self._obstacles_key: Hashable = None
+        self._nodes_handle: viser.BatchedMeshHandle | None = None
         self._node_count = -1
         self._node_radius = 1.0
-        self._line_handle: Any = None
+        self._line_handle: viser.LineSegmentsHandle | None = None
         self._initial_key: np.ndarray | None = None
         self._field: EnergyField | None = None
         self.velocity_points: np.ndarray | None = None
         self._grid: Grid | None = None  # the drawn surface's grid (for _surface_key)
-        self._outline_handles: dict[int, tuple[Any, np.ndarray]] = {}
-        self._markers_key: Any = None
+        self._outline_handles: dict[int, tuple[viser.LineSegmentsHandle, np.ndarray]] = {}
+        self._markers_key: Hashable = None
         self.frames_sent = 0
 
     # -- the map ------------------------------------------------------------------
@@ -365,7 +370,7 @@ class SceneView:
             self.show_scenario(pending.scenario, pending, force_surface=True)
 
     @staticmethod
-    def _field_key(field: EnergyField) -> Any:
+    def _field_key(field: EnergyField) -> Hashable:
         s = field.settings
         return (tuple(field.scenario.obstacles), field.bounds, field.T, s.circle_form, s.second_layer, s.energy_units)
 
@@ -485,7 +490,7 @@ class SceneView:
                     "/dynamic/trail", polyline_segments(pts), colors=TRAIL_RGB, thickness=0.005 * s
                 )
 
-    def show_compare(self, snap: Any, rgb: tuple[int, int, int] | None = None) -> None:
+    def show_compare(self, snap: Snapshot | None, rgb: tuple[int, int, int] | None = None) -> None:
         """Another planner's path as a coloured line above the path's nodes (``None`` hides it)."""
         with self._lock:
             if snap is None:
@@ -515,7 +520,7 @@ TOP_DOWN = math.radians(89.9)
 
 
 def project(
-    position: Any, look_at: Any, up: Any, fov: float, width: int, height: int, points: np.ndarray
+    position: ArrayLike, look_at: ArrayLike, up: ArrayLike, fov: float, width: int, height: int, points: np.ndarray
 ) -> np.ndarray:
     """World points (n, 3) to pixel coordinates (n, 2) for a three.js perspective camera (vertical fov)."""
     pos, look, upv = (np.asarray(v, dtype=np.float64) for v in (position, look_at, up))
@@ -532,9 +537,10 @@ def project(
     return np.stack([px, py], axis=1)
 
 
-def camera_pose(
-    sc: Scenario, width: int, height: int, fov: float, elevation: float = ELEVATION
-) -> tuple[tuple[float, ...], tuple[float, ...]]:
+Vec3 = tuple[float, float, float]
+
+
+def camera_pose(sc: Scenario, width: int, height: int, fov: float, elevation: float = ELEVATION) -> tuple[Vec3, Vec3]:
     """A camera position and aim that show the whole map, its energy peaks included, left of the panel."""
     b = sc.bounds
     s = b.size
@@ -579,10 +585,14 @@ def camera_pose(
         else:
             lo = mid
     pos, look = pose(hi, fit(hi)[1])
-    return tuple(pos.tolist()), tuple(look.tolist())
+    return _vec3(pos), _vec3(look)
 
 
-def frame_camera(camera: Any, sc: Scenario, top_down: bool = False) -> None:
+def _vec3(v: np.ndarray) -> Vec3:
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def frame_camera(camera: viser.CameraHandle, sc: Scenario, top_down: bool = False) -> None:
     """Point a client's camera so the whole map is in view left of the control panel, whatever its size
     (``top_down``: straight down on the map, a 2-D view)."""
     w = int(getattr(camera, "image_width", 0) or 1280)

@@ -195,6 +195,82 @@ def test_polygon_accepts_either_winding():
     assert shoelace(ccw.counter_clockwise()) == pytest.approx(12.0)  # twice the area of the 3-4-5 triangle
 
 
+# -- what every shape does -------------------------------------------------------------------------------
+
+SHAPES = [
+    Circle(center=(2.0, 3.0), radius=1.5),
+    Rectangle(center=(2.0, 3.0), size=(2.0, 1.0), angle=30),
+    Polygon(vertices=[(1.0, 1.0), (4.0, 1.0), (4.0, 3.0), (1.0, 4.0)]),
+]
+
+
+def test_reference_points_by_hand():
+    assert SHAPES[0].reference_point() == (2.0, 3.0)
+    assert SHAPES[1].reference_point() == (2.0, 3.0)
+    assert SHAPES[2].reference_point() == pytest.approx((10 / 4, 9 / 4))  # the vertex mean
+
+
+@pytest.mark.parametrize("ob", SHAPES, ids=lambda ob: ob.type)
+def test_translated_moves_the_outline_and_the_reference_point(ob):
+    moved = ob.translated(1.5, -2.0)
+    assert type(moved) is type(ob)
+    x, y = ob.reference_point()
+    assert moved.reference_point() == pytest.approx((x + 1.5, y - 2.0))
+    for (ax, ay), (bx, by) in zip(ob.outline(16), moved.outline(16), strict=True):
+        assert (bx - ax, by - ay) == pytest.approx((1.5, -2.0))
+    assert ob.moved_to(7.0, 8.0).reference_point() == pytest.approx((7.0, 8.0))
+
+
+@pytest.mark.parametrize("ob", SHAPES, ids=lambda ob: ob.type)
+def test_scaled_keeps_the_reference_point_and_scales_the_extent(ob):
+    big = ob.scaled(2.0)
+    assert big.reference_point() == pytest.approx(ob.reference_point())
+    assert big.extent() == pytest.approx(2 * ob.extent())
+    with pytest.raises(pydantic.ValidationError):
+        ob.scaled(0.0)  # a copy is validated like a file: no shape of size 0
+
+
+def test_outlines_are_closed_and_convex_polygons_counter_clockwise():
+    c = SHAPES[0].outline(8)
+    assert len(c) == 9 and c[0] == pytest.approx(c[-1])
+    assert [math.hypot(x - 2.0, y - 3.0) for x, y in c] == pytest.approx([1.5] * 9)
+    assert SHAPES[0].polygon() is None  # compiled as a circle
+    for ob in SHAPES[1:]:
+        v = ob.polygon()
+        assert v is not None
+        area2 = sum(v[i - 1][0] * v[i][1] - v[i][0] * v[i - 1][1] for i in range(len(v)))
+        assert area2 > 0
+        assert [tuple(p) for p in ob.outline()] == [*v, v[0]]
+    assert SHAPES[1].extent() == pytest.approx(math.hypot(1.0, 0.5))  # half the rectangle's diagonal
+
+
+@pytest.mark.parametrize("ob", SHAPES, ids=lambda ob: ob.type)
+def test_each_control_shows_its_value_and_makes_the_copy_it_says(ob):
+    from fds_core.scenario import Bounds
+
+    b = Bounds(xmin=0, xmax=10, ymin=0, ymax=10)
+    keys = [c.key for c in ob.controls()]
+    assert keys[:2] == ["x", "y"] and keys[-2:] == ["vx", "vy"] and len(set(keys)) == len(keys)
+    for control in ob.controls():
+        lo, hi, step = control.limits(b)
+        assert lo < hi and 0 < step < hi - lo and control.hint
+        v = min(max(control.value(ob) + 3 * step, lo), hi)
+        changed = control.apply(ob, v, b)
+        assert type(changed) is type(ob) and control.value(changed) == pytest.approx(v)
+    # A position is clamped into the bounds, as a dragged gizmo is.
+    x = next(c for c in ob.controls() if c.key == "x")
+    assert x.apply(ob, 50.0, b).reference_point()[0] == pytest.approx(10.0)
+
+
+def test_obstacle_types_list_every_member_of_the_union():
+    from fds_core.scenario import OBSTACLE_TYPES
+
+    assert OBSTACLE_TYPES == {"circle": Circle, "rectangle": Rectangle, "polygon": Polygon}
+    for kind, cls in OBSTACLE_TYPES.items():
+        ob = cls.example(5.0, 5.0, 1.0)
+        assert ob.type == kind and ob.reference_point() == pytest.approx((5.0, 5.0), abs=0.5)
+
+
 # -- presets ---------------------------------------------------------------------------------------------
 
 
