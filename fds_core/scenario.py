@@ -115,6 +115,13 @@ def _fraction(low: float, high: float, step: float) -> Callable[[Bounds], tuple[
     return lambda b: (low * b.size, high * b.size, step * b.size)
 
 
+def _length(
+    key: str, label: str, hint: str, high: float, value: Callable[[Any], float], apply: Callable[..., Shape]
+) -> Control:
+    """A length slider: from S/200 to ``high``·S in steps of S/500."""
+    return Control(key, label, hint, _fraction(1 / 200, high, 1 / 500), value, apply)
+
+
 def _wrap_degrees(a: float) -> float:
     return float((a + 180.0) % 360.0 - 180.0)
 
@@ -222,44 +229,38 @@ class _Centred(Shape):
         return self._replace(center=(float(x), float(y)))
 
 
-POSITION_CONTROLS = (
-    Control(
-        "x",
-        "x",
-        "Centre x, map units",
-        lambda b: (b.xmin, b.xmax, b.size / 500),
-        lambda ob: ob.reference_point()[0],
-        lambda ob, v, b: ob.moved_to(*b.clamp(v, ob.reference_point()[1])),
-    ),
-    Control(
-        "y",
-        "y",
-        "Centre y, map units",
-        lambda b: (b.ymin, b.ymax, b.size / 500),
-        lambda ob: ob.reference_point()[1],
-        lambda ob, v, b: ob.moved_to(*b.clamp(ob.reference_point()[0], v)),
-    ),
-)
-VELOCITY_CONTROLS = (
-    Control(
-        "vx",
-        "vx",
-        "Velocity x, map units per time step (Dynamic run)",
-        _fraction(-0.1, 0.1, 0.001),
-        lambda ob: ob.velocity[0],
-        lambda ob, v, b: ob.with_velocity(v, ob.velocity[1]),
-        motion=True,
-    ),
-    Control(
-        "vy",
-        "vy",
-        "Velocity y, map units per time step (Dynamic run)",
-        _fraction(-0.1, 0.1, 0.001),
-        lambda ob: ob.velocity[1],
-        lambda ob, v, b: ob.with_velocity(ob.velocity[0], v),
-        motion=True,
-    ),
-)
+def _position_control(axis: int) -> Control:
+    """The x (axis 0) or y (1) slider: the reference point, clamped into the bounds."""
+    name = "xy"[axis]
+
+    def limits(b: Bounds) -> tuple[float, float, float]:
+        lo, hi = (b.xmin, b.xmax) if axis == 0 else (b.ymin, b.ymax)
+        return lo, hi, b.size / 500
+
+    def apply(ob: Shape, v: float, b: Bounds) -> Shape:
+        p = list(ob.reference_point())
+        p[axis] = v
+        return ob.moved_to(*b.clamp(p[0], p[1]))
+
+    return Control(name, name, f"Centre {name}, map units", limits, lambda ob: ob.reference_point()[axis], apply)
+
+
+def _velocity_control(axis: int) -> Control:
+    """The vx (axis 0) or vy (1) slider: a constant velocity, up to a tenth of the map per step."""
+    name = "v" + "xy"[axis]
+
+    def apply(ob: Shape, v: float, b: Bounds) -> Shape:
+        vel = list(ob.velocity)
+        vel[axis] = v
+        return ob.with_velocity(vel[0], vel[1])
+
+    hint = f"Velocity {'xy'[axis]}, map units per time step (Dynamic run)"
+    return Control(name, name, hint, _fraction(-0.1, 0.1, 0.001), lambda ob: ob.velocity[axis], apply, motion=True)
+
+
+#: Every shape's first and last sliders (see :meth:`Shape.controls`).
+POSITION_CONTROLS = (_position_control(0), _position_control(1))
+VELOCITY_CONTROLS = (_velocity_control(0), _velocity_control(1))
 
 
 class Circle(_Centred):
@@ -267,14 +268,7 @@ class Circle(_Centred):
     radius: float = Field(gt=0, le=MAX_COORDINATE)
 
     CONTROLS = (
-        Control(
-            "radius",
-            "radius",
-            "Map units",
-            _fraction(1 / 200, 1 / 2, 1 / 500),
-            lambda ob: ob.radius,
-            lambda ob, v, b: ob._replace(radius=v),
-        ),
+        _length("radius", "radius", "Map units", 1 / 2, lambda ob: ob.radius, lambda ob, v, b: ob._replace(radius=v)),
     )
 
     def polygon(self) -> None:
@@ -306,19 +300,14 @@ class Rectangle(_Centred):
     angle: float = Field(default=0.0, ge=-360_000, le=360_000)
 
     CONTROLS = (
-        Control(
-            "width",
-            "width",
-            "Map units",
-            _fraction(1 / 200, 1, 1 / 500),
-            lambda ob: ob.size[0],
-            lambda ob, v, b: ob._replace(size=(v, ob.size[1])),
+        _length(
+            "width", "width", "Map units", 1, lambda ob: ob.size[0], lambda ob, v, b: ob._replace(size=(v, ob.size[1]))
         ),
-        Control(
+        _length(
             "height",
             "height",
             "Map units",
-            _fraction(1 / 200, 1, 1 / 500),
+            1,
             lambda ob: ob.size[1],
             lambda ob, v, b: ob._replace(size=(ob.size[0], v)),
         ),
@@ -360,11 +349,11 @@ class Polygon(Shape):
     vertices: list[Point] = Field(min_length=3, max_length=MAX_POLYGON_VERTICES)
 
     CONTROLS = (
-        Control(
+        _length(
             "extent",
             "size",
             "Largest distance from the centre to a vertex, map units",
-            _fraction(1 / 200, 1 / 2, 1 / 500),
+            1 / 2,
             lambda ob: ob.extent(),
             lambda ob, v, b: ob.scaled(v / ob.extent()),
         ),
