@@ -65,6 +65,9 @@ def test_an_ompl_overlay_plans_and_follows_every_edit(app) -> None:
             RRTCONNECT in s.compare_panel.readout_md.content
             and "collision-free | yes" in s.compare_panel.readout_md.content
         )
+        # OMPL answers once: no iteration or step of ours to show (they would read 0).
+        assert "| iteration |" not in s.compare_panel.readout_md.content
+        assert "| step size |" not in s.compare_panel.readout_md.content
         # Edits in a burst: the newest scenario wins for both planners, FDS's plan unchanged by the overlay.
         s.set_compare(RRTSTAR)
         for x in (4.0, 4.5, 5.5, 6.0):

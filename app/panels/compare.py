@@ -6,7 +6,7 @@ from collections.abc import Callable, Sequence
 
 import viser
 
-from fds_core import peers
+from fds_core import peers, planners
 
 from ..replanner import Snapshot
 from ._common import is_user
@@ -34,4 +34,5 @@ class ComparePanel:
         self.readout_md.content = f"{name}: planning…" if name else ""
 
     def show(self, snap: Snapshot, name: str) -> None:
-        self.readout_md.content = readout_table(snap, name, paused=False)
+        ompl = {planners.REGISTRY[n].label for n in peers.OMPL_PLANNERS}
+        self.readout_md.content = readout_table(snap, name, paused=False, iterative=name not in ompl)

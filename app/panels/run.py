@@ -88,8 +88,9 @@ def _history_rows(history: Sequence[IterationRecord], x0: float) -> np.ndarray:
     return np.stack([x, [r.total for r in history], [r.path for r in history], [r.collision for r in history]], 1)
 
 
-def readout_table(snap: Snapshot, planner: str, paused: bool) -> str:
-    """The readouts as a two-pair table (``planner`` heads it)."""
+def readout_table(snap: Snapshot, planner: str, paused: bool, iterative: bool = True) -> str:
+    """The readouts as a two-pair table (``planner`` heads it).  A planner that is not ``iterative`` (OMPL's:
+    one answer, no iterations of ours, no step) shows no iteration or step size rows."""
     rec = snap.record
     state = snap.stop_reason or "planning"
     if paused and not snap.done:
@@ -97,11 +98,11 @@ def readout_table(snap: Snapshot, planner: str, paused: bool) -> str:
     safe = "yes" if snap.collision_free else "**no**"
     rows = [
         ("status", state.replace("_", " ")),
-        ("iteration", str(snap.iteration)),
+        *([("iteration", str(snap.iteration))] if iterative else []),
         ("energy", f"{rec.total:.4f}"),
         ("path energy", f"{rec.path:.4f}"),
         ("collision energy", f"{rec.collision:.4f}"),
-        ("step size", f"{rec.step:.4g}"),
+        *([("step size", f"{rec.step:.4g}")] if iterative else []),
         ("path length", f"{snap.path_length:.4f}"),
         ("clearance", f"{snap.min_clearance:.4f}"),
         ("collision-free", safe),
