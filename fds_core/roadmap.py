@@ -78,7 +78,7 @@ def seed_paths(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: flo
         for margin in margins:
             cells = grid.search(start, goal, margin)
             if cells is not None:
-                poly = _pull(shapes, cells, margin)
+                poly = _pull(grid, cells, margin)
                 if not any(
                     len(s.path) == len(poly) and np.array_equal(s.path, poly) for s in found if s.path is not None
                 ):
@@ -125,6 +125,28 @@ class _Grid:
         X, Y = np.meshgrid(xs, ys, indexing="ij")
         self.pts = np.stack([X, Y], axis=-1)
         self.clear = _clearance(shapes, xs, ys, self.pts, reach)
+        self.reach = reach
+        self.lo = np.array([bounds.xmin, bounds.ymin])
+        self.pitch = np.array([bounds.width / self.nx, bounds.height / self.ny])
+        self.floor = np.minimum(self.clear, reach)  # what the grid vouches for at each centre
+
+    def segment_lower(self, a: Array, b: Array) -> float:
+        """A lower bound on the exact clearance of segment ``a``–``b``, from the grid alone.
+
+        Clearance is 1-Lipschitz, so a point ``x`` clears at least the clearance of its nearest centre ``c``
+        less ``|x − c|``; samples ``h`` apart leave no point farther than ``h/2`` from one.  Much cheaper than
+        :func:`~fds_core.geometry.segment_clearance` on a crowded map, and never above it.
+        """
+        length = float(np.linalg.norm(b - a))
+        h = 0.5 * float(self.pitch.min())
+        k = max(math.ceil(length / h), 1)
+        t = np.linspace(0.0, 1.0, k + 1)[:, None]
+        x = a[None] + t * (b - a)[None]
+        ij = np.floor((x - self.lo) / self.pitch).astype(np.int64)
+        i = np.clip(ij[:, 0], 0, self.nx - 1)
+        j = np.clip(ij[:, 1], 0, self.ny - 1)
+        lb = self.floor[i, j] - np.linalg.norm(x - self.pts[i, j], axis=1)
+        return float(lb.min()) - 0.5 * length / k
 
     def _attach(self, p: Array, free: np.ndarray, margin: float) -> list[tuple[int, int]]:
         """Free cells near ``p`` that it sees by a segment clearing every obstacle by ``margin``, nearest first."""
@@ -135,7 +157,11 @@ class _Grid:
         if not cand:
             return []
         B = np.array([self.pts[i, j] for i, j in cand])
-        ok = segment_clearance(self.shapes, np.repeat(p[None], len(B), axis=0), B).min(axis=1) > 0
+        ok = np.array([self.segment_lower(p, q) > 0 for q in B])
+        if not ok.all():  # the grid cannot vouch for these: exact geometry decides
+            ok[~ok] = (
+                segment_clearance(self.shapes, np.repeat(p[None], int((~ok).sum()), axis=0), B[~ok]).min(axis=1) > 0
+            )
         return [(int(c[0]), int(c[1])) for c, good in zip(cand, ok, strict=True) if good]
 
     def search(self, start: Array, goal: Array, margin: float) -> list[Array] | None:
@@ -201,7 +227,7 @@ def _polygon_distance(shapes: Shapes, k: int, p: Array) -> Array:
     return np.where(inside >= 0, -inside, out)
 
 
-def _pull(shapes: Shapes, points: list[Array], margin: float) -> Array:
+def _pull(grid: _Grid, points: list[Array], margin: float) -> Array:
     """String pulling: keep a vertex only where the segment from the last kept one would lose the margin."""
     P = np.array(points)
     out = [P[0]]
@@ -213,7 +239,7 @@ def _pull(shapes: Shapes, points: list[Array], margin: float) -> Array:
         stride = 1
         while hi < n - 1:
             j = min(i + stride * 2, n - 1)
-            if _clear(shapes, P[i], P[j], margin):
+            if _clear(grid, P[i], P[j], margin):
                 lo = hi = j
                 stride *= 2
             else:
@@ -222,7 +248,7 @@ def _pull(shapes: Shapes, points: list[Array], margin: float) -> Array:
         if hi != lo:
             while hi - lo > 1:
                 mid = (lo + hi) // 2
-                if _clear(shapes, P[i], P[mid], margin):
+                if _clear(grid, P[i], P[mid], margin):
                     lo = mid
                 else:
                     hi = mid
@@ -231,9 +257,11 @@ def _pull(shapes: Shapes, points: list[Array], margin: float) -> Array:
     return np.array(out)
 
 
-def _clear(shapes: Shapes, a: Array, b: Array, margin: float) -> bool:
-    """Whether segment ``a``–``b`` keeps half the margin (the grid's own hops keep at least that, less a cell)."""
-    return bool(segment_clearance(shapes, a[None], b[None]).min() > 0.5 * margin)
+def _clear(grid: _Grid, a: Array, b: Array, margin: float) -> bool:
+    """Whether segment ``a``–``b`` keeps half the margin (the grid's own hops keep at least that, less a
+    cell): the grid's bound when it vouches, else exact geometry."""
+    need = 0.5 * margin
+    return grid.segment_lower(a, b) > need or bool(segment_clearance(grid.shapes, a[None], b[None]).min() > need)
 
 
 def resample(poly: Array, nodes: int) -> Array:
