@@ -1,7 +1,7 @@
 # FDS Planner: the visualiser (`fds serve`) in an image.
 #   docker build -t fds-planner .
 #   docker run -p 8080:8080 fds-planner
-# then open http://localhost:8080.  See the README's "Docker" section.
+# then open http://localhost:8080.  See docs/deployment.md.
 FROM python:3.11-slim-bookworm
 
 # No .pyc files written at run time (the code is read-only for the user below),
@@ -23,8 +23,8 @@ ENV NUMBA_CACHE_DIR=/opt/fds-planner/numba-cache
 # pinned as well.  Then compile the kernel into NUMBA_CACHE_DIR: the installed
 # kernel's (python -P: not the sources' in this folder, numba's cache is per file
 # path), as the ones the container runs.  The sources are
-# removed afterwards: the installed package (static/presets/*.json included) is
-# all that runs.
+# removed afterwards: the installed packages (fds_core, and fds_planner.app and
+# fds_planner.static with the presets) are all that runs.
 WORKDIR /tmp/fds-src
 COPY constraints.txt pyproject.toml README.md ./
 COPY fds_core ./fds_core

@@ -5,7 +5,7 @@ in a local minimum that still crosses an obstacle.  This module finds, by exact 
 that avoids every obstacle with a margin, for FDS to start from again; FDS then shapes it (smooths it,
 spaces its nodes and keeps its clearance).
 
-How (:func:`seed_path`):
+How (:func:`seed_paths`):
 
 1. a grid of ``resolution`` cells along the map's longer side; a cell is free when the exact signed
    distance from its centre to every obstacle exceeds the margin (at least half the cell's diagonal, so
@@ -15,12 +15,12 @@ How (:func:`seed_path`):
 3. Dijkstra's shortest path over the 8-connected free cells;
 4. string pulling: from each kept vertex, the farthest later vertex reachable by one segment whose
    exact clearance is at least the margin;
-5. the margin starts at ``T`` (the width of the energy's soft edge, so FDS starts where the energy
-   is low) and shrinks to the grid's own when no path exists at it; a finer grid is tried last.
+5. the margins ``T`` (the width of the energy's soft edge, so FDS starts where the energy is low),
+   ``T/2`` and the grid's own each give a path where one exists, and FDS shapes every distinct one; a
+   finer grid is tried only when the first finds none.
 
 No path at any of these: the start or the goal lies inside an obstacle, or is enclosed (or the only
-passage is narrower than the finest grid's margin); :func:`seed_path` then returns ``None`` and says
-why.
+passage is narrower than the finest grid's margin); :func:`seed_paths` then says why.
 """
 
 from __future__ import annotations
@@ -47,30 +47,68 @@ class Seed:
     margin: float = 0.0
 
 
-def seed_path(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: float) -> Seed:
-    """A collision-free polyline from ``start`` to ``goal`` that keeps a margin (see the module's doc)."""
+def seed_paths(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: float) -> list[Seed]:
+    """Collision-free polylines from ``start`` to ``goal``, one per margin that finds a distinct one, widest
+    margin first (see the module's doc); or a single :class:`Seed` without a path that says why none.
+
+    Every margin is tried on the grid that first finds a path, not only the widest: a wide margin can
+    force a long detour round a cluster that a narrower one threads, and which of them FDS turns into the
+    better path is for the energy to decide (:func:`fds_core.search.iterate` shapes each and keeps the
+    best).  A narrower margin's path that takes the same route as a wider one's (:func:`same_route`) is
+    left out: FDS would shape both into the same path.
+    """
     start = np.asarray(start, dtype=np.float64)
     goal = np.asarray(goal, dtype=np.float64)
     if shapes.count == 0:
-        return Seed(np.stack([start, goal]), "", math.inf)
+        return [Seed(np.stack([start, goal]), "", math.inf)]
     ends = signed_distance(shapes, np.stack([start, goal])).min(axis=1)
     if ends[0] <= 0:
-        return Seed(None, "the start lies inside an obstacle")
+        return [Seed(None, "the start lies inside an obstacle")]
     if ends[1] <= 0:
-        return Seed(None, "the goal lies inside an obstacle")
-    if float(segment_clearance(shapes, start[None], goal[None]).min()) > 0:
-        return Seed(np.stack([start, goal]), "", float(segment_clearance(shapes, start[None], goal[None]).min()))
+        return [Seed(None, "the goal lies inside an obstacle")]
+    direct = float(segment_clearance(shapes, start[None], goal[None]).min())
+    if direct > 0:
+        return [Seed(np.stack([start, goal]), "", direct)]
     for res in RESOLUTIONS:
         cell = bounds.size / res
         floor = 0.75 * cell  # > half the diagonal (0.707 cell): neighbouring free centres see each other
         margins = sorted({max(T, floor), max(T / 2, floor), floor}, reverse=True)
         grid = _Grid(shapes, bounds, res, margins[0])
+        found: list[Seed] = []
         for margin in margins:
             cells = grid.search(start, goal, margin)
             if cells is not None:
-                poly = _pull(shapes, cells, margin)
-                return Seed(poly, "", margin)
-    return Seed(None, "no collision-free path: the start or the goal is enclosed by obstacles")
+                poly = _pull(grid, cells, margin)
+                if not any(
+                    len(s.path) == len(poly) and np.array_equal(s.path, poly) for s in found if s.path is not None
+                ):
+                    found.append(Seed(poly, "", margin))
+        if found:
+            return found
+    return [Seed(None, "no collision-free path: the start or the goal is enclosed by obstacles")]
+
+
+def same_route(shapes: Shapes, a: Array, b: Array) -> bool:
+    """Whether two collision-free paths with the same ends pass every obstacle on the same side.
+
+    They do when the closed loop ``a`` then ``b`` backwards winds round no obstacle: each obstacle is
+    connected and neither path enters it, so the loop's winding number about any of its points is that
+    about its reference point (a circle's centre, a convex polygon's vertex mean).
+    """
+    n_p = shapes.vertices.shape[0]
+    refs = [shapes.centers]
+    if n_p:
+        counts = shapes.edge_counts.astype(np.float64)
+        mask = np.arange(shapes.vertices.shape[1])[None, :] < shapes.edge_counts[:, None]
+        refs.append((shapes.vertices * mask[..., None]).sum(axis=1) / counts[:, None])
+    q = np.concatenate(refs)
+    if len(q) == 0:
+        return True
+    loop = np.concatenate([np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)[::-1]])
+    ang = np.arctan2(loop[None, :, 1] - q[:, None, 1], loop[None, :, 0] - q[:, None, 0])
+    turn = np.diff(np.concatenate([ang, ang[:, :1]], axis=1), axis=1)
+    turn = (turn + np.pi) % (2 * np.pi) - np.pi
+    return bool(np.all(np.abs(turn.sum(axis=1)) < np.pi))
 
 
 class _Grid:
@@ -87,6 +125,28 @@ class _Grid:
         X, Y = np.meshgrid(xs, ys, indexing="ij")
         self.pts = np.stack([X, Y], axis=-1)
         self.clear = _clearance(shapes, xs, ys, self.pts, reach)
+        self.reach = reach
+        self.lo = np.array([bounds.xmin, bounds.ymin])
+        self.pitch = np.array([bounds.width / self.nx, bounds.height / self.ny])
+        self.floor = np.minimum(self.clear, reach)  # what the grid vouches for at each centre
+
+    def segment_lower(self, a: Array, b: Array) -> float:
+        """A lower bound on the exact clearance of segment ``a``–``b``, from the grid alone.
+
+        Clearance is 1-Lipschitz, so a point ``x`` clears at least the clearance of its nearest centre ``c``
+        less ``|x − c|``; samples ``h`` apart leave no point farther than ``h/2`` from one.  Much cheaper than
+        :func:`~fds_core.geometry.segment_clearance` on a crowded map, and never above it.
+        """
+        length = float(np.linalg.norm(b - a))
+        h = 0.5 * float(self.pitch.min())
+        k = max(math.ceil(length / h), 1)
+        t = np.linspace(0.0, 1.0, k + 1)[:, None]
+        x = a[None] + t * (b - a)[None]
+        ij = np.floor((x - self.lo) / self.pitch).astype(np.int64)
+        i = np.clip(ij[:, 0], 0, self.nx - 1)
+        j = np.clip(ij[:, 1], 0, self.ny - 1)
+        lb = self.floor[i, j] - np.linalg.norm(x - self.pts[i, j], axis=1)
+        return float(lb.min()) - 0.5 * length / k
 
     def _attach(self, p: Array, free: np.ndarray, margin: float) -> list[tuple[int, int]]:
         """Free cells near ``p`` that it sees by a segment clearing every obstacle by ``margin``, nearest first."""
@@ -97,7 +157,11 @@ class _Grid:
         if not cand:
             return []
         B = np.array([self.pts[i, j] for i, j in cand])
-        ok = segment_clearance(self.shapes, np.repeat(p[None], len(B), axis=0), B).min(axis=1) > 0
+        ok = np.array([self.segment_lower(p, q) > 0 for q in B])
+        if not ok.all():  # the grid cannot vouch for these: exact geometry decides
+            ok[~ok] = (
+                segment_clearance(self.shapes, np.repeat(p[None], int((~ok).sum()), axis=0), B[~ok]).min(axis=1) > 0
+            )
         return [(int(c[0]), int(c[1])) for c, good in zip(cand, ok, strict=True) if good]
 
     def search(self, start: Array, goal: Array, margin: float) -> list[Array] | None:
@@ -163,7 +227,7 @@ def _polygon_distance(shapes: Shapes, k: int, p: Array) -> Array:
     return np.where(inside >= 0, -inside, out)
 
 
-def _pull(shapes: Shapes, points: list[Array], margin: float) -> Array:
+def _pull(grid: _Grid, points: list[Array], margin: float) -> Array:
     """String pulling: keep a vertex only where the segment from the last kept one would lose the margin."""
     P = np.array(points)
     out = [P[0]]
@@ -175,7 +239,7 @@ def _pull(shapes: Shapes, points: list[Array], margin: float) -> Array:
         stride = 1
         while hi < n - 1:
             j = min(i + stride * 2, n - 1)
-            if _clear(shapes, P[i], P[j], margin):
+            if _clear(grid, P[i], P[j], margin):
                 lo = hi = j
                 stride *= 2
             else:
@@ -184,7 +248,7 @@ def _pull(shapes: Shapes, points: list[Array], margin: float) -> Array:
         if hi != lo:
             while hi - lo > 1:
                 mid = (lo + hi) // 2
-                if _clear(shapes, P[i], P[mid], margin):
+                if _clear(grid, P[i], P[mid], margin):
                     lo = mid
                 else:
                     hi = mid
@@ -193,9 +257,11 @@ def _pull(shapes: Shapes, points: list[Array], margin: float) -> Array:
     return np.array(out)
 
 
-def _clear(shapes: Shapes, a: Array, b: Array, margin: float) -> bool:
-    """Whether segment ``a``–``b`` keeps half the margin (the grid's own hops keep at least that, less a cell)."""
-    return bool(segment_clearance(shapes, a[None], b[None]).min() > 0.5 * margin)
+def _clear(grid: _Grid, a: Array, b: Array, margin: float) -> bool:
+    """Whether segment ``a``–``b`` keeps half the margin (the grid's own hops keep at least that, less a
+    cell): the grid's bound when it vouches, else exact geometry."""
+    need = 0.5 * margin
+    return grid.segment_lower(a, b) > need or bool(segment_clearance(grid.shapes, a[None], b[None]).min() > need)
 
 
 def resample(poly: Array, nodes: int) -> Array:
