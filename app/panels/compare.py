@@ -34,5 +34,5 @@ class ComparePanel:
         self.readout_md.content = f"{name}: planning…" if name else ""
 
     def show(self, snap: Snapshot, name: str) -> None:
-        ompl = {planners.REGISTRY[n].label for n in peers.OMPL_PLANNERS}
+        ompl = {p.label for p in planners.REGISTRY.values() if p.ompl}
         self.readout_md.content = readout_table(snap, name, paused=False, iterative=name not in ompl)
