@@ -163,10 +163,6 @@ class EnergyField:
         update = {"T": T, "segment_samples": self.samples}
         return EnergyField(self.scenario, self.settings.model_copy(update=update))
 
-    def with_samples(self, samples: int) -> EnergyField:
-        """The same field, integrating each segment with ``samples`` points."""
-        return EnergyField(self.scenario, self.settings.model_copy(update={"segment_samples": samples}))
-
     # -- per point -------------------------------------------------------------
     def _layers(self, points: Array, edge_state: Array | None = None) -> tuple[Array, Array]:
         """Each obstacle's ``o_j`` and signed depth at each point: two (n, M) arrays.

@@ -27,7 +27,7 @@ Readings and additions (each an option of :class:`PlannerSettings`):
 * **symmetry** — on the paper's own scene the straight path runs through the
   circle's centre: moves to either side are tied, and a node can sit on a
   balanced energy for ever.  ``symmetry_break`` starts from the straight line
-  bent by a half-sine of amplitude ``1e-3·|goal − start|`` to whichever side
+  bent by a half-sine of amplitude ``BUMP_FRACTION·|goal − start|`` (5 %) to whichever side
   has the lower energy (left of start→goal on an exact tie), so every node
   leaves the same way.
 * A decrease smaller than ``1e-12·max(1, E₀)`` counts as none, so decisions
@@ -352,10 +352,7 @@ class _Descent:
         """Move ``path`` in place through every level (see :func:`iterate`); return why it stopped."""
         n = len(path)
         counts = level_counts(n) if self.field.settings.multilevel else [n]
-        reason = "converged"
-        for level, m in enumerate(counts):
-            if m == n:
-                return (yield from self.descend(self.field, path, None))
+        for level, m in enumerate(counts[:-1]):  # the coarser copies; the last level is the path itself
             coarse = sample_path(path, m)
             view = _Prolongation(self.field, path.copy(), coarse.copy())
             first = self.iteration
@@ -365,7 +362,7 @@ class _Descent:
                 return reason
             if level == 0 and self.iteration == first + 1 and self.last_record and self.last_record.moved == 0:
                 return reason  # the run's first iteration moved nothing: it ends at once
-        return reason
+        return (yield from self.descend(self.field, path, None))
 
     def max_step(self, path: Array) -> float:
         """The largest step at a level: its segments' length on the straight line (``inf`` for a single
