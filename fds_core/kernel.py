@@ -60,7 +60,7 @@ import math
 import os
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -100,26 +100,10 @@ FORMS = {"boundary": 0, "literal": 1, "squared": 2}
 MODES = {"segments": 0, "line": 0, "mean": 1, "sum": 2}  # 0: sampled along the segments
 PATH_FORMS = {"normalized": 0, "raw": 1, "map": 2}
 
-# Parameter vector layout (float64), one per field.  P_FLOOR and P_SCALE rescale each obstacle's second
-# layer, ``max(o - floor, 0)·scale`` (the support; 0 and 1 without one); P_SEGSUM: the segments' means
-# summed (1, "segments") or averaged (0, "line").
-(
-    P_T,
-    P_TAU,
-    P_UNIT,
-    P_FORM,
-    P_SLOPE,
-    P_WEIGHT,
-    P_MODE,
-    P_SAMPLES,
-    P_ENDS,
-    P_CUT,
-    P_PATHFORM,
-    P_FLOOR,
-    P_SCALE,
-    P_SEGSUM,
-) = range(14)
-N_PAR = 14
+#: Nodes of a group evaluated together at most (bounds the scratch memory).
+CHUNK = 256
+#: Stop when ten iterations together gained less than ``tolerance``.
+STALL_WINDOW = 10
 
 
 def _jit(**kw: Any) -> Any:
@@ -185,20 +169,143 @@ def _sig(x: float) -> float:
     return 1.0 / (1.0 + _exp(-x))
 
 
+# -- the arrays the compiled functions take, by name (numba passes NamedTuples of arrays and scalars) ------
+
+
+class Obstacles(NamedTuple):
+    """The field's obstacles: circles first, then polygons (the kernel's order; ``j`` counts through both)."""
+
+    circ: Array  # (C, 3): centre x, y, radius
+    reach: Array  # (C + P, 5): [c, 0] circle c's cutoff radius squared; [j, 1:5] obstacle j's support box
+    pn: Array  # (P, K, 2): each polygon edge's unit inward normal (zero for padding)
+    pb: Array  # (P, K): its offset, ``pn·p + pb >= 0`` inside (+huge for padding)
+    pk: Array  # (P,) int64: each polygon's edge count
+
+
+class Params(NamedTuple):
+    """The field's settings as the kernel reads them (:meth:`KernelField.of` fills them)."""
+
+    T: float
+    tau: float
+    unit: float  # the energy's length unit (``EnergyField.unit``)
+    form: int  # FORMS: the circle's first layer
+    slope: float  # the interior ramp's slope
+    weight: float  # the collision weight ``w``
+    mode: int  # MODES: 0 sampled along the segments, 1 node mean, 2 node sum
+    samples: int  # samples per segment (``m`` when sampled)
+    ends: bool  # start and goal count in G
+    cut: float  # the cutoff, ``c·T`` (inf: none)
+    path_form: int  # PATH_FORMS
+    floor: float  # the support's rescaling of the second layer, ``max(o − floor, 0)·scale`` (0 and 1: none)
+    scale: float
+    segsum: bool  # the segments' means summed ("segments") rather than averaged ("line")
+    diag2: float  # the map's diagonal squared
+
+
+class Points(NamedTuple):
+    """Sample points and their working columns (one row per point)."""
+
+    x: Array
+    y: Array
+    dens: Array  # the density there
+    su: Array  # a polygon's Σu_k there (working column)
+    dep: Array  # a polygon's depth there (working column)
+
+
+class Work(NamedTuple):
+    """Scratch memory for :func:`_refresh` on a path of ``n`` nodes."""
+
+    pts: Points  # n·m points
+    idx: Array  # (n,) int64: the node or segment each refreshed value belongs to
+    ts: Array  # (m,): the sample parameters ``(q + 0.5)/m`` along a segment
+
+
+class Caches(NamedTuple):
+    """Exact energies of the path's parts, and which are stale."""
+
+    cache: Array  # [i]: segment i's mean density (sampled; node i to i + 1) or node i's density (mean, sum)
+    gnode: Array  # [i]: the paper's g at node i (for max(G))
+    dirty: Array  # int8 [i]: bit 1, gnode[i] is stale; bit 2, cache[i] is stale
+    totals: Array  # (4,): path, collision, total and max(G), from the caches (:func:`_totals`)
+
+
+class StepRule(NamedTuple):
+    """The step of each iteration and the stopping rule (as ``search._Descent.descend``)."""
+
+    fixed: bool  # the fixed step λ, else the variable l̂ = max(G)·l0 (halved ``halvings`` times)
+    step: float
+    l0: float
+    min_step: float  # below this the variable step stops halving
+    adaptive: bool
+    tolerance: float  # the stall rule's fraction
+    min_G: float
+    max_step: float
+
+
+class Stage(NamedTuple):
+    """One stage of a descent: the sweep's order and bounds, and the state kept between iterations."""
+
+    order: Array  # int64: the free nodes in the order a sweep visits them
+    gstart: Array  # int64: where each group of ``order`` starts (and the last ends)
+    bounds: Array  # (4,): x0, y0, x1, y1
+    tol: float  # a decrease must exceed this to count
+    quiet: Array  # bool [i]: node i's last evaluation said "stay", and nothing near it moved since
+    qstep: Array  # [i]: the step of that evaluation
+    rule: StepRule
+    win: Array  # (STALL_WINDOW + 1,): the last totals, a ring
+    seen: Array  # int64 (1,): totals seen so far
+    halvings: Array  # (1,): the variable step's halvings so far
+
+
+class Scratch(NamedTuple):
+    """Scratch memory of a sweep: ``CH`` nodes of a group (a chunk) evaluated together."""
+
+    pts: Points  # the sample points of up to four positions per node: 4·CH·per
+    ts: Array  # (m,): the sample parameters along a segment
+    qx: Array  # (CH, 5): a node's current position (j = 0), then +x, +y, -x, -y
+    qy: Array
+    e: Array  # (CH, 5): their local energies
+    coll: Array  # (CH, 10): their collision terms, two per position when sampled (its two segments)
+    slots: Array  # (4·CH, 2) int64: the chunk's node and the direction of each position evaluated
+    keep: Array  # bool (CH, C + P): the obstacles each node keeps (the cutoff)
+    estate: Array  # int8 (CH, P, K): each polygon edge's state there (2 computed, 0/1 saturated)
+    active: Array  # int64 (n,): the nodes of the current group to evaluate
+    work: Work
+
+
+class Local(NamedTuple):
+    """What comparing a node's positions needs, for one sweep of a path of ``n`` nodes."""
+
+    path_coef: float  # the factor on Σ|Δp|²
+    coll_coef: float  # the factor on each segment's mean (sampled) or each node's density
+    weight: float
+    line: bool  # sampled along the segments
+    m: int  # samples per segment (1 at the nodes)
+    per: int  # points per position: its two segments' samples (2m), or the node itself (1)
+    exact: bool  # no cutoff: the current position's terms come from the caches
+    use_coll: bool  # there are obstacles, and a weight on them
+    bounds: Array
+    tol: float
+
+
+# -- densities ----------------------------------------------------------------------------------------------
+
+
 @_jit()
-def _acc_circle(px: Array, py: Array, circ: Array, c: int, par: Array, slope: float, out: Array) -> None:
-    """``out +=`` circle ``c``'s ``o`` (eqs. 3-4) plus ``slope`` times its interior ramp, at every point.
+def _acc_circle(p: Points, ob: Obstacles, c: int, par: Params, slope: float) -> None:
+    """``p.dens +=`` circle ``c``'s ``o`` (eqs. 3-4) plus ``slope`` times its interior ramp, at every point.
 
     (Loops run over ``range(len)``: numba then knows the index is never negative, and they vectorise.)
     """
-    inv_T = 1.0 / par[P_T]
-    inv_tau = 1.0 / par[P_TAU]
-    lo = par[P_FLOOR]
-    sc = par[P_SCALE]
-    cx = circ[c, 0]
-    cy = circ[c, 1]
-    r = circ[c, 2]
-    form = int(par[P_FORM])
+    px, py, out = p.x, p.y, p.dens
+    inv_T = 1.0 / par.T
+    inv_tau = 1.0 / par.tau
+    lo = par.floor
+    sc = par.scale
+    cx = ob.circ[c, 0]
+    cy = ob.circ[c, 1]
+    r = ob.circ[c, 2]
+    form = par.form
     if form == 0:
         for i in range(px.shape[0]):
             dx = px[i] - cx
@@ -208,7 +315,7 @@ def _acc_circle(px: Array, py: Array, circ: Array, c: int, par: Array, slope: fl
             o = max(_sig((u - 0.5) * inv_tau) - lo, 0.0) * sc
             out[i] += o + slope * max(1.0 + depth * inv_T, 0.0)
     else:
-        unit = par[P_UNIT]
+        unit = par.unit
         a = r / unit if form == 1 else r * r / (unit * unit)
         b = 1.0 / (unit * unit)
         for i in range(px.shape[0]):
@@ -221,35 +328,23 @@ def _acc_circle(px: Array, py: Array, circ: Array, c: int, par: Array, slope: fl
 
 
 @_jit()
-def _acc_poly(
-    px: Array,
-    py: Array,
-    pn: Array,
-    pb: Array,
-    pk: Any,
-    p: int,
-    par: Array,
-    slope: float,
-    out: Array,
-    su: Array,
-    dep: Array,
-    es: Any,
-) -> None:
-    """``out +=`` polygon ``p``'s ``o`` (eqs. 1, 2, 4) plus ``slope`` times its interior ramp, at every point.
+def _acc_poly(p: Points, ob: Obstacles, q: int, par: Params, slope: float, es: Any) -> None:
+    """``p.dens +=`` polygon ``q``'s ``o`` (eqs. 1, 2, 4) plus ``slope`` times its interior ramp, at every point.
 
     ``es[k]`` says how edge ``k``'s neuron is taken: 2 computed; 1 as 1 and 0 as 0 (saturated beyond the
     cutoff over every point: the neuron is then within ``e^-c`` of that value).
     """
-    inv_T = 1.0 / par[P_T]
-    inv_tau = 1.0 / par[P_TAU]
-    K = pk[p]
+    px, py, su, dep = p.x, p.y, p.su, p.dep
+    inv_T = 1.0 / par.T
+    inv_tau = 1.0 / par.tau
+    K = ob.pk[q]
     for i in range(px.shape[0]):
         su[i] = 0.0
         dep[i] = np.inf
     for k in range(K):
-        nx = pn[p, k, 0]
-        ny = pn[p, k, 1]
-        b0 = pb[p, k]
+        nx = ob.pn[q, k, 0]
+        ny = ob.pn[q, k, 1]
+        b0 = ob.pb[q, k]
         if es[k] == 2:
             for i in range(px.shape[0]):
                 e = nx * px[i] + ny * py[i] + b0
@@ -261,171 +356,139 @@ def _acc_poly(
                 su[i] += flat
                 dep[i] = min(dep[i], nx * px[i] + ny * py[i] + b0)
     bias = K - 0.5
-    lo = par[P_FLOOR]
-    sc = par[P_SCALE]
+    lo = par.floor
+    sc = par.scale
+    out = p.dens
     for i in range(px.shape[0]):
         o = max(_sig((su[i] - bias) * inv_tau) - lo, 0.0) * sc
         out[i] += o + slope * max(1.0 + dep[i] * inv_T, 0.0)
 
 
+@_jit(inline="always")
+def _rows(p: Points, lo: int, hi: int) -> Points:
+    """Points ``lo:hi`` of ``p`` (views)."""
+    return Points(p.x[lo:hi], p.y[lo:hi], p.dens[lo:hi], p.su[lo:hi], p.dep[lo:hi])
+
+
 @_jit()
-def _density(
-    px: Array,
-    py: Array,
-    npts: int,
-    block: int,
-    circ: Array,
-    reach: Array,
-    pn: Array,
-    pb: Array,
-    pk: Any,
-    par: Array,
-    slope: float,
-    out: Array,
-    su: Array,
-    dep: Array,
-) -> None:
-    """``out[:npts]`` = the density over every obstacle: ``g`` plus ``slope`` times the ramps.
+def _acc_block(p: Points, b0: int, b1: int, ob: Obstacles, par: Params, slope: float, es: Any) -> None:
+    """``p.dens[b0:b1] +=`` every obstacle whose support box meets the points' box (``es``: edge states)."""
+    x0 = y0 = np.inf
+    x1 = y1 = -np.inf
+    for i in range(b0, b1):
+        x0 = min(x0, p.x[i])
+        x1 = max(x1, p.x[i])
+        y0 = min(y0, p.y[i])
+        y1 = max(y1, p.y[i])
+    reach = ob.reach
+    nc = ob.circ.shape[0]
+    for j in range(reach.shape[0]):
+        if reach[j, 1] > x1 or reach[j, 3] < x0 or reach[j, 2] > y1 or reach[j, 4] < y0:
+            continue
+        if j < nc:
+            _acc_circle(_rows(p, b0, b1), ob, j, par, slope)
+        else:
+            _acc_poly(_rows(p, b0, b1), ob, j - nc, par, slope, es)
+
+
+@_jit()
+def _density(p: Points, npts: int, block: int, ob: Obstacles, par: Params, slope: float) -> None:
+    """``p.dens[:npts]`` = the density over every obstacle: ``g`` plus ``slope`` times the ramps.
 
     Points go in blocks of ``block`` (a segment's samples, or single nodes); an obstacle whose support box
     (``reach``) misses a block's box adds exactly nothing there and is skipped (each point still sums its
     obstacles in scenario order).
     """
     for i in range(npts):
-        out[i] = 0.0
-    every = np.full(pn.shape[1], 2, dtype=np.int8)
+        p.dens[i] = 0.0
+    every = np.full(ob.pn.shape[1], 2, dtype=np.int8)
     for b0 in range(0, npts, block):
-        b1 = min(b0 + block, npts)
-        _acc_block(px, py, b0, b1, circ, reach, pn, pb, pk, par, slope, out, su, dep, every)
-
-
-@_jit()
-def _acc_block(
-    px: Array,
-    py: Array,
-    b0: int,
-    b1: int,
-    circ: Array,
-    reach: Array,
-    pn: Array,
-    pb: Array,
-    pk: Any,
-    par: Array,
-    slope: float,
-    out: Array,
-    su: Array,
-    dep: Array,
-    es: Any,
-) -> None:
-    """``out[b0:b1] +=`` every obstacle whose support box meets the points' box (``es``: polygon edge states)."""
-    x0 = y0 = np.inf
-    x1 = y1 = -np.inf
-    for i in range(b0, b1):
-        x0 = min(x0, px[i])
-        x1 = max(x1, px[i])
-        y0 = min(y0, py[i])
-        y1 = max(y1, py[i])
-    nc = circ.shape[0]
-    for ob in range(nc + pk.shape[0]):
-        if reach[ob, 1] > x1 or reach[ob, 3] < x0 or reach[ob, 2] > y1 or reach[ob, 4] < y0:
-            continue
-        if ob < nc:
-            _acc_circle(px[b0:b1], py[b0:b1], circ, ob, par, slope, out[b0:b1])
-        else:
-            _acc_poly(px[b0:b1], py[b0:b1], pn, pb, pk, ob - nc, par, slope, out[b0:b1], su[b0:b1], dep[b0:b1], es)
+        _acc_block(p, b0, min(b0 + block, npts), ob, par, slope, every)
 
 
 @_jit(inline="always")
-def _diag2(par: Array) -> float:
-    return par[N_PAR]  # the map's diagonal squared, stored after the named parameters
+def _mean(d: Array, o: int, m: int) -> float:
+    """The mean of ``d[o:o + m]``: a segment's ``m`` samples."""
+    acc = 0.0
+    for q in range(m):
+        acc += d[o + q]
+    return acc / m
 
 
 @_jit(inline="always")
-def _path_coef(n: int, par: Array) -> float:
+def _put_segment(p: Points, o: int, ts: Array, ax: float, ay: float, bx: float, by: float) -> None:
+    """Points ``o:o + m`` of ``p``: the segment a→b sampled at ``ts``."""
+    for q in range(ts.shape[0]):
+        t = ts[q]
+        p.x[o + q] = ax + t * (bx - ax)
+        p.y[o + q] = ay + t * (by - ay)
+
+
+@_jit(inline="always")
+def _spring(coef: float, a: Any, q: Any, b: Any) -> float:
+    """Eq. (7)'s share of a node at ``q`` between neighbours ``a`` and ``b``: ``coef·(|q − a|² + |b − q|²)``."""
+    x, y = q
+    return coef * ((x - a[0]) ** 2 + (y - a[1]) ** 2 + (b[0] - x) ** 2 + (b[1] - y) ** 2)
+
+
+@_jit(inline="always")
+def _inside(bounds: Array, x: float, y: float) -> bool:
+    return bounds[0] <= x <= bounds[2] and bounds[1] <= y <= bounds[3]
+
+
+# -- exact energies of a whole path -------------------------------------------------------------------------
+
+
+@_jit(inline="always")
+def _path_coef(n: int, par: Params) -> float:
     """The factor on ``Σ|Δp|²`` (as ``EnergyField.path_coefficient``)."""
-    form = int(par[P_PATHFORM])
-    if form == 1:
+    if par.path_form == 1:
         return 1.0
-    if form == 2:
-        return 1.0 / (par[P_UNIT] * par[P_UNIT])
-    return (n - 1) / _diag2(par)
+    if par.path_form == 2:
+        return 1.0 / (par.unit * par.unit)
+    return (n - 1) / par.diag2
 
 
 @_jit()
-def _refresh(
-    path: Array,
-    dirty: Any,
-    circ: Array,
-    reach: Array,
-    pn: Array,
-    pb: Array,
-    pk: Any,
-    par: Array,
-    cache: Array,
-    gnode: Array,
-    rw: Array,
-    idx: Any,
-) -> None:
-    """Recompute, exactly, every cached value ``dirty`` marks.
-
-    ``gnode[i]`` is the paper's ``g`` at node ``i`` (for ``max(G)``), refreshed where ``dirty[i] & 1``;
-    ``cache[i]`` is segment ``i``'s mean density (line; node ``i`` to ``i + 1``) or node ``i``'s density
-    (mean, sum), refreshed where ``dirty[i] & 2``.
-    """
+def _refresh(path: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work) -> None:
+    """Recompute, exactly, every cached value ``ca.dirty`` marks (see :class:`Caches`)."""
     n = path.shape[0]
-    if circ.shape[0] + pk.shape[0] == 0:
+    if ob.reach.shape[0] == 0:
         return
-    mode = int(par[P_MODE])
-    m = int(par[P_SAMPLES]) if mode == 0 else 1
-    slope = par[P_SLOPE]
-    size = n * m
-    px = rw[0:size]
-    py = rw[size : 2 * size]
-    d = rw[2 * size : 3 * size]
-    su = rw[3 * size : 4 * size]
-    dep = rw[4 * size : 5 * size]
+    line = par.mode == 0
+    m = par.samples if line else 1
+    p = wk.pts
+    idx = wk.idx
     cnt = 0
     for i in range(n):
-        if dirty[i] & 1:
+        if ca.dirty[i] & 1:
             idx[cnt] = i
-            px[cnt] = path[i, 0]
-            py[cnt] = path[i, 1]
+            p.x[cnt] = path[i, 0]
+            p.y[cnt] = path[i, 1]
             cnt += 1
     if cnt:
-        _density(px, py, cnt, 1, circ, reach, pn, pb, pk, par, 0.0, d, su, dep)
+        _density(p, cnt, 1, ob, par, 0.0)
         for k in range(cnt):
-            gnode[idx[k]] = d[k]
+            ca.gnode[idx[k]] = p.dens[k]
     cnt = 0
-    last = n - 1 if mode == 0 else n
-    for i in range(last):
-        if dirty[i] & 2:
+    for i in range(n - 1 if line else n):
+        if ca.dirty[i] & 2:
             idx[cnt] = i
-            if mode == 0:
-                for q in range(m):
-                    t = (q + 0.5) / m
-                    px[cnt * m + q] = path[i, 0] + t * (path[i + 1, 0] - path[i, 0])
-                    py[cnt * m + q] = path[i, 1] + t * (path[i + 1, 1] - path[i, 1])
+            if line:
+                _put_segment(p, cnt * m, wk.ts, path[i, 0], path[i, 1], path[i + 1, 0], path[i + 1, 1])
             else:
-                px[cnt] = path[i, 0]
-                py[cnt] = path[i, 1]
+                p.x[cnt] = path[i, 0]
+                p.y[cnt] = path[i, 1]
             cnt += 1
     if cnt:
-        _density(px, py, cnt * m, m, circ, reach, pn, pb, pk, par, slope, d, su, dep)
+        _density(p, cnt * m, m, ob, par, par.slope)
         for k in range(cnt):
-            acc = 0.0
-            for q in range(m):
-                acc += d[k * m + q]
-            cache[idx[k]] = acc / m
+            ca.cache[idx[k]] = _mean(p.dens, k * m, m)
 
 
 @_jit()
-def _refresh_size(n: int, par: Array) -> int:
-    return 5 * n * (int(par[P_SAMPLES]) if int(par[P_MODE]) == 0 else 1)
-
-
-@_jit()
-def _totals(path: Array, cache: Array, gnode: Array, par: Array, has_obstacles: bool, out: Array) -> None:
-    """(path, collision, total, max(G)) from the caches: ``out[0:4]``, summed as ``EnergyField.energies`` does."""
+def _totals(path: Array, ca: Caches, par: Params, has_obstacles: bool) -> None:
+    """``ca.totals`` = (path, collision, total, max(G)) from the caches, summed as ``EnergyField.energies``."""
     n = path.shape[0]
     L = 0.0
     for i in range(n - 1):
@@ -433,16 +496,15 @@ def _totals(path: Array, cache: Array, gnode: Array, par: Array, has_obstacles: 
         dy = path[i + 1, 1] - path[i, 1]
         L += dx * dx + dy * dy
     L *= _path_coef(n, par)
-    mode = int(par[P_MODE])
-    ends = par[P_ENDS] != 0.0
-    first = 0 if ends else 1
-    last = n if ends else n - 1
+    first = 0 if par.ends else 1
+    last = n if par.ends else n - 1
+    cache = ca.cache
     C = 0.0
     G = 0.0
     if has_obstacles and n >= 2:
-        if mode == 0:
+        if par.mode == 0:
             n_seg = n - 1
-            if par[P_SEGSUM] != 0.0:
+            if par.segsum:
                 for s in range(n - 1):
                     C += cache[s]
             else:
@@ -452,698 +514,437 @@ def _totals(path: Array, cache: Array, gnode: Array, par: Array, has_obstacles: 
             acc = 0.0
             for i in range(first, last):
                 acc += cache[i]
-            C = acc if mode == 2 else acc / (last - first)
+            C = acc if par.mode == 2 else acc / (last - first)
         if last > first:
-            G = gnode[first]
+            G = ca.gnode[first]
             for i in range(first + 1, last):
-                G = max(G, gnode[i])
-    out[0] = L
-    out[1] = C
-    out[2] = L + par[P_WEIGHT] * C
-    out[3] = G
+                G = max(G, ca.gnode[i])
+    ca.totals[0] = L
+    ca.totals[1] = C
+    ca.totals[2] = L + par.weight * C
+    ca.totals[3] = G
 
 
 @_jit()
-def _energies(path: Array, circ: Array, reach: Array, pn: Array, pb: Array, pk: Any, par: Array, out: Array) -> None:
-    """Exact (path, collision, total, max(G)) of ``path``: ``out[0:4]``."""
-    n = path.shape[0]
-    cache = np.zeros(n)
-    gnode = np.zeros(n)
-    dirty = np.full(n, 3, dtype=np.int8)
-    _refresh(
-        path, dirty, circ, reach, pn, pb, pk, par, cache, gnode, np.empty(_refresh_size(n, par)), np.empty(n, np.int64)
-    )
-    _totals(path, cache, gnode, par, circ.shape[0] + pk.shape[0] > 0, out)
+def _energies(path: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work) -> None:
+    """Exact (path, collision, total, max(G)) of ``path`` into ``ca.totals`` (every cached value refreshed)."""
+    for i in range(path.shape[0]):
+        ca.dirty[i] = 3
+    _refresh(path, ob, par, ca, wk)
+    _totals(path, ca, par, ob.reach.shape[0] > 0)
 
 
 @_jit()
-def _keep(
-    x0: float,
-    y0: float,
-    x1: float,
-    y1: float,
-    circ: Array,
-    reach: Array,
-    pn: Array,
-    pb: Array,
-    pk: Any,
-    cut: float,
-    slope: float,
-    keep: Any,
-    es: Any,
-) -> None:
-    """Which obstacles may vary over the box ``[x0, x1] x [y0, y1]`` (circles first, then polygons), and for
-    each polygon's edge ``es[p, k]``: 0 or 1 where its neuron is saturated beyond ``cut`` over the box, else 2."""
+def _records(paths: Array, prev: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work, out: Array) -> None:
+    """Exact energies of each of ``paths`` in turn into ``out[k]``, each refreshing only what moved since the
+    one before (``prev``, and the caches ``ca``: a :class:`Recorder`'s); ``prev`` ends as the last path."""
+    n = prev.shape[0]
+    line = par.mode == 0
+    has = ob.reach.shape[0] > 0
+    for k in range(paths.shape[0]):
+        for i in range(n):
+            ca.dirty[i] = 0
+        for i in range(n):
+            if paths[k, i, 0] != prev[i, 0] or paths[k, i, 1] != prev[i, 1]:
+                ca.dirty[i] |= 3  # its g, and its density (mean, sum) or the segment it starts (sampled)
+                if line and i > 0:
+                    ca.dirty[i - 1] |= 2
+                prev[i, 0] = paths[k, i, 0]
+                prev[i, 1] = paths[k, i, 1]
+        _refresh(prev, ob, par, ca, wk)
+        _totals(prev, ca, par, has)
+        for q in range(4):
+            out[k, q] = ca.totals[q]
+
+
+# -- one sweep ------------------------------------------------------------------------------------------------
+
+
+@_jit()
+def _keep(box: Any, ob: Obstacles, par: Params, keep: Any, es: Any) -> None:
+    """Which obstacles may vary over ``box`` = (x0, y0, x1, y1) (``keep[j]``), and for each polygon's edge
+    ``es[q, k]``: 0 or 1 where its neuron is saturated beyond the cutoff over the box, else 2."""
+    x0, y0, x1, y1 = box
+    circ = ob.circ
     nc = circ.shape[0]
     for c in range(nc):
         ddx = max(max(x0 - circ[c, 0], circ[c, 0] - x1), 0.0)
         ddy = max(max(y0 - circ[c, 1], circ[c, 1] - y1), 0.0)
-        keep[c] = ddx * ddx + ddy * ddy < reach[c, 0]
+        keep[c] = ddx * ddx + ddy * ddy < ob.reach[c, 0]
     cxm = 0.5 * (x0 + x1)
     cym = 0.5 * (y0 + y1)
     hw = 0.5 * (x1 - x0)
     hh = 0.5 * (y1 - y0)
-    for p in range(pk.shape[0]):
+    for q in range(ob.pk.shape[0]):
         flat = True
         outside = False
-        for k in range(pk[p]):
-            nx = pn[p, k, 0]
-            ny = pn[p, k, 1]
-            ec = nx * cxm + ny * cym + pb[p, k]
-            if abs(ec) - (abs(nx) * hw + abs(ny) * hh) < cut:
+        for k in range(ob.pk[q]):
+            nx = ob.pn[q, k, 0]
+            ny = ob.pn[q, k, 1]
+            ec = nx * cxm + ny * cym + ob.pb[q, k]
+            if abs(ec) - (abs(nx) * hw + abs(ny) * hh) < par.cut:
                 flat = False
-                es[p, k] = 2
+                es[q, k] = 2
             elif ec < 0.0:
                 outside = True
-                es[p, k] = 0
+                es[q, k] = 0
             else:
-                es[p, k] = 1
-        keep[nc + p] = not (flat and (outside or slope == 0.0))
-
-
-@_jit()
-def _eval_slots(
-    px: Array,
-    py: Array,
-    per: int,
-    ns: int,
-    slots: Any,
-    circ: Array,
-    reach: Array,
-    pn: Array,
-    pb: Array,
-    pk: Any,
-    par: Array,
-    slope: float,
-    dens: Array,
-    su: Array,
-    dep: Array,
-    keep: Any,
-    estate: Any,
-) -> None:
-    """``dens`` at the ``per`` points of each of ``ns`` slots, over the obstacles the slot's node keeps.
-
-    Slot ``s`` belongs to node ``slots[s, 0]`` (of the chunk); an obstacle is integrated over each run of
-    consecutive slots whose nodes keep it (and, for a polygon, take its edges alike): one loop per run.
-    """
-    nc = circ.shape[0]
-    for t in range(ns * per):
-        dens[t] = 0.0
-    if par[P_CUT] == np.inf:  # no cutoff: every obstacle whose support box meets the slot (estate all 2)
-        every = np.full(pn.shape[1], 2, dtype=np.int8)
-        for sl in range(ns):
-            _acc_block(px, py, sl * per, (sl + 1) * per, circ, reach, pn, pb, pk, par, slope, dens, su, dep, every)
-        return
-    for ob in range(nc + pk.shape[0]):
-        s = 0
-        while s < ns:
-            k = slots[s, 0]
-            if not keep[k, ob]:
-                s += 1
-                continue
-            s1 = s + 1
-            while s1 < ns:
-                k1 = slots[s1, 0]
-                if not keep[k1, ob] or (ob >= nc and k1 != k and not _same_edges(estate, k, k1, ob - nc)):
-                    break
-                s1 += 1
-            lo = s * per
-            hi = s1 * per
-            if ob < nc:
-                _acc_circle(px[lo:hi], py[lo:hi], circ, ob, par, slope, dens[lo:hi])
-            else:
-                _acc_poly(
-                    px[lo:hi],
-                    py[lo:hi],
-                    pn,
-                    pb,
-                    pk,
-                    ob - nc,
-                    par,
-                    slope,
-                    dens[lo:hi],
-                    su[lo:hi],
-                    dep[lo:hi],
-                    estate[k, ob - nc],
-                )
-            s = s1
+                es[q, k] = 1
+        keep[nc + q] = not (flat and (outside or par.slope == 0.0))
 
 
 @_jit(inline="always")
-def _put_position(
-    px: Array,
-    py: Array,
-    o: int,
-    m: int,
-    line: bool,
-    ax: float,
-    ay: float,
-    x: float,
-    y: float,
-    bx: float,
-    by: float,
-    ts: Array,
-) -> None:
-    """The sample points of a position: its two segments' ``m`` samples each (line), or the point itself."""
-    if line:
-        for q in range(m):
-            t = ts[q]
-            px[o + q] = ax + t * (x - ax)
-            py[o + q] = ay + t * (y - ay)
-            px[o + m + q] = x + t * (bx - x)
-            py[o + m + q] = y + t * (by - y)
-    else:
-        px[o] = x
-        py[o] = y
-
-
-@_jit()
-def _candidates(
-    path: Array,
-    active: Any,
-    c0: int,
-    C: int,
-    step: float,
-    bounds: Array,
-    tol: float,
-    circ: Array,
-    reach: Array,
-    pn: Array,
-    pb: Array,
-    pk: Any,
-    par: Array,
-    cache: Array,
-    path_coef: float,
-    coll_coef: float,
-    px: Array,
-    py: Array,
-    dens: Array,
-    su: Array,
-    dep: Array,
-    qx: Array,
-    qy: Array,
-    e: Array,
-    coll: Array,
-    ts: Array,
-    slots: Any,
-    keep: Any,
-    estate: Any,
-) -> None:
-    """The five energies of nodes ``active[c0:c0 + C]``: ``e[k, 0..4]`` (current position, then +x, +y, -x, -y).
-
-    The current position's collision terms come from the cache without a cutoff; with one, from the
-    node's kept obstacles.  A candidate is only integrated if it can win: the collision energy is never
-    negative, so one whose path term alone reaches ``e0 - tol``, or that leaves the bounds, cannot be
-    accepted — it gets ``inf`` and no sample is taken.
-    """
-    mode = int(par[P_MODE])
-    line = mode == 0
-    m = int(par[P_SAMPLES]) if line else 1
-    per = 2 * m if line else 1
-    w = par[P_WEIGHT]
-    slope = par[P_SLOPE]
-    cut = par[P_CUT]
-    exact = cut == np.inf
-    dirx = (0.0, 1.0, 0.0, -1.0, 0.0)
-    diry = (0.0, 0.0, 1.0, 0.0, -1.0)
-    for k in range(C):
-        i = active[c0 + k]
-        ax = path[i - 1, 0]
-        ay = path[i - 1, 1]
-        bx = path[i + 1, 0]
-        by = path[i + 1, 1]
-        for j in range(5):
-            x = path[i, 0] + step * dirx[j]
-            y = path[i, 1] + step * diry[j]
-            qx[k, j] = x
-            qy[k, j] = y
-            e[k, j] = path_coef * ((x - ax) ** 2 + (y - ay) ** 2 + (bx - x) ** 2 + (by - y) ** 2)
-        if exact:
-            if line:
-                coll[k, 0] = cache[i - 1]
-                coll[k, 1] = cache[i]
-            else:
-                coll[k, 0] = cache[i]
-        else:
-            # The box holding both neighbours and the five positions: every sample lies in it.
-            _keep(
-                min(min(ax, bx), qx[k, 3]),
-                min(min(ay, by), qy[k, 4]),
-                max(max(ax, bx), qx[k, 1]),
-                max(max(ay, by), qy[k, 2]),
-                circ,
-                reach,
-                pn,
-                pb,
-                pk,
-                cut,
-                slope,
-                keep[k],
-                estate[k],
-            )
-            _put_position(px, py, k * per, m, line, ax, ay, qx[k, 0], qy[k, 0], bx, by, ts)
-            slots[k, 0] = k
-            slots[k, 1] = 0
-    if not exact:
-        _eval_slots(px, py, per, C, slots, circ, reach, pn, pb, pk, par, slope, dens, su, dep, keep, estate)
-        for k in range(C):
-            o = k * per
-            if line:
-                s0 = 0.0
-                s1 = 0.0
-                for q in range(m):
-                    s0 += dens[o + q]
-                    s1 += dens[o + m + q]
-                coll[k, 0] = s0 / m
-                coll[k, 1] = s1 / m
-            else:
-                coll[k, 0] = dens[o]
-    for k in range(C):
-        if line:
-            e[k, 0] += w * (coll[k, 0] * coll_coef + coll[k, 1] * coll_coef)
-        else:
-            e[k, 0] += w * coll_coef * coll[k, 0]
-    ns = 0
-    for k in range(C):
-        i = active[c0 + k]
-        bar = e[k, 0] - tol
-        for j in range(1, 5):
-            x = qx[k, j]
-            y = qy[k, j]
-            if not (bounds[0] <= x <= bounds[2] and bounds[1] <= y <= bounds[3]) or e[k, j] >= bar:
-                e[k, j] = np.inf
-                continue
-            _put_position(
-                px, py, ns * per, m, line, path[i - 1, 0], path[i - 1, 1], x, y, path[i + 1, 0], path[i + 1, 1], ts
-            )
-            slots[ns, 0] = k
-            slots[ns, 1] = j
-            ns += 1
-    if ns == 0:
-        return
-    _eval_slots(px, py, per, ns, slots, circ, reach, pn, pb, pk, par, slope, dens, su, dep, keep, estate)
-    for sl in range(ns):
-        k = slots[sl, 0]
-        j = slots[sl, 1]
-        o = sl * per
-        if line:
-            s0 = 0.0
-            s1 = 0.0
-            for q in range(m):
-                s0 += dens[o + q]
-                s1 += dens[o + m + q]
-            coll[k, 2 * j] = s0 / m
-            coll[k, 2 * j + 1] = s1 / m
-            e[k, j] += w * (coll[k, 2 * j] * coll_coef + coll[k, 2 * j + 1] * coll_coef)
-        else:
-            coll[k, j] = dens[o]
-            e[k, j] += w * coll_coef * coll[k, j]
-
-
-@_jit(inline="always")
-def _same_edges(estate: Any, a: int, b: int, p: int) -> bool:
+def _same_edges(estate: Any, a: int, b: int, q: int) -> bool:
     for k in range(estate.shape[2]):
-        if estate[a, p, k] != estate[b, p, k]:
+        if estate[a, q, k] != estate[b, q, k]:
             return False
     return True
 
 
-@_jit()
-def _sweep(
-    path: Array,
-    order: Any,
-    gstart: Any,
-    step: float,
-    bounds: Array,
-    tol: float,
-    circ: Array,
-    reach: Array,
-    pn: Array,
-    pb: Array,
-    pk: Any,
-    par: Array,
-    cache: Array,
-    dirty: Any,
-    quiet: Any,
-    qstep: Array,
-    fw: Array,
-    keep: Any,
-    estate: Any,
-    active: Any,
-    slots: Any,
-) -> int:
-    """One FDS sweep: the groups of ``order`` (``gstart`` their bounds) one after the other, the nodes of a
-    group (never two neighbours) evaluated together, then moved; the number of nodes moved.
+@_jit(inline="always")
+def _run_end(sc: Scratch, s: int, ns: int, j: int, nc: int) -> int:
+    """The end of the run of slots from ``s`` whose nodes keep obstacle ``j`` (and take its edges alike)."""
+    k = sc.slots[s, 0]
+    s1 = s + 1
+    while s1 < ns:
+        k1 = sc.slots[s1, 0]
+        if not sc.keep[k1, j] or (j >= nc and k1 != k and not _same_edges(sc.estate, k, k1, j - nc)):
+            break
+        s1 += 1
+    return s1
 
-    Without a cutoff the current position's terms come from ``cache`` and a move stores its new ones there;
-    with one, each node evaluates its five positions on its own obstacles and a move marks it ``dirty``.
-    A node is skipped when it was last evaluated at this step, did not move, and neither it nor a neighbour
-    has moved since: its decision is a function of those three positions and the step, so it stays "no".
+
+@_jit()
+def _eval_slots(sc: Scratch, ns: int, per: int, ob: Obstacles, par: Params) -> None:
+    """``sc.pts.dens`` at the ``per`` points of each of ``ns`` slots, over the obstacles the slot's node keeps.
+
+    Slot ``s`` belongs to node ``slots[s, 0]`` (of the chunk); an obstacle is integrated over each run of
+    consecutive slots whose nodes keep it (and, for a polygon, take its edges alike): one loop per run.
     """
-    n = path.shape[0]
-    nc = circ.shape[0]
-    nob = nc + pk.shape[0]
-    mode = int(par[P_MODE])
-    m = int(par[P_SAMPLES]) if mode == 0 else 1
-    w = par[P_WEIGHT]
-    exact = par[P_CUT] == np.inf
-    ends = par[P_ENDS] != 0.0
-    n_seg = max(n - 1, 1)
-    path_coef = _path_coef(n, par)
-    if mode == 0:
-        coll_coef = 1.0 if par[P_SEGSUM] != 0.0 else 1.0 / n_seg
-    elif mode == 2:
-        coll_coef = 1.0
+    p = sc.pts
+    nc = ob.circ.shape[0]
+    for t in range(ns * per):
+        p.dens[t] = 0.0
+    if par.cut == np.inf:  # no cutoff: every obstacle whose support box meets the slot (edges all computed)
+        every = np.full(ob.pn.shape[1], 2, dtype=np.int8)
+        for sl in range(ns):
+            _acc_block(p, sl * per, (sl + 1) * per, ob, par, par.slope, every)
+        return
+    for j in range(ob.reach.shape[0]):
+        s = 0
+        while s < ns:
+            k = sc.slots[s, 0]
+            if not sc.keep[k, j]:
+                s += 1
+                continue
+            s1 = _run_end(sc, s, ns, j, nc)
+            if j < nc:
+                _acc_circle(_rows(p, s * per, s1 * per), ob, j, par, par.slope)
+            else:
+                _acc_poly(_rows(p, s * per, s1 * per), ob, j - nc, par, par.slope, sc.estate[k, j - nc])
+            s = s1
+
+
+@_jit(inline="always")
+def _put_position(sc: Scratch, loc: Local, o: int, a: Any, q: Any, b: Any) -> None:
+    """The sample points of a node at ``q`` between ``a`` and ``b``: its two segments' (sampled), or ``q``."""
+    if loc.line:
+        _put_segment(sc.pts, o, sc.ts, a[0], a[1], q[0], q[1])
+        _put_segment(sc.pts, o + loc.m, sc.ts, q[0], q[1], b[0], b[1])
     else:
-        coll_coef = 1.0 / max(n if ends else n - 2, 1)
-    use_coll = nob > 0 and w > 0.0
-    per = 2 * m if mode == 0 else 1  # points per position
-    CH = keep.shape[0]  # nodes evaluated together at most (a chunk of a group)
-    L = 4 * CH * per  # the points of at most four candidates per node
-    px = fw[0:L]
-    py = fw[L : 2 * L]
-    dens = fw[2 * L : 3 * L]
-    su = fw[3 * L : 4 * L]
-    dep = fw[4 * L : 5 * L]
-    o5 = 5 * L
-    qx = fw[o5 : o5 + 5 * CH].reshape((CH, 5))
-    qy = fw[o5 + 5 * CH : o5 + 10 * CH].reshape((CH, 5))
-    e = fw[o5 + 10 * CH : o5 + 15 * CH].reshape((CH, 5))
-    coll = fw[o5 + 15 * CH : o5 + 25 * CH].reshape((CH, 10))
-    ts = fw[o5 + 25 * CH : o5 + 25 * CH + m]
-    for q in range(m):
-        ts[q] = (q + 0.5) / m
+        sc.pts.x[o] = q[0]
+        sc.pts.y[o] = q[1]
+
+
+@_jit(inline="always")
+def _take(sc: Scratch, loc: Local, k: int, j: int, o: int) -> None:
+    """Position ``j`` of node ``k``: its collision terms from the densities at points ``o``, added to its energy."""
+    if loc.line:
+        sc.coll[k, 2 * j] = _mean(sc.pts.dens, o, loc.m)
+        sc.coll[k, 2 * j + 1] = _mean(sc.pts.dens, o + loc.m, loc.m)
+    else:
+        sc.coll[k, j] = sc.pts.dens[o]
+    _add_collision(sc, loc, k, j)
+
+
+@_jit(inline="always")
+def _add_collision(sc: Scratch, loc: Local, k: int, j: int) -> None:
+    if loc.line:
+        sc.e[k, j] += loc.weight * (sc.coll[k, 2 * j] * loc.coll_coef + sc.coll[k, 2 * j + 1] * loc.coll_coef)
+    else:
+        sc.e[k, j] += loc.weight * loc.coll_coef * sc.coll[k, j]
+
+
+@_jit()
+def _springs(path: Array, nodes: Any, step: float, loc: Local, sc: Scratch) -> None:
+    """Each node's five positions (current, then +x, +y, -x, -y: ``sc.qx``, ``sc.qy``) and their springs
+    (``sc.e``)."""
     dirx = (0.0, 1.0, 0.0, -1.0, 0.0)
     diry = (0.0, 0.0, 1.0, 0.0, -1.0)
-    moved = 0
-    for g in range(gstart.shape[0] - 1):
-        G = 0
-        for oi in range(gstart[g], gstart[g + 1]):
-            i = order[oi]
-            if not (quiet[i] and qstep[i] == step):
-                active[G] = i
-                G += 1
-        for c0 in range(0, G, CH):
-            C = min(CH, G - c0)
-            if use_coll:
-                _candidates(
-                    path,
-                    active,
-                    c0,
-                    C,
-                    step,
-                    bounds,
-                    tol,
-                    circ,
-                    reach,
-                    pn,
-                    pb,
-                    pk,
-                    par,
-                    cache,
-                    path_coef,
-                    coll_coef,
-                    px,
-                    py,
-                    dens,
-                    su,
-                    dep,
-                    qx,
-                    qy,
-                    e,
-                    coll,
-                    ts,
-                    slots,
-                    keep,
-                    estate,
-                )
+    for k in range(nodes.shape[0]):
+        i = nodes[k]
+        a = (path[i - 1, 0], path[i - 1, 1])
+        b = (path[i + 1, 0], path[i + 1, 1])
+        for j in range(5):
+            x = path[i, 0] + step * dirx[j]
+            y = path[i, 1] + step * diry[j]
+            sc.qx[k, j] = x
+            sc.qy[k, j] = y
+            sc.e[k, j] = _spring(loc.path_coef, a, (x, y), b)
+
+
+@_jit()
+def _current(path: Array, nodes: Any, ob: Obstacles, par: Params, loc: Local, cache: Array, sc: Scratch) -> None:
+    """The current position's collision terms, added to ``sc.e[:, 0]``: from the cache without a cutoff;
+    with one, from each node's kept obstacles (``sc.keep``, ``sc.estate``, set here for the candidates)."""
+    C = nodes.shape[0]
+    if loc.exact:
+        for k in range(C):
+            i = nodes[k]
+            if loc.line:
+                sc.coll[k, 0] = cache[i - 1]
+                sc.coll[k, 1] = cache[i]
             else:
-                for k in range(C):
-                    i = active[c0 + k]
-                    ax = path[i - 1, 0]
-                    ay = path[i - 1, 1]
-                    bx = path[i + 1, 0]
-                    by = path[i + 1, 1]
-                    for j in range(5):
-                        x = path[i, 0] + step * dirx[j]
-                        y = path[i, 1] + step * diry[j]
-                        qx[k, j] = x
-                        qy[k, j] = y
-                        e[k, j] = path_coef * ((x - ax) ** 2 + (y - ay) ** 2 + (bx - x) ** 2 + (by - y) ** 2)
-            for k in range(C):
-                i = active[c0 + k]
-                # As the paper's loop: each direction in turn must beat the best so far by ``tol``, so a
-                # near tie goes to the earlier direction, whatever the rounding.
-                best = e[k, 0]
-                jb = -1
-                for j in range(1, 5):
-                    x = qx[k, j]
-                    y = qy[k, j]
-                    if bounds[0] <= x <= bounds[2] and bounds[1] <= y <= bounds[3] and e[k, j] < best - tol:
-                        best = e[k, j]
-                        jb = j
-                if jb < 0:
-                    quiet[i] = True
-                    qstep[i] = step
-                else:
-                    path[i, 0] = qx[k, jb]
-                    path[i, 1] = qy[k, jb]
-                    moved += 1
-                    quiet[i - 1] = False
-                    quiet[i] = False
-                    quiet[i + 1] = False
-                    dirty[i] |= 1  # its g, for max(G)
-                    if use_coll:
-                        if mode == 0:
-                            if exact:
-                                cache[i - 1] = coll[k, 2 * jb]
-                                cache[i] = coll[k, 2 * jb + 1]
-                            else:
-                                dirty[i - 1] |= 2
-                                dirty[i] |= 2
-                        elif exact:
-                            cache[i] = coll[k, jb]
-                        else:
-                            dirty[i] |= 2
+                sc.coll[k, 0] = cache[i]
+            _add_collision(sc, loc, k, 0)
+        return
+    for k in range(C):
+        i = nodes[k]
+        a = (path[i - 1, 0], path[i - 1, 1])
+        b = (path[i + 1, 0], path[i + 1, 1])
+        # The box holding both neighbours and the five positions: every sample lies in it.
+        box = (
+            min(min(a[0], b[0]), sc.qx[k, 3]),
+            min(min(a[1], b[1]), sc.qy[k, 4]),
+            max(max(a[0], b[0]), sc.qx[k, 1]),
+            max(max(a[1], b[1]), sc.qy[k, 2]),
+        )
+        _keep(box, ob, par, sc.keep[k], sc.estate[k])
+        _put_position(sc, loc, k * loc.per, a, (sc.qx[k, 0], sc.qy[k, 0]), b)
+        sc.slots[k, 0] = k
+        sc.slots[k, 1] = 0
+    _eval_slots(sc, C, loc.per, ob, par)
+    for k in range(C):
+        _take(sc, loc, k, 0, k * loc.per)
+
+
+@_jit()
+def _candidates(path: Array, nodes: Any, ob: Obstacles, par: Params, loc: Local, cache: Array, sc: Scratch) -> None:
+    """The five energies of ``nodes``: ``sc.e[k, 0..4]`` (current position, then +x, +y, -x, -y).
+
+    :func:`_springs` first.  A candidate is only integrated if it can win: the collision energy is never
+    negative, so one whose path term alone reaches ``e0 - tol``, or that leaves the bounds, cannot be
+    accepted — it gets ``inf`` and no sample is taken.
+    """
+    _current(path, nodes, ob, par, loc, cache, sc)
+    ns = 0
+    for k in range(nodes.shape[0]):
+        i = nodes[k]
+        bar = sc.e[k, 0] - loc.tol
+        for j in range(1, 5):
+            x = sc.qx[k, j]
+            y = sc.qy[k, j]
+            if not _inside(loc.bounds, x, y) or sc.e[k, j] >= bar:
+                sc.e[k, j] = np.inf
+                continue
+            a = (path[i - 1, 0], path[i - 1, 1])
+            b = (path[i + 1, 0], path[i + 1, 1])
+            _put_position(sc, loc, ns * loc.per, a, (x, y), b)
+            sc.slots[ns, 0] = k
+            sc.slots[ns, 1] = j
+            ns += 1
+    if ns == 0:
+        return
+    _eval_slots(sc, ns, loc.per, ob, par)
+    for sl in range(ns):
+        _take(sc, loc, sc.slots[sl, 0], sc.slots[sl, 1], sl * loc.per)
+
+
+@_jit(inline="always")
+def _best(sc: Scratch, loc: Local, k: int) -> int:
+    """Node ``k``'s move (1..4), or -1 to stay.  As the paper's loop: each direction in turn must beat the
+    best so far by ``tol``, so a near tie goes to the earlier direction, whatever the rounding."""
+    best = sc.e[k, 0]
+    jb = -1
+    for j in range(1, 5):
+        if _inside(loc.bounds, sc.qx[k, j], sc.qy[k, j]) and sc.e[k, j] < best - loc.tol:
+            best = sc.e[k, j]
+            jb = j
+    return jb
+
+
+@_jit(inline="always")
+def _moved_terms(ca: Caches, sc: Scratch, loc: Local, k: int, i: int, jb: int) -> None:
+    """After node ``i`` (chunk's ``k``) took move ``jb``: store its new collision terms (no cutoff), or mark
+    them stale (with one: they were computed over its kept obstacles only)."""
+    if loc.line:
+        if loc.exact:
+            ca.cache[i - 1] = sc.coll[k, 2 * jb]
+            ca.cache[i] = sc.coll[k, 2 * jb + 1]
+        else:
+            ca.dirty[i - 1] |= 2
+            ca.dirty[i] |= 2
+    elif loc.exact:
+        ca.cache[i] = sc.coll[k, jb]
+    else:
+        ca.dirty[i] |= 2
+
+
+@_jit()
+def _move(path: Array, nodes: Any, step: float, loc: Local, st: Stage, ca: Caches, sc: Scratch) -> int:
+    """Move each of ``nodes`` to its best position, if it beats staying; the number moved."""
+    moved = 0
+    for k in range(nodes.shape[0]):
+        i = nodes[k]
+        jb = _best(sc, loc, k)
+        if jb < 0:
+            st.quiet[i] = True
+            st.qstep[i] = step
+            continue
+        path[i, 0] = sc.qx[k, jb]
+        path[i, 1] = sc.qy[k, jb]
+        moved += 1
+        st.quiet[i - 1] = False
+        st.quiet[i] = False
+        st.quiet[i + 1] = False
+        ca.dirty[i] |= 1  # its g, for max(G)
+        if loc.use_coll:
+            _moved_terms(ca, sc, loc, k, i, jb)
     return moved
 
 
 @_jit()
-def _iteration(
-    path: Array,
-    order: Any,
-    gstart: Any,
-    step: float,
-    bounds: Array,
-    tol: float,
-    circ: Array,
-    reach: Array,
-    pn: Array,
-    pb: Array,
-    pk: Any,
-    par: Array,
-    par_t: Array,
-    same: bool,
-    cache_t: Array,
-    gnode_t: Array,
-    dirty_t: Any,
-    cache: Array,
-    gnode: Array,
-    dirty: Any,
-    quiet: Any,
-    qstep: Array,
-    out: Array,
-    fw: Array,
-    keep: Any,
-    estate: Any,
-    iw: Any,
-    rw: Array,
-    slots: Any,
-) -> int:
-    """A sweep at the stage's field ``par``, then exact energies: ``out[0:4]`` at ``T`` (``par_t``), ``out[4:8]``
-    at the stage (path, collision, total, ``max(G)``)."""
+def _local(n: int, ob: Obstacles, par: Params, st: Stage) -> Local:
+    """The coefficients of a local comparison on a path of ``n`` nodes (as ``EnergyField.local_energy``)."""
+    line = par.mode == 0
+    m = par.samples if line else 1
+    n_seg = max(n - 1, 1)
+    if line:
+        coll_coef = 1.0 if par.segsum else 1.0 / n_seg
+    elif par.mode == 2:
+        coll_coef = 1.0
+    else:
+        coll_coef = 1.0 / max(n if par.ends else n - 2, 1)
+    use_coll = ob.reach.shape[0] > 0 and par.weight > 0.0
+    per = 2 * m if line else 1
+    exact = par.cut == np.inf
+    return Local(_path_coef(n, par), coll_coef, par.weight, line, m, per, exact, use_coll, st.bounds, st.tol)
+
+
+@_jit()
+def _sweep(path: Array, step: float, st: Stage, ob: Obstacles, par: Params, ca: Caches, sc: Scratch) -> int:
+    """One FDS sweep: the groups of ``st.order`` one after the other, the nodes of a group (never two
+    neighbours) evaluated together, a chunk at a time, then moved; the number of nodes moved.
+
+    Without a cutoff the current position's terms come from ``ca.cache`` and a move stores its new ones
+    there; with one, each node evaluates its five positions on its own obstacles and a move marks it
+    ``dirty``.  A node is skipped when it was last evaluated at this step, did not move, and neither it nor
+    a neighbour has moved since: its decision is a function of those three positions and the step, so it
+    stays "no".
+    """
+    loc = _local(path.shape[0], ob, par, st)
+    CH = sc.keep.shape[0]
     moved = 0
-    for i in range(dirty.shape[0]):
-        dirty[i] = 0
-    if step > 0.0:
-        moved = _sweep(
-            path,
-            order,
-            gstart,
-            step,
-            bounds,
-            tol,
-            circ,
-            reach,
-            pn,
-            pb,
-            pk,
-            par,
-            cache,
-            dirty,
-            quiet,
-            qstep,
-            fw,
-            keep,
-            estate,
-            iw,
-            slots,
-        )
-    has = circ.shape[0] + pk.shape[0] > 0
-    if not same:
-        # The record's field (at T) keeps caches of its own: refresh what the moves changed.
-        n = path.shape[0]
-        line = int(par_t[P_MODE]) == 0
-        for i in range(n):
-            dirty_t[i] = 0
-        for i in range(n):
-            if dirty[i] & 1:  # a moved node: its segments (or its density); its g at T is never read
-                dirty_t[i] |= 2
-                if line and i > 0:
-                    dirty_t[i - 1] |= 2
-        _refresh(path, dirty_t, circ, reach, pn, pb, pk, par_t, cache_t, gnode_t, rw, iw)
-        _totals(path, cache_t, gnode_t, par_t, has, out[0:4])
-    _refresh(path, dirty, circ, reach, pn, pb, pk, par, cache, gnode, rw, iw)
-    _totals(path, cache, gnode, par, has, out[4:8])
-    if same:
-        for k in range(4):
-            out[k] = out[4 + k]
+    for g in range(st.gstart.shape[0] - 1):
+        G = 0
+        for oi in range(st.gstart[g], st.gstart[g + 1]):
+            i = st.order[oi]
+            if not (st.quiet[i] and st.qstep[i] == step):
+                sc.active[G] = i
+                G += 1
+        for c0 in range(0, G, CH):
+            nodes = sc.active[c0 : min(c0 + CH, G)]
+            _springs(path, nodes, step, loc, sc)
+            if loc.use_coll:
+                _candidates(path, nodes, ob, par, loc, ca.cache, sc)
+            moved += _move(path, nodes, step, loc, st, ca, sc)
     return moved
 
 
-#: Nodes of a group evaluated together at most (bounds the scratch memory).
-CHUNK = 256
-#: Stop when ten iterations together gained less than ``tolerance`` (as ``search.STALL_WINDOW``).
-STALL_WINDOW = 10
-C_FIXED, C_STEP, C_L0, C_MIN_STEP, C_ADAPTIVE, C_TOLERANCE, C_HALVINGS, C_MIN_G, C_MAX_STEP = range(9)
+@_jit()
+def _iteration(path: Array, step: float, st: Stage, ob: Obstacles, par: Params, ca: Caches, sc: Scratch) -> int:
+    """A sweep, then the exact energies into ``ca.totals``; the number of nodes moved."""
+    moved = 0
+    for i in range(ca.dirty.shape[0]):
+        ca.dirty[i] = 0
+    if step > 0.0:
+        moved = _sweep(path, step, st, ob, par, ca, sc)
+    _refresh(path, ob, par, ca, sc.work)
+    _totals(path, ca, par, ob.reach.shape[0] > 0)
+    return moved
+
+
+@_jit(inline="always")
+def _step(rule: StepRule, max_G: float, halvings: float) -> float:
+    if rule.fixed:
+        return min(rule.step, rule.max_step)
+    return min(max(max_G, rule.min_G) * rule.l0 * 0.5**halvings, rule.max_step)
+
+
+@_jit()
+def _stopped(st: Stage, total: float, moved: int, step: float) -> bool:
+    """Record an iteration's total; whether the stage has converged (and halve the variable step instead
+    when that is the rule)."""
+    rule = st.rule
+    W = STALL_WINDOW + 1
+    st.win[st.seen[0] % W] = total
+    st.seen[0] += 1
+    if moved == 0:
+        if not rule.fixed and rule.adaptive and step >= rule.min_step:
+            st.halvings[0] += 1.0
+        else:
+            return True
+    if rule.tolerance > 0.0 and st.seen[0] > STALL_WINDOW:
+        last = st.win[(st.seen[0] - 1) % W]
+        return st.win[(st.seen[0] - 1 - STALL_WINDOW) % W] - last < rule.tolerance * abs(last)
+    return False
 
 
 @_jit()
 def _run(
-    path: Array,
-    order: Any,
-    gstart: Any,
-    bounds: Array,
-    tol: float,
-    circ: Array,
-    reach: Array,
-    pn: Array,
-    pb: Array,
-    pk: Any,
-    par: Array,
-    par_t: Array,
-    same: bool,
-    cache_t: Array,
-    gnode_t: Array,
-    dirty_t: Any,
-    cache: Array,
-    gnode: Array,
-    dirty: Any,
-    quiet: Any,
-    qstep: Array,
-    out: Array,
-    ctl: Array,
-    win: Array,
-    nt: Any,
-    snaps: Array,
-    recs: Array,
+    path: Array, st: Stage, ob: Obstacles, par: Params, ca: Caches, sc: Scratch, snaps: Array, recs: Array
 ) -> tuple[int, bool]:
     """Up to ``len(snaps)`` iterations of one stage, as ``search._Descent.descend`` runs them.
 
-    Each leaves its path in ``snaps[k]`` and (total, path, collision at ``T``; step; moved) in ``recs[k]``.
-    ``ctl`` holds the step rule and the halvings so far, ``win``/``nt`` the stage's last totals (a ring) and
-    how many there have been.  Returns how many iterations ran and whether the stage converged.
+    Each leaves its path in ``snaps[k]`` and (total, path, collision; step; moved) in ``recs[k]``.  Returns
+    how many iterations ran and whether the stage converged.
     """
-    W = STALL_WINDOW + 1
-    n = path.shape[0]
-    mode = int(par[P_MODE])
-    m = int(par[P_SAMPLES]) if mode == 0 else 1
-    CH = min(CHUNK, n)
-    fw = np.empty(5 * CH * (10 * m if mode == 0 else 5) + 25 * CH + m)
-    keep = np.ones((CH, circ.shape[0] + pk.shape[0]), dtype=np.bool_)
-    estate = np.full((CH, pk.shape[0], pn.shape[1]), 2, dtype=np.int8)  # every edge computed (no cutoff)
-    slots = np.empty((4 * CH, 2), dtype=np.int64)
-    iw = np.empty(n, dtype=np.int64)
-    rw = np.empty(_refresh_size(n, par))
+    t = ca.totals
     for k in range(snaps.shape[0]):
-        if ctl[C_FIXED] != 0.0:
-            step = min(ctl[C_STEP], ctl[C_MAX_STEP])
-        else:
-            step = min(max(out[7], ctl[C_MIN_G]) * ctl[C_L0] * 0.5 ** ctl[C_HALVINGS], ctl[C_MAX_STEP])
-        moved = _iteration(
-            path,
-            order,
-            gstart,
-            step,
-            bounds,
-            tol,
-            circ,
-            reach,
-            pn,
-            pb,
-            pk,
-            par,
-            par_t,
-            same,
-            cache_t,
-            gnode_t,
-            dirty_t,
-            cache,
-            gnode,
-            dirty,
-            quiet,
-            qstep,
-            out,
-            fw,
-            keep,
-            estate,
-            iw,
-            rw,
-            slots,
-        )
+        step = _step(st.rule, t[3], st.halvings[0])
+        moved = _iteration(path, step, st, ob, par, ca, sc)
         for i in range(path.shape[0]):
             snaps[k, i, 0] = path[i, 0]
             snaps[k, i, 1] = path[i, 1]
-        recs[k, 0] = out[2]
-        recs[k, 1] = out[0]
-        recs[k, 2] = out[1]
+        recs[k, 0] = t[2]
+        recs[k, 1] = t[0]
+        recs[k, 2] = t[1]
         recs[k, 3] = step
         recs[k, 4] = moved
-        win[nt[0] % W] = out[6]
-        nt[0] += 1
-        converged = False
-        if moved == 0:
-            if ctl[C_FIXED] == 0.0 and ctl[C_ADAPTIVE] != 0.0 and step >= ctl[C_MIN_STEP]:
-                ctl[C_HALVINGS] += 1.0
-            else:
-                converged = True
-        if not converged and ctl[C_TOLERANCE] > 0.0 and nt[0] > STALL_WINDOW:
-            last = win[(nt[0] - 1) % W]
-            converged = win[(nt[0] - 1 - STALL_WINDOW) % W] - last < ctl[C_TOLERANCE] * abs(last)
-        if converged:
+        if _stopped(st, t[2], moved, step):
             return k + 1, True
     return snaps.shape[0], False
 
 
-@_jit()
-def astar(
-    free: Any,
-    nx: int,
-    ny: int,
-    cell: float,
-    xs: Array,
-    ys: Array,
-    src: Any,
-    d0: Array,
-    is_target: Any,
-    goal: Array,
-    prev: Any,
-) -> int:
-    """The roadmap's search (:mod:`fds_core.roadmap`), compiled with the kernel.
+class Grid(NamedTuple):
+    """The roadmap's grid (:mod:`fds_core.roadmap`): ``nx × ny`` cells of side ``cell``, flat index ``i·ny + j``."""
 
-    A* over the 8-connected free cells (flat index ``i·ny + j``) from ``src`` (costs ``d0``) to the first
-    target cell popped; ``prev`` gets each reached cell's predecessor (-1 at a source).  The target's index,
-    or -1.  A binary heap in arrays, so that numba compiles it (plain Python runs it the same)."""
+    free: Array  # bool (nx·ny,): the cells a path may use
+    nx: int
+    ny: int
+    cell: float
+    xs: Array  # (nx,): the cells' centres' x
+    ys: Array  # (ny,): and y
+
+
+@_jit()
+def astar(grid: Grid, src: Any, d0: Array, is_target: Any, goal: Array, prev: Any) -> int:
+    """The roadmap's search, compiled with the kernel.
+
+    A* over the 8-connected free cells of ``grid`` from ``src`` (costs ``d0``) to the first target cell
+    popped; ``prev`` gets each reached cell's predecessor (-1 at a source).  The target's index, or -1.  A
+    binary heap in arrays, so that numba compiles it (plain Python runs it the same)."""
+    free, nx, ny, cell, xs, ys = grid
     size = nx * ny
     dist = np.full(size, np.inf)
     done = np.zeros(size, dtype=np.bool_)
@@ -1260,20 +1061,50 @@ def obstacle_bounds(field: EnergyField) -> Array:
 
 @dataclass
 class KernelField:
-    """An :class:`EnergyField` as the kernel's arrays."""
+    """An :class:`EnergyField` as the kernel's arrays and settings."""
 
-    circ: Array  # (C, 3): centre x, y, radius
-    reach: Array  # (M, 5): a circle's cutoff radius squared; each obstacle's support box x0, y0, x1, y1
-    pn: Array  # (P, K, 2)
-    pb: Array  # (P, K)
-    pk: np.ndarray  # (P,) int64
-    par: Array  # (N_PAR + 1,)
+    ob: Obstacles
+    par: Params
 
-    def refresh(self, path: Array, dirty: Any, cache: Array, gnode: Array) -> None:
+    @property
+    def has_obstacles(self) -> bool:
+        return len(self.ob.reach) > 0
+
+    def caches(self, n: int) -> Caches:
+        """Empty caches for a path of ``n`` nodes, every value stale."""
+        return Caches(np.zeros(n), np.zeros(n), np.full(n, 3, dtype=np.int8), np.zeros(4))
+
+    def work(self, n: int) -> Work:
+        """Scratch memory for :func:`_refresh` on a path of ``n`` nodes."""
+        m = self.par.samples if self.par.mode == 0 else 1
+        size = n * m
+        pts = Points(*(np.empty(size) for _ in range(5)))
+        return Work(pts, np.empty(n, dtype=np.int64), (np.arange(m) + 0.5) / m)
+
+    def refresh(self, path: Array, ca: Caches) -> None:
         """:func:`_refresh` on this field's arrays, with scratch memory of its own."""
-        n = len(path)
-        rw, iw = np.empty(_refresh_size(n, self.par)), np.empty(n, dtype=np.int64)
-        _refresh(path, dirty, self.circ, self.reach, self.pn, self.pb, self.pk, self.par, cache, gnode, rw, iw)
+        _refresh(path, self.ob, self.par, ca, self.work(len(path)))
+
+    def scratch(self, n: int) -> Scratch:
+        """A sweep's scratch memory for a path of ``n`` nodes."""
+        ob, par = self.ob, self.par
+        CH = min(CHUNK, n)
+        line = par.mode == 0
+        m = par.samples if line else 1
+        size = 4 * CH * (2 * m if line else 1)  # the points of at most four candidates per node
+        return Scratch(
+            pts=Points(*(np.empty(size) for _ in range(5))),
+            ts=(np.arange(m) + 0.5) / m,
+            qx=np.empty((CH, 5)),
+            qy=np.empty((CH, 5)),
+            e=np.empty((CH, 5)),
+            coll=np.empty((CH, 10)),
+            slots=np.empty((4 * CH, 2), dtype=np.int64),
+            keep=np.ones((CH, len(ob.reach)), dtype=np.bool_),
+            estate=np.full((CH, len(ob.pk), ob.pn.shape[1]), 2, dtype=np.int8),  # every edge computed
+            active=np.empty(n, dtype=np.int64),
+            work=self.work(n),
+        )
 
     @classmethod
     def of(cls, field: EnergyField) -> KernelField:
@@ -1299,30 +1130,31 @@ class KernelField:
             if s.interior_slope > 0:
                 reach = np.maximum(reach, r + field.T)  # the ramp is exactly zero farther than T outside
         cut_r2 = np.where(np.isfinite(reach), reach * reach, np.inf)
-        par = np.zeros(N_PAR + 1)
-        par[P_T] = field.T
-        par[P_TAU] = field.tau
-        par[P_UNIT] = field.unit
-        par[P_FORM] = FORMS[s.circle_form]
-        par[P_SLOPE] = s.interior_slope
-        par[P_WEIGHT] = s.collision_weight
-        par[P_MODE] = MODES[s.collision_energy]
-        par[P_SAMPLES] = field.samples
-        par[P_ENDS] = 1.0 if s.endpoints_in_G else 0.0
-        par[P_CUT] = cut
-        par[P_PATHFORM] = PATH_FORMS[s.path_energy]
-        par[P_FLOOR] = field.floor
-        par[P_SCALE] = field.scale
-        par[P_SEGSUM] = 1.0 if s.collision_energy == "segments" else 0.0
-        par[N_PAR] = field.diagonal**2
-        kf = cls(
+        par = Params(
+            T=float(field.T),
+            tau=float(field.tau),
+            unit=float(field.unit),
+            form=FORMS[s.circle_form],
+            slope=float(s.interior_slope),
+            weight=float(s.collision_weight),
+            mode=MODES[s.collision_energy],
+            samples=int(field.samples),
+            ends=bool(s.endpoints_in_G),
+            cut=float(cut),
+            path_form=PATH_FORMS[s.path_energy],
+            floor=float(field.floor),
+            scale=float(field.scale),
+            segsum=s.collision_energy == "segments",
+            diag2=float(field.diagonal**2),
+        )
+        ob = Obstacles(
             circ=circ,
             reach=_reach_table(field, cut_r2),
             pn=np.ascontiguousarray(sh.normals),
             pb=np.ascontiguousarray(sh.offsets),
             pk=np.ascontiguousarray(sh.edge_counts, dtype=np.int64),
-            par=par,
         )
+        kf = cls(ob, par)
         field._kernel_field = kf  # type: ignore[attr-defined]
         return kf
 
@@ -1363,15 +1195,15 @@ def _reach_table(field: EnergyField, cut_r2: Array) -> Array:
 def keep_masks(field: EnergyField, x0: Array, y0: Array, x1: Array, y1: Array) -> tuple[np.ndarray, Array]:
     """The cutoff in numpy, box by box, as the kernel applies it: which obstacles each box keeps (g, M; scenario
     order) and each polygon edge's state there (g, P, K: 2 computed, 0/1 saturated)."""
-    kf = KernelField.of(field)
+    ob = KernelField.of(field).ob
     sh = field.shapes
-    cut = kf.par[P_CUT]
+    cut = KernelField.of(field).par.cut
     slope = field.settings.interior_slope
     x0, y0, x1, y1 = (np.asarray(v, dtype=np.float64)[:, None] for v in (x0, y0, x1, y1))
-    cx, cy = kf.circ[:, 0][None], kf.circ[:, 1][None]
+    cx, cy = ob.circ[:, 0][None], ob.circ[:, 1][None]
     ddx = np.maximum(np.maximum(x0 - cx, cx - x1), 0.0)
     ddy = np.maximum(np.maximum(y0 - cy, cy - y1), 0.0)
-    keep_c = ddx * ddx + ddy * ddy < kf.reach[: len(kf.circ), 0][None]
+    keep_c = ddx * ddx + ddy * ddy < ob.reach[: len(ob.circ), 0][None]
     nx, ny = sh.normals[..., 0][None], sh.normals[..., 1][None]  # (1, P, K)
     cxm, cym = (0.5 * (x0 + x1))[..., None], (0.5 * (y0 + y1))[..., None]
     hw, hh = (0.5 * (x1 - x0))[..., None], (0.5 * (y1 - y0))[..., None]
@@ -1397,128 +1229,48 @@ class State:
     """One stage of a descent in the kernel: the field's arrays, exact caches and the step rule's state."""
 
     def __init__(
-        self,
-        search: EnergyField,
-        field: EnergyField,
-        path: Array,
-        bounds: Array,
-        tol: float,
-        min_step: float,
-        max_step: float = np.inf,
+        self, field: EnergyField, path: Array, bounds: Array, tol: float, min_step: float, max_step: float = np.inf
     ) -> None:
         s = field.settings
-        self.search = search
-        self.field = field
-        self.ks = KernelField.of(search)
-        self.kt = KernelField.of(field)
+        self.kf = kf = KernelField.of(field)
         n = len(path)
-        self.order, self.gstart = order_of(n, s.order)
-        self.bounds = np.ascontiguousarray(bounds, dtype=np.float64)
-        self.tol = float(tol)
-        self.cache = np.zeros(n)
-        self.gnode = np.zeros(n)
-        self.dirty = np.full(n, 3, dtype=np.int8)
-        self.quiet = np.zeros(n, dtype=np.bool_)
-        self.qstep = np.zeros(n)
-        self.out = np.zeros(8)
-        self.ctl = np.array(
-            [
-                1.0 if s.step_mode == "fixed" else 0.0,
-                search.step,
-                search.l0,
-                min_step,
-                1.0 if s.adaptive_step else 0.0,
-                s.tolerance,
-                0.0,
-                s.min_G,
-                max_step,
-            ]
+        order, gstart = order_of(n, s.order)
+        rule = StepRule(
+            fixed=s.step_mode == "fixed",
+            step=float(field.step),
+            l0=float(field.l0),
+            min_step=float(min_step),
+            adaptive=bool(s.adaptive_step),
+            tolerance=float(s.tolerance),
+            min_G=float(s.min_G),
+            max_step=float(max_step),
         )
-        self.win = np.zeros(STALL_WINDOW + 1)
-        self.nt = np.zeros(1, dtype=np.int64)
-        self.cache_t = np.zeros(n)
-        self.gnode_t = np.zeros(n)
-        self.dirty_t = np.full(n, 2, dtype=np.int8)  # the record's field needs no max(G)
-        if search is not field:
-            self.kt.refresh(path, self.dirty_t, self.cache_t, self.gnode_t)
-        k = self.ks
-        k.refresh(path, self.dirty, self.cache, self.gnode)
-        _totals(path, self.cache, self.gnode, k.par, search.shapes.count > 0, self.out[4:8])
-        self.win[0] = self.out[6]
-        self.nt[0] = 1
+        self.stage = Stage(
+            order=order,
+            gstart=gstart,
+            bounds=np.ascontiguousarray(bounds, dtype=np.float64),
+            tol=float(tol),
+            quiet=np.zeros(n, dtype=np.bool_),
+            qstep=np.zeros(n),
+            rule=rule,
+            win=np.zeros(STALL_WINDOW + 1),
+            seen=np.ones(1, dtype=np.int64),
+            halvings=np.zeros(1),
+        )
+        self.caches = kf.caches(n)
+        self.scratch = kf.scratch(n)
+        kf.refresh(path, self.caches)
+        _totals(path, self.caches, kf.par, kf.has_obstacles)
+        self.stage.win[0] = self.caches.totals[2]
 
     def run(self, path: Array, iterations: int) -> tuple[Array, Array, bool]:
         """Up to ``iterations`` iterations in place: the path after each, their records, whether it converged."""
         n = len(path)
         snaps = np.empty((iterations, n, 2))
         recs = np.empty((iterations, 5))
-        ks = self.ks
-        count, converged = _run(
-            path,
-            self.order,
-            self.gstart,
-            self.bounds,
-            self.tol,
-            ks.circ,
-            ks.reach,
-            ks.pn,
-            ks.pb,
-            ks.pk,
-            ks.par,
-            self.kt.par,
-            self.search is self.field,
-            self.cache_t,
-            self.gnode_t,
-            self.dirty_t,
-            self.cache,
-            self.gnode,
-            self.dirty,
-            self.quiet,
-            self.qstep,
-            self.out,
-            self.ctl,
-            self.win,
-            self.nt,
-            snaps,
-            recs,
-        )
+        kf = self.kf
+        count, converged = _run(path, self.stage, kf.ob, kf.par, self.caches, self.scratch, snaps, recs)
         return snaps[:count], recs[:count], bool(converged)
-
-
-@_jit()
-def _records(
-    paths: Array,
-    prev: Array,
-    circ: Array,
-    reach: Array,
-    pn: Array,
-    pb: Array,
-    pk: Any,
-    par: Array,
-    cache: Array,
-    gnode: Array,
-    out: Array,
-) -> None:
-    """Exact energies of each of ``paths`` in turn, each refreshing only what moved since the one before
-    (``prev``, the caches ``cache``/``gnode``: a :class:`Recorder`'s); ``prev`` ends as the last path."""
-    n = prev.shape[0]
-    dirty = np.zeros(n, dtype=np.int8)
-    rw = np.empty(_refresh_size(n, par))
-    iw = np.empty(n, np.int64)
-    line = int(par[P_MODE]) == 0
-    has = circ.shape[0] + pk.shape[0] > 0
-    for k in range(paths.shape[0]):
-        for i in range(n):
-            dirty[i] = 0
-        for i in range(n):
-            if paths[k, i, 0] != prev[i, 0] or paths[k, i, 1] != prev[i, 1]:
-                dirty[i] |= 3  # its g, and its density (mean, sum) or the segment it starts (line)
-                if line and i > 0:
-                    dirty[i - 1] |= 2
-                prev[i, 0] = paths[k, i, 0]
-                prev[i, 1] = paths[k, i, 1]
-        _refresh(prev, dirty, circ, reach, pn, pb, pk, par, cache, gnode, rw, iw)
-        _totals(prev, cache, gnode, par, has, out[k])
 
 
 class Recorder:
@@ -1529,45 +1281,35 @@ class Recorder:
         self.kf = KernelField.of(field)
         n = len(path)
         self.prev = np.ascontiguousarray(path, dtype=np.float64).copy()
-        self.cache = np.zeros(n)
-        self.gnode = np.zeros(n)
-        self.kf.refresh(self.prev, np.full(n, 3, dtype=np.int8), self.cache, self.gnode)
+        self.caches = self.kf.caches(n)
+        self.work = self.kf.work(n)
+        _refresh(self.prev, self.kf.ob, self.kf.par, self.caches, self.work)
 
     def many(self, paths: Array) -> Array:
         """(path, collision, total, max(G)) of each of ``paths`` (k, n, 2), in order: (k, 4)."""
-        k = self.kf
+        kf = self.kf
         out = np.empty((len(paths), 4))
-        _records(
-            np.ascontiguousarray(paths, dtype=np.float64),
-            self.prev,
-            k.circ,
-            k.reach,
-            k.pn,
-            k.pb,
-            k.pk,
-            k.par,
-            self.cache,
-            self.gnode,
-            out,
-        )
+        _records(np.ascontiguousarray(paths, dtype=np.float64), self.prev, kf.ob, kf.par, self.caches, self.work, out)
         return out
 
 
 def energies(field: EnergyField, path: Array) -> tuple[float, float, float, float]:
     """(path, collision, total, max(G)) of ``path``, exact, by the kernel."""
-    k = KernelField.of(field)
-    out = np.empty(4)
-    _energies(np.ascontiguousarray(path, dtype=np.float64), k.circ, k.reach, k.pn, k.pb, k.pk, k.par, out)
-    return float(out[0]), float(out[1]), float(out[2]), float(out[3])
+    kf = KernelField.of(field)
+    n = len(path)
+    ca = kf.caches(n)
+    _energies(np.ascontiguousarray(path, dtype=np.float64), kf.ob, kf.par, ca, kf.work(n))
+    L, C, E, G = ca.totals.tolist()
+    return L, C, E, G
 
 
 _compile_seconds: float | None = None
 
 
 def warm_up() -> float:
-    """Compile (or load from the cache) every kernel; the seconds it took, once per process."""
+    """Compile (or load from the cache) every kernel; the seconds it took, once per process (0 without numba)."""
     global _compile_seconds
-    if _compile_seconds is not None or not ENABLED:
+    if _compile_seconds is not None or not HAVE_NUMBA:
         return _compile_seconds or 0.0
     from .scenario import Scenario
 
@@ -1590,14 +1332,13 @@ def warm_up() -> float:
     for mode in ("line", "mean"):
         f = EnergyField(sc, sc.planner.model_copy(update={"collision_energy": mode}))
         path = np.linspace([0.0, 0.0], [10.0, 10.0], 6)
-        State(f, f.with_temperature(0.5), path, bounds, 1e-12, 1e-4).run(path, 2)
+        State(f, path, bounds, 1e-12, 1e-4).run(path, 2)
         energies(f, path)
         Recorder(f, path).many(path[None] + 0.01)
-    free = np.ones(9, dtype=np.bool_)
-    goal = np.array([2.0, 2.0])
+    xs = np.array([0.5, 1.5, 2.5])
     target = np.zeros(9, dtype=np.bool_)
     target[8] = True
-    xs = np.array([0.5, 1.5, 2.5])
-    astar(free, 3, 3, 1.0, xs, xs, np.array([0], dtype=np.int64), np.zeros(1), target, goal, np.full(9, -2))
+    grid = Grid(np.ones(9, dtype=np.bool_), 3, 3, 1.0, xs, xs)
+    astar(grid, np.array([0], dtype=np.int64), np.zeros(1), target, np.array([2.0, 2.0]), np.full(9, -2))
     _compile_seconds = time.perf_counter() - t0
     return _compile_seconds

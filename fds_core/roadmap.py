@@ -113,9 +113,8 @@ class _Grid:
         for c in targets:
             is_target[c[0] * self.ny + c[1]] = True
         prev = np.full(self.nx * self.ny, -2, dtype=np.int64)
-        found = kernel.astar(
-            free.ravel(), self.nx, self.ny, self.cell, self.xs, self.ys, src, d0, is_target, goal, prev
-        )
+        grid = kernel.Grid(free.ravel(), self.nx, self.ny, self.cell, self.xs, self.ys)
+        found = kernel.astar(grid, src, d0, is_target, goal, prev)
         if found < 0:
             return None
         chain: list[Array] = [goal]

@@ -429,7 +429,7 @@ class _Descent:
         s = self.field.settings
         bounds = np.concatenate([self.lo, self.hi])
         batch = FIRST_BATCH
-        ks = kernel.State(search, search, path, bounds, self.tol, self.min_step, self.max_step(path))
+        ks = kernel.State(search, path, bounds, self.tol, self.min_step, self.max_step(path))
         recorder: kernel.Recorder | None = None
         while True:
             budget = s.max_iterations - self.iteration
