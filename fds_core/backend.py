@@ -5,18 +5,20 @@ The kernel plans 25–140× faster, but a process pays to get it: importing numb
 compiled functions from numba's cache (~0.3–0.5 s; ~12 s to compile them the first time).  A one-off
 ``fds plan paper-static`` plans in ~40 ms with numpy, so for it the kernel costs ten times what it saves.
 
-So :mod:`fds_core.kernel` does not import numba when ``fds_core`` is imported.  Its ``ENABLED`` flag starts
-as a placeholder that loads the kernel the first time a planner asks (``if kernel.ENABLED:``); a process
-that plans many times (the visualiser, ``fds bench``, a library user's loop) gets the kernel as before, and
-one that never plans (``fds presets``, ``fds schema``) never imports numba.  The ``fds plan`` command asks
-:func:`prepare` first, which chooses by the size of the problem (see :func:`choose`).
+So :mod:`fds_core.kernel` does not import numba when ``fds_core`` is imported.  The engine is passed: each
+:class:`~fds_core.energy.EnergyField` has one (``engine=``, ``"numba"`` or ``"numpy"``), and so does
+:func:`fds_core.search.plan`.  A field given none takes the process's default, :func:`default`, chosen once,
+the first time a planner asks: the kernel when numba is installed (this loads it), else numpy.  A process
+that plans many times (the visualiser, ``fds bench``, a library user's loop) gets the kernel, and one that
+never plans (``fds presets``, ``fds schema``) never imports numba.  The ``fds plan`` command chooses by the
+size of the problem instead (:func:`plan_once`, :func:`choose`).
 
 ``FDS_KERNEL`` (environment): ``numpy`` never loads the kernel; ``numba`` loads it with ``fds_core``;
 unset or ``auto``, as above.
 
 Loading runs ``kernel.py`` again in its own module, with numba imported (as ``importlib.reload`` would),
-under a lock; ``ENABLED`` stays a placeholder until the whole module is there, so a planner thread that
-asks meanwhile waits for it and gets the kernel, never a mixture.
+under a lock; the default stays undecided until the whole module is there, so a planner thread that asks
+meanwhile waits for it and gets the kernel, never a mixture.
 """
 
 from __future__ import annotations
@@ -28,10 +30,13 @@ import threading
 import time
 from dataclasses import dataclass
 from types import ModuleType
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
     from .scenario import Scenario
+
+#: Who evaluates the energy and runs the search: numba's compiled kernel or numpy (the same decisions).
+Engine = Literal["numba", "numpy"]
 
 _T_IMPORT = time.perf_counter()
 _KERNEL = "fds_core.kernel"
@@ -68,6 +73,7 @@ class _Lock:
     lock = threading.RLock()
     loading = False  # True while kernel.py runs again, with numba, inside load()
     load_seconds: float | None = None  # what load() took, once it has run
+    kernel: bool | None = None  # the process's default engine once chosen: True the kernel, False numpy
 
 
 def numba_wanted() -> bool:
@@ -111,27 +117,6 @@ def writable_cache() -> str | None:
     return src
 
 
-class _Deferred:
-    """``kernel.ENABLED`` until the kernel has been loaded or declined: its truth loads it."""
-
-    def __bool__(self) -> bool:
-        return load() is not None
-
-    def __repr__(self) -> str:
-        return "<kernel not loaded yet: loads when a planner asks>"
-
-
-def enabled_flag(have_numba: bool) -> bool:
-    """For kernel.py's ``ENABLED`` line: the compiled kernel is on, off, or loads when first asked."""
-    if have_numba:
-        if _Lock.loading:  # load() sets True once the whole module is there
-            return cast(bool, _Deferred())
-        return policy() != "numpy"
-    if policy() == "auto" and not _Lock.loading and installed():
-        return cast(bool, _Deferred())
-    return False
-
-
 def _kernel() -> ModuleType:
     mod = sys.modules.get(_KERNEL)
     if mod is None:
@@ -142,18 +127,36 @@ def _kernel() -> ModuleType:
 
 
 def loaded() -> bool:
-    """Whether this process plans with the compiled kernel now (without loading it)."""
-    mod = sys.modules.get(_KERNEL)
-    return mod is not None and mod.__dict__.get("ENABLED") is True
+    """Whether this process's default engine is the compiled kernel, loaded (without loading it)."""
+    return _Lock.kernel is True
 
 
-def name() -> str:
-    """``numba`` or ``numpy``: the engine this process plans with, or will once a planner asks."""
-    mod = sys.modules.get(_KERNEL)
-    flag = mod.__dict__.get("ENABLED") if mod is not None else None
-    if isinstance(flag, _Deferred) or flag is None:
+def name() -> Engine:
+    """The process's default engine, or the one it will get once a planner asks."""
+    if _Lock.kernel is None:
         return "numba" if policy() != "numpy" and installed() else "numpy"
-    return "numba" if flag else "numpy"
+    return "numba" if _Lock.kernel else "numpy"
+
+
+def default() -> Engine:
+    """The engine a planner uses when it is given none: chosen once per process, here, the first time it is
+    asked (loading the kernel when that is the choice; see :func:`load`)."""
+    return "numba" if load() is not None else "numpy"
+
+
+def resolve(engine: Engine | None) -> Engine:
+    """``engine``, or the process's :func:`default` for ``None``; ``"numba"`` loads the kernel if need be."""
+    if engine is None:
+        return default()
+    if engine == "numba":
+        with _Lock.lock:
+            if _Lock.kernel is False and _kernel().__dict__.get("HAVE_NUMBA"):
+                return engine  # loaded, though this process's default is numpy
+            if load() is None:
+                raise RuntimeError("the numba engine is not available here (numba missing or FDS_KERNEL=numpy)")
+    elif engine != "numpy":
+        raise ValueError(f"unknown engine {engine!r}: numba or numpy")
+    return engine
 
 
 def load() -> float | None:
@@ -162,47 +165,44 @@ def load() -> float | None:
     ``None`` when this process plans with numpy: numba missing, ``FDS_KERNEL=numpy``, or numpy chosen
     before (:func:`use_numpy`).  Once per process; thread-safe (a second caller waits for the first).
     """
-    mod = _kernel()
     with _Lock.lock:
-        flag = mod.__dict__.get("ENABLED")
-        if flag is True:
-            if _Lock.load_seconds is None:
-                t0 = time.perf_counter()
-                mod.warm_up()
-                _Lock.load_seconds = time.perf_counter() - t0
+        if _Lock.kernel is False or _Lock.loading:
+            return None
+        mod = _kernel()
+        if _Lock.kernel is True:
             return _Lock.load_seconds
-        if not isinstance(flag, _Deferred) or _Lock.loading:
+        if policy() == "numpy" or not installed():
+            _Lock.kernel = False
             return None
         t0 = time.perf_counter()
-        _Lock.loading = True
-        try:
-            # kernel.py again, in its own module (as importlib.reload does), now with numba: every function
-            # then sees the same globals.  Meanwhile ENABLED is a placeholder again: a planner thread that
-            # asks waits here for the lock, then gets the kernel.
-            spec = mod.__spec__
-            assert spec is not None and spec.loader is not None
-            spec.loader.exec_module(mod)
-        except BaseException:
-            mod.__dict__["ENABLED"] = False  # what is defined still plans (numpy); say why all the same
-            raise
-        finally:
-            _Lock.loading = False
-        if not mod.__dict__.get("HAVE_NUMBA"):  # numba is there but would not import: numpy
-            mod.__dict__["ENABLED"] = False
-            return None
-        mod.__dict__["ENABLED"] = True
+        if not mod.__dict__.get("HAVE_NUMBA"):
+            _Lock.loading = True
+            try:
+                # kernel.py again, in its own module (as importlib.reload does), now with numba: every
+                # function then sees the same globals.  A planner thread that asks meanwhile waits here for
+                # the lock, then gets the kernel.
+                spec = mod.__spec__
+                assert spec is not None and spec.loader is not None
+                spec.loader.exec_module(mod)
+            except BaseException:
+                _Lock.kernel = False  # what is defined still plans (numpy); say why all the same
+                raise
+            finally:
+                _Lock.loading = False
+            if not mod.__dict__.get("HAVE_NUMBA"):  # numba is there but would not import: numpy
+                _Lock.kernel = False
+                return None
         mod.warm_up()  # load every function from numba's cache (or compile them) now, not in a plan
+        _Lock.kernel = True
         _Lock.load_seconds = time.perf_counter() - t0
         return _Lock.load_seconds
 
 
 def use_numpy() -> None:
-    """Plan with numpy in this process from now on (the kernel is not loaded)."""
-    mod = _kernel()
+    """Make numpy this process's default engine, unless one was chosen already (the kernel is not loaded)."""
     with _Lock.lock:
-        if not isinstance(mod.__dict__.get("ENABLED"), _Deferred):
-            return
-        mod.__dict__["ENABLED"] = False
+        if _Lock.kernel is None:
+            _Lock.kernel = False
 
 
 def cache_present() -> bool:
@@ -296,16 +296,12 @@ def process_ms() -> float:
 
 
 def plan_once(scenario: Scenario, run: Any) -> tuple[Any, str, float]:
-    """Plan ``scenario`` once with the engine :func:`choose` picks: ``run(scenario, cancel, on_iteration)``
-    returns the result.  Returns the result, its backend and ``load_ms`` (from the process's start to
-    the start of the plan returned: start-up, kernel loading, and a numpy start abandoned for the kernel).
+    """Plan ``scenario`` once with the engine :func:`choose` picks: ``run(scenario, cancel, on_iteration,
+    engine)`` returns the result.  Returns the result, its engine and ``load_ms`` (from the process's start
+    to the start of the plan returned: start-up, kernel loading, and a numpy start abandoned for the kernel).
     """
     choice = choose(scenario)
     if choice.backend == "numpy" and choice.budget is not None:
-        mod = _kernel()
-        with _Lock.lock:
-            deferred = mod.__dict__.get("ENABLED")
-            mod.__dict__["ENABLED"] = False  # numpy for this attempt; the kernel stays unloaded
         count = [0]
 
         def seen(_st: Any) -> None:
@@ -313,18 +309,15 @@ def plan_once(scenario: Scenario, run: Any) -> tuple[Any, str, float]:
 
         budget = choice.budget
         load_ms = process_ms()
-        result = run(scenario, lambda: count[0] >= budget, seen)
+        result = run(scenario, lambda: count[0] >= budget, seen, "numpy")  # the default stays undecided
         if result.stop_reason != "cancelled":
             return result, "numpy", load_ms
-        with _Lock.lock:  # a bigger plan than it looked: the kernel pays now
-            mod.__dict__["ENABLED"] = deferred
+        # a bigger plan than it looked: the kernel pays now
     elif choice.backend == "numpy":
         use_numpy()
-    if choice.backend == "numba" or choice.budget is not None:
-        load()
-    backend = name() if loaded() else "numpy"
+    engine = default()
     load_ms = process_ms()
-    return run(scenario, None, None), backend, load_ms
+    return run(scenario, None, None, engine), engine, load_ms
 
 
 def startup(runs: int = 7, say: Any = None) -> dict[str, Any]:

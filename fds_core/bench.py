@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from . import kernel
+from . import backend, kernel
 from .energy import EnergyField
 from .geometry import Array
 from .gradient import gradient_plan
@@ -354,7 +354,7 @@ def run(
         if bar is not None:
             bar.step(msg)
 
-    _say(say, "compiling the kernel" if kernel.ENABLED else "numpy planner (numba not installed)")
+    _say(say, "compiling the kernel" if backend.name() == "numba" else "numpy planner (numba not installed)")
     compile_s = kernel.warm_up()
     step("kernel ready")
     runs: list[Run] = []
@@ -388,7 +388,7 @@ def run(
         "machine": {
             "python": sys.version.split()[0],
             "numpy": np.__version__,
-            "kernel": "numba " + kernel.numba.__version__ if kernel.ENABLED else "numpy",
+            "kernel": "numba " + kernel.numba.__version__ if backend.loaded() else "numpy",
             "time": time.strftime("%Y-%m-%d %H:%M:%S"),
         },
         "kernel_compile_s": compile_s,
@@ -838,7 +838,7 @@ def success(
     cases += [(f"M={len(g.scenario.obstacles)}", g.scenario) for g in by_m]
     bar = Bar(len(cases) + 1) if progress is not None else None
     if bar is not None:
-        bar.show("compiling the kernel" if kernel.ENABLED else "numpy planner (numba not installed)")
+        bar.show("compiling the kernel" if backend.name() == "numba" else "numpy planner (numba not installed)")
     compile_s = kernel.warm_up()
     if bar is not None:
         bar.step("kernel ready")
@@ -873,7 +873,7 @@ def _machine() -> dict[str, Any]:
     return {
         "python": sys.version.split()[0],
         "numpy": np.__version__,
-        "kernel": "numba " + kernel.numba.__version__ if kernel.ENABLED else "numpy",
+        "kernel": "numba " + kernel.numba.__version__ if backend.loaded() else "numpy",
         "cpu": platform.processor() or platform.machine(),
         "cores": os.cpu_count(),
         "time": time.strftime("%Y-%m-%d %H:%M:%S"),
@@ -990,7 +990,7 @@ def peers_bench(
     ompl = list(peers.OMPL_PLANNERS)
     bar = Bar(repeats * len(cases) + 1) if progress is not None else None
     if bar is not None:
-        bar.show("compiling the kernel" if kernel.ENABLED else "numpy planner (numba not installed)")
+        bar.show("compiling the kernel" if backend.name() == "numba" else "numpy planner (numba not installed)")
     compile_s = kernel.warm_up()
     if bar is not None:
         bar.step("kernel ready")

@@ -82,12 +82,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
     if args.budget is not None or args.seed is not None:
         raise UsageError(f"--budget and --seed apply to OMPL's planners, not to --planner {args.planner}")
 
-    def run(s: Scenario, cancel: Callable[[], bool] | None, seen: Callable[[Any], None] | None) -> Any:
+    def run(s: Scenario, cancel: Callable[[], bool] | None, seen: Callable[[Any], None] | None, engine: Any) -> Any:
         if args.planner == "gradient":
             from .gradient import gradient_plan
 
-            return gradient_plan(s)
-        return reference_plan(s) if args.planner == "reference" else plan(s, cancel=cancel, on_iteration=seen)
+            return gradient_plan(s, engine=engine)
+        if args.planner == "reference":
+            return reference_plan(s)
+        return plan(s, cancel=cancel, on_iteration=seen, engine=engine)
 
     # numpy or the compiled kernel, whichever costs this one run less (fds_core.backend); elapsed_ms is
     # the plan alone, load_ms everything before it (start-up, kernel loading)

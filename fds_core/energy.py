@@ -76,6 +76,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from . import backend
+from .backend import Engine
 from .geometry import Array, Shapes, compile_shapes, edge_values, min_width
 from .scenario import Bounds, PlannerSettings, Scenario
 
@@ -112,10 +114,17 @@ class EnergyField:
     """The energy of one scenario's obstacles under one set of planner settings.
 
     Compiled once (obstacle arrays, temperature, weights); evaluating it is a
-    pure function of the points or the path.
+    pure function of the points or the path.  ``engine`` says who evaluates and
+    searches it for a planner: ``"numba"`` (the compiled kernel, the same values
+    to rounding) or ``"numpy"``; ``None``: the process's default, chosen at first
+    use (:func:`fds_core.backend.default`).
     """
 
-    def __init__(self, scenario: Scenario, settings: PlannerSettings | None = None) -> None:
+    def __init__(
+        self, scenario: Scenario, settings: PlannerSettings | None = None, engine: Engine | None = None
+    ) -> None:
+        self._engine = engine
+        self._engine_ready = False
         self.scenario = scenario
         self.settings = settings if settings is not None else scenario.planner
         self.bounds: Bounds = scenario.bounds
@@ -132,6 +141,15 @@ class EnergyField:
         self.floor, self.peak = support_levels(s.support, self.tau)
         self.scale = 1.0 / (self.peak - self.floor)
         self.samples = s.segment_samples if s.segment_samples is not None else self._auto_samples()
+
+    @property
+    def engine(self) -> Engine:
+        """``numba`` or ``numpy``: the engine a planner runs this field on (see the class)."""
+        if not self._engine_ready:
+            self._engine = backend.resolve(self._engine)
+            self._engine_ready = True
+        assert self._engine is not None
+        return self._engine
 
     @property
     def sampled(self) -> bool:
@@ -157,11 +175,6 @@ class EnergyField:
         other.samples = samples if samples is not None else other._auto_samples()
         other.__dict__.pop("_kernel_field", None)
         return other
-
-    def with_temperature(self, T: float) -> EnergyField:
-        """The same field at another temperature (samples per segment kept)."""
-        update = {"T": T, "segment_samples": self.samples}
-        return EnergyField(self.scenario, self.settings.model_copy(update=update))
 
     # -- per point -------------------------------------------------------------
     def _layers(self, points: Array, edge_state: Array | None = None) -> tuple[Array, Array]:

@@ -19,6 +19,7 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
+from .backend import Engine
 from .energy import EnergyField
 from .geometry import Array
 from .scenario import PlannerSettings, Scenario
@@ -90,9 +91,11 @@ def gradient_iterate(
             return
 
 
-def gradient_plan(scenario: Scenario, settings: PlannerSettings | None = None) -> PlanResult:
+def gradient_plan(
+    scenario: Scenario, settings: PlannerSettings | None = None, engine: Engine | None = None
+) -> PlanResult:
     t0 = time.perf_counter()
-    field = EnergyField(scenario, settings)
+    field = EnergyField(scenario, settings, engine)
     return collect(field, gradient_iterate(field), t0, "gradient")
 
 

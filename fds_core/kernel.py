@@ -92,10 +92,6 @@ try:  # numba is optional: the `fast` extra; fds_core.backend says when a proces
 except ImportError:  # pragma: no cover - exercised when numba is absent
     HAVE_NUMBA = False
 
-#: The compiled kernel is on; until fds_core.backend loads it, a placeholder whose truth loads it.
-#: ``FDS_KERNEL=numpy`` forces the numpy fallback even with numba installed.
-ENABLED: bool = _backend.enabled_flag(HAVE_NUMBA)
-
 FORMS = {"boundary": 0, "literal": 1, "squared": 2}
 MODES = {"segments": 0, "line": 0, "mean": 1, "sum": 2}  # 0: sampled along the segments
 PATH_FORMS = {"normalized": 0, "raw": 1, "map": 2}
@@ -929,7 +925,7 @@ def _run(
 class Grid(NamedTuple):
     """The roadmap's grid (:mod:`fds_core.roadmap`): ``nx × ny`` cells of side ``cell``, flat index ``i·ny + j``."""
 
-    free: Array  # bool (nx·ny,): the cells a path may use
+    free: np.ndarray  # bool (nx·ny,): the cells a path may use
     nx: int
     ny: int
     cell: float
@@ -1213,7 +1209,7 @@ def keep_masks(field: EnergyField, x0: Array, y0: Array, x1: Array, y1: Array) -
     es = np.where(flat, np.where(ec < 0.0, 0, 1), 2).astype(np.float64)
     outside = (flat & (ec < 0.0)).any(axis=-1)
     keep_p = ~(flat.all(axis=-1) & (outside | (slope == 0.0)))
-    return sh.to_scenario_order(keep_c.astype(np.float64), keep_p.astype(np.float64)) > 0.5, es
+    return sh.to_scenario_order(keep_c.astype(np.float64), np.asarray(keep_p, dtype=np.float64)) > 0.5, es
 
 
 def order_of(n: int, order: str) -> tuple[np.ndarray, np.ndarray]:
@@ -1307,10 +1303,15 @@ _compile_seconds: float | None = None
 
 
 def warm_up() -> float:
-    """Compile (or load from the cache) every kernel; the seconds it took, once per process (0 without numba)."""
+    """Compile (or load from the cache) every kernel; the seconds it took, once per process.
+
+    In a process that has not loaded numba yet this loads it (:func:`fds_core.backend.load`, which comes
+    back here); 0 where the process plans with numpy."""
     global _compile_seconds
-    if _compile_seconds is not None or not HAVE_NUMBA:
-        return _compile_seconds or 0.0
+    if _compile_seconds is not None:
+        return _compile_seconds
+    if not HAVE_NUMBA:
+        return _backend.load() or 0.0
     from .scenario import Scenario
 
     t0 = time.perf_counter()

@@ -43,9 +43,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernel
+from . import backend, kernel
+from .backend import Engine
 from .energy import EnergyField
 from .geometry import Array, path_clearance, path_length
+from .kernel import STALL_WINDOW
 from .roadmap import resample, seed_path
 from .scenario import PlannerSettings, Scenario
 
@@ -54,7 +56,6 @@ DIRECTIONS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 MIN_STEP_FRACTION = 1e-5
 BUMP_FRACTION = 0.05
 TIE_TOLERANCE = 1e-12
-STALL_WINDOW = 10
 #: The multilevel search's coarsest level has at most about this many nodes.
 COARSEST = 9
 #: Each coarser level has about this many times fewer segments.
@@ -196,14 +197,14 @@ def _clip(field: EnergyField, path: Array) -> Array:
 
 
 def _total(field: EnergyField, path: Array) -> float:
-    """The path's total energy, by the kernel when it is there (the same value, to rounding)."""
-    if kernel.ENABLED:
+    """The path's total energy, by the field's engine (the same value, to rounding)."""
+    if field.engine == "numba":
         return kernel.energies(field, path)[2]
     return field.total(path)
 
 
 def _record(field: EnergyField, path: Array, iteration: int, step: float, moved: int) -> IterationRecord:
-    if kernel.ENABLED:
+    if field.engine == "numba":
         L, C, E, _ = kernel.energies(field, path)
         return IterationRecord(iteration, E, L, C, step, moved)
     e = field.energies(path)
@@ -376,38 +377,38 @@ class _Descent:
         rec = self.last_record = _record(self.field, path, self.iteration, step, moved)
         return PlanState(self.iteration, path, rec)
 
-    def descend(self, search: EnergyField, path: Array, view: _Prolongation | None) -> Generator[PlanState, None, str]:
+    def descend(self, level: EnergyField, path: Array, view: _Prolongation | None) -> Generator[PlanState, None, str]:
         """Move ``path`` in place, yielding after every iteration; return why it stopped.
 
-        ``search`` is the level's field; ``view`` maps the level's path to the full path (``None``: it is
+        ``level`` is the level's field; ``view`` maps the level's path to the full path (``None``: it is
         the full path), whose energies the records hold.
         """
-        if kernel.ENABLED:
-            return (yield from self._descend_kernel(search, path, view))
+        if self.field.engine == "numba":
+            return (yield from self._descend_kernel(level, path, view))
         s = self.field.settings
         groups = _groups(len(path), s.order)
         max_step = self.max_step(path)
         halvings = 0
-        totals = [search.total(path)]
+        totals = [level.total(path)]
         while True:
             if self.cancel is not None and self.cancel():
                 return "cancelled"
             if self.iteration >= s.max_iterations:
                 return "max_iterations"
             self.iteration += 1
-            step = variable_step(search, path, halvings) if s.step_mode == "variable" else search.step
+            step = variable_step(level, path, halvings) if s.step_mode == "variable" else level.step
             step = min(step, max_step)
             moved = 0
             if step > 0:
                 for idx in groups:
-                    moved += _move_group(search, path, idx, step, self.lo, self.hi, self.tol)
+                    moved += _move_group(level, path, idx, step, self.lo, self.hi, self.tol)
             if view is None:
                 rec = self.last_record = _record(self.field, path, self.iteration, step, moved)
                 yield PlanState(self.iteration, path.copy(), rec)
                 totals.append(rec.total)
             else:
                 yield self._fine_record(view, path, step, moved)
-                totals.append(search.total(path))
+                totals.append(level.total(path))
             if moved == 0:
                 if s.step_mode == "variable" and s.adaptive_step and step >= self.min_step:
                     halvings += 1
@@ -418,7 +419,7 @@ class _Descent:
                     return "converged"
 
     def _descend_kernel(
-        self, search: EnergyField, path: Array, view: _Prolongation | None
+        self, level: EnergyField, path: Array, view: _Prolongation | None
     ) -> Generator[PlanState, None, str]:
         """:meth:`descend` by the compiled kernel: the same iterations, computed a batch at a time.
 
@@ -429,7 +430,7 @@ class _Descent:
         s = self.field.settings
         bounds = np.concatenate([self.lo, self.hi])
         batch = FIRST_BATCH
-        ks = kernel.State(search, path, bounds, self.tol, self.min_step, self.max_step(path))
+        ks = kernel.State(level, path, bounds, self.tol, self.min_step, self.max_step(path))
         recorder: kernel.Recorder | None = None
         while True:
             budget = s.max_iterations - self.iteration
@@ -542,11 +543,14 @@ def plan(
     path: Array | None = None,
     cancel: Callable[[], bool] | None = None,
     on_iteration: Callable[[PlanState], None] | None = None,
+    engine: Engine | None = None,
 ) -> PlanResult:
-    """Plan a path for ``scenario`` with the default FDS planner; ``elapsed_ms`` counts planning only."""
-    bool(kernel.ENABLED)  # a first plan loads the kernel here (fds_core.backend), before the clock starts
+    """Plan a path for ``scenario`` with the default FDS planner; ``elapsed_ms`` counts planning only.
+
+    ``engine``: ``"numba"`` or ``"numpy"`` (the same decisions); ``None``, the process's default."""
+    engine = backend.resolve(engine)  # a first plan may load the kernel here, before the clock starts
     t0 = time.perf_counter()
-    field = EnergyField(scenario, settings)
+    field = EnergyField(scenario, settings, engine)
     return collect(field, iterate(field, path, cancel), t0, "fds", on_iteration)
 
 

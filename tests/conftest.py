@@ -16,7 +16,7 @@ from fds_core import backend
 from fds_core.scenario import Scenario
 
 # The tests plan with the compiled kernel wherever numba is installed, as a long-lived process does
-# (fds_core.backend defers it until a planner asks; test_fast flips kernel.ENABLED for the numpy side).
+# (fds_core.backend defers it until a planner asks; test_fast passes engine="numpy" for the numpy side).
 backend.load()
 
 # Property tests: modest by default; FDS_HYPOTHESIS_PROFILE=stress runs many more examples.

@@ -75,7 +75,7 @@ def test_a_library_plan_loads_the_kernel_when_it_asks() -> None:
         call_ms = (time.perf_counter() - t0) * 1000
         # elapsed_ms is the plan alone: the load it triggered is not in it (both measured inside the call)
         load_ms = backend.load() * 1000
-        print(before, "numba" in sys.modules, kernel.HAVE_NUMBA, kernel.ENABLED is True, backend.name(),
+        print(before, "numba" in sys.modules, kernel.HAVE_NUMBA, backend.loaded(), backend.name(),
               r.elapsed_ms + load_ms <= call_ms)
         """
     )
@@ -88,7 +88,7 @@ def test_fds_kernel_numpy_never_loads_numba() -> None:
         import sys
         from fds_core import backend, kernel, load_scenario, plan
         plan(load_scenario("two-obstacles"))
-        print("numba" in sys.modules, bool(kernel.ENABLED), backend.name(), backend.load())
+        print("numba" in sys.modules, backend.default() == "numba", backend.name(), backend.load())
         """,
         FDS_KERNEL="numpy",
     )
@@ -151,9 +151,9 @@ def test_a_plan_over_its_numpy_budget_starts_again_on_the_kernel() -> None:
         assert backend.choose(sc).budget == backend.MIN_ITERATIONS
         calls = []
 
-        def run(s, cancel, seen):
+        def run(s, cancel, seen, engine):
             calls.append(cancel is not None)
-            return plan(s, cancel=cancel, on_iteration=seen)
+            return plan(s, cancel=cancel, on_iteration=seen, engine=engine)
 
         r, engine, load_ms = backend.plan_once(sc, run)
         print(json.dumps({"engine": engine, "calls": calls, "iterations": r.iterations, "stop": r.stop_reason,

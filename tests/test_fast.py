@@ -23,11 +23,9 @@ from fds_core.search import initial_path, plan
 needs_numba = pytest.mark.skipif(not kernel.HAVE_NUMBA, reason="numba is not installed (the `fast` extra)")
 
 
-def _both(monkeypatch: pytest.MonkeyPatch, sc, settings=None):
-    monkeypatch.setattr(kernel, "ENABLED", True)
-    fast = plan(sc, settings)
-    monkeypatch.setattr(kernel, "ENABLED", False)
-    slow = plan(sc, settings)
+def _both(sc, settings=None):
+    fast = plan(sc, settings, engine="numba")
+    slow = plan(sc, settings, engine="numpy")
     return fast, slow
 
 
@@ -68,39 +66,38 @@ SETTINGS = {
 
 @needs_numba
 @pytest.mark.parametrize("name", list(SETTINGS))
-def test_kernel_and_numpy_planners_agree(monkeypatch, name):
+def test_kernel_and_numpy_planners_agree(name):
     s = TWO.planner.model_copy(update={"nodes": 24, **SETTINGS[name]})
-    fast, slow = _both(monkeypatch, TWO, s)
+    fast, slow = _both(TWO, s)
     assert fast.iterations > 3
     _agree(fast, slow)
 
 
 @needs_numba
 @pytest.mark.parametrize("name", preset_names())
-def test_kernel_and_numpy_agree_on_every_preset(monkeypatch, name):
-    fast, slow = _both(monkeypatch, load_scenario(name))
+def test_kernel_and_numpy_agree_on_every_preset(name):
+    fast, slow = _both(load_scenario(name))
     _agree(fast, slow)
 
 
 @needs_numba
-def test_kernel_and_numpy_agree_on_the_literal_reading(monkeypatch):
+def test_kernel_and_numpy_agree_on_the_literal_reading():
     s = PlannerSettings.paper(nodes=14, T=0.5, step_mode="variable", l0=0.3, max_iterations=60)
-    _agree(*_both(monkeypatch, TWO, s))
+    _agree(*_both(TWO, s))
 
 
 @needs_numba
 @pytest.mark.parametrize("cutoff", [None, 4.0])
-def test_kernel_and_numpy_agree_on_a_generated_scene(monkeypatch, cutoff):
+def test_kernel_and_numpy_agree_on_a_generated_scene(cutoff):
     sc = random_scene(12, 60, seed=3).with_planner(cutoff=cutoff)
-    _agree(*_both(monkeypatch, sc))
+    _agree(*_both(sc))
 
 
 @needs_numba
-def test_kernel_cancels_within_one_iteration_and_keeps_the_yielded_path(monkeypatch):
+def test_kernel_cancels_within_one_iteration_and_keeps_the_yielded_path():
     """Batches run ahead; a cancel still ends on the last iteration yielded, with its path."""
-    monkeypatch.setattr(kernel, "ENABLED", True)
     sc = load_scenario("paper-static")
-    f = EnergyField(sc)
+    f = EnergyField(sc, engine="numba")
     calls = {"n": 0}
 
     def cancel() -> bool:

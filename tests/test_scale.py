@@ -212,15 +212,14 @@ def test_an_enclosed_start_says_no_path():
 
 
 @pytest.mark.skipif(not kernel.HAVE_NUMBA, reason="needs numba (the fast extra)")
-def test_kernel_and_numpy_agree_beyond_one_chunk(monkeypatch):
+def test_kernel_and_numpy_agree_beyond_one_chunk():
     """600 nodes: each red-black group holds 299 nodes, more than the kernel's chunk of 256."""
     from fds_core.scenes import random_scene
 
     sc = random_scene(8, nodes=600, seed=4).with_planner(max_iterations=30)
     assert (600 - 2) // 2 > kernel.CHUNK
-    fast = plan(sc)
-    monkeypatch.setattr(kernel, "ENABLED", False)
-    slow = plan(sc)
+    fast = plan(sc, engine="numba")
+    slow = plan(sc, engine="numpy")
     assert fast.iterations == slow.iterations and fast.stop_reason == slow.stop_reason
     np.testing.assert_allclose(fast.energy_history, slow.energy_history, rtol=1e-9)
     np.testing.assert_allclose(fast.path, slow.path, atol=1e-9)
