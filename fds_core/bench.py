@@ -164,66 +164,6 @@ def _reference(case: str, sc: Scenario, fds: Run, budget_s: float, progress: Pro
 # -- the optimum: L-BFGS on the same energy, with its analytic gradient ------------------------------------
 
 
-def _density_gradient(f: EnergyField, pts: Array, with_ramp: bool = True) -> tuple[Array, Array]:
-    """The density (``g`` plus the ramps) at each point and its gradient: (n,), (n, 2)."""
-    s = f.settings
-    sh = f.shapes
-    n = len(pts)
-    dens = np.zeros(n)
-    grad = np.zeros((n, 2))
-    slope = s.interior_slope if with_ramp else 0.0
-    if len(sh.radii):
-        diff = pts[:, None, :] - sh.centers[None]  # (n, C, 2)
-        d2 = (diff**2).sum(-1)
-        d = np.sqrt(d2)
-        unit_dir = diff / np.where(d > 0, d, 1.0)[..., None]  # ∇d
-        r = sh.radii[None]
-        if s.circle_form == "boundary":
-            u = _sig((r - d) / f.T)
-            du = (-u * (1 - u) / f.T)[..., None] * unit_dir
-        else:
-            u = r / f.unit - d2 / f.unit**2 if s.circle_form == "literal" else (r**2 - d2) / f.unit**2
-            du = (-2.0 / f.unit**2) * diff
-        o = _sig((u - 0.5) / f.tau)
-        dens += _rescaled(f, o).sum(-1)
-        grad += ((_rescaled_slope(f, o) * o * (1 - o) / f.tau)[..., None] * du).sum(1)
-        if slope > 0:
-            ramp = 1.0 + (r - d) / f.T
-            on = ramp > 0
-            dens += slope * np.where(on, ramp, 0.0).sum(-1)
-            grad += (np.where(on, -slope / f.T, 0.0)[..., None] * unit_dir).sum(1)
-    if len(sh.edge_counts):
-        e = np.einsum("nd,pkd->npk", pts, sh.normals) + sh.offsets[None]  # (n, P, K)
-        u = _sig(e / f.T)
-        o = _sig((u.sum(-1) - (sh.normals.shape[1] - 0.5)) / f.tau)  # (n, P)
-        du = np.einsum("npk,pkd->npd", u * (1 - u) / f.T, sh.normals)
-        dens += _rescaled(f, o).sum(-1)
-        grad += ((_rescaled_slope(f, o) * o * (1 - o) / f.tau)[..., None] * du).sum(1)
-        if slope > 0:
-            k = e.argmin(-1)  # the edge that sets the depth
-            depth = np.take_along_axis(e, k[..., None], -1)[..., 0]
-            ramp = 1.0 + depth / f.T
-            on = ramp > 0
-            dens += slope * np.where(on, ramp, 0.0).sum(-1)
-            nk = sh.normals[np.arange(len(sh.edge_counts))[None], k]  # (n, P, 2)
-            grad += (np.where(on, slope / f.T, 0.0)[..., None] * nk).sum(1)
-    return dens, grad
-
-
-def _rescaled(f: EnergyField, o: Array) -> Array:
-    """The support's rescaling of the second layer's output (as ``EnergyField``)."""
-    return o if f.floor == 0.0 else np.maximum(o - f.floor, 0.0) * f.scale
-
-
-def _rescaled_slope(f: EnergyField, o: Array) -> Array:
-    return np.ones_like(o) if f.floor == 0.0 else np.where(o > f.floor, f.scale, 0.0)
-
-
-def _sig(x: Array) -> Array:
-    with np.errstate(over="ignore"):
-        return 1.0 / (1.0 + np.exp(-x))  # type: ignore[no-any-return]
-
-
 def energy_gradient(f: EnergyField, path: Array) -> tuple[float, Array]:
     """The total energy of ``path`` and its gradient with respect to every node: (float, (n, 2)).
 
@@ -246,7 +186,7 @@ def energy_gradient(f: EnergyField, path: Array) -> tuple[float, Array]:
             t = (np.arange(m) + 0.5) / m
             A, B = path[:-1], path[1:]
             pts = (A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]).reshape(-1, 2)
-            dens, g = _density_gradient(f, pts)
+            dens, g = f.density_gradient(pts)
             scale = 1.0 / m if s.collision_energy == "segments" else 1.0 / (m * (n - 1))
             C = float(dens.sum() * scale)
             g = g.reshape(n - 1, m, 2) * scale
@@ -255,7 +195,7 @@ def energy_gradient(f: EnergyField, path: Array) -> tuple[float, Array]:
         else:
             lo, hi = (0, n) if s.endpoints_in_G else (1, n - 1)
             if hi > lo:
-                dens, g = _density_gradient(f, path[lo:hi])
+                dens, g = f.density_gradient(path[lo:hi])
                 cc = f.collision_coefficient(n)
                 C = cc * float(dens.sum())
                 grad[lo:hi] += w * cc * g

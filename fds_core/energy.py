@@ -244,6 +244,56 @@ class EnergyField:
             g = g + self.settings.interior_slope * ramp.sum(axis=-1)
         return g
 
+    def density_gradient(self, points: Array) -> tuple[Array, Array]:
+        """:meth:`density` at each point and its gradient, analytic: (n,), (n, 2) (for the L-BFGS optimum)."""
+        s = self.settings
+        sh = self.shapes
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        dens = np.zeros(len(pts))
+        grad = np.zeros((len(pts), 2))
+        slope = s.interior_slope
+        T, U = self.T, self.unit
+        if len(sh.radii):
+            diff = pts[:, None, :] - sh.centers[None]  # (n, C, 2)
+            d2 = (diff**2).sum(-1)
+            d = np.sqrt(d2)
+            unit_dir = diff / np.where(d > 0, d, 1.0)[..., None]  # ∇d
+            r = sh.radii[None]
+            if s.circle_form == "boundary":
+                u = sigmoid((r - d) / T)
+                du = (-u * (1 - u) / T)[..., None] * unit_dir
+            else:
+                u = r / U - d2 / U**2 if s.circle_form == "literal" else (r**2 - d2) / U**2
+                du = (-2.0 / U**2) * diff
+            o = sigmoid((u - 0.5) / self.tau)
+            dens += self._rescale(o).sum(-1)
+            grad += ((self._rescale_slope(o) * o * (1 - o) / self.tau)[..., None] * du).sum(1)
+            if slope > 0:
+                ramp = 1.0 + (r - d) / T
+                on = ramp > 0
+                dens += slope * np.where(on, ramp, 0.0).sum(-1)
+                grad += (np.where(on, -slope / T, 0.0)[..., None] * unit_dir).sum(1)
+        if len(sh.edge_counts):
+            e = edge_values(sh, pts)  # (n, P, K)
+            u = sigmoid(e / T)
+            o = sigmoid((u.sum(-1) - self._sigma_o_poly) / self.tau)  # (n, P)
+            du = np.einsum("npk,pkd->npd", u * (1 - u) / T, sh.normals)
+            dens += self._rescale(o).sum(-1)
+            grad += ((self._rescale_slope(o) * o * (1 - o) / self.tau)[..., None] * du).sum(1)
+            if slope > 0:
+                k = e.argmin(-1)  # the edge that sets the depth
+                depth = np.take_along_axis(e, k[..., None], -1)[..., 0]
+                ramp = 1.0 + depth / T
+                on = ramp > 0
+                dens += slope * np.where(on, ramp, 0.0).sum(-1)
+                nk = sh.normals[np.arange(len(sh.edge_counts))[None], k]  # (n, P, 2)
+                grad += (np.where(on, slope / T, 0.0)[..., None] * nk).sum(1)
+        return dens, grad
+
+    def _rescale_slope(self, o: Array) -> Array:
+        """The derivative of :meth:`_rescale` with respect to ``o``."""
+        return np.ones_like(o) if self.floor == 0.0 else np.where(o > self.floor, self.scale, 0.0)
+
     # -- path terms --------------------------------------------------------------
     def path_coefficient(self, n_nodes: int) -> float:
         """Factor on ``Σ|Δp|²``: ``1/U²`` (map units), 1 (eq. 7 raw) or ``n_seg / D²`` (normalised)."""
