@@ -427,6 +427,21 @@ def _spring(coef: float, a: Any, q: Any, b: Any) -> float:
     return coef * ((x - a[0]) ** 2 + (y - a[1]) ** 2 + (b[0] - x) ** 2 + (b[1] - y) ** 2)
 
 
+def node_box(ax: Any, ay: Any, bx: Any, by: Any, x0: Any, y0: Any, x1: Any, y1: Any) -> tuple[Any, Any, Any, Any]:
+    """The cutoff's box around a node: it holds both neighbours ``a``, ``b`` and the node's moves (their
+    extremes ``x0`` = its -x move, ``y0`` -y, ``x1`` +x, ``y1`` +y), so every sample of its ten segments lies in
+    it.  Scalars (the kernel) or arrays, one box per node (the numpy planner)."""
+    return (
+        np.minimum(np.minimum(ax, bx), x0),
+        np.minimum(np.minimum(ay, by), y0),
+        np.maximum(np.maximum(ax, bx), x1),
+        np.maximum(np.maximum(ay, by), y1),
+    )
+
+
+_node_box = _jit(inline="always")(node_box)
+
+
 @_jit(inline="always")
 def _inside(bounds: Array, x: float, y: float) -> bool:
     return bounds[0] <= x <= bounds[2] and bounds[1] <= y <= bounds[3]
@@ -708,13 +723,7 @@ def _current(path: Array, nodes: Any, ob: Obstacles, par: Params, loc: Local, ca
         i = nodes[k]
         a = (path[i - 1, 0], path[i - 1, 1])
         b = (path[i + 1, 0], path[i + 1, 1])
-        # The box holding both neighbours and the five positions: every sample lies in it.
-        box = (
-            min(min(a[0], b[0]), sc.qx[k, 3]),
-            min(min(a[1], b[1]), sc.qy[k, 4]),
-            max(max(a[0], b[0]), sc.qx[k, 1]),
-            max(max(a[1], b[1]), sc.qy[k, 2]),
-        )
+        box = _node_box(a[0], a[1], b[0], b[1], sc.qx[k, 3], sc.qy[k, 4], sc.qx[k, 1], sc.qy[k, 2])
         _keep(box, ob, par, sc.keep[k], sc.estate[k])
         _put_position(sc, loc, k * loc.per, a, (sc.qx[k, 0], sc.qy[k, 0]), b)
         sc.slots[k, 0] = k

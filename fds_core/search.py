@@ -489,13 +489,11 @@ def _move_group(field: EnergyField, path: Array, idx: np.ndarray, step: float, l
     nxt = path[idx + 1][:, None, :]
     keep = edge_state = None
     if field.settings.cutoff is not None and field.shapes.count:
-        # The box holding both neighbours and the four moves, per node (as the kernel's cutoff).
         a, b = path[idx - 1], path[idx + 1]
-        x0 = np.minimum(np.minimum(a[:, 0], b[:, 0]), cand[:, 2, 0])
-        x1 = np.maximum(np.maximum(a[:, 0], b[:, 0]), cand[:, 0, 0])
-        y0 = np.minimum(np.minimum(a[:, 1], b[:, 1]), cand[:, 3, 1])
-        y1 = np.maximum(np.maximum(a[:, 1], b[:, 1]), cand[:, 1, 1])
-        k, es = kernel.keep_masks(field, x0, y0, x1, y1)
+        box = kernel.node_box(
+            a[:, 0], a[:, 1], b[:, 0], b[:, 1], cand[:, 2, 0], cand[:, 3, 1], cand[:, 0, 0], cand[:, 1, 1]
+        )
+        k, es = kernel.keep_masks(field, *box)
         keep, edge_state = k[:, None, :], es[:, None]
     e = field.local_energy(allq, prev, nxt, len(path), keep, edge_state)  # (g, 5)
     inside = np.all((cand >= lo) & (cand <= hi), axis=-1)
