@@ -49,9 +49,27 @@ is off by at most ``2·w·Σ_j ε_j / n_seg`` (line) or ``w·coef·Σ_j ε_j``
 
 Numerics: ``exp`` is a vectorisable polynomial (range reduction by ``ln 2``,
 degree 13, within 1 ulp of ``numpy.exp``; arguments clamped to ±700 where
-the sigmoid is 0 or 1 to 1e-304).  Compiled with ``cache=True`` (the first
-run compiles, in a few seconds, and later processes load the cache) and
-``nogil=True`` so that the visualiser's planner thread does not hold the GIL.
+the sigmoid is 0 or 1 to 1e-304).  Compiled with ``cache=True`` and
+``nogil=True`` (the visualiser's planner thread does not hold the GIL).  The
+first run compiles every function: about 35 s of CPU on this project's
+2-core machine (``backend.COMPILE_SECONDS``); later processes load numba's
+cache in well under a second.
+
+Names.  The compiled functions take named tuples (numba passes them as it
+passes arrays): ``ob`` (:class:`Obstacles`, the field's arrays), ``par``
+(:class:`Params`, its settings), ``ca`` (:class:`Caches`, the exact energies of
+the path's parts), ``st`` (:class:`Stage`, the sweep's order and the state kept
+between iterations), ``sc`` (:class:`Scratch`, a sweep's scratch memory),
+``wk`` (:class:`Work`, :func:`_refresh`'s), ``loc`` (:class:`Local`, what a
+node's comparison needs).  Obstacles count circles first, then polygons:
+``j`` runs over both, ``c`` over circles, ``q`` over polygons and ``k`` over a
+polygon's edges.  In a sweep ``k`` is a node of the chunk being evaluated
+(``i`` its index in the path) and ``j`` its position (0 current, then +x, +y,
+−x, −y); ``m`` is the samples per segment, ``per`` the points per position
+(``2m`` sampled, else 1), ``CH`` the chunk's size.  ``su``/``dep``: a
+polygon's ``Σu_k`` and depth at each point; ``es``: its edges' states (2
+computed, 0/1 saturated beyond the cutoff); ``g``: the paper's density at a
+node, ``G`` its max over the counted nodes.
 """
 
 from __future__ import annotations
