@@ -51,9 +51,9 @@ Numerics: ``exp`` is a vectorisable polynomial (range reduction by ``ln 2``,
 degree 13, within 1 ulp of ``numpy.exp``; arguments clamped to ±700 where
 the sigmoid is 0 or 1 to 1e-304).  Compiled with ``cache=True`` and
 ``nogil=True`` (the visualiser's planner thread does not hold the GIL).  The
-first run compiles every function: about 35 s of CPU on this project's
-2-core machine (``backend.COMPILE_SECONDS``); later processes load numba's
-cache in well under a second.
+first run compiles every function: 25–28 s of CPU on this project's 2-core
+machine (30–60 s wall when it is busy); later processes load numba's cache
+in well under a second.
 
 Names.  The compiled functions take named tuples (numba passes them as it
 passes arrays): ``ob`` (:class:`Obstacles`, the field's arrays), ``par``
