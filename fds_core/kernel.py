@@ -924,14 +924,44 @@ def _stopped(st: Stage, total: float, moved: int, step: float) -> bool:
 
 
 @_jit()
-def _run(
-    path: Array, st: Stage, ob: Obstacles, par: Params, ca: Caches, sc: Scratch, snaps: Array, recs: Array
-) -> tuple[int, bool]:
+def _work(n: int, par: Params) -> Work:
+    """Scratch memory for :func:`_refresh` on a path of ``n`` nodes."""
+    m = par.samples if par.mode == 0 else 1
+    size = n * m
+    pts = Points(np.empty(size), np.empty(size), np.empty(size), np.empty(size), np.empty(size))
+    return Work(pts, np.empty(n, dtype=np.int64), (np.arange(m) + 0.5) / m)
+
+
+@_jit()
+def _scratch(n: int, ob: Obstacles, par: Params) -> Scratch:
+    """A sweep's scratch memory for a path of ``n`` nodes (see :class:`Scratch`)."""
+    CH = min(CHUNK, n)
+    line = par.mode == 0
+    m = par.samples if line else 1
+    size = 4 * CH * (2 * m if line else 1)  # the points of at most four candidates per node
+    return Scratch(
+        Points(np.empty(size), np.empty(size), np.empty(size), np.empty(size), np.empty(size)),
+        (np.arange(m) + 0.5) / m,
+        np.empty((CH, 5)),
+        np.empty((CH, 5)),
+        np.empty((CH, 5)),
+        np.empty((CH, 10)),
+        np.empty((4 * CH, 2), dtype=np.int64),
+        np.ones((CH, ob.reach.shape[0]), dtype=np.bool_),
+        np.full((CH, ob.pk.shape[0], ob.pn.shape[1]), 2, dtype=np.int8),  # every edge computed
+        np.empty(n, dtype=np.int64),
+        _work(n, par),
+    )
+
+
+@_jit()
+def _run(path: Array, st: Stage, ob: Obstacles, par: Params, ca: Caches, snaps: Array, recs: Array) -> tuple[int, bool]:
     """Up to ``len(snaps)`` iterations of one stage, as ``search._Descent.descend`` runs them.
 
     Each leaves its path in ``snaps[k]`` and (total, path, collision; step; moved) in ``recs[k]``.  Returns
     how many iterations ran and whether the stage converged.
     """
+    sc = _scratch(path.shape[0], ob, par)
     t = ca.totals
     for k in range(snaps.shape[0]):
         step = _step(st.rule, t[3], st.halvings[0])
@@ -1099,35 +1129,11 @@ class KernelField:
 
     def work(self, n: int) -> Work:
         """Scratch memory for :func:`_refresh` on a path of ``n`` nodes."""
-        m = self.par.samples if self.par.mode == 0 else 1
-        size = n * m
-        pts = Points(*(np.empty(size) for _ in range(5)))
-        return Work(pts, np.empty(n, dtype=np.int64), (np.arange(m) + 0.5) / m)
+        return _work(n, self.par)  # type: ignore[no-any-return]
 
     def refresh(self, path: Array, ca: Caches) -> None:
         """:func:`_refresh` on this field's arrays, with scratch memory of its own."""
         _refresh(path, self.ob, self.par, ca, self.work(len(path)))
-
-    def scratch(self, n: int) -> Scratch:
-        """A sweep's scratch memory for a path of ``n`` nodes."""
-        ob, par = self.ob, self.par
-        CH = min(CHUNK, n)
-        line = par.mode == 0
-        m = par.samples if line else 1
-        size = 4 * CH * (2 * m if line else 1)  # the points of at most four candidates per node
-        return Scratch(
-            pts=Points(*(np.empty(size) for _ in range(5))),
-            ts=(np.arange(m) + 0.5) / m,
-            qx=np.empty((CH, 5)),
-            qy=np.empty((CH, 5)),
-            e=np.empty((CH, 5)),
-            coll=np.empty((CH, 10)),
-            slots=np.empty((4 * CH, 2), dtype=np.int64),
-            keep=np.ones((CH, len(ob.reach)), dtype=np.bool_),
-            estate=np.full((CH, len(ob.pk), ob.pn.shape[1]), 2, dtype=np.int8),  # every edge computed
-            active=np.empty(n, dtype=np.int64),
-            work=self.work(n),
-        )
 
     @classmethod
     def of(cls, field: EnergyField) -> KernelField:
@@ -1281,7 +1287,6 @@ class State:
             halvings=np.zeros(1),
         )
         self.caches = kf.caches(n)
-        self.scratch = kf.scratch(n)
         kf.refresh(path, self.caches)
         _totals(path, self.caches, kf.par, kf.has_obstacles)
         self.stage.win[0] = self.caches.totals[2]
@@ -1292,7 +1297,7 @@ class State:
         snaps = np.empty((iterations, n, 2))
         recs = np.empty((iterations, 5))
         kf = self.kf
-        count, converged = _run(path, self.stage, kf.ob, kf.par, self.caches, self.scratch, snaps, recs)
+        count, converged = _run(path, self.stage, kf.ob, kf.par, self.caches, snaps, recs)
         return snaps[:count], recs[:count], bool(converged)
 
 
