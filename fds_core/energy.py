@@ -76,6 +76,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from . import backend
+from .backend import Engine
 from .geometry import Array, Shapes, compile_shapes, edge_values, min_width
 from .scenario import Bounds, PlannerSettings, Scenario
 
@@ -112,10 +114,17 @@ class EnergyField:
     """The energy of one scenario's obstacles under one set of planner settings.
 
     Compiled once (obstacle arrays, temperature, weights); evaluating it is a
-    pure function of the points or the path.
+    pure function of the points or the path.  ``engine`` says who evaluates and
+    searches it for a planner: ``"numba"`` (the compiled kernel, the same values
+    to rounding) or ``"numpy"``; ``None``: the process's default, chosen at first
+    use (:func:`fds_core.backend.default`).
     """
 
-    def __init__(self, scenario: Scenario, settings: PlannerSettings | None = None) -> None:
+    def __init__(
+        self, scenario: Scenario, settings: PlannerSettings | None = None, engine: Engine | None = None
+    ) -> None:
+        self._engine = engine
+        self._engine_ready = False
         self.scenario = scenario
         self.settings = settings if settings is not None else scenario.planner
         self.bounds: Bounds = scenario.bounds
@@ -132,6 +141,15 @@ class EnergyField:
         self.floor, self.peak = support_levels(s.support, self.tau)
         self.scale = 1.0 / (self.peak - self.floor)
         self.samples = s.segment_samples if s.segment_samples is not None else self._auto_samples()
+
+    @property
+    def engine(self) -> Engine:
+        """``numba`` or ``numpy``: the engine a planner runs this field on (see the class)."""
+        if not self._engine_ready:
+            self._engine = backend.resolve(self._engine)
+            self._engine_ready = True
+        assert self._engine is not None
+        return self._engine
 
     @property
     def sampled(self) -> bool:
@@ -157,15 +175,6 @@ class EnergyField:
         other.samples = samples if samples is not None else other._auto_samples()
         other.__dict__.pop("_kernel_field", None)
         return other
-
-    def with_temperature(self, T: float) -> EnergyField:
-        """The same field at another temperature (samples per segment kept)."""
-        update = {"T": T, "segment_samples": self.samples}
-        return EnergyField(self.scenario, self.settings.model_copy(update=update))
-
-    def with_samples(self, samples: int) -> EnergyField:
-        """The same field, integrating each segment with ``samples`` points."""
-        return EnergyField(self.scenario, self.settings.model_copy(update={"segment_samples": samples}))
 
     # -- per point -------------------------------------------------------------
     def _layers(self, points: Array, edge_state: Array | None = None) -> tuple[Array, Array]:
@@ -234,6 +243,56 @@ class EnergyField:
                 ramp = np.where(keep, ramp, 0.0)
             g = g + self.settings.interior_slope * ramp.sum(axis=-1)
         return g
+
+    def density_gradient(self, points: Array) -> tuple[Array, Array]:
+        """:meth:`density` at each point and its gradient, analytic: (n,), (n, 2) (for the L-BFGS optimum)."""
+        s = self.settings
+        sh = self.shapes
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        dens = np.zeros(len(pts))
+        grad = np.zeros((len(pts), 2))
+        slope = s.interior_slope
+        T, U = self.T, self.unit
+        if len(sh.radii):
+            diff = pts[:, None, :] - sh.centers[None]  # (n, C, 2)
+            d2 = (diff**2).sum(-1)
+            d = np.sqrt(d2)
+            unit_dir = diff / np.where(d > 0, d, 1.0)[..., None]  # ∇d
+            r = sh.radii[None]
+            if s.circle_form == "boundary":
+                u = sigmoid((r - d) / T)
+                du = (-u * (1 - u) / T)[..., None] * unit_dir
+            else:
+                u = r / U - d2 / U**2 if s.circle_form == "literal" else (r**2 - d2) / U**2
+                du = (-2.0 / U**2) * diff
+            o = sigmoid((u - 0.5) / self.tau)
+            dens += self._rescale(o).sum(-1)
+            grad += ((self._rescale_slope(o) * o * (1 - o) / self.tau)[..., None] * du).sum(1)
+            if slope > 0:
+                ramp = 1.0 + (r - d) / T
+                on = ramp > 0
+                dens += slope * np.where(on, ramp, 0.0).sum(-1)
+                grad += (np.where(on, -slope / T, 0.0)[..., None] * unit_dir).sum(1)
+        if len(sh.edge_counts):
+            e = edge_values(sh, pts)  # (n, P, K)
+            u = sigmoid(e / T)
+            o = sigmoid((u.sum(-1) - self._sigma_o_poly) / self.tau)  # (n, P)
+            du = np.einsum("npk,pkd->npd", u * (1 - u) / T, sh.normals)
+            dens += self._rescale(o).sum(-1)
+            grad += ((self._rescale_slope(o) * o * (1 - o) / self.tau)[..., None] * du).sum(1)
+            if slope > 0:
+                k = e.argmin(-1)  # the edge that sets the depth
+                depth = np.take_along_axis(e, k[..., None], -1)[..., 0]
+                ramp = 1.0 + depth / T
+                on = ramp > 0
+                dens += slope * np.where(on, ramp, 0.0).sum(-1)
+                nk = sh.normals[np.arange(len(sh.edge_counts))[None], k]  # (n, P, 2)
+                grad += (np.where(on, slope / T, 0.0)[..., None] * nk).sum(1)
+        return dens, grad
+
+    def _rescale_slope(self, o: Array) -> Array:
+        """The derivative of :meth:`_rescale` with respect to ``o``."""
+        return np.ones_like(o) if self.floor == 0.0 else np.where(o > self.floor, self.scale, 0.0)
 
     # -- path terms --------------------------------------------------------------
     def path_coefficient(self, n_nodes: int) -> float:

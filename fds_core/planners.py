@@ -22,7 +22,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Protocol
 
-from . import kernel, peers
+from . import backend, peers
+from .backend import Engine
 from .energy import EnergyField
 from .geometry import Array
 from .gradient import gradient_iterate
@@ -61,6 +62,7 @@ class PlannerSpec:
         scenario: Scenario,
         cancel: Cancel | None = None,
         on_iteration: Callable[[PlanState], None] | None = None,
+        engine: Engine | None = None,
         *,
         budget: float | None = None,
         seed: int | None = None,
@@ -78,9 +80,9 @@ class PlannerSpec:
                 seed=peers.DEFAULT_SEED if seed is None else seed,
                 cancel=cancel,
             )
-        bool(kernel.ENABLED)  # a first plan loads the kernel here (fds_core.backend), before the clock starts
+        engine = backend.resolve(engine)  # a first plan loads the kernel here, before the clock starts
         t0 = time.perf_counter()
-        f = EnergyField(scenario)
+        f = EnergyField(scenario, engine=engine)
         return collect(f, self.iterate(f, None, cancel), t0, self.name, on_iteration)
 
 

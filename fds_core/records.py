@@ -29,7 +29,7 @@ class IterationRecord:
 
 def record(field: EnergyField, path: Array, iteration: int, step: float, moved: int) -> IterationRecord:
     """``path``'s energies on ``field`` as the record of ``iteration`` (``step`` used, ``moved`` nodes)."""
-    if kernel.ENABLED:
+    if field.engine == "numba":
         L, C, E, _ = kernel.energies(field, path)
         return IterationRecord(iteration, E, L, C, step, moved)
     e = field.energies(path)

@@ -27,7 +27,7 @@ Readings and additions (each an option of :class:`PlannerSettings`):
 * **symmetry** — on the paper's own scene the straight path runs through the
   circle's centre: moves to either side are tied, and a node can sit on a
   balanced energy for ever.  ``symmetry_break`` starts from the straight line
-  bent by a half-sine of amplitude ``1e-3·|goal − start|`` to whichever side
+  bent by a half-sine of amplitude ``BUMP_FRACTION·|goal − start|`` (5 %) to whichever side
   has the lower energy (left of start→goal on an exact tie), so every node
   leaves the same way.
 * A decrease smaller than ``1e-12·max(1, E₀)`` counts as none, so decisions
@@ -43,9 +43,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernel
+from . import backend, kernel
+from .backend import Engine
 from .energy import EnergyField
 from .geometry import Array, path_clearance, path_length
+from .kernel import STALL_WINDOW
 from .records import IterationRecord
 from .records import record as _record
 from .roadmap import Seed, resample, seed_paths
@@ -56,7 +58,6 @@ DIRECTIONS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 MIN_STEP_FRACTION = 1e-5
 BUMP_FRACTION = 0.05
 TIE_TOLERANCE = 1e-12
-STALL_WINDOW = 10
 #: The multilevel search's coarsest level has at most about this many nodes.
 COARSEST = 9
 #: Each coarser level has about this many times fewer segments.
@@ -185,8 +186,8 @@ def _clip(field: EnergyField, path: Array) -> Array:
 
 
 def _total(field: EnergyField, path: Array) -> float:
-    """The path's total energy, by the kernel when it is there (the same value, to rounding)."""
-    if kernel.ENABLED:
+    """The path's total energy, by the field's engine (the same value, to rounding)."""
+    if field.engine == "numba":
         return kernel.energies(field, path)[2]
     return field.total(path)
 
@@ -449,38 +450,38 @@ class _Descent:
         rec = self.last_record = _record(self.field, path, self.iteration, step, moved)
         return PlanState(self.iteration, path, rec)
 
-    def descend(self, search: EnergyField, path: Array, view: _Prolongation | None) -> Generator[PlanState, None, str]:
+    def descend(self, level: EnergyField, path: Array, view: _Prolongation | None) -> Generator[PlanState, None, str]:
         """Move ``path`` in place, yielding after every iteration; return why it stopped.
 
-        ``search`` is the level's field; ``view`` maps the level's path to the full path (``None``: it is
+        ``level`` is the level's field; ``view`` maps the level's path to the full path (``None``: it is
         the full path), whose energies the records hold.
         """
-        if kernel.ENABLED:
-            return (yield from self._descend_kernel(search, path, view))
+        if self.field.engine == "numba":
+            return (yield from self._descend_kernel(level, path, view))
         s = self.field.settings
         groups = _groups(len(path), s.order)
         max_step = self.max_step(path)
         halvings = 0
-        totals = [search.total(path)]
+        totals = [level.total(path)]
         while True:
             if self.cancel is not None and self.cancel():
                 return "cancelled"
             if self.iteration >= s.max_iterations:
                 return "max_iterations"
             self.iteration += 1
-            step = variable_step(search, path, halvings) if s.step_mode == "variable" else search.step
+            step = variable_step(level, path, halvings) if s.step_mode == "variable" else level.step
             step = min(step, max_step)
             moved = 0
             if step > 0:
                 for idx in groups:
-                    moved += _move_group(search, path, idx, step, self.lo, self.hi, self.tol)
+                    moved += _move_group(level, path, idx, step, self.lo, self.hi, self.tol)
             if view is None:
                 rec = self.last_record = _record(self.field, path, self.iteration, step, moved)
                 yield PlanState(self.iteration, path.copy(), rec)
                 totals.append(rec.total)
             else:
                 yield self._fine_record(view, path, step, moved)
-                totals.append(search.total(path))
+                totals.append(level.total(path))
             if moved == 0:
                 if s.step_mode == "variable" and s.adaptive_step and step >= self.min_step:
                     halvings += 1
@@ -491,7 +492,7 @@ class _Descent:
                     return "converged"
 
     def _descend_kernel(
-        self, search: EnergyField, path: Array, view: _Prolongation | None
+        self, level: EnergyField, path: Array, view: _Prolongation | None
     ) -> Generator[PlanState, None, str]:
         """:meth:`descend` by the compiled kernel: the same iterations, computed a batch at a time.
 
@@ -502,7 +503,7 @@ class _Descent:
         s = self.field.settings
         bounds = np.concatenate([self.lo, self.hi])
         batch = FIRST_BATCH
-        ks = kernel.State(search, search, path, bounds, self.tol, self.min_step, self.max_step(path))
+        ks = kernel.State(level, path, bounds, self.tol, self.min_step, self.max_step(path))
         recorder: kernel.Recorder | None = None
         while True:
             budget = s.max_iterations - self.iteration
@@ -561,13 +562,11 @@ def _move_group(field: EnergyField, path: Array, idx: np.ndarray, step: float, l
     nxt = path[idx + 1][:, None, :]
     keep = edge_state = None
     if field.settings.cutoff is not None and field.shapes.count:
-        # The box holding both neighbours and the four moves, per node (as the kernel's cutoff).
         a, b = path[idx - 1], path[idx + 1]
-        x0 = np.minimum(np.minimum(a[:, 0], b[:, 0]), cand[:, 2, 0])
-        x1 = np.maximum(np.maximum(a[:, 0], b[:, 0]), cand[:, 0, 0])
-        y0 = np.minimum(np.minimum(a[:, 1], b[:, 1]), cand[:, 3, 1])
-        y1 = np.maximum(np.maximum(a[:, 1], b[:, 1]), cand[:, 1, 1])
-        k, es = kernel.keep_masks(field, x0, y0, x1, y1)
+        box = kernel.node_box(
+            a[:, 0], a[:, 1], b[:, 0], b[:, 1], cand[:, 2, 0], cand[:, 3, 1], cand[:, 0, 0], cand[:, 1, 1]
+        )
+        k, es = kernel.keep_masks(field, *box)
         keep, edge_state = k[:, None, :], es[:, None]
     e = field.local_energy(allq, prev, nxt, len(path), keep, edge_state)  # (g, 5)
     inside = np.all((cand >= lo) & (cand <= hi), axis=-1)
@@ -615,11 +614,14 @@ def plan(
     path: Array | None = None,
     cancel: Callable[[], bool] | None = None,
     on_iteration: Callable[[PlanState], None] | None = None,
+    engine: Engine | None = None,
 ) -> PlanResult:
-    """Plan a path for ``scenario`` with the default FDS planner; ``elapsed_ms`` counts planning only."""
-    bool(kernel.ENABLED)  # a first plan loads the kernel here (fds_core.backend), before the clock starts
+    """Plan a path for ``scenario`` with the default FDS planner; ``elapsed_ms`` counts planning only.
+
+    ``engine``: ``"numba"`` or ``"numpy"`` (the same decisions); ``None``, the process's default."""
+    engine = backend.resolve(engine)  # a first plan may load the kernel here, before the clock starts
     t0 = time.perf_counter()
-    field = EnergyField(scenario, settings)
+    field = EnergyField(scenario, settings, engine)
     return collect(field, iterate(field, path, cancel), t0, "fds", on_iteration)
 
 
