@@ -276,10 +276,16 @@ cfg '{{json .Config.Healthcheck.Test}}' | grep -q '^\["CMD",' || die "no exec-fo
 wait_http() { "$PYTHON" "$HERE/probe.py" http "http://127.0.0.1:$HOST_PORT/" --wait 60; }
 # wait_log NAME PATTERN: the container's log shows PATTERN within 30 s (viser answers HTTP before the
 # start-up line is printed, so a single look right after wait_http can come too early)
+logs_have() {  # NAME PATTERN: the container's log holds PATTERN. The log is read whole first: `logs | grep -q`
+    # stops reading at the first match, podman then dies of SIGPIPE mid-write, and pipefail calls that a failure.
+    local log
+    log=$(pm 30 logs "$1" 2>&1) || true
+    grep -q -- "$2" <<<"$log"
+}
 wait_log() {
     local i
     for i in $(seq 60); do
-        pm 30 logs "$1" 2>&1 | grep -q "$2" && return 0
+        logs_have "$1" "$2" && return 0
         sleep 0.5
     done
     return 1
@@ -293,7 +299,7 @@ stop_with_sigterm() {  # NAME: SIGTERM, then it must be gone within 5 s with sta
     local ms=$(((t1 - t0) / 1000000))
     [ "$code" = 0 ] || die "$1 exited with status $code after SIGTERM"
     [ "$ms" -le 5000 ] || die "$1 took $ms ms to stop after SIGTERM"
-    pm 30 logs "$1" 2>&1 | grep -q 'FDS Planner stopped' || die "$1 did not log its clean stop"
+    logs_have "$1" 'FDS Planner stopped' || die "$1 did not log its clean stop"
     say "SIGTERM: $1 stopped in $ms ms, exit status 0"
 }
 
@@ -318,7 +324,7 @@ TOKEN=$(pm 30 logs "$NAME" 2>&1 | sed -n 's/.*FDS Planner: .*[?&]token=\([A-Za-z
 # Origin/Host checks (issue 15): another site's page and a DNS-rebinding Host get 403; the page's own origin, with the token from the log, is served
 pm 30 logs "$NAME" 2>&1 | "$PYTHON" "$HERE/origin_check.py" "http://127.0.0.1:$HOST_PORT/" --log - --viser-version "$VISER_VERSION" || die "the container's server does not refuse other origins (or refuses its own page)"
 wait_log "$NAME" 'FDS Planner: paper-static at http://0.0.0.0:8080' || die "unexpected startup log"
-pm 30 logs "$NAME" 2>&1 | grep -q '(planner: numba;' || {
+logs_have "$NAME" '(planner: numba;' || {
     pm 30 logs "$NAME" >&2
     die "the server's banner does not name numba's compiled planner"
 }
