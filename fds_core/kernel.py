@@ -70,6 +70,14 @@ polygon's edges.  In a sweep ``k`` is a node of the chunk being evaluated
 polygon's ``Σu_k`` and depth at each point; ``es``: its edges' states (2
 computed, 0/1 saturated beyond the cutoff); ``g``: the paper's density at a
 node, ``G`` its max over the counted nodes.
+
+Speed.  A compiled function takes a reference on every array it is passed, at entry, and drops it at exit:
+two atomic operations per array per call, and a named tuple passes all of its arrays.  So the sweep's
+helpers (:func:`_springs`, :func:`_current`, :func:`_move`, :func:`_iteration`) and :func:`_acc_block` are
+inlined, the per-obstacle ones take only the arrays they read (a circle as three scalars), and
+:func:`_refresh`'s :class:`Work` travels apart from the sweep's :class:`Scratch`.  Measured on
+``paper-static`` (median ms per plan, runs interleaved on a busy 2-core machine): 2.3–2.5 with positional
+arrays, 3.3–3.6 with the named tuples as first written, 2.8–3.0 now.
 """
 
 from __future__ import annotations
@@ -284,7 +292,6 @@ class Scratch(NamedTuple):
     keep: Array  # bool (CH, C + P): the obstacles each node keeps (the cutoff)
     estate: Array  # int8 (CH, P, K): each polygon edge's state there (2 computed, 0/1 saturated)
     active: Array  # int64 (n,): the nodes of the current group to evaluate
-    work: Work
 
 
 class Local(NamedTuple):
@@ -306,19 +313,19 @@ class Local(NamedTuple):
 
 
 @_jit()
-def _acc_circle(p: Points, ob: Obstacles, c: int, par: Params, slope: float) -> None:
-    """``p.dens +=`` circle ``c``'s ``o`` (eqs. 3-4) plus ``slope`` times its interior ramp, at every point.
+def _acc_circle(p: Points, lo: int, hi: int, circle: Any, par: Params, slope: float) -> None:
+    """``p.dens[lo:hi] +=`` the ``circle``'s ``o`` (eqs. 3-4) plus ``slope`` times its interior ramp, at each
+    point (``circle``: centre x, y and radius, as :func:`_circle`).
 
-    (Loops run over ``range(len)``: numba then knows the index is never negative, and they vectorise.)
+    (Loops run over ``range(len)`` of views: numba then knows the index is never negative, and they vectorise.
+    Only the columns used are cut: each view costs a reference count.)
     """
-    px, py, out = p.x, p.y, p.dens
+    px, py, out = p.x[lo:hi], p.y[lo:hi], p.dens[lo:hi]
     inv_T = 1.0 / par.T
     inv_tau = 1.0 / par.tau
-    lo = par.floor
+    floor = par.floor
     sc = par.scale
-    cx = ob.circ[c, 0]
-    cy = ob.circ[c, 1]
-    r = ob.circ[c, 2]
+    cx, cy, r = circle
     form = par.form
     if form == 0:
         for i in range(px.shape[0]):
@@ -326,7 +333,7 @@ def _acc_circle(p: Points, ob: Obstacles, c: int, par: Params, slope: float) -> 
             dy = py[i] - cy
             depth = r - math.sqrt(dx * dx + dy * dy)
             u = _sig(depth * inv_T)
-            o = max(_sig((u - 0.5) * inv_tau) - lo, 0.0) * sc
+            o = max(_sig((u - 0.5) * inv_tau) - floor, 0.0) * sc
             out[i] += o + slope * max(1.0 + depth * inv_T, 0.0)
     else:
         unit = par.unit
@@ -337,18 +344,19 @@ def _acc_circle(p: Points, ob: Obstacles, c: int, par: Params, slope: float) -> 
             dy = py[i] - cy
             d2 = dx * dx + dy * dy
             depth = r - math.sqrt(d2)
-            o = max(_sig((a - d2 * b - 0.5) * inv_tau) - lo, 0.0) * sc
+            o = max(_sig((a - d2 * b - 0.5) * inv_tau) - floor, 0.0) * sc
             out[i] += o + slope * max(1.0 + depth * inv_T, 0.0)
 
 
 @_jit()
-def _acc_poly(p: Points, ob: Obstacles, q: int, par: Params, slope: float, es: Any) -> None:
-    """``p.dens +=`` polygon ``q``'s ``o`` (eqs. 1, 2, 4) plus ``slope`` times its interior ramp, at every point.
+def _acc_poly(p: Points, lo: int, hi: int, ob: Obstacles, q: int, par: Params, slope: float, es: Any) -> None:
+    """``p.dens[lo:hi] +=`` polygon ``q``'s ``o`` (eqs. 1, 2, 4) plus ``slope`` times its interior ramp, at each
+    point.
 
     ``es[k]`` says how edge ``k``'s neuron is taken: 2 computed; 1 as 1 and 0 as 0 (saturated beyond the
     cutoff over every point: the neuron is then within ``e^-c`` of that value).
     """
-    px, py, su, dep = p.x, p.y, p.su, p.dep
+    px, py, su, dep, out = p.x[lo:hi], p.y[lo:hi], p.su[lo:hi], p.dep[lo:hi], p.dens[lo:hi]
     inv_T = 1.0 / par.T
     inv_tau = 1.0 / par.tau
     K = ob.pk[q]
@@ -370,21 +378,20 @@ def _acc_poly(p: Points, ob: Obstacles, q: int, par: Params, slope: float, es: A
                 su[i] += flat
                 dep[i] = min(dep[i], nx * px[i] + ny * py[i] + b0)
     bias = K - 0.5
-    lo = par.floor
+    floor = par.floor
     sc = par.scale
-    out = p.dens
     for i in range(px.shape[0]):
-        o = max(_sig((su[i] - bias) * inv_tau) - lo, 0.0) * sc
+        o = max(_sig((su[i] - bias) * inv_tau) - floor, 0.0) * sc
         out[i] += o + slope * max(1.0 + dep[i] * inv_T, 0.0)
 
 
 @_jit(inline="always")
-def _rows(p: Points, lo: int, hi: int) -> Points:
-    """Points ``lo:hi`` of ``p`` (views)."""
-    return Points(p.x[lo:hi], p.y[lo:hi], p.dens[lo:hi], p.su[lo:hi], p.dep[lo:hi])
+def _circle(ob: Obstacles, c: int) -> tuple[float, float, float]:
+    """Circle ``c``'s centre and radius, as scalars (a row of ``ob.circ`` would be one more array to count)."""
+    return ob.circ[c, 0], ob.circ[c, 1], ob.circ[c, 2]
 
 
-@_jit()
+@_jit(inline="always")
 def _acc_block(p: Points, b0: int, b1: int, ob: Obstacles, par: Params, slope: float, es: Any) -> None:
     """``p.dens[b0:b1] +=`` every obstacle whose support box meets the points' box (``es``: edge states)."""
     x0 = y0 = np.inf
@@ -400,9 +407,9 @@ def _acc_block(p: Points, b0: int, b1: int, ob: Obstacles, par: Params, slope: f
         if reach[j, 1] > x1 or reach[j, 3] < x0 or reach[j, 2] > y1 or reach[j, 4] < y0:
             continue
         if j < nc:
-            _acc_circle(_rows(p, b0, b1), ob, j, par, slope)
+            _acc_circle(p, b0, b1, _circle(ob, j), par, slope)
         else:
-            _acc_poly(_rows(p, b0, b1), ob, j - nc, par, slope, es)
+            _acc_poly(p, b0, b1, ob, j - nc, par, slope, es)
 
 
 @_jit()
@@ -668,9 +675,9 @@ def _eval_slots(sc: Scratch, ns: int, per: int, ob: Obstacles, par: Params) -> N
                 continue
             s1 = _run_end(sc, s, ns, j, nc)
             if j < nc:
-                _acc_circle(_rows(p, s * per, s1 * per), ob, j, par, par.slope)
+                _acc_circle(p, s * per, s1 * per, _circle(ob, j), par, par.slope)
             else:
-                _acc_poly(_rows(p, s * per, s1 * per), ob, j - nc, par, par.slope, sc.estate[k, j - nc])
+                _acc_poly(p, s * per, s1 * per, ob, j - nc, par, par.slope, sc.estate[k, j - nc])
             s = s1
 
 
@@ -704,7 +711,7 @@ def _add_collision(sc: Scratch, loc: Local, k: int, j: int) -> None:
         sc.e[k, j] += loc.weight * loc.coll_coef * sc.coll[k, j]
 
 
-@_jit()
+@_jit(inline="always")
 def _springs(path: Array, nodes: Any, step: float, loc: Local, sc: Scratch) -> None:
     """Each node's five positions (current, then +x, +y, -x, -y: ``sc.qx``, ``sc.qy``) and their springs
     (``sc.e``)."""
@@ -722,7 +729,7 @@ def _springs(path: Array, nodes: Any, step: float, loc: Local, sc: Scratch) -> N
             sc.e[k, j] = _spring(loc.path_coef, a, (x, y), b)
 
 
-@_jit()
+@_jit(inline="always")
 def _current(path: Array, nodes: Any, ob: Obstacles, par: Params, loc: Local, cache: Array, sc: Scratch) -> None:
     """The current position's collision terms, added to ``sc.e[:, 0]``: from the cache without a cutoff;
     with one, from each node's kept obstacles (``sc.keep``, ``sc.estate``, set here for the candidates)."""
@@ -813,7 +820,7 @@ def _moved_terms(ca: Caches, sc: Scratch, loc: Local, k: int, i: int, jb: int) -
         ca.dirty[i] |= 2
 
 
-@_jit()
+@_jit(inline="always")
 def _move(path: Array, nodes: Any, step: float, loc: Local, st: Stage, ca: Caches, sc: Scratch) -> int:
     """Move each of ``nodes`` to its best position, if it beats staying; the number moved."""
     moved = 0
@@ -884,15 +891,17 @@ def _sweep(path: Array, step: float, st: Stage, ob: Obstacles, par: Params, ca: 
     return moved
 
 
-@_jit()
-def _iteration(path: Array, step: float, st: Stage, ob: Obstacles, par: Params, ca: Caches, sc: Scratch) -> int:
+@_jit(inline="always")
+def _iteration(
+    path: Array, step: float, st: Stage, ob: Obstacles, par: Params, ca: Caches, sc: Scratch, wk: Work
+) -> int:
     """A sweep, then the exact energies into ``ca.totals``; the number of nodes moved."""
     moved = 0
     for i in range(ca.dirty.shape[0]):
         ca.dirty[i] = 0
     if step > 0.0:
         moved = _sweep(path, step, st, ob, par, ca, sc)
-    _refresh(path, ob, par, ca, sc.work)
+    _refresh(path, ob, par, ca, wk)
     _totals(path, ca, par, ob.reach.shape[0] > 0)
     return moved
 
@@ -932,6 +941,11 @@ def _work(n: int, par: Params) -> Work:
     return Work(pts, np.empty(n, dtype=np.int64), (np.arange(m) + 0.5) / m)
 
 
+#: :func:`_work` run by Python (the Python side's calls): numpy allocates as fast, and a compiled function that
+#: returns a named tuple of arrays pays ~14 µs to box it.
+_work_numpy: Any = getattr(_work, "py_func", _work)
+
+
 @_jit()
 def _scratch(n: int, ob: Obstacles, par: Params) -> Scratch:
     """A sweep's scratch memory for a path of ``n`` nodes (see :class:`Scratch`)."""
@@ -950,7 +964,6 @@ def _scratch(n: int, ob: Obstacles, par: Params) -> Scratch:
         np.ones((CH, ob.reach.shape[0]), dtype=np.bool_),
         np.full((CH, ob.pk.shape[0], ob.pn.shape[1]), 2, dtype=np.int8),  # every edge computed
         np.empty(n, dtype=np.int64),
-        _work(n, par),
     )
 
 
@@ -962,10 +975,11 @@ def _run(path: Array, st: Stage, ob: Obstacles, par: Params, ca: Caches, snaps: 
     how many iterations ran and whether the stage converged.
     """
     sc = _scratch(path.shape[0], ob, par)
+    wk = _work(path.shape[0], par)
     t = ca.totals
     for k in range(snaps.shape[0]):
         step = _step(st.rule, t[3], st.halvings[0])
-        moved = _iteration(path, step, st, ob, par, ca, sc)
+        moved = _iteration(path, step, st, ob, par, ca, sc, wk)
         for i in range(path.shape[0]):
             snaps[k, i, 0] = path[i, 0]
             snaps[k, i, 1] = path[i, 1]
@@ -1129,7 +1143,7 @@ class KernelField:
 
     def work(self, n: int) -> Work:
         """Scratch memory for :func:`_refresh` on a path of ``n`` nodes."""
-        return _work(n, self.par)  # type: ignore[no-any-return]
+        return _work_numpy(n, self.par)  # type: ignore[no-any-return]
 
     def refresh(self, path: Array, ca: Caches) -> None:
         """:func:`_refresh` on this field's arrays, with scratch memory of its own."""
