@@ -79,9 +79,7 @@ def seed_paths(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: flo
             cells = grid.search(start, goal, margin)
             if cells is not None:
                 poly = _pull(grid, cells, margin)
-                if not any(
-                    len(s.path) == len(poly) and np.array_equal(s.path, poly) for s in found if s.path is not None
-                ):
+                if not any(s.path is not None and same_route(shapes, s.path, poly) for s in found):
                     found.append(Seed(poly, "", margin))
         if found:
             return found

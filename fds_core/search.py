@@ -210,7 +210,7 @@ def iterate(
     interpolation), then on the path itself.  If that ends on a path that
     enters an obstacle (exact geometry) and ``global_stage`` is on, each of
     a roadmap's collision-free paths (:mod:`fds_core.roadmap`, one per
-    margin) seeds the search again (:func:`_shape_seeds`); the run ends on
+    distinct route) seeds the search again (:func:`_shape_seeds`); the run ends on
     the best path found: collision-free first, then lowest energy.  Every
     energy recorded is the full path's, at its ``N``.
     """
@@ -292,7 +292,7 @@ class _Prolongation:
 #: the paper's node count), and the direct pass ends there if its route is settled in collision.
 ROUTE_NODES = 40
 
-Candidate = tuple[Array, "IterationRecord", float]  # a path, its full record, its exact clearance
+Candidate = tuple[Array, IterationRecord, float]  # a path, its full record, its exact clearance
 
 
 def _better(a: Candidate, b: Candidate) -> bool:
@@ -305,7 +305,7 @@ def _better(a: Candidate, b: Candidate) -> bool:
 
 
 def _shape_seeds(run: _Descent, seeds: list[Seed], n: int) -> Generator[PlanState, None, tuple[str, Candidate | None]]:
-    """The global stage's FDS: every seed through the route levels, then the best route through the rest.
+    """The global stage's FDS: every seed shaped at the route level, then the best route through the rest.
 
     The routes are compared at the route level (:meth:`_Descent.route_level`), collision-free first,
     then by that level's energy: which way round a cluster the path goes is settled where the paper's
@@ -403,8 +403,8 @@ class _Descent:
           levels would only push the path out node by node (at 1600 nodes they do, into a fold 1.2
           times the length); the roadmap's routes serve better.
 
-        A roadmap's seed is not settled, and its coarse copy cuts its corners, so its pass goes through
-        every level whatever the coarsest does."""
+        Other passes (a roadmap's seeds, from :func:`_shape_seeds`) have neither: a seed is not settled,
+        and it is in collision only if FDS put it there."""
         n = len(path)
         counts = level_counts(n) if self.field.settings.multilevel else [n]
         route = self.route_level(n)
@@ -422,10 +422,10 @@ class _Descent:
             coarse = base.copy() if base is not None and level == first else sample_path(path, m)
             view = _Prolongation(self.field, path.copy(), coarse.copy())
             start = self.iteration
-            search = self.level_field(m)
-            reason = yield from self.descend(search, coarse, view)
+            coarse_field = self.level_field(m)
+            reason = yield from self.descend(coarse_field, coarse, view)
             path[:] = view(coarse)
-            self.level_total, self.level_path = _total(search, coarse), coarse
+            self.level_total, self.level_path = _total(coarse_field, coarse), coarse
             if reason != "converged":
                 return reason
             if not direct:

@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from fds_core import kernel
 from fds_core.energy import EnergyField
 from fds_core.geometry import compile_shapes, path_clearance, path_length, signed_distance
-from fds_core.roadmap import same_route
+from fds_core.roadmap import same_route, seed_paths
 from fds_core.scenario import load_scenario
 from fds_core.scenes import generated_scene, scene_suite
 from fds_core.search import iterate, plan, straight_path
@@ -203,6 +203,22 @@ def test_same_route_tells_the_two_sides_of_an_obstacle_apart():
     wider = np.array([[0.0, 0.0], [1.0, 9.0], [10.0, 10.0]])
     assert not same_route(sh, above, below)
     assert same_route(sh, above, wider) and same_route(sh, below, below)
+
+
+def test_the_roadmap_offers_one_seed_per_route():
+    """A circle off the diagonal: every margin's path goes round the same side, so one seed; the thin wall
+    across the diagonal: one seed round each end."""
+    one = scenario([{"type": "circle", "center": [5.6, 4.4], "radius": 1.5}])
+    wall = load_scenario("thin-wall")
+    counts = []
+    for sc in (one, wall):
+        f = EnergyField(sc, sc.planner)
+        seeds = seed_paths(f.shapes, f.bounds, np.array(sc.start), np.array(sc.goal), f.T)
+        assert all(sd.path is not None and path_clearance(f.shapes, sd.path) > 0 for sd in seeds)
+        counts.append(len(seeds))
+        for i, a in enumerate(seeds):
+            assert not any(same_route(f.shapes, a.path, b.path) for b in seeds[i + 1 :])
+    assert counts == [1, 2]
 
 
 def test_the_route_through_a_crowd_does_not_depend_on_n():
