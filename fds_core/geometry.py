@@ -246,6 +246,36 @@ def segment_clearance(shapes: Shapes, A: Array, B: Array) -> Array:
     return shapes.to_scenario_order(dc, dp)
 
 
+def segments_clear(shapes: Shapes, A: Array, B: Array, need: float = 0.0) -> NDArray[np.bool_]:
+    """Whether each segment ``A[s]``–``B[s]`` keeps a distance above ``need`` (≥ 0) from every obstacle: the same
+    answer as ``segment_clearance(shapes, A, B).min(axis=1) > need``, for less.
+
+    Only distances are needed (a segment that enters an obstacle is at distance 0), and only to the polygons
+    whose bounding disc (about the vertex mean) the segment comes within ``need`` of.
+    """
+    A = np.asarray(A, dtype=np.float64).reshape(-1, 2)
+    B = np.asarray(B, dtype=np.float64).reshape(-1, 2)
+    ok = np.ones(len(A), dtype=np.bool_)
+    if len(shapes.radii):
+        dc = _point_segment_distance(shapes.centers[None], A[:, None], B[:, None]) - shapes.radii[None]
+        ok &= (dc > need).all(axis=1)
+    if len(shapes.edge_counts) == 0:
+        return ok
+    centroid = shapes.polygon_centroids()
+    R = np.linalg.norm(shapes.vertices - centroid[:, None, :], axis=-1).max(axis=1)
+    d = _point_segment_distance(centroid[None], A[:, None], B[:, None])  # (s, P)
+    s_idx, p_idx = np.nonzero(ok[:, None] & (d - R[None] <= need))
+    if len(s_idx) == 0:
+        return ok
+    a, b = _polygon_edges(shapes)
+    As, Bs = A[s_idx], B[s_idx]
+    dist = _segment_segment_distance(As[:, None], Bs[:, None], a[p_idx], b[p_idx]).min(axis=-1)
+    inside = (np.einsum("hd,hkd->hk", As, shapes.normals[p_idx]) + shapes.offsets[p_idx]).min(axis=-1) >= 0
+    bad = inside | (dist <= need)
+    ok[s_idx[bad]] = False
+    return ok
+
+
 def _end_inside(shapes: Shapes, A: Array, B: Array) -> NDArray[np.bool_]:
     """Whether an end of each segment lies strictly inside each polygon: (s, P)."""
     eA = edge_values(shapes, A).min(axis=-1)

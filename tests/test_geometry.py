@@ -15,6 +15,7 @@ from fds_core.geometry import (
     path_length,
     penetration_length,
     segment_clearance,
+    segments_clear,
     signed_distance,
 )
 from fds_core.scenario import Obstacle
@@ -264,3 +265,22 @@ def test_segment_clearance_and_penetration_agree_with_dense_sampling():
         assert np.all(sampled <= exact[s] + gap / 2 + 1e-9)
         inside_fraction = (sd < 0).mean(axis=0)
         np.testing.assert_allclose(pen[s], inside_fraction * seg, atol=2 * gap + 1e-9)
+
+
+@pytest.mark.parametrize("need", [0.0, 0.3, 1.5])
+def test_segments_clear_answers_as_segment_clearance(need):
+    """The roadmap's cheap yes/no test gives segment_clearance's answer, segment by segment: segments that
+    cross, graze, lie inside or pass near every kind of obstacle, and zero-length ones."""
+    sh = shapes(
+        CIRCLE,
+        {"type": "rectangle", "center": [3.0, 6.0], "size": [2.5, 0.6], "angle": 30},
+        {"type": "polygon", "vertices": [[6, 1], [9, 1.5], [8.5, 3.5], [6.5, 3]]},
+        TRI_CW,
+    )
+    rng = np.random.default_rng(5)
+    A = rng.uniform(-1, 11, size=(400, 2))
+    B = A + rng.normal(scale=2.0, size=(400, 2))
+    B[:20] = A[:20]  # points
+    expected = segment_clearance(sh, A, B).min(axis=1) > need
+    assert 50 < expected.sum() < 350  # both answers are well represented
+    np.testing.assert_array_equal(segments_clear(sh, A, B, need), expected)
