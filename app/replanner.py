@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fds_core.energy import EnergyField
-from fds_core.geometry import path_clearance, path_length
+from fds_core.geometry import path_length
 from fds_core.planners import Planner
 from fds_core.scenario import Scenario
 from fds_core.search import IterationRecord, iterate
@@ -232,7 +232,7 @@ class Replanner:
                     publish_time += held  # the view's wait, not planning
                     now += held
             self._last_sent = now
-            clearance = path_clearance(field.shapes, state.path)
+            clearance = field.clearance(state.path)
             snap = Snapshot(
                 run=run,
                 scenario=scenario,

@@ -78,7 +78,7 @@ from numpy.typing import NDArray
 
 from . import backend
 from .backend import Engine
-from .geometry import Array, Shapes, compile_shapes, edge_values, min_width
+from .geometry import Array, Shapes, compile_shapes, edge_values, min_width, path_clearance
 from .scenario import Bounds, PlannerSettings, Scenario
 
 #: The automatic number of samples per segment stops here; refinement may go further.
@@ -166,6 +166,19 @@ class EnergyField:
             1.5 * float(np.hypot(sc.goal[0] - sc.start[0], sc.goal[1] - sc.start[1])) / max(self.settings.nodes - 1, 1)
         )
         return int(np.clip(np.ceil(seg / spacing), 1, MAX_AUTO_SAMPLES))
+
+    def clearance(self, path: Array) -> float:
+        """The path's exact clearance (:func:`~fds_core.geometry.path_clearance`), by the field's engine: the
+        kernel's compiled geometry (the same formulas, equal to rounding, ~60× faster) or numpy's."""
+        path = np.asarray(path, dtype=np.float64)
+        if self.engine != "numba" or len(path) < 2:
+            return path_clearance(self.shapes, path)
+        from . import kernel
+
+        exact = self.__dict__.get("_exact")
+        if exact is None:
+            exact = self._exact = kernel.exact_shapes(self.shapes)
+        return float(kernel.polyline_clearance(exact, np.ascontiguousarray(path), -np.inf))
 
     def for_nodes(self, nodes: int, samples: int | None) -> EnergyField:
         """The same energy for a path of ``nodes`` nodes (a multilevel search's coarser copy), each segment

@@ -29,9 +29,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from . import kernel
-from .geometry import Array, Shapes, segment_clearance, signed_distance
+from .geometry import Array, Shapes, segment_clearance, segments_clear, signed_distance
 from .scenario import Bounds
 
 #: Grid cells along the map's longer side: the first try, then the finer last one.
@@ -66,7 +67,10 @@ def seed_paths(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: flo
         return [Seed(None, "the start lies inside an obstacle")]
     if ends[1] <= 0:
         return [Seed(None, "the goal lies inside an obstacle")]
-    direct = float(segment_clearance(shapes, start[None], goal[None]).min())
+    if kernel.HAVE_NUMBA:
+        direct = float(kernel.segment_clearance_min(kernel.exact_shapes(shapes), *start, *goal, -math.inf))
+    else:
+        direct = float(segment_clearance(shapes, start[None], goal[None]).min())
     if direct > 0:
         return [Seed(np.stack([start, goal]), "", direct)]
     for res in RESOLUTIONS:
@@ -127,40 +131,61 @@ class _Grid:
         self.lo = np.array([bounds.xmin, bounds.ymin])
         self.pitch = np.array([bounds.width / self.nx, bounds.height / self.ny])
         self.floor = np.minimum(self.clear, reach)  # what the grid vouches for at each centre
+        # Exact tests by the compiled kernel when it is loaded (microseconds a segment), else by numpy
+        # (the grid's bound first, exact geometry where it cannot vouch).
+        self.exact = kernel.exact_shapes(shapes) if kernel.HAVE_NUMBA else None
+        self._dist: dict[tuple[float, float], Array] = {}
 
-    def segment_lower(self, a: Array, b: Array) -> float:
-        """A lower bound on the exact clearance of segment ``a``–``b``, from the grid alone.
+    def clears(self, a: Array, b: Array, need: float) -> NDArray[np.bool_]:
+        """Whether each segment from ``a`` to a row of ``b`` keeps a clearance above ``need`` (exact)."""
+        b = np.atleast_2d(b)
+        if self.exact is not None:
+            return kernel.segments_clear(self.exact, np.repeat(a[None], len(b), axis=0), np.ascontiguousarray(b), need)
+        ok = self.segment_lower(a, b) > need
+        if not ok.all():  # the grid cannot vouch for these: exact geometry decides
+            ok[~ok] = segments_clear(self.shapes, np.repeat(a[None], int((~ok).sum()), axis=0), b[~ok], need)
+        return ok
+
+    def segment_lower(self, a: Array, b: Array) -> Array:
+        """Lower bounds on the exact clearance of the segments from ``a`` to each row of ``b``, from the grid
+        alone.
 
         Clearance is 1-Lipschitz, so a point ``x`` clears at least the clearance of its nearest centre ``c``
         less ``|x − c|``; samples ``h`` apart leave no point farther than ``h/2`` from one.  Much cheaper than
-        :func:`~fds_core.geometry.segment_clearance` on a crowded map, and never above it.
+        :func:`~fds_core.geometry.segment_clearance` on a crowded map, and never above it.  All segments take
+        the longest one's sample count (more samples only tighten a bound), so one array operation does all.
         """
-        length = float(np.linalg.norm(b - a))
+        b = np.atleast_2d(b)
+        length = np.linalg.norm(b - a[None], axis=1)
         h = 0.5 * float(self.pitch.min())
-        k = max(math.ceil(length / h), 1)
-        t = np.linspace(0.0, 1.0, k + 1)[:, None]
-        x = a[None] + t * (b - a)[None]
+        k = max(math.ceil(float(length.max(initial=0.0)) / h), 1)
+        t = np.linspace(0.0, 1.0, k + 1)[None, :, None]
+        x = a[None, None] + t * (b - a[None])[:, None]  # (segments, k + 1, 2)
         ij = np.floor((x - self.lo) / self.pitch).astype(np.int64)
-        i = np.clip(ij[:, 0], 0, self.nx - 1)
-        j = np.clip(ij[:, 1], 0, self.ny - 1)
-        lb = self.floor[i, j] - np.linalg.norm(x - self.pts[i, j], axis=1)
-        return float(lb.min()) - 0.5 * length / k
+        i = np.clip(ij[..., 0], 0, self.nx - 1)
+        j = np.clip(ij[..., 1], 0, self.ny - 1)
+        c = self.pts[i, j]
+        lb = self.floor[i, j] - np.hypot(x[..., 0] - c[..., 0], x[..., 1] - c[..., 1])
+        return lb.min(axis=1) - 0.5 * length / k
 
     def _attach(self, p: Array, free: np.ndarray, margin: float) -> list[tuple[int, int]]:
-        """Free cells near ``p`` that it sees by a segment clearing every obstacle by ``margin``, nearest first."""
-        d = np.linalg.norm(self.pts - p, axis=-1)
-        d = np.where(free, d, np.inf)
-        order = np.argsort(d, axis=None)[:24]
-        cand = [np.unravel_index(int(k), d.shape) for k in order if np.isfinite(d.flat[int(k)])]
-        if not cand:
+        """Free cells near ``p`` that it sees by a collision-free segment, nearest first (at most 24 tried)."""
+        d = np.where(free, self._distances(p), np.inf).ravel()
+        k = min(24, d.size)
+        near = np.argpartition(d, k - 1)[:k]
+        near = near[np.lexsort((near, d[near]))]  # nearest first; equal distances by cell index
+        near = near[np.isfinite(d[near])]
+        if not len(near):
             return []
-        B = np.array([self.pts[i, j] for i, j in cand])
-        ok = np.array([self.segment_lower(p, q) > 0 for q in B])
-        if not ok.all():  # the grid cannot vouch for these: exact geometry decides
-            ok[~ok] = (
-                segment_clearance(self.shapes, np.repeat(p[None], int((~ok).sum()), axis=0), B[~ok]).min(axis=1) > 0
-            )
-        return [(int(c[0]), int(c[1])) for c, good in zip(cand, ok, strict=True) if good]
+        ok = self.clears(p, self.pts.reshape(-1, 2)[near], 0.0)
+        return [(int(c) // self.ny, int(c) % self.ny) for c in near[ok]]
+
+    def _distances(self, p: Array) -> Array:
+        """Each cell centre's distance from ``p`` (kept for the next margin's search)."""
+        key = (float(p[0]), float(p[1]))
+        if key not in self._dist:
+            self._dist[key] = np.hypot(self.pts[..., 0] - p[0], self.pts[..., 1] - p[1])
+        return self._dist[key]
 
     def search(self, start: Array, goal: Array, margin: float) -> list[Array] | None:
         """The shortest 8-connected path of free cells (start and goal at its ends), or ``None``."""
@@ -256,9 +281,8 @@ def _pull(grid: _Grid, points: list[Array], margin: float) -> Array:
 
 def _clear(grid: _Grid, a: Array, b: Array, margin: float) -> bool:
     """Whether segment ``a``–``b`` keeps half the margin (the grid's own hops keep at least that, less a
-    cell): the grid's bound when it vouches, else exact geometry."""
-    need = 0.5 * margin
-    return grid.segment_lower(a, b) > need or bool(segment_clearance(grid.shapes, a[None], b[None]).min() > need)
+    cell)."""
+    return bool(grid.clears(a, b, 0.5 * margin)[0])
 
 
 def resample(poly: Array, nodes: int) -> Array:

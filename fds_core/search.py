@@ -46,7 +46,7 @@ import numpy as np
 from . import backend, kernel
 from .backend import Engine
 from .energy import EnergyField
-from .geometry import Array, path_clearance, path_length
+from .geometry import Array, path_length
 from .kernel import STALL_WINDOW
 from .records import IterationRecord
 from .records import record as _record
@@ -224,7 +224,7 @@ def iterate(
     run = _Descent(field, cancel, tol=TIE_TOLERANCE * max(1.0, abs(first.total)))
     current = start_path.copy()
     reason = yield from run.levels(current)
-    best = (current, run.last_record or first, path_clearance(field.shapes, current))
+    best = (current, run.last_record or first, field.clearance(current))
     note = ""
     if reason == "blocked":
         reason = "converged"
@@ -263,17 +263,16 @@ def sample_path(path: Array, n: int) -> Array:
 
 class _Prolongation:
     """Carries a coarse copy's moves to the full path: ``fine + W·(coarse − base)``, with ``W`` (n, m) the
-    linear interpolation over the node index, the result clipped into the bounds."""
+    linear interpolation over the node index, the result clipped into the bounds.  ``W`` has two entries
+    per row, so it is applied as the weights ``1 − w``, ``w`` on the coarse nodes ``i0``, ``i0 + 1``."""
 
     def __init__(self, field: EnergyField, fine: Array, base: Array) -> None:
         n, m = len(fine), len(base)
         t = np.linspace(0.0, m - 1, n)
-        i0 = np.minimum(np.floor(t).astype(np.int64), m - 2)
-        w = t - i0
-        W = np.zeros((n, m))
-        W[np.arange(n), i0] = 1.0 - w
-        W[np.arange(n), i0 + 1] = w
-        self.W, self.fine, self.base = W, fine, base
+        self.i0 = np.minimum(np.floor(t).astype(np.int64), m - 2)
+        w = (t - self.i0)[:, None]
+        self.w0, self.w1 = 1.0 - w, w
+        self.fine, self.base = fine, base
         b = field.bounds
         self.lo, self.hi = np.array([b.xmin, b.ymin]), np.array([b.xmax, b.ymax])
 
@@ -282,8 +281,9 @@ class _Prolongation:
 
     def many(self, coarse: Array) -> Array:
         """(k, m, 2) coarse paths -> (k, n, 2) full paths."""
-        out = self.fine[None] + np.einsum("nm,kmd->knd", self.W, coarse - self.base[None])
-        out[:, 1:-1] = np.clip(out[:, 1:-1], self.lo, self.hi)
+        d = coarse - self.base[None]
+        out = self.fine[None] + self.w0 * d[:, self.i0] + self.w1 * d[:, self.i0 + 1]
+        np.clip(out[:, 1:-1], self.lo, self.hi, out=out[:, 1:-1])
         out[:, 0], out[:, -1] = self.fine[0], self.fine[-1]
         return out
 
@@ -329,14 +329,14 @@ def _shape_seeds(run: _Descent, seeds: list[Seed], n: int) -> Generator[PlanStat
         run.iteration += 1
         rec = _record(field, seeded, run.iteration, 0.0, n - 2)
         yield PlanState(run.iteration, seeded.copy(), rec)
-        start: Candidate = (seeded.copy(), rec, path_clearance(field.shapes, seeded))
+        start: Candidate = (seeded.copy(), rec, field.clearance(seeded))
         base = _clip(field, resample(seed.path, counts[level])) if counts[level] < n else None
         reason = yield from run.levels(seeded, direct=False, first=level, last=level, base=base)
         shaped_rec = run.last_record or rec
         if base is not None:  # the full path is the level's polyline itself (resample keeps its vertices)
             seeded[:] = _clip(field, resample(run.level_path, n))
             shaped_rec = _record(field, seeded, run.iteration, shaped_rec.step, shaped_rec.moved)
-        routes.append(((seeded, shaped_rec, path_clearance(field.shapes, seeded)), run.level_total, start))
+        routes.append(((seeded, shaped_rec, field.clearance(seeded)), run.level_total, start))
         if reason != "converged":
             break
     shaped, _, start = min(routes, key=lambda r: (r[0][2] <= 0, r[1]))
@@ -344,7 +344,7 @@ def _shape_seeds(run: _Descent, seeds: list[Seed], n: int) -> Generator[PlanStat
         before = run.iteration
         reason = yield from run.levels(shaped[0], direct=False, first=level + 1)
         if run.iteration > before and run.last_record is not None:
-            shaped = (shaped[0], run.last_record, path_clearance(field.shapes, shaped[0]))
+            shaped = (shaped[0], run.last_record, field.clearance(shaped[0]))
     return reason, shaped if _better(shaped, start) or shaped[2] > 0 else start
 
 
@@ -361,8 +361,8 @@ class _Descent:
         self.hi = np.array([b.xmax, b.ymax])
         self.min_step = MIN_STEP_FRACTION * b.size
         self.last_record: IterationRecord | None = None
-        self.level_total = math.inf  # the last level's energy of its own path (see :meth:`levels`)
-        self.level_path: Array = np.empty((0, 2))  # and that path (the level's nodes)
+        self.level_path: Array = np.empty((0, 2))  # the last level's own path (its nodes; see :meth:`levels`)
+        self._level: tuple[EnergyField, float | None] = (field, math.inf)  # its field, and energy once known
         self._level_fields: dict[int, EnergyField] = {}
 
     def level_field(self, n: int) -> EnergyField:
@@ -377,6 +377,15 @@ class _Descent:
                 samples = int(min(np.ceil(samples * (s.nodes - 1) / max(n - 1, 1)), 256))
             self._level_fields[n] = f.for_nodes(n, samples)
         return self._level_fields[n]
+
+    @property
+    def level_total(self) -> float:
+        """The last level's energy of its own path (:attr:`level_path`), measured when first asked."""
+        field, total = self._level
+        if total is None:
+            total = _total(field, self.level_path)
+            self._level = (field, total)
+        return total
 
     def route_level(self, n: int) -> int:
         """The index, in :func:`level_counts`, of the last level of fewer than ``ROUTE_NODES`` nodes (the
@@ -416,8 +425,8 @@ class _Descent:
                 break
             if m == n:
                 reason = yield from self.descend(self.field, path, None)
-                self.level_total = self.last_record.total if self.last_record else _total(self.field, path)
                 self.level_path = path
+                self._level = (self.field, self.last_record.total if self.last_record else None)
                 return reason
             coarse = base.copy() if base is not None and level == first else sample_path(path, m)
             view = _Prolongation(self.field, path.copy(), coarse.copy())
@@ -425,7 +434,7 @@ class _Descent:
             coarse_field = self.level_field(m)
             reason = yield from self.descend(coarse_field, coarse, view)
             path[:] = view(coarse)
-            self.level_total, self.level_path = _total(coarse_field, coarse), coarse
+            self.level_path, self._level = coarse, (coarse_field, None)
             if reason != "converged":
                 return reason
             if not direct:
@@ -434,7 +443,7 @@ class _Descent:
             if level == 0 and settled:
                 return reason  # the run's first iteration moved nothing: it ends at once
             blocked = level == route and self.field.settings.global_stage
-            if blocked and path_clearance(self.field.shapes, path) <= 0:
+            if blocked and self.field.clearance(path) <= 0:
                 return "blocked"
         return reason
 
@@ -588,7 +597,7 @@ def finish(field: EnergyField, states: list[PlanState], initial: Array, elapsed_
     """Measure the last state with exact geometry and package the run."""
     history = [st.record for st in states]
     last = states[-1]
-    clearance = last.clearance if last.clearance is not None else path_clearance(field.shapes, last.path)
+    clearance = last.clearance if last.clearance is not None else field.clearance(last.path)
     reason = last.stop_reason
     if clearance <= 0 and reason == "converged":
         reason = "in_collision"  # a plan that ends in collision has failed, whatever stopped it
