@@ -71,6 +71,7 @@ Total energy: ``E = L + collision_weight · C``.
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -186,7 +187,9 @@ class EnergyField:
         other = copy.copy(self)
         other.settings = self.settings.model_copy(update={"nodes": nodes, "segment_samples": samples})
         other.samples = samples if samples is not None else other._auto_samples()
-        other.__dict__.pop("_kernel_field", None)
+        kf = other.__dict__.pop("_kernel_field", None)
+        if kf is not None:  # the kernel's arrays carry over; only the samples per segment differ
+            other._kernel_field = dataclasses.replace(kf, par=kf.par._replace(samples=int(other.samples)))
         return other
 
     # -- per point -------------------------------------------------------------

@@ -156,12 +156,19 @@ def straight_path(start: Array, goal: Array, nodes: int) -> Array:
 
 def initial_path(field: EnergyField, nodes: int) -> Array:
     """The straight line, bent a hair to its cheaper side when ``symmetry_break`` is on."""
+    return _initial(field, nodes)[0]
+
+
+def _initial(field: EnergyField, nodes: int) -> tuple[Array, IterationRecord]:
+    """:func:`initial_path` and its record (iteration 0), each path measured once."""
     sc = field.scenario
     path = straight_path(np.array(sc.start), np.array(sc.goal), nodes)
     if not field.settings.symmetry_break or nodes < 3 or field.shapes.count == 0:
-        return path
-    if field.settings.support is not None and _record(field, path, 0, 0.0, 0).collision == 0.0:
-        return path  # no obstacle's energy reaches the straight line: nothing to break
+        return path, _record(field, path, 0, 0.0, 0)
+    if field.settings.support is not None:
+        straight = _record(field, path, 0, 0.0, 0)
+        if straight.collision == 0.0:
+            return path, straight  # no obstacle's energy reaches the straight line: nothing to break
     amp = BUMP_FRACTION * float(np.linalg.norm(path[-1] - path[0]))
     d = path[-1] - path[0]
     norm = float(np.linalg.norm(d))
@@ -172,9 +179,9 @@ def initial_path(field: EnergyField, nodes: int) -> Array:
         bump = amp * np.sin(np.pi * np.linspace(0.0, 1.0, len(path)))[:, None] * (np.array([-d[1], d[0]]) / norm)
         bump[0] = bump[-1] = 0.0  # sin(π) is 1e-16, not 0: the ends stay exactly put
         left, right = _clip(field, path + bump), _clip(field, path - bump)
-    e_left, e_right = _total(field, left), _total(field, right)
-    tol = TIE_TOLERANCE * max(1.0, abs(e_left))
-    return right if e_right < e_left - tol else left
+    r_left, r_right = _record(field, left, 0, 0.0, 0), _record(field, right, 0, 0.0, 0)
+    tol = TIE_TOLERANCE * max(1.0, abs(r_left.total))
+    return (right, r_right) if r_right.total < r_left.total - tol else (left, r_left)
 
 
 def _clip(field: EnergyField, path: Array) -> Array:
@@ -215,8 +222,11 @@ def iterate(
     energy recorded is the full path's, at its ``N``.
     """
     s = field.settings
-    start_path = np.array(initial_path(field, s.nodes) if path is None else path, dtype=np.float64)
-    first = _record(field, start_path, 0, 0.0, 0)
+    if path is None:
+        start_path, first = _initial(field, s.nodes)
+    else:
+        start_path = np.array(path, dtype=np.float64)
+        first = _record(field, start_path, 0, 0.0, 0)
     if len(start_path) < 3:
         yield PlanState(0, start_path, first, done=True, stop_reason="converged")
         return
@@ -270,6 +280,7 @@ class _Prolongation:
         n, m = len(fine), len(base)
         t = np.linspace(0.0, m - 1, n)
         self.i0 = np.minimum(np.floor(t).astype(np.int64), m - 2)
+        self.i1 = self.i0 + 1
         w = (t - self.i0)[:, None]
         self.w0, self.w1 = 1.0 - w, w
         self.fine, self.base = fine, base
@@ -282,8 +293,9 @@ class _Prolongation:
     def many(self, coarse: Array) -> Array:
         """(k, m, 2) coarse paths -> (k, n, 2) full paths."""
         d = coarse - self.base[None]
-        out = self.fine[None] + self.w0 * d[:, self.i0] + self.w1 * d[:, self.i0 + 1]
-        np.clip(out[:, 1:-1], self.lo, self.hi, out=out[:, 1:-1])
+        out = self.fine[None] + self.w0 * d[:, self.i0] + self.w1 * d[:, self.i1]
+        inner = out[:, 1:-1]
+        np.minimum(np.maximum(inner, self.lo, out=inner), self.hi, out=inner)
         out[:, 0], out[:, -1] = self.fine[0], self.fine[-1]
         return out
 
