@@ -189,7 +189,7 @@ class EnergyField:
         other.samples = samples if samples is not None else other._auto_samples()
         kf = other.__dict__.pop("_kernel_field", None)
         if kf is not None:  # the kernel's arrays carry over; only the samples per segment differ
-            other._kernel_field = dataclasses.replace(kf, par=kf.par._replace(samples=int(other.samples)))
+            other._kernel_field = dataclasses.replace(kf, par=kf.par._replace(samples=int(other.samples)))  # type: ignore[attr-defined]
         return other
 
     # -- per point -------------------------------------------------------------
