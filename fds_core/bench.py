@@ -129,6 +129,51 @@ def sweep_cases(ns: Sequence[int] = SWEEP_N, ms: Sequence[int] = SWEEP_M) -> lis
     return [(f"N={n}, M={m}", random_scene(m, n)) for m in ms for n in ns]
 
 
+#: The obstacle counts, node count and samples per segment (``None``: automatic) of :func:`obstacle_scaling`.
+SCALING_M = (20, 200)
+SCALING_NODES = 40
+SCALING_SAMPLES = (8, None)
+
+
+def obstacle_scaling(rounds: int = 9) -> dict[str, Any]:
+    """What an iteration costs at ``SCALING_NODES`` nodes among 20 and among 200 obstacles (the same map
+    coverage, :func:`~fds_core.scenes.random_scene`): one level, a fixed step, no global stage, so that every
+    run times the sweep itself; the scenes interleaved round by round, medians of ms per iteration.
+
+    With the samples per segment held (8) the ratio is the sweep's own growth with the obstacle count; with the
+    automatic samples it also pays for the samples that thinner obstacles need (spaced at most half the
+    thinnest one's width, :meth:`fds_core.energy.EnergyField._auto_samples`)."""
+    settings = {"multilevel": False, "global_stage": False, "step_mode": "fixed", "step": 0.02}
+    scenes = {
+        (m, samples): random_scene(m, SCALING_NODES).with_planner(
+            **settings, tolerance=0.0, max_iterations=40, segment_samples=samples
+        )
+        for samples in SCALING_SAMPLES
+        for m in SCALING_M
+    }
+    per_it: dict[tuple[int, int | None], list[float]] = {k: [] for k in scenes}
+    samples_used: dict[tuple[int, int | None], int] = {}
+    for k, sc in scenes.items():
+        _FDS.plan(sc)  # warm: the kernel's scratch for this size
+        samples_used[k] = EnergyField(sc).samples
+    for _ in range(rounds):
+        for k, sc in scenes.items():
+            r = _FDS.plan(sc)
+            per_it[k].append(r.elapsed_ms / max(r.iterations, 1))
+    rows = []
+    for samples in SCALING_SAMPLES:
+        med = {m: statistics.median(per_it[(m, samples)]) for m in SCALING_M}
+        rows.append(
+            {
+                "samples": "automatic" if samples is None else samples,
+                "samples_used": {m: samples_used[(m, samples)] for m in SCALING_M},
+                "ms_per_iteration": med,
+                "ratio": med[SCALING_M[-1]] / med[SCALING_M[0]],
+            }
+        )
+    return {"nodes": SCALING_NODES, "obstacles": list(SCALING_M), "rounds": rounds, "rows": rows}
+
+
 def reference_settings(sc: Scenario) -> Scenario:
     """The default planner's energy with the literal loop's own rules (sequential, no additions)."""
     return sc.with_planner(
@@ -296,7 +341,7 @@ def run(
     sweep = sweep_cases(sweep_n, sweep_m)
     big_n = max(sweep_n) if sweep_n else 0
     cut_cases = [(f"N={big_n}, M={m}, cutoff={BENCH_CUTOFF:g}", random_scene(m, big_n)) for m in sweep_m]
-    bar = Bar(len(main) + len(sweep) + len(cut_cases) + 1) if progress is not None else None
+    bar = Bar(len(main) + len(sweep) + len(cut_cases) + 2) if progress is not None else None
     say: Progress = bar if bar is not None else None
 
     def step(msg: str) -> None:
@@ -330,6 +375,9 @@ def run(
         cut_sc = sc.with_planner(cutoff=BENCH_CUTOFF)
         runs.append(_run(case, "fds+cutoff", cut_sc, partial(_FDS.plan, cut_sc), min_total_s=0.3, max_repeats=3))
         step(case)
+    _say(say, "cost per iteration among 20 and 200 obstacles")
+    scaling = obstacle_scaling()
+    step("obstacle scaling")
     if bar is not None:
         bar.close()
     out: dict[str, Any] = {
@@ -347,6 +395,7 @@ def run(
         "quality": quality(runs, optima),
         "exponents": exponents(runs),
         "cutoff": {"value": BENCH_CUTOFF, "saving": cutoff_saving(runs)},
+        "obstacle_scaling": scaling,
     }
     out["targets"] = targets(out, runs)
     out["markdown"] = markdown(out, runs)
@@ -465,6 +514,18 @@ def targets(out: dict[str, Any], runs: list[Run]) -> list[dict[str, Any]]:
     for case, v in out["quality"].items():
         if case.startswith("paper-static") and v.get("fds") is not None:
             add(f"{case}: final energy / L-BFGS optimum", v["fds"], 1.02, "lower", "")
+    sc_ = out.get("obstacle_scaling")
+    if sc_:
+        m0, m1 = sc_["obstacles"]
+        for row in sc_["rows"]:
+            add(
+                f"cost per iteration, {m1} obstacles / {m0} at {sc_['nodes']} nodes"
+                f" ({row['samples']} samples per segment)",
+                row["ratio"],
+                5.0,
+                "lower",
+                "x",
+            )
     ex = out["exponents"]
     if ex["joint"]:
         add("cost per iteration: exponent in N (linear: 1)", ex["joint"]["N"], 1.1, "lower", "")
@@ -553,6 +614,22 @@ def markdown(out: dict[str, Any], runs: list[Run]) -> str:
                 + ", ".join(f"{v:.2f} (M={m})" for m, v in sv.items())
                 + " of the exact planner's."
             )
+    sc_ = out.get("obstacle_scaling")
+    if sc_:
+        m0, m1 = sc_["obstacles"]
+        lines += [
+            "",
+            f"Cost per iteration among {m0} and {m1} obstacles, {sc_['nodes']} nodes (one level, fixed step; medians"
+            f" of {sc_['rounds']} interleaved rounds)",
+            "",
+            f"| samples per segment | ms / iteration, M = {m0} | M = {m1} | ratio |",
+            "| --- | ---: | ---: | ---: |",
+        ]
+        for row in sc_["rows"]:
+            used = row["samples_used"]
+            label = row["samples"] if row["samples"] != "automatic" else f"automatic ({used[m0]}, {used[m1]})"
+            ms = row["ms_per_iteration"]
+            lines.append(f"| {label} | {ms[m0]:.3f} | {ms[m1]:.3f} | {row['ratio']:.2f}× |")
     if out["targets"]:
         lines += ["", "| target | measured | goal | met |", "| --- | ---: | ---: | --- |"]
         for t in out["targets"]:

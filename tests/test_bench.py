@@ -48,6 +48,7 @@ def test_bench_json_schema(tiny):
         "quality",
         "exponents",
         "cutoff",
+        "obstacle_scaling",
         "targets",
         "markdown",
     }
@@ -71,6 +72,16 @@ def test_bench_json_schema(tiny):
     assert set(ex["joint"]) == {"N", "M"} and all(math.isfinite(v) for v in ex["joint"].values())
     for t in out["targets"]:
         assert set(t) >= {"target", "measured", "goal", "met", "unit"}
+    sc = out["obstacle_scaling"]
+    assert sc["obstacles"] == [20, 200] and sc["nodes"] == 40
+    assert [row["samples"] for row in sc["rows"]] == [8, "automatic"]
+    for row in sc["rows"]:
+        ms = row["ms_per_iteration"]
+        assert ms["20"] > 0 and row["ratio"] == pytest.approx(ms["200"] / ms["20"])
+        names = " ".join(t["target"] for t in out["targets"])
+        assert f"200 obstacles / 20 at 40 nodes ({row['samples']} samples" in names
+    held, auto = (row["samples_used"] for row in sc["rows"])
+    assert held == {"20": 8, "200": 8} and auto["200"] > auto["20"]  # thinner obstacles, more samples
 
 
 def test_bench_optimum_and_quality(tiny):
