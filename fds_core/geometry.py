@@ -60,19 +60,17 @@ class Shapes:
         return self.to_scenario_order(rc, d)
 
     def polygon_centroids(self) -> Array:
-        out = np.zeros((len(self.edge_counts), 2))
-        for i, k in enumerate(self.edge_counts):
-            out[i] = self.vertices[i, :k].mean(axis=0)
-        return out
+        """Each polygon's vertex mean (its padding left out)."""
+        real = np.arange(self.vertices.shape[1])[None, :] < self.edge_counts[:, None]
+        return (self.vertices * real[..., None]).sum(axis=1) / np.maximum(self.edge_counts, 1)[:, None]
 
 
 def min_width(shapes: Shapes) -> Array:
     """Each obstacle's thinnest extent (scenario order): a circle's diameter, a polygon's minimum width."""
-    widths = np.zeros(len(shapes.edge_counts))
-    for j, k in enumerate(shapes.edge_counts):
-        v = shapes.vertices[j, :k]
-        e = v @ shapes.normals[j, :k].T + shapes.offsets[j, :k][None]  # (vertex, edge) distances
-        widths[j] = e.max(axis=0).min()
+    # (polygon, vertex, edge) distances; padding vertices repeat the last one, padding edges are left out.
+    e = shapes.vertices @ shapes.normals.transpose(0, 2, 1) + shapes.offsets[:, None, :]
+    real = np.arange(shapes.normals.shape[1])[None, :] < shapes.edge_counts[:, None]
+    widths = np.where(real, e.max(axis=1), np.inf).min(axis=1) if len(e) else np.zeros(0)
     return shapes.to_scenario_order(2 * shapes.radii, widths)
 
 
@@ -84,21 +82,19 @@ def compile_shapes(obstacles: Sequence[Obstacle]) -> Shapes:
         raise TypeError("an obstacle is neither a circle nor a convex polygon: compile_shapes has no arrays for it")
     k_max = max((len(v) for _, v in polys), default=3)
     P = len(polys)
-    normals = np.zeros((P, k_max, 2))
-    offsets = np.full((P, k_max), _PAD_OFFSET)
     verts = np.zeros((P, k_max, 2))
-    counts = np.zeros(P, dtype=np.int64)
+    counts = np.array([len(v) for _, v in polys], dtype=np.int64)
     for j, (_, v) in enumerate(polys):
-        V = np.asarray(v, dtype=np.float64)
-        k = len(V)
-        E = np.roll(V, -1, axis=0) - V  # edge vectors, counter-clockwise
-        n = np.stack([-E[:, 1], E[:, 0]], axis=1)  # left of each edge: inward
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
-        normals[j, :k] = n
-        offsets[j, :k] = -np.einsum("kd,kd->k", n, V)
-        verts[j, :k] = V
-        verts[j, k:] = V[-1]
-        counts[j] = k
+        verts[j, : counts[j]] = v
+        verts[j, counts[j] :] = v[-1]
+    # Every polygon's edges at once: edge k runs from vertex k to vertex k + 1 (mod its count).
+    real = np.arange(k_max)[None, :] < counts[:, None]
+    nxt = (np.arange(k_max)[None, :] + 1) % np.maximum(counts, 1)[:, None]
+    E = np.take_along_axis(verts, nxt[..., None], axis=1) - verts  # edge vectors, counter-clockwise
+    n = np.stack([-E[..., 1], E[..., 0]], axis=-1)  # left of each edge: inward
+    length = np.sqrt(n[..., 0] * n[..., 0] + n[..., 1] * n[..., 1])
+    normals = np.where(real[..., None], n / np.where(real, length, 1.0)[..., None], 0.0)
+    offsets = np.where(real, -(normals[..., 0] * verts[..., 0] + normals[..., 1] * verts[..., 1]), _PAD_OFFSET)
     return Shapes(
         centers=np.array([ob.center for _, ob in circles], dtype=np.float64).reshape(-1, 2),
         radii=np.array([ob.radius for _, ob in circles], dtype=np.float64),
