@@ -161,7 +161,9 @@ class EnergyField:
         """Samples per segment spaced at most half of ``T`` and of the thinnest obstacle."""
         if self.shapes.count == 0:
             return 1
-        spacing = 0.5 * min(self.T, float(min_width(self.shapes).min()))
+        if "_thinnest" not in self.__dict__:  # the obstacles' thinnest width (copies for other N share it)
+            self._thinnest = float(min_width(self.shapes).min())
+        spacing = 0.5 * min(self.T, self._thinnest)
         sc = self.scenario
         seg = (
             1.5 * float(np.hypot(sc.goal[0] - sc.start[0], sc.goal[1] - sc.start[1])) / max(self.settings.nodes - 1, 1)

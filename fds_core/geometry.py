@@ -87,14 +87,16 @@ def compile_shapes(obstacles: Sequence[Obstacle]) -> Shapes:
     for j, (_, v) in enumerate(polys):
         verts[j, : counts[j]] = v
         verts[j, counts[j] :] = v[-1]
-    # Every polygon's edges at once: edge k runs from vertex k to vertex k + 1 (mod its count).
-    real = np.arange(k_max)[None, :] < counts[:, None]
-    nxt = (np.arange(k_max)[None, :] + 1) % np.maximum(counts, 1)[:, None]
-    E = np.take_along_axis(verts, nxt[..., None], axis=1) - verts  # edge vectors, counter-clockwise
-    n = np.stack([-E[..., 1], E[..., 0]], axis=-1)  # left of each edge: inward
-    length = np.sqrt(n[..., 0] * n[..., 0] + n[..., 1] * n[..., 1])
-    normals = np.where(real[..., None], n / np.where(real, length, 1.0)[..., None], 0.0)
-    offsets = np.where(real, -(normals[..., 0] * verts[..., 0] + normals[..., 1] * verts[..., 1]), _PAD_OFFSET)
+    normals = np.zeros((P, k_max, 2))
+    offsets = np.full((P, k_max), _PAD_OFFSET)
+    if P:  # every polygon's edges at once: edge k runs from vertex k to vertex k + 1 (mod its count)
+        real = np.arange(k_max)[None, :] < counts[:, None]
+        nxt = (np.arange(k_max)[None, :] + 1) % counts[:, None]
+        E = verts[np.arange(P)[:, None], nxt] - verts  # edge vectors, counter-clockwise
+        n = np.stack([-E[..., 1], E[..., 0]], axis=-1)  # left of each edge: inward
+        length = np.sqrt(n[..., 0] * n[..., 0] + n[..., 1] * n[..., 1])
+        normals = np.where(real[..., None], n / np.where(real, length, 1.0)[..., None], 0.0)
+        offsets = np.where(real, -(normals[..., 0] * verts[..., 0] + normals[..., 1] * verts[..., 1]), _PAD_OFFSET)
     return Shapes(
         centers=np.array([ob.center for _, ob in circles], dtype=np.float64).reshape(-1, 2),
         radii=np.array([ob.radius for _, ob in circles], dtype=np.float64),

@@ -376,6 +376,7 @@ class _Descent:
         self.level_path: Array = np.empty((0, 2))  # the last level's own path (its nodes; see :meth:`levels`)
         self._level: tuple[EnergyField, float | None] = (field, math.inf)  # its field, and energy once known
         self._level_fields: dict[int, EnergyField] = {}
+        self._pace: float | None = None  # the kernel's last measured seconds per iteration and node
 
     def level_field(self, n: int) -> EnergyField:
         """The field a level of ``n`` nodes searches: the same energy, each segment sampled as finely."""
@@ -523,7 +524,10 @@ class _Descent:
         """
         s = self.field.settings
         bounds = np.concatenate([self.lo, self.hi])
-        batch = FIRST_BATCH
+        n = len(path)
+        # The run's first batch is one iteration (it shows at once); a later level's first batch is sized at
+        # the pace per node of the level before.
+        batch = FIRST_BATCH if self._pace is None else _batch_size(BATCH_SECONDS / (self._pace * n))
         ks = kernel.State(level, path, bounds, self.tol, self.min_step, self.max_step(path))
         recorder: kernel.Recorder | None = None
         while True:
@@ -558,7 +562,12 @@ class _Descent:
             if converged:
                 return "converged"
             if len(snaps):  # the next batch: about BATCH_SECONDS at the pace just measured
-                batch = int(min(max(BATCH_SECONDS * len(snaps) / max(spent, 1e-9), 1), MAX_BATCH))
+                batch = _batch_size(BATCH_SECONDS * len(snaps) / max(spent, 1e-9))
+                self._pace = max(spent, 1e-9) / (len(snaps) * n)
+
+
+def _batch_size(iterations: float) -> int:
+    return int(min(max(iterations, 1), MAX_BATCH))
 
 
 def variable_step(field: EnergyField, path: Array, halvings: int = 0) -> float:
