@@ -501,6 +501,9 @@ def targets(out: dict[str, Any], runs: list[Run]) -> list[dict[str, Any]]:
     ps = [r for r in runs if r.planner == "fds" and r.case.startswith("paper-static")]
     if ps:
         add("paper-static converges (slowest of the three settings)", max(r.median_ms for r in ps), 2.0, "lower", "ms")
+        shipped = [r for r in ps if "max(G)" in r.case]  # the preset's own settings: the variable step, l0 = 1
+        if shipped:
+            add("paper-static as shipped (the variable step) converges", shipped[0].median_ms, 2.0, "lower", "ms")
     ratio = out["speed_ratio_reference_over_fds"].get("30 obstacles, 200 nodes")
     if ratio is None:
         ratio = out["speed_ratio_per_iteration"].get("30 obstacles, 200 nodes")
