@@ -1004,6 +1004,22 @@ class Grid(NamedTuple):
     ys: Array  # (ny,): and y
 
 
+@_jit(inline="always")
+def _heap_push(hk: Array, hv: Any, n: int, key: float, value: int) -> int:
+    """Push ``value`` with ``key`` onto the binary heap in ``hk``/``hv`` of ``n`` entries; the new size."""
+    i = n
+    hk[i] = key
+    hv[i] = value
+    while i > 0:
+        p = (i - 1) // 2
+        if hk[p] <= hk[i]:
+            break
+        hk[p], hk[i] = hk[i], hk[p]
+        hv[p], hv[i] = hv[i], hv[p]
+        i = p
+    return n + 1
+
+
 @_jit()
 def astar(grid: Grid, src: Any, d0: Array, is_target: Any, goal: Array, prev: Any) -> int:
     """The roadmap's search, compiled with the kernel.
@@ -1026,19 +1042,7 @@ def astar(grid: Grid, src: Any, d0: Array, is_target: Any, goal: Array, prev: An
         if d0[s] < dist[c]:
             dist[c] = d0[s]
             prev[c] = -1
-            h = math.hypot(xs[c // ny] - gx, ys[c % ny] - gy)
-            # push
-            i = n
-            n += 1
-            hk[i] = d0[s] + h
-            hv[i] = c
-            while i > 0:
-                p = (i - 1) // 2
-                if hk[p] <= hk[i]:
-                    break
-                hk[p], hk[i] = hk[i], hk[p]
-                hv[p], hv[i] = hv[i], hv[p]
-                i = p
+            n = _heap_push(hk, hv, n, d0[s] + math.hypot(xs[c // ny] - gx, ys[c % ny] - gy), c)
     while n > 0:
         c = hv[0]
         # pop
@@ -1079,17 +1083,7 @@ def astar(grid: Grid, src: Any, d0: Array, is_target: Any, goal: Array, prev: An
                 if nd < dist[q]:
                     dist[q] = nd
                     prev[q] = c
-                    i = n
-                    n += 1
-                    hk[i] = nd + math.hypot(xs[a_i] - gx, ys[a_j] - gy)
-                    hv[i] = q
-                    while i > 0:
-                        p = (i - 1) // 2
-                        if hk[p] <= hk[i]:
-                            break
-                        hk[p], hk[i] = hk[i], hk[p]
-                        hv[p], hv[i] = hv[i], hv[p]
-                        i = p
+                    n = _heap_push(hk, hv, n, nd + math.hypot(xs[a_i] - gx, ys[a_j] - gy), q)
     return -1
 
 
