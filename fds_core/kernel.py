@@ -1540,5 +1540,9 @@ def warm_up() -> float:
     target[8] = True
     grid = Grid(np.ones(9, dtype=np.bool_), 3, 3, 1.0, xs, xs)
     astar(grid, np.array([0], dtype=np.int64), np.zeros(1), target, np.array([2.0, 2.0]), np.full(9, -2))
+    ex = exact_shapes(f.shapes)  # the exact geometry, as EnergyField.clearance and the roadmap call it
+    polyline_clearance(ex, path, -math.inf)
+    segments_clear(ex, path[:-1], np.ascontiguousarray(path[1:]), 0.0)
+    segment_clearance_min(ex, 0.0, 0.0, 10.0, 10.0, -math.inf)
     _compile_seconds = time.perf_counter() - t0
     return _compile_seconds

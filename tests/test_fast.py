@@ -7,7 +7,11 @@ always runs.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -241,18 +245,28 @@ def test_energy_gradient_matches_finite_differences(update):
 @pytest.mark.skipif(not kernel.HAVE_NUMBA, reason="needs numba (the fast extra)")
 def test_after_warm_up_a_plan_compiles_nothing():
     """The Docker image compiles the kernel at build time by warm_up(): a compiled function a plan calls that
-    warm_up missed would compile in every fresh container instead (the smoke test checks that too)."""
-    kernel.warm_up()
+    warm_up missed would compile in every fresh container instead (the smoke test checks that too).
 
-    def compiled() -> dict[str, int]:
-        return {n: len(o.signatures) for n, o in vars(kernel).items() if hasattr(o, "signatures")}
-
-    before = compiled()
-    for name in ("thin-wall", "paper-static", "polygon"):  # the global stage, multilevel, polygons
-        plan(load_scenario(name))
-    plan(load_scenario("paper-static").with_planner(step_mode="fixed", step=0.05, nodes=200))
-    after = compiled()
-    assert after == before, {n: (before.get(n), c) for n, c in after.items() if before.get(n) != c}
+    In a process of its own: in this one, earlier tests have already called every function."""
+    code = """
+import json
+from fds_core import kernel
+from fds_core.scenario import load_scenario
+from fds_core.search import plan
+kernel.warm_up()
+def compiled():
+    return {n: len(o.signatures) for n, o in vars(kernel).items() if hasattr(o, "signatures")}
+before = compiled()
+for name in ("thin-wall", "paper-static", "polygon"):  # the global stage, multilevel, polygons
+    plan(load_scenario(name))
+plan(load_scenario("paper-static").with_planner(step_mode="fixed", step=0.05, nodes=200))
+after = compiled()
+print(json.dumps({n: [before.get(n), c] for n, c in after.items() if before.get(n) != c}))
+"""
+    env = {**os.environ, "FDS_KERNEL": "numba"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {}
 
 
 @needs_numba
