@@ -286,8 +286,9 @@ def _max_depth_on_segment(shapes: Shapes, p: int, a: Array, b: Array) -> float:
     k = int(shapes.edge_counts[p])
     n = shapes.normals[p, :k]
     off = shapes.offsets[p, :k]
-    e0 = n @ a + off
-    s = n @ (b - a)
+    d = b - a
+    e0 = n[:, 0] * a[0] + n[:, 1] * a[1] + off  # written out, not n @ a: a BLAS may fuse it, and the kernel
+    s = n[:, 0] * d[0] + n[:, 1] * d[1]  # computes the same sums operation by operation (to the bit)
     ts = [0.0, 1.0]
     for i in range(k):
         for j in range(i + 1, k):

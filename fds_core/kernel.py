@@ -128,11 +128,16 @@ CHUNK = 256
 STALL_WINDOW = 10
 
 
-def _jit(**kw: Any) -> Any:
+def _jit(contract: bool = True, **kw: Any) -> Any:
+    """numba's ``njit`` as the kernel uses it.  ``contract``: let LLVM fuse ``a·b + c`` into one rounding (the
+    sweep's loops); off, every operation rounds as numpy's do (exact geometry, which must give numpy's
+    values to the bit: a clearance of 1e-17 is still a collision-free path)."""
+
     def wrap(fn: Any) -> Any:
         if not HAVE_NUMBA:
             return fn
-        return numba.njit(cache=True, nogil=True, fastmath={"contract"}, error_model="numpy", **kw)(fn)
+        fastmath = {"contract"} if contract else False
+        return numba.njit(cache=True, nogil=True, fastmath=fastmath, error_model="numpy", **kw)(fn)
 
     return wrap
 
@@ -1101,7 +1106,7 @@ class Exact(NamedTuple):
     disc: Array  # (P, 3): its vertex mean x, y and the radius of the disc about it that holds it
 
 
-@_jit(inline="always")
+@_jit(contract=False, inline="always")
 def _point_segment(px: float, py: float, ax: float, ay: float, bx: float, by: float) -> float:
     """Distance from a point to a segment (as :func:`fds_core.geometry._point_segment_distance`)."""
     abx, aby = bx - ax, by - ay
@@ -1113,12 +1118,12 @@ def _point_segment(px: float, py: float, ax: float, ay: float, bx: float, by: fl
     return math.sqrt(dx * dx + dy * dy)
 
 
-@_jit(inline="always")
+@_jit(contract=False, inline="always")
 def _orient(px: float, py: float, qx: float, qy: float, rx: float, ry: float) -> float:
     return (qx - px) * (ry - py) - (qy - py) * (rx - px)
 
 
-@_jit(inline="always")
+@_jit(contract=False, inline="always")
 def _depth(ex: Exact, q: int, ax: float, ay: float, dx: float, dy: float, t: float) -> float:
     """How deep inside polygon ``q`` the point ``a + t·d`` lies (negative: outside), ``min_k e_k``."""
     pn, pb = ex.pn, ex.pb
@@ -1129,7 +1134,7 @@ def _depth(ex: Exact, q: int, ax: float, ay: float, dx: float, dy: float, t: flo
     return depth
 
 
-@_jit()
+@_jit(contract=False)
 def _polygon_clearance(ex: Exact, q: int, ax: float, ay: float, bx: float, by: float) -> float:
     """The exact signed clearance of segment ``a``–``b`` to polygon ``q`` (as
     :func:`fds_core.geometry.segment_clearance`): its distance outside, minus its deepest point's depth
@@ -1184,7 +1189,7 @@ def _polygon_clearance(ex: Exact, q: int, ax: float, ay: float, bx: float, by: f
     return out
 
 
-@_jit()
+@_jit(contract=False)
 def segment_clearance_min(
     ex: Exact, ax: float, ay: float, bx: float, by: float, floor: float, known: float = math.inf
 ) -> float:
@@ -1209,7 +1214,7 @@ def segment_clearance_min(
     return best
 
 
-@_jit()
+@_jit(contract=False)
 def polyline_clearance(ex: Exact, path: Array, floor: float) -> float:
     """:func:`segment_clearance_min` over the polyline's segments: the path's exact clearance (or, once
     it falls to ``floor``, a value at most ``floor``)."""
@@ -1222,7 +1227,7 @@ def polyline_clearance(ex: Exact, path: Array, floor: float) -> float:
     return best
 
 
-@_jit()
+@_jit(contract=False)
 def segments_clear(ex: Exact, a: Array, b: Array, need: float) -> Any:
     """Whether each segment ``a[s]``–``b[s]`` keeps a clearance above ``need`` from every obstacle."""
     out = np.empty(a.shape[0], dtype=np.bool_)

@@ -271,8 +271,8 @@ print(json.dumps({n: [before.get(n), c] for n, c in after.items() if before.get(
 
 @needs_numba
 def test_compiled_exact_geometry_matches_numpy_geometry():
-    """The kernel's clearance (the planner's, the roadmap's) is exact geometry's: on paths that cross,
-    graze and clear the generated scenes' circles and polygons, segment by segment and along polylines."""
+    """The kernel's clearance (the planner's, the roadmap's) is exact geometry's, to the bit: on paths that
+    cross, graze and clear the generated scenes' circles and polygons, segment by segment and along polylines."""
     from fds_core.geometry import compile_shapes, path_clearance, segment_clearance
     from fds_core.scenes import scene_suite
 
@@ -287,12 +287,12 @@ def test_compiled_exact_geometry_matches_numpy_geometry():
             fine = np.ascontiguousarray(search.sample_path(path, 60))
             for p in (path, fine):
                 want = path_clearance(sh, p)
-                assert kernel.polyline_clearance(ex, p, -math.inf) == pytest.approx(want, abs=1e-12 * size)
+                assert kernel.polyline_clearance(ex, p, -math.inf) == want  # to the bit: no fused operations
                 crossing += want < 0
             A, B = fine[:-1], fine[1:]
             want_s = segment_clearance(sh, A, B).min(axis=1)
             got_s = [kernel.segment_clearance_min(ex, *a, *b, -math.inf) for a, b in zip(A, B, strict=True)]
-            np.testing.assert_allclose(got_s, want_s, atol=1e-12 * size, rtol=0)
+            np.testing.assert_array_equal(got_s, want_s)
             for need in (0.0, 0.01 * size):
                 np.testing.assert_array_equal(kernel.segments_clear(ex, A, B, need), want_s > need)
     assert crossing > 10  # paths into obstacles were compared, not only clear ones
