@@ -363,6 +363,9 @@ def _shape_seeds(run: _Descent, seeds: list[Seed], n: int) -> Generator[PlanStat
 class _Descent:
     """The FDS iterations proper, over the levels of one pass; counts iterations across passes."""
 
+    #: The kernel's last measured seconds per iteration and node (any run, any thread: a hint for batches).
+    pace: float | None = None
+
     def __init__(self, field: EnergyField, cancel: Callable[[], bool] | None, tol: float) -> None:
         self.field = field
         self.cancel = cancel
@@ -376,7 +379,7 @@ class _Descent:
         self.level_path: Array = np.empty((0, 2))  # the last level's own path (its nodes; see :meth:`levels`)
         self._level: tuple[EnergyField, float | None] = (field, math.inf)  # its field, and energy once known
         self._level_fields: dict[int, EnergyField] = {}
-        self._pace: float | None = None  # the kernel's last measured seconds per iteration and node
+        self.last_fine: tuple[Array, Array] | None = None  # see _descend_kernel
 
     def level_field(self, n: int) -> EnergyField:
         """The field a level of ``n`` nodes searches: the same energy, each segment sampled as finely."""
@@ -446,7 +449,8 @@ class _Descent:
             start = self.iteration
             coarse_field = self.level_field(m)
             reason = yield from self.descend(coarse_field, coarse, view)
-            path[:] = view(coarse)
+            done = self.last_fine
+            path[:] = done[1] if done is not None and np.array_equal(done[0], coarse) else view(coarse)
             self.level_path, self._level = coarse, (coarse_field, None)
             if reason != "converged":
                 return reason
@@ -519,15 +523,17 @@ class _Descent:
         """:meth:`descend` by the compiled kernel: the same iterations, computed a batch at a time.
 
         A batch runs ahead of what has been yielded; ``cancel`` is still asked before every iteration is
-        yielded, and a cancelled run puts ``path`` back to the last iteration it yielded.  The first
-        batch is one iteration; each next one is sized to take about :data:`BATCH_SECONDS`.
+        yielded, and a cancelled run puts ``path`` back to the last iteration it yielded.  Each batch is
+        sized to take about :data:`BATCH_SECONDS` at the last pace the kernel showed (seconds per iteration
+        and node, kept across levels and plans: a process re-plans much the same scene); the process's
+        first is one iteration.
         """
         s = self.field.settings
         bounds = np.concatenate([self.lo, self.hi])
         n = len(path)
-        # The run's first batch is one iteration (it shows at once); a later level's first batch is sized at
-        # the pace per node of the level before.
-        batch = FIRST_BATCH if self._pace is None else _batch_size(BATCH_SECONDS / (self._pace * n))
+        pace = _Descent.pace
+        batch = FIRST_BATCH if pace is None else _batch_size(BATCH_SECONDS / (pace * n))
+        self.last_fine = None
         ks = kernel.State(level, path, bounds, self.tol, self.min_step, self.max_step(path))
         recorder: kernel.Recorder | None = None
         while True:
@@ -559,11 +565,13 @@ class _Descent:
                     L, C, E = full[k, :3].tolist()
                     rec = self.last_record = IterationRecord(self.iteration, E, L, C, step, int(moved))
                     yield PlanState(self.iteration, fines[k], rec)
+            if view is not None and len(snaps):
+                self.last_fine = (snaps[-1], fines[-1])  # the level's path now, and the full path it gives
             if converged:
                 return "converged"
             if len(snaps):  # the next batch: about BATCH_SECONDS at the pace just measured
                 batch = _batch_size(BATCH_SECONDS * len(snaps) / max(spent, 1e-9))
-                self._pace = max(spent, 1e-9) / (len(snaps) * n)
+                _Descent.pace = max(spent, 1e-9) / (len(snaps) * n)
 
 
 def _batch_size(iterations: float) -> int:
