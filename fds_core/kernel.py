@@ -47,6 +47,12 @@ is off by at most ``2·w·Σ_j ε_j / n_seg`` (line) or ``w·coef·Σ_j ε_j``
 (mean, sum) — :func:`comparison_bound`.  Energies that are reported (records,
 ``final_energy``) never use the cutoff.
 
+Beside the sweep, two pieces the planner's Python side calls: :func:`astar`, the global stage's grid
+search (:mod:`fds_core.roadmap`), and exact geometry (:class:`Exact`, :func:`polyline_clearance`,
+:func:`segment_clearance_min`, :func:`segments_clear`): the clearance of :func:`fds_core.geometry.path_clearance`
+and :func:`~fds_core.geometry.segment_clearance`, the same formulas compiled without fused multiply-adds, so
+equal to numpy's to the bit (``EnergyField.clearance`` and the roadmap use it where the kernel is loaded).
+
 Numerics: ``exp`` is a vectorisable polynomial (range reduction by ``ln 2``,
 degree 13, within 1 ulp of ``numpy.exp``; arguments clamped to ±700 where
 the sigmoid is 0 or 1 to 1e-304).  Compiled with ``cache=True`` and
