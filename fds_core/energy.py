@@ -172,7 +172,7 @@ class EnergyField:
 
     def clearance(self, path: Array) -> float:
         """The path's exact clearance (:func:`~fds_core.geometry.path_clearance`), by the field's engine: the
-        kernel's compiled geometry (the same formulas, equal to rounding, ~60× faster) or numpy's."""
+        kernel's compiled geometry (the same formulas, numpy's values to the bit, ~60× faster) or numpy's."""
         path = np.asarray(path, dtype=np.float64)
         if self.engine != "numba" or len(path) < 2:
             return path_clearance(self.shapes, path)

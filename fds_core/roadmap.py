@@ -67,8 +67,11 @@ def seed_paths(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: flo
         return [Seed(None, "the start lies inside an obstacle")]
     if ends[1] <= 0:
         return [Seed(None, "the goal lies inside an obstacle")]
-    if kernel.HAVE_NUMBA:
-        direct = float(kernel.segment_clearance_min(kernel.exact_shapes(shapes), *start, *goal, -math.inf))
+    # Exact tests by the compiled kernel where it is loaded (microseconds a segment, numpy's values to the
+    # bit), else by numpy (the grid's bound first, exact geometry where it cannot vouch).
+    exact = kernel.exact_shapes(shapes) if kernel.HAVE_NUMBA else None
+    if exact is not None:
+        direct = float(kernel.segment_clearance_min(exact, *start, *goal, -math.inf))
     else:
         direct = float(segment_clearance(shapes, start[None], goal[None]).min())
     if direct > 0:
@@ -77,7 +80,7 @@ def seed_paths(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: flo
         cell = bounds.size / res
         floor = 0.75 * cell  # > half the diagonal (0.707 cell): neighbouring free centres see each other
         margins = sorted({max(T, floor), max(T / 2, floor), floor}, reverse=True)
-        grid = _Grid(shapes, bounds, res, margins[0])
+        grid = _Grid(shapes, bounds, res, margins[0], exact)
         found: list[Seed] = []
         for margin in margins:
             cells = grid.search(start, goal, margin)
@@ -116,7 +119,7 @@ def same_route(shapes: Shapes, a: Array, b: Array) -> bool:
 class _Grid:
     """Cell centres over the bounds and their exact clearance (computed once per grid)."""
 
-    def __init__(self, shapes: Shapes, bounds: Bounds, res: int, reach: float) -> None:
+    def __init__(self, shapes: Shapes, bounds: Bounds, res: int, reach: float, exact: kernel.Exact | None) -> None:
         self.shapes = shapes
         self.cell = bounds.size / res
         self.nx = max(math.ceil(bounds.width / self.cell), 1)
@@ -131,9 +134,7 @@ class _Grid:
         self.lo = np.array([bounds.xmin, bounds.ymin])
         self.pitch = np.array([bounds.width / self.nx, bounds.height / self.ny])
         self.floor = np.minimum(self.clear, reach)  # what the grid vouches for at each centre
-        # Exact tests by the compiled kernel when it is loaded (microseconds a segment), else by numpy
-        # (the grid's bound first, exact geometry where it cannot vouch).
-        self.exact = kernel.exact_shapes(shapes) if kernel.HAVE_NUMBA else None
+        self.exact = exact  # the kernel's copy of the obstacles (see seed_paths), or None: numpy's geometry
         self._dist: dict[tuple[float, float], Array] = {}
 
     def clears(self, a: Array, b: Array, need: float) -> NDArray[np.bool_]:
