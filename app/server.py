@@ -17,6 +17,8 @@ the middle of a long iteration or a tab's session is still being built.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import signal
 import socket
@@ -24,19 +26,25 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import replace
 from typing import Any
+from urllib.parse import urlsplit
 
 from fds_core import backend
 from fds_core.scenario import MAX_FILE_BYTES, Scenario
 
-from . import viser_adapter
-from .access import AccessError, AccessPolicy, Gate, is_loopback, is_wildcard
+from . import classroom, viser_adapter
+from .access import AccessError, AccessPolicy, Gate, Request, Verdict, is_loopback, is_wildcard
+from .classroom import SettingError, TrustedProxies
 from .session import Session, _safe_name
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
-DEFAULT_MAX_SESSIONS = 16
+#: Sessions one server lets in unless told otherwise (``--max-sessions``, ``FDS_MAX_SESSIONS``): what a
+#: 2-core machine served at a class's pace with the p95 of an edit's re-plan within 1 s (docs/deployment.md,
+#: "Sizing"; scripts/classroom.py measures it).
+DEFAULT_MAX_SESSIONS = 40
 #: Seconds from SIGTERM (or Ctrl-C) to the end of the process, at most.
 STOP_BUDGET = 1.0
 
@@ -76,9 +84,11 @@ class App:
         max_sessions: int = DEFAULT_MAX_SESSIONS,
         access: AccessPolicy | None = None,
         log: Callable[[str], None] | None = None,
+        proxies: TrustedProxies | None = None,
     ) -> None:
         """``access``: who may connect (by default: loopback names and origins only, and a random token when
-        ``host`` is beyond loopback); ``log``: where refusals are logged, one line each (default stderr)."""
+        ``host`` is beyond loopback); ``log``: where refusals and sessions are logged, one line each (default
+        stderr); ``proxies``: whose ``X-Forwarded-For`` names the client in those lines."""
         check_port_free(host, port)
         # Compile the planner's kernel (or load it from numba's cache) while the first page loads,
         # not in the first tab's first plan.
@@ -87,7 +97,11 @@ class App:
         self.max_sessions = max_sessions
         self.access = access or AccessPolicy.build(host, port)
         self.gate = Gate(self.access, log=log)
-        self.server = viser_adapter.start_server(host, port, self.gate, label="FDS Planner", verbose=False)
+        self._classroom_setup(scenario, log, proxies)
+        with _quiet_stdout():  # viser's own banner names localhost:PORT without the token: ours says it right
+            self.server = viser_adapter.start_server(
+                host, port, self._guard, rewrite=self.page, label="FDS Planner", verbose=False
+            )
         if self.server.get_port() != port:  # lost a race for the port after our check
             self.server.stop()
             raise PortInUse(f"port {port} on {host} is in use; pick another with --port")
@@ -102,6 +116,7 @@ class App:
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         self._cap_uploads()
+        self.store.start(lambda: self._live_sessions())
 
     @property
     def url(self) -> str:
@@ -121,9 +136,8 @@ class App:
             if not full:
                 self._starting.add(cid)
         if full:
-            client.gui.add_markdown(
-                f"**This server is full** ({self.max_sessions} sessions). Close another tab or try again later."
-            )
+            self.session_log.refused_full(self._client_address(cid), self.max_sessions)
+            client.gui.add_markdown(classroom.full_message(self.max_sessions))
             return
         try:
             session = Session(client, self.scenario)
@@ -139,6 +153,8 @@ class App:
                 self.sessions[cid] = session
         if gone:  # the tab closed (or the server stopped) while its session was being built
             _close_in_background(session, cid)
+        else:
+            self._opened(cid, session)
 
     def _disconnect(self, client: Any) -> None:
         cid = client.client_id
@@ -147,6 +163,7 @@ class App:
             if session is None and cid in self._starting:
                 self._gone.add(cid)
         if session is not None:
+            self._closed(cid)
             # Not on viser's callback pool: a planner in a long iteration would hold a worker for seconds.
             _close_in_background(session, cid)
 
@@ -175,6 +192,55 @@ class App:
 
         viser_adapter.on_file_part(self.server, on_part)
 
+    # -- the classroom: who is connected, health, work kept in the browser ---------------------------------
+
+    def _classroom_setup(
+        self, scenario: Scenario, log: Callable[[str], None] | None, proxies: TrustedProxies | None
+    ) -> None:
+        self.proxies = proxies or TrustedProxies()
+        self.session_log = classroom.SessionLog(log)
+        self.store = classroom.BrowserStore(scenario, log)
+        self.page = classroom.PageScript()
+        self._opened_at: dict[int, tuple[float, str]] = {}
+
+    def _guard(self, req: Request) -> Verdict:
+        """The access gate, with the client's own address behind a trusted proxy, and ``/healthz``."""
+        req = classroom.forwarded_peer(req, self.proxies)
+        if not req.is_websocket and urlsplit(req.path).path == "/healthz":
+            probe = self.gate(replace(req, path="/"))  # the Host check, as for the start page (no token)
+            if probe.status not in (None, 200):
+                return probe
+            with self._lock:
+                live, starting = len(self.sessions), len(self._starting)
+            body = classroom.health(live, starting, self.max_sessions)
+            return Verdict(200, body, "application/json", headers=self.access.page_headers())
+        return self.gate(req)
+
+    def _client_address(self, cid: int) -> str:
+        addr, forwarded = viser_adapter.client_peer(self.server, cid)
+        return self.proxies.client(addr, forwarded)
+
+    def _live_sessions(self) -> list[tuple[int, Session]]:
+        with self._lock:
+            return list(self.sessions.items())
+
+    def _opened(self, cid: int, session: Session) -> None:
+        addr = self._client_address(cid)
+        with self._lock:
+            if cid not in self.sessions:  # it closed meanwhile
+                return
+            self._opened_at[cid] = (time.monotonic(), addr)
+            live = len(self.sessions)
+        self.session_log.opened(cid, addr, live, self.max_sessions)
+        self.store.restore(cid, session)
+
+    def _closed(self, cid: int) -> None:
+        self.store.forget(cid)
+        with self._lock:
+            t0, addr = self._opened_at.pop(cid, (time.monotonic(), "?"))
+            live = len(self.sessions)
+        self.session_log.closed(cid, addr, time.monotonic() - t0, live, self.max_sessions)
+
     def stop(self, timeout: float = 0.5) -> bool:
         """Close every session at once, wait at most ``timeout`` seconds for them, then stop the server.
 
@@ -182,6 +248,7 @@ class App:
         still inside one long iteration ends on its own when that iteration
         does (its threads are daemons and publish nothing once closed).
         """
+        self.store.stop()
         with self._lock:
             self._stopped = True
             sessions = list(self.sessions.items())
@@ -192,6 +259,12 @@ class App:
             t.join(max(0.0, deadline - time.monotonic()))
         self.server.stop()
         return not any(t.is_alive() for t in closers)
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    with contextlib.redirect_stdout(io.StringIO()):
+        yield
 
 
 def _close_in_background(session: Session, cid: int) -> threading.Thread:
@@ -249,8 +322,21 @@ def address(host: str, port: int, token: str | None = None) -> str:
     return f"http://{name}:{port}" + (f"/?token={token}" if token else "")
 
 
-def startup_messages(name: str, host: str, port: int, token: str | None) -> tuple[list[str], list[str]]:
-    """What ``fds serve`` says when it starts: (warnings for stderr, the address lines for stdout)."""
+def startup_messages(
+    name: str,
+    host: str,
+    port: int,
+    token: str | None,
+    *,
+    public: str | None = None,
+    lan: str | None = None,
+    container: bool = False,
+) -> tuple[list[str], list[str]]:
+    """What ``fds serve`` says when it starts: (warnings and notes for stderr, the address line for stdout).
+
+    The address line is the one students open, once: ``public`` (``FDS_PUBLIC_URL``) when given; on every
+    interface, this machine's ``lan`` address; in a ``container`` without ``public``, the container's own
+    port on this machine, with a note saying how to print the students' address."""
     notes = []
     if is_wildcard(host):
         who = "anyone who can reach this machine" + (" and has the token" if token else "")
@@ -260,10 +346,35 @@ def startup_messages(name: str, host: str, port: int, token: str | None) -> tupl
             f"fds: warning: no token (--no-token) while listening beyond loopback ({host}): anyone who can"
             " reach this machine can drive the visualiser"
         )
-    lines = [f"FDS Planner: {name} at {address(host, port, token)}  (planner: {backend.name()}; Ctrl-C to stop)"]
-    if is_wildcard(host):
-        lines.append(f"FDS Planner: on this machine, open {address('127.0.0.1', port, token)}")
+    url = address(host, port, token)
+    if public is not None:
+        url = classroom.with_token(public, token)
+    elif is_wildcard(host) and lan is not None and not container:
+        url = address(lan, port, token)
+        notes.append(f"fds: note: on this machine, {address('127.0.0.1', port)} works too")
+    elif is_wildcard(host):
+        url = address("127.0.0.1", port, token)
+        where = (
+            "inside a container, this is its own port: students open your machine's address and the port you published"
+            if container
+            else "no address on a local network was found: students open this machine's address"
+        )
+        notes.append(f"fds: note: {where}; set FDS_PUBLIC_URL=http://ADDRESS:PORT to print the address they use")
+    lines = [f"FDS Planner: {name} at {url}  (planner: {backend.name()}; Ctrl-C to stop)"]
     return notes, lines
+
+
+def classroom_settings(
+    max_sessions: int | None, token: str | None, no_token: bool, environ: Any
+) -> tuple[int, str | None, str | None, TrustedProxies]:
+    """The cap, the token (``FDS_TOKEN_FILE``'s, when no other is given and a token is wanted), the address
+    students open (``FDS_PUBLIC_URL``) and the trusted proxies (``FDS_TRUSTED_PROXIES``); a bad one raises
+    :class:`SettingError` naming it."""
+    cap = classroom.max_sessions_setting(max_sessions, environ, DEFAULT_MAX_SESSIONS)
+    opted_out = no_token or environ.get("FDS_NO_TOKEN", "").strip().lower() in ("1", "true", "yes")
+    if token is None and not opted_out and not environ.get("FDS_TOKEN") and environ.get("FDS_TOKEN_FILE"):
+        token = classroom.stable_token(environ["FDS_TOKEN_FILE"])
+    return cap, token, classroom.public_url(environ), TrustedProxies(environ.get("FDS_TRUSTED_PROXIES", ""))
 
 
 def serve(
@@ -275,11 +386,14 @@ def serve(
     no_token: bool = False,
     allow_origins: Sequence[str] = (),
     allow_hosts: Sequence[str] = (),
+    max_sessions: int | None = None,
 ) -> int:
     """Run until interrupted (Ctrl-C or SIGTERM). Returns the exit status.
 
     ``token``, ``no_token``, ``allow_origins`` and ``allow_hosts`` are the access flags; each falls back on its
     environment variable (``FDS_TOKEN``, ``FDS_NO_TOKEN``, ``FDS_ALLOW_ORIGINS``, ``FDS_ALLOW_HOSTS``).
+    ``max_sessions`` falls back on ``FDS_MAX_SESSIONS``; the classroom's variables are read by
+    :func:`classroom_settings`.
     """
     host = host or os.environ.get("FDS_HOST") or DEFAULT_HOST
     if port is None:
@@ -292,23 +406,26 @@ def serve(
     if not 0 < port < 65536:
         print(f"fds: error: port: must be between 1 and 65535, not {port}", file=sys.stderr)
         return 2
-    max_sessions = int(os.environ.get("FDS_MAX_SESSIONS", DEFAULT_MAX_SESSIONS))
     try:
+        cap, token, public, proxies = classroom_settings(max_sessions, token, no_token, os.environ)
         policy = AccessPolicy.from_settings(
             host, port, token=token, no_token=no_token, allow_origins=allow_origins, allow_hosts=allow_hosts
         )
-    except AccessError as e:
+    except (AccessError, SettingError) as e:
         print(f"fds: error: {e}", file=sys.stderr)
         return 2
     try:
-        app = App(scenario, host, port, max_sessions=max_sessions, access=policy)
+        app = App(scenario, host, port, max_sessions=cap, access=policy, proxies=proxies)
     except PortInUse as e:
         print(f"fds: error: {e}", file=sys.stderr)
         return 2
     except viser_adapter.AdapterError as e:
         print(f"fds: internal error: the visualiser cannot start safely: {e}", file=sys.stderr)
         return 1
-    notes, lines = startup_messages(scenario.name, host, port, policy.token)
+    lan = classroom.lan_address() if is_wildcard(host) and public is None else None
+    notes, lines = startup_messages(
+        scenario.name, host, port, policy.token, public=public, lan=lan, container=classroom.in_container()
+    )
     for note in notes:
         print(note, file=sys.stderr, flush=True)
     for line in lines:

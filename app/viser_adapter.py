@@ -16,12 +16,14 @@ What this module relies on, in viser 1.1:
 * ``ViserServer._websock_server.register_handler(message_type, callback)``: every message a client sends,
   before viser's own handlers run; used with ``viser._messages.FileTransferPart``.
 * ``GuiApi._current_file_upload_states``: the uploads in flight, by transfer id.
+* ``WebsockServer._live_connections``: each client's websocket connection, for the address it came from.
 * ``concurrent.futures.thread._threads_queues``: the thread-pool workers the interpreter joins at exit.
 """
 
 from __future__ import annotations
 
 import concurrent.futures.thread
+import dataclasses
 import http
 import importlib
 import inspect
@@ -43,6 +45,8 @@ SUPPORTED = (">=1.1", "<1.2")
 _LOWEST, _BEYOND = (tuple(int(x) for x in spec.lstrip("<>=").split(".")) for spec in SUPPORTED)
 
 Guard = Callable[[access.Request], access.Verdict]
+#: ``(path, status, headers, body) -> new body or None``: may rewrite a page viser serves (the start page).
+Rewrite = Callable[[str, int, Any, bytes], "bytes | None"]
 
 
 class AdapterError(RuntimeError):
@@ -76,14 +80,14 @@ class _Module:
 
 
 _lock = threading.Lock()  # one server starts at a time: the guard it gets is in _pending meanwhile
-_pending: dict[str, Any] = {"guard": None, "calls": 0}
+_pending: dict[str, Any] = {"guard": None, "calls": 0, "rewrite": None}
 
 
 def _guarded_serve(handler: Any, *args: Any, process_request: Any = None, **kwargs: Any) -> Any:
     guard = _pending["guard"]
     if guard is not None:
         _pending["calls"] += 1
-        process_request = _chain(guard, process_request)
+        process_request = _chain(guard, process_request, _pending["rewrite"])
     return websockets.asyncio.server.serve(handler, *args, process_request=process_request, **kwargs)
 
 
@@ -102,12 +106,19 @@ def _install() -> None:
     infra.websockets = _Module(websockets, asyncio=_Module(websockets.asyncio, server=server))
 
 
-def _chain(guard: Guard, inner: Any) -> Callable[[Any, WsRequest], Any]:
+def _chain(guard: Guard, inner: Any, rewrite: Rewrite | None = None) -> Callable[[Any, WsRequest], Any]:
     def process_request(connection: Any, request: WsRequest) -> Any:
         verdict = guard(_request(connection, request))
         if not verdict.allowed:
             return _response(verdict)
         response = inner(connection, request) if inner is not None else None
+        if rewrite is not None and isinstance(response, WsResponse) and response.body:
+            body = rewrite(request.path, response.status_code, response.headers, bytes(response.body))
+            if body is not None:
+                if "Content-Length" in response.headers:  # (a multi-dict: setting it would add a second)
+                    del response.headers["Content-Length"]
+                response.headers["Content-Length"] = str(len(body))
+                response = dataclasses.replace(response, body=body)
         if verdict.headers and isinstance(response, WsResponse):
             for name, value in verdict.headers.items():
                 response.headers[name] = value
@@ -117,7 +128,7 @@ def _chain(guard: Guard, inner: Any) -> Callable[[Any, WsRequest], Any]:
 
 
 def _request(connection: Any, request: WsRequest) -> access.Request:
-    names = ("host", "origin", "upgrade", "cookie")
+    names = ("host", "origin", "upgrade", "cookie", "x-forwarded-for")
     headers = {n: tuple(request.headers.get_all(n)) for n in names}
     peer = getattr(connection, "remote_address", None)
     shown = f"{peer[0]}:{peer[1]}" if isinstance(peer, tuple) and len(peer) >= 2 else "?"
@@ -141,8 +152,11 @@ def _response(verdict: access.Verdict) -> WsResponse:
     return WsResponse(verdict.status, http.HTTPStatus(verdict.status).phrase, headers, body)
 
 
-def start_server(host: str, port: int, guard: Guard, **kwargs: Any) -> viser.ViserServer:
-    """A started :class:`viser.ViserServer` whose every HTTP request and websocket handshake passes ``guard``.
+def start_server(
+    host: str, port: int, guard: Guard, rewrite: Rewrite | None = None, **kwargs: Any
+) -> viser.ViserServer:
+    """A started :class:`viser.ViserServer` whose every HTTP request and websocket handshake passes ``guard``
+    (and whose pages pass ``rewrite``, when given).
 
     Raises :class:`AdapterError` (the server stopped again) when the guard could not be put in front of it,
     or when any other internal this module relies on is missing.
@@ -152,12 +166,12 @@ def start_server(host: str, port: int, guard: Guard, **kwargs: Any) -> viser.Vis
         raise AdapterError("; ".join(problems))
     with _lock:
         _install()
-        _pending["guard"], _pending["calls"] = guard, 0
+        _pending["guard"], _pending["calls"], _pending["rewrite"] = guard, 0, rewrite
         try:
             server = viser.ViserServer(host=host, port=port, **kwargs)
         finally:
             calls = _pending["calls"]
-            _pending["guard"] = None
+            _pending["guard"] = _pending["rewrite"] = None
     problems = [] if calls else [f"viser {viser.__version__} started its server without the request guard"]
     problems += server_problems(server)
     if problems:
@@ -203,6 +217,23 @@ def drop_upload(gui: Any, transfer_id: str) -> None:
 def _uploads(gui: Any) -> dict[str, Any]:
     states = getattr(gui, "_current_file_upload_states", None)
     return states if isinstance(states, dict) else {}
+
+
+# -- a client's connection ----------------------------------------------------------------------------------
+
+
+def client_peer(server: viser.ViserServer, client_id: int) -> tuple[str | None, tuple[str, ...]]:
+    """The address a client connected from, and the ``X-Forwarded-For`` values its handshake carried."""
+    ws = getattr(server, "_websock_server", None)
+    conn = getattr(ws, "_live_connections", {}).get(client_id)
+    if conn is None:
+        return None, ()
+    peer = getattr(conn, "remote_address", None)
+    addr = str(peer[0]) if isinstance(peer, tuple) and peer else None
+    request = getattr(conn, "request", None)
+    headers = getattr(request, "headers", None)
+    forwarded = tuple(headers.get_all("x-forwarded-for")) if headers is not None else ()
+    return addr, forwarded
 
 
 # -- the interpreter's thread pools ------------------------------------------------------------------------
@@ -260,6 +291,8 @@ def server_problems(server: viser.ViserServer) -> list[str]:
     ws = getattr(server, "_websock_server", None)
     if not callable(getattr(ws, "register_handler", None)):
         problems.append(f"viser {v}: ViserServer._websock_server.register_handler is gone")
+    if not isinstance(getattr(ws, "_live_connections", None), dict):
+        problems.append(f"viser {v}: WebsockServer._live_connections is gone (the clients' addresses)")
     if not isinstance(getattr(server.gui, "_current_file_upload_states", None), dict):
         problems.append(f"viser {v}: GuiApi._current_file_upload_states is gone")
     return problems

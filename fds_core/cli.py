@@ -296,6 +296,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         no_token=args.no_token,
         allow_origins=args.allow_origins,
         allow_hosts=args.allow_hosts,
+        max_sessions=args.max_sessions,
     )
 
 
@@ -334,6 +335,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="NAME",
         help="also answer requests for host NAME, e.g. behind a reverse proxy, or '*' for any"
         " (repeatable; env FDS_ALLOW_HOSTS)",
+    )
+    p.add_argument(
+        "--max-sessions",
+        type=int,
+        dest="max_sessions",
+        metavar="N",
+        help="browser tabs served at once, each a session; the others wait for a free one (default 40: what"
+        " 2 cores serve with an edit re-planned within 1 s, see docs/deployment.md; env FDS_MAX_SESSIONS)",
     )
     p.set_defaults(func=cmd_serve)
     p = sub.add_parser("plan", help="plan once, headless")

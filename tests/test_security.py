@@ -436,13 +436,11 @@ def test_startup_messages() -> None:
     tail = f"  (planner: {backend.name()}; Ctrl-C to stop)"  # the engine's name, as fds serve's banner says
     notes, lines = startup_messages("paper-static", "127.0.0.1", 8080, None)
     assert notes == [] and lines == [f"FDS Planner: paper-static at http://localhost:8080{tail}"]
-    notes, lines = startup_messages("paper-static", "0.0.0.0", 8080, TOKEN)
-    assert len(notes) == 1 and "all interfaces" in notes[0] and "has the token" in notes[0]
-    assert lines == [
-        f"FDS Planner: paper-static at http://0.0.0.0:8080/?token={TOKEN}{tail}",
-        f"FDS Planner: on this machine, open http://localhost:8080/?token={TOKEN}",
-    ]
+    notes, lines = startup_messages("paper-static", "0.0.0.0", 8080, TOKEN)  # no LAN address known
+    assert len(notes) == 2 and "all interfaces" in notes[0] and "has the token" in notes[0]
+    assert "FDS_PUBLIC_URL" in notes[1]
+    assert lines == [f"FDS Planner: paper-static at http://localhost:8080/?token={TOKEN}{tail}"]
     notes, lines = startup_messages("x", "::", 8080, None)  # --no-token on every interface: two warnings
-    assert len(notes) == 2 and "--no-token" in notes[1] and lines[0] == f"FDS Planner: x at http://[::]:8080{tail}"
+    assert len(notes) == 3 and "--no-token" in notes[1] and lines == [f"FDS Planner: x at http://localhost:8080{tail}"]
     notes, lines = startup_messages("x", "192.0.2.7", 8080, None)
     assert len(notes) == 1 and "--no-token" in notes[0] and len(lines) == 1
