@@ -210,8 +210,10 @@ class App:
             probe = self.gate(replace(req, path="/"))  # the Host check, as for the start page (no token)
             if probe.status not in (None, 200):
                 return probe
-            with self._lock:
-                live, starting = len(self.sessions), len(self._starting)
+            live = starting = 0
+            if hasattr(self, "_lock"):  # (viser answers while __init__ is still setting up the sessions)
+                with self._lock:
+                    live, starting = len(self.sessions), len(self._starting)
             body = classroom.health(live, starting, self.max_sessions)
             return Verdict(200, body, "application/json", headers=self.access.page_headers())
         return self.gate(req)
