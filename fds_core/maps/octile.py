@@ -1,0 +1,149 @@
+"""The octile optimum: the shortest path on a map's 8-connected grid that cuts no corner.
+
+Moves join cell centres: four straight moves of one cell, four diagonal ones of √2 cells, a diagonal
+allowed only if both cells it passes between are free too (so the path never cuts a blocked cell's
+corner).  At a robot radius the cells :func:`~fds_core.maps.rects.clearance_blocked` blocks are blocked;
+then every move keeps the disc clear: along a straight move, or a diagonal whose four cells are free,
+no point is closer to a blocked square than the move's cells' centres are.  The length is the
+reference the maps bench measures planners' paths against (any-angle paths can be shorter).
+
+A* with the octile distance as heuristic (consistent, so the first time the goal is taken its length is
+optimal).  Compiled with numba when it is installed; the same code runs in Python otherwise.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import backend
+from .grid import MapError, OccupancyGrid
+from .rects import clearance_blocked
+
+SQRT2 = math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class OctilePath:
+    """``length``: world units, centre of the start cell to the centre of the goal cell (inf if none).
+    ``cells``: (col, row) from start to goal (empty if there is no path)."""
+
+    length: float
+    cells: list[tuple[int, int]]
+
+    @property
+    def found(self) -> bool:
+        return bool(self.cells)
+
+
+def _astar_py(blocked: np.ndarray, start: int, goal: int) -> tuple[float, np.ndarray]:
+    """A* over a flat row-major ``blocked`` grid of shape (h, w): (length in cells, parent array)."""
+    h, w = blocked.shape
+    free = (~blocked).ravel().tolist()
+    n = h * w
+    g = [math.inf] * n
+    parent = [-1] * n
+    closed = bytearray(n)
+    gr, gc = divmod(goal, w)
+    g[start] = 0.0
+    heap = [(0.0, 0.0, start)]
+    moves = ((0, 1, 1.0), (0, -1, 1.0), (1, 0, 1.0), (-1, 0, 1.0))
+    diags = ((1, 1), (1, -1), (-1, 1), (-1, -1))
+    pop, push = heapq.heappop, heapq.heappush
+    while heap:
+        _, gu, u = pop(heap)
+        if closed[u]:
+            continue
+        if u == goal:
+            break
+        closed[u] = 1
+        ur, uc = divmod(u, w)
+        steps = []
+        for dr, dc, cost in moves:
+            r, c = ur + dr, uc + dc
+            if 0 <= r < h and 0 <= c < w and free[r * w + c]:
+                steps.append((r, c, cost))
+        for dr, dc in diags:
+            r, c = ur + dr, uc + dc
+            if 0 <= r < h and 0 <= c < w and free[r * w + c] and free[ur * w + c] and free[r * w + uc]:
+                steps.append((r, c, SQRT2))
+        for r, c, cost in steps:
+            v = r * w + c
+            nv = gu + cost
+            if nv < g[v]:
+                g[v] = nv
+                parent[v] = u
+                dy, dx = abs(r - gr), abs(c - gc)
+                hv = max(dx, dy) + (SQRT2 - 1.0) * min(dx, dy)
+                push(heap, (nv + hv, nv, v))
+    return g[goal], np.asarray(parent, dtype=np.int64)
+
+
+def _cell(grid: OccupancyGrid, point: tuple[float, float], name: str) -> tuple[int, int]:
+    cell = grid.cell_of(float(point[0]), float(point[1]))
+    if cell is None:
+        raise MapError(f"{name}: ({point[0]:g}, {point[1]:g}) is outside the map")
+    return cell
+
+
+def octile_path(
+    grid: OccupancyGrid,
+    start: tuple[float, float],
+    goal: tuple[float, float],
+    radius: float = 0.0,
+) -> OctilePath:
+    """The octile optimum between the cells holding world points ``start`` and ``goal`` for a disc of
+    ``radius``.  A start or goal outside the map raises MapError; one in a blocked cell (at that radius)
+    has no path."""
+    s = _cell(grid, start, "start")
+    t = _cell(grid, goal, "goal")
+    return octile_path_cells(grid, s, t, radius)
+
+
+def octile_path_cells(
+    grid: OccupancyGrid, start: tuple[int, int], goal: tuple[int, int], radius: float = 0.0
+) -> OctilePath:
+    """The octile optimum between cells ``start`` and ``goal``, each (col, row)."""
+    blocked = clearance_blocked(grid, radius)
+    w = grid.width
+    (sc, sr), (tc, tr) = start, goal
+    if blocked[sr, sc] or blocked[tr, tc]:
+        return OctilePath(math.inf, [])
+    s, t = sr * w + sc, tr * w + tc
+    length, parent = _search(blocked, s, t)
+    if not math.isfinite(length):
+        return OctilePath(math.inf, [])
+    path = [t]
+    while path[-1] != s:
+        path.append(int(parent[path[-1]]))
+    path.reverse()
+    return OctilePath(length * grid.resolution, [(v % w, v // w) for v in path])
+
+
+def _search(blocked: np.ndarray, s: int, t: int) -> tuple[float, np.ndarray]:
+    kernel = _compiled()
+    if kernel is None:
+        return _astar_py(blocked, s, t)
+    length, parent = kernel(np.ascontiguousarray(blocked, dtype=np.bool_), s, t)
+    return float(length), parent
+
+
+_KERNEL: list = []
+
+
+def _compiled():  # type: ignore[no-untyped-def]
+    """numba's compiled A* (:mod:`fds_core.maps._octile_nb`), or None without numba (or with
+    ``FDS_KERNEL=numpy``, which keeps numba out of the process)."""
+    if not _KERNEL:
+        if backend.policy() == "numpy":
+            return None
+        try:
+            from . import _octile_nb
+
+            _KERNEL.append(_octile_nb.astar)
+        except ImportError:
+            _KERNEL.append(None)
+    return _KERNEL[0]
