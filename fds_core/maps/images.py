@@ -1,18 +1,23 @@
 """A map image (PGM or PNG) to an occupancy grid, with nav2 map_server's reading of its pixels.
 
-nav2's ``map_io`` (``loadMapFromFile``) reads a pixel as the mean of its red, green and blue channels —
-and, in ``trinary`` mode when the image has an alpha channel, of its alpha too (opaque = 255) — scaled
-to a *shade* in [0, 1].  Its occupancy is ``p = 1 − shade`` (``p = shade`` with ``negate``).  Then:
+As nav2's ``map_io`` reads them (``loadMapFromFile`` in nav2_map_server, Jazzy and later): the image is
+turned grey (a colour pixel by its Rec. 601 luma, as GraphicsMagick's grayscale conversion does; a
+16-bit PGM scaled to 8 bits), a grey value ``v`` gives ``n = v/255`` and the occupancy ``p = 1 − n``
+(``p = n`` with ``negate``), in single precision as nav2 computes it.  Then:
 
-* ``trinary`` (the default): occupied if ``p > occupied_thresh``, free if ``p < free_thresh``, else
+* ``trinary`` (the default): occupied if ``p ≥ occupied_thresh``, free if ``p ≤ free_thresh``, else
   unknown.
-* ``scale``: a pixel that is not fully opaque is unknown; otherwise as ``trinary``, except that a value
-  between the thresholds becomes a cost ``rint((p − free)/(occupied − free)·100)``.
-* ``raw``: the cost is ``round(shade·255)``; 0–100 is that cost, anything else unknown.
+* ``scale``: as ``trinary``, except that a value between the thresholds becomes a cost
+  ``round((p − free)/(occupied − free)·100)``.
+* both: a pixel that is not fully opaque (alpha < 255) is unknown.
+* ``raw``: the grey value is the cost itself; 0–100 is that cost, anything else unknown.
 
 A cost of 100 is lethal and anything lower is free, as nav2's costmap static layer reads the map with its
-defaults (``lethal_cost_threshold`` 100, ``trinary_costmap`` true).  A grey PGM has one channel, so its
-shade is the pixel's value over the image's maximum (255, or 65535 for a 16-bit PGM).
+defaults (``lethal_cost_threshold`` 100, ``trinary_costmap`` true).
+
+(ROS 2 Humble's map_io differed: strict ``>``/``<`` comparisons, the plain mean of the red, green and
+blue channels, and in trinary mode the alpha channel averaged in.  They agree on grey opaque images
+except for a pixel exactly at a threshold.)
 """
 
 from __future__ import annotations
@@ -38,16 +43,17 @@ class Thresholds:
     """How pixels become cells (the map.yaml fields of the same names)."""
 
     occupied_thresh: float = 0.65
-    free_thresh: float = 0.25
+    free_thresh: float = 0.196
     negate: bool = False
     mode: Mode = "trinary"
 
     def __post_init__(self) -> None:
-        if not (0.0 <= self.free_thresh < self.occupied_thresh <= 1.0):
+        if not (0.0 <= self.free_thresh < self.occupied_thresh <= 1.0):  # as nav2's map_saver requires
             raise ValueError("thresholds must satisfy 0 ≤ free_thresh < occupied_thresh ≤ 1")
 
 
-#: nav2 map_saver's defaults: occupied above 0.65, free below 0.25, trinary.
+#: The thresholds nav2's map_saver writes with a trinary map (occupied from 0.65, free up to 0.196, so
+#: its unknown grey 205 stays unknown).
 DEFAULT_THRESHOLDS = Thresholds()
 
 
@@ -61,7 +67,7 @@ def image_kind(data: bytes) -> str | None:
 
 
 def decode_image(data: bytes, source: str) -> tuple[np.ndarray, np.ndarray | None]:
-    """The image's colour channels as floats in [0, 1], shape (H, W, C), and its alpha (H, W) or None."""
+    """The image as 8-bit grey values (H, W) and its 8-bit alpha (H, W) or None, as nav2 sees it."""
     if image_kind(data) is None:
         raise MapError(f"{source}: not a PGM or PNG image")
     try:
@@ -78,7 +84,7 @@ def decode_image(data: bytes, source: str) -> tuple[np.ndarray, np.ndarray | Non
         raise
     except (OSError, ValueError, SyntaxError, Image.DecompressionBombError, Image.DecompressionBombWarning) as e:
         raise MapError(f"{source}: cannot read the image ({_reason(e)})") from None
-    return _channels(im)
+    return _grey(im)
 
 
 def _reason(e: Exception) -> str:
@@ -86,42 +92,46 @@ def _reason(e: Exception) -> str:
     return "".join(ch if ch.isprintable() else "?" for ch in text)[:120]
 
 
-def _channels(im: Image.Image) -> tuple[np.ndarray, np.ndarray | None]:
-    if im.mode in ("I", "I;16", "I;16B", "I;16L"):
-        grey = np.asarray(im, dtype=np.float64) / 65535.0
-        return grey[:, :, None], None
+def _grey(im: Image.Image) -> tuple[np.ndarray, np.ndarray | None]:
+    if im.mode in ("I", "I;16", "I;16B", "I;16L"):  # 16-bit grey, exported as 8 bits: round(v / 257)
+        v = np.asarray(im, dtype=np.int64)
+        return ((np.clip(v, 0, 65535) * 2 + 257) // 514).astype(np.uint8), None
     if im.mode == "P" or (im.mode in ("L", "RGB") and "transparency" in im.info):
         im = im.convert("RGBA")
     elif im.mode not in ("L", "LA", "RGB", "RGBA"):
         im = im.convert("RGBA" if "A" in im.getbands() else "RGB")
-    a = np.asarray(im, dtype=np.float64) / 255.0
-    if a.ndim == 2:
-        return a[:, :, None], None
-    if im.mode in ("LA", "RGBA"):
-        return a[:, :, :-1], a[:, :, -1]
-    return a, None
+    a = np.asarray(im)
+    alpha = a[:, :, -1] if im.mode in ("LA", "RGBA") else None
+    if im.mode in ("L", "LA"):
+        grey = a if a.ndim == 2 else a[:, :, 0]
+        return np.ascontiguousarray(grey, dtype=np.uint8), alpha
+    rgb = a[:, :, :3].astype(np.float64)
+    luma = 0.299 * rgb[:, :, 0] + 0.587 * rgb[:, :, 1] + 0.114 * rgb[:, :, 2]
+    return np.floor(luma + 0.5).astype(np.uint8), alpha
 
 
-def classify(colour: np.ndarray, alpha: np.ndarray | None, t: Thresholds) -> tuple[np.ndarray, np.ndarray]:
-    """(occupied, unknown) boolean grids from an image's channels, as nav2 reads them."""
-    # nav2 averages red, green and blue; a grey image has them equal, so its one channel is the mean.
-    rgb_sum = colour.sum(axis=2) * (3.0 / colour.shape[2])
-    if t.mode == "trinary":
-        shade = (rgb_sum + alpha) / 4.0 if alpha is not None else rgb_sum / 3.0
-        p = shade if t.negate else 1.0 - shade
-        occupied = t.occupied_thresh < p
-        free = p < t.free_thresh
-        return occupied, ~occupied & ~free
-    shade = rgb_sum / 3.0
+def classify(grey: np.ndarray, alpha: np.ndarray | None, t: Thresholds) -> tuple[np.ndarray, np.ndarray]:
+    """(occupied, unknown) boolean grids from an image's grey values and alpha, as nav2 reads them."""
+    if t.mode == "raw":
+        unknown = grey > 100
+        return grey == 100, unknown
+    n = grey.astype(np.float32) / np.float32(255.0)
+    p = n if t.negate else np.float32(1.0) - n
+    occ_t, free_t = np.float32(t.occupied_thresh), np.float32(t.free_thresh)
+    occupied = p >= occ_t
+    free = p <= free_t
+    occupied &= ~free  # nav2 writes free over occupied
+    unknown = ~occupied & ~free
     if t.mode == "scale":
-        p = shade if t.negate else 1.0 - shade
-        opaque = np.ones(shade.shape, dtype=bool) if alpha is None else alpha >= 1.0
-        cost = np.rint((p - t.free_thresh) / (t.occupied_thresh - t.free_thresh) * 100.0)
-        occupied = opaque & ((t.occupied_thresh < p) | ((p >= t.free_thresh) & (cost >= 100)))
-        return occupied, ~opaque
-    value = np.floor(shade * 255.0 + 0.5)  # std::round; raw: the cost itself, negate not applied (as nav2)
-    unknown = (value < 0) | (value > 100)
-    return ~unknown & (value >= 100), unknown
+        between = (p > free_t) & (p < occ_t)
+        cost = np.floor((p - free_t) / (occ_t - free_t) * np.float32(100.0) + np.float32(0.5))
+        occupied |= between & (cost >= 100)
+        unknown &= ~between
+    if alpha is not None:
+        transparent = alpha < 255
+        occupied &= ~transparent
+        unknown |= transparent
+    return occupied, unknown
 
 
 def grid_from_image(
@@ -135,8 +145,8 @@ def grid_from_image(
 ) -> OccupancyGrid:
     """An occupancy grid from an image file's bytes (PGM or PNG)."""
     _check_resolution(resolution, source, "resolution")
-    colour, alpha = decode_image(data, source)
-    occupied, unk = classify(colour, alpha, thresholds)
+    grey, alpha = decode_image(data, source)
+    occupied, unk = classify(grey, alpha, thresholds)
     blocked = occupied | unk if unknown == "blocked" else occupied
     return OccupancyGrid(blocked, resolution, origin, source, frame, unk)
 

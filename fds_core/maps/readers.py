@@ -116,8 +116,8 @@ def read_image_map(
     thresholds: Thresholds = DEFAULT_THRESHOLDS,
     unknown: Unknown = "blocked",
 ) -> OccupancyGrid:
-    """A PGM or PNG image read as a map.yaml with these fields would read it (nav2 map_saver's
-    default thresholds: occupied above 0.65, free below 0.25)."""
+    """A PGM or PNG image read as a map.yaml with these fields would read it (by default the
+    thresholds nav2's map_saver writes: occupied from 0.65, free up to 0.196)."""
     p = Path(path)
     return grid_from_image(read_bounded(p, MAX_IMAGE_BYTES, "image"), p.name, resolution, origin, thresholds, unknown)
 
@@ -216,7 +216,7 @@ def write_ros_map(grid: OccupancyGrid, yaml_path: str | os.PathLike[str], values
     ox, oy = grid.origin
     yp.write_text(
         f"image: {pgm.name}\nmode: trinary\nresolution: {grid.resolution!r}\n"
-        f"origin: [{ox!r}, {oy!r}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.25\n"
+        f"origin: [{ox!r}, {oy!r}, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
     )
     return yp
 
