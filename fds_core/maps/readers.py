@@ -134,6 +134,9 @@ def parse_movingai(text: str | bytes, source: str = "map") -> OccupancyGrid:
     i = 0
     while i < len(lines) and lines[i].strip() != "map":
         words = lines[i].split()
+        if not words:  # a blank line
+            i += 1
+            continue
         if len(words) != 2 or words[0] not in ("type", "height", "width") or words[0] in header:
             raise MapError(
                 f"{source}: line {i + 1}: expected 'type', 'height', 'width' or 'map', not {_show(lines[i])}"
@@ -143,6 +146,8 @@ def parse_movingai(text: str | bytes, source: str = "map") -> OccupancyGrid:
     for key in ("type", "height", "width"):
         if key not in header:
             raise MapError(f"{source}: header: '{key}' missing" + (" (file truncated?)" if i == len(lines) else ""))
+    if i == len(lines):
+        raise MapError(f"{source}: header: 'map' missing (file truncated?)")
     if header["type"] != "octile":
         raise MapError(f"{source}: type must be octile, not {_show(header['type'])}")
     h, w = (_size(header[k], k, source) for k in ("height", "width"))
