@@ -413,3 +413,7 @@ def test_a_real_slam_map() -> None:
     assert maps.covers_exactly(free, c, s) and len(c) == 221
     # The image's bottom-left corner is the origin: the map spans [-10, 9.2] in x and y.
     assert g.extent == pytest.approx((-10.0, -10.0, 9.2, 9.2))
+    # docs/maps.md's worked example: a TurtleBot3 Burger's radius, and the octile optimum across the arena.
+    assert int(maps.clearance_blocked(g, 0.105).sum() - g.occupied.sum()) == 1304
+    lengths = [maps.octile_path(g, (-2.0, 0.0), (2.0, 0.0), radius=r).length for r in (0.0, 0.105, 0.2)]
+    assert [round(v, 3) for v in lengths] == [4.166, 4.249, 4.331]
