@@ -398,7 +398,10 @@ def test_presets_are_the_generators_output(tmp_path: Path) -> None:
         assert g.width <= 128 and g.height <= 128
         c, s = maps.rectangles(g)
         assert maps.covers_exactly(g, c, s) and len(c) < 100
-    assert '"maps/*"' in (ROOT / "pyproject.toml").read_text()
+    assert sorted(maps.map_presets()) == ["office", "warehouse"]
+    assert maps.map_presets()["office"] == maps.MAP_PRESET_DIR / "office.yaml"
+    pyproject = (ROOT / "pyproject.toml").read_text()
+    assert '"maps/*"' in pyproject and '"fds_core.maps"' in pyproject  # installed with the package
 
 
 def test_a_real_slam_map() -> None:

@@ -8,8 +8,10 @@ from .grid import MAX_CELLS_PER_SIDE, MapError, OccupancyGrid
 from .images import Thresholds
 from .octile import OctilePath, octile_path, octile_path_cells
 from .readers import (
+    MAP_PRESET_DIR,
     format_movingai,
     load_map,
+    map_presets,
     parse_movingai,
     parse_ros_yaml,
     read_image_map,
@@ -21,6 +23,7 @@ from .readers import (
 from .rects import cells_to_world, clearance_blocked, covers_exactly, distance_to_blocked, rectangle_cells, rectangles
 
 __all__ = [
+    "MAP_PRESET_DIR",
     "MAX_CELLS_PER_SIDE",
     "MapError",
     "OccupancyGrid",
@@ -32,6 +35,7 @@ __all__ = [
     "distance_to_blocked",
     "format_movingai",
     "load_map",
+    "map_presets",
     "octile_path",
     "octile_path_cells",
     "parse_movingai",

@@ -236,3 +236,16 @@ def write_movingai(grid: OccupancyGrid, path: str | os.PathLike[str]) -> Path:
     p = Path(path)
     p.write_text(format_movingai(grid))
     return p
+
+
+# Installed, the map presets are fds_planner/static/maps beside fds_core/ (pyproject's package-dir); in a
+# checkout they are static/maps (as scenario.PRESET_DIR finds the scenario presets).
+_INSTALLED_MAPS = Path(__file__).resolve().parents[2] / "fds_planner" / "static" / "maps"
+_CHECKOUT_MAPS = Path(__file__).resolve().parents[2] / "static" / "maps"
+MAP_PRESET_DIR = _INSTALLED_MAPS if _INSTALLED_MAPS.is_dir() else _CHECKOUT_MAPS
+
+
+def map_presets() -> dict[str, Path]:
+    """The shipped map presets by name (file stem): their ``.yaml`` or ``.map`` file."""
+    files = sorted(MAP_PRESET_DIR.glob("*.yaml")) + sorted(MAP_PRESET_DIR.glob("*.map"))
+    return {p.stem: p for p in files}
