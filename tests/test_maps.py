@@ -268,7 +268,7 @@ def engine(request, monkeypatch):  # type: ignore[no-untyped-def]
     if request.param == "python":
         monkeypatch.setattr(octile, "_compiled", lambda: None)
     elif octile._compiled() is None:
-        pytest.skip("numba is not installed")
+        pytest.skip("the compiled search is not in use (numba missing, or FDS_KERNEL=numpy)")
     return request.param
 
 
@@ -314,12 +314,40 @@ def test_octile_world_points_and_outside() -> None:
         maps.octile_path(g, (0.25, 0.25), (5.0, 0.25))
 
 
+def _point_box(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    d = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+    return float(np.hypot(*d))
+
+
+def _point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    t = float(np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0.0, 1.0))
+    return float(np.hypot(*(a + t * ab - p)))
+
+
 def _segment_box_distance(a: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
-    """Exact distance between segment ab and box [lo, hi] (dense enough sampling of the convex min)."""
-    t = np.linspace(0.0, 1.0, 201)[:, None]
-    pts = a + t * (b - a)
-    d = np.maximum(np.maximum(lo - pts, pts - hi), 0.0)
-    return float(np.sqrt((d * d).sum(axis=1)).min())
+    """Exact distance between segment ab and box [lo, hi]: 0 if they meet (Liang–Barsky clipping), else
+    the least of the ends' distances to the box and the box's corners' distances to the segment."""
+    t0, t1, d = 0.0, 1.0, b - a
+    meets = True
+    for k in (0, 1):
+        if d[k] == 0:
+            meets = meets and lo[k] <= a[k] <= hi[k]
+        else:
+            ta, tb = (lo[k] - a[k]) / d[k], (hi[k] - a[k]) / d[k]
+            t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
+    if meets and t0 <= t1:
+        return 0.0
+    corners = [np.array(c) for c in ((lo[0], lo[1]), (hi[0], lo[1]), (lo[0], hi[1]), (hi[0], hi[1]))]
+    return min(_point_box(a, lo, hi), _point_box(b, lo, hi), *(_point_segment(c, a, b) for c in corners))
+
+
+def test_segment_box_distance_by_hand() -> None:
+    lo, hi = np.array([0.0, 0.0]), np.array([1.0, 1.0])
+    assert _segment_box_distance(np.array([-1.0, 0.5]), np.array([2.0, 0.5]), lo, hi) == 0.0
+    assert _segment_box_distance(np.array([-1.0, 2.0]), np.array([2.0, 2.0]), lo, hi) == pytest.approx(1.0)
+    # the diagonal x + y = 3 passes √2/2 from the corner (1, 1), between its ends
+    assert _segment_box_distance(np.array([3.0, 0.0]), np.array([0.0, 3.0]), lo, hi) == pytest.approx(math.sqrt(0.5))
 
 
 @settings(max_examples=40, deadline=None)
