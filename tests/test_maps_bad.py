@@ -180,3 +180,9 @@ def test_unknown_extension_and_bad_grids(tmp_path: Path) -> None:
     assert "larger than 2048 × 2048" in _error(OccupancyGrid, np.zeros((1, 2049), bool))
     assert "resolution must be > 0" in _error(OccupancyGrid, np.zeros((2, 2), bool), 0.0)
     assert "non-empty 2-D grid" in _error(OccupancyGrid, np.zeros((0, 3), bool))
+
+
+def test_bad_radius() -> None:
+    g = OccupancyGrid(np.zeros((3, 3), bool))
+    assert "radius must be ≥ 0, not -0.1" in _error(maps.clearance_blocked, g, -0.1)
+    assert "radius must be ≥ 0, not nan" in _error(maps.octile_path_cells, g, (0, 0), (2, 2), float("nan"))

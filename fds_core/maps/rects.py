@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .grid import OccupancyGrid
+from .grid import MapError, OccupancyGrid
 
 
 def _runs(occ: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -122,8 +122,10 @@ def clearance_blocked(grid: OccupancyGrid, radius: float) -> np.ndarray:
     cell's square (the exact Euclidean distance from a point to a square; a disc that only touches a
     square fits).  (H, W) booleans like ``grid.occupied``; the map's outer edge is not an obstacle.
     """
+    if not (np.isfinite(radius) and radius >= 0):
+        raise MapError(f"radius must be ≥ 0, not {radius}")
     occ = grid.occupied
-    if radius <= 0 or not occ.any():
+    if radius == 0 or not occ.any():
         return occ.copy()
     rc = radius / grid.resolution  # in cells
     h, w = occ.shape
