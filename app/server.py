@@ -31,7 +31,7 @@ from fds_core import backend
 from fds_core.scenario import MAX_FILE_BYTES, Scenario
 
 from . import viser_adapter
-from .access import AccessError, AccessPolicy, Gate, is_loopback, is_wildcard
+from .access import AccessError, AccessPolicy, Gate, _shown, is_loopback, is_wildcard
 from .session import Session, _safe_name
 
 DEFAULT_HOST = "127.0.0.1"
@@ -241,6 +241,20 @@ def _finish_callbacks(deadline: float) -> bool:
     return not _exit_waits_for()
 
 
+#: The most sessions a server may be told to hold (each is two threads and a few MB).
+MAX_SESSIONS_CAP = 10_000
+
+
+def session_cap(value: str | None, field: str = "FDS_MAX_SESSIONS") -> int:
+    """The session cap from its setting (unset or empty: the default); ValueError naming ``field`` otherwise."""
+    if value is None or not value.strip():
+        return DEFAULT_MAX_SESSIONS
+    text = value.strip()
+    if not text.isdigit() or len(text) > 6 or not 1 <= int(text) <= MAX_SESSIONS_CAP:
+        raise ValueError(f"{field}: must be a whole number from 1 to {MAX_SESSIONS_CAP}, not {_shown(value)}")
+    return int(text)
+
+
 def address(host: str, port: int, token: str | None = None) -> str:
     """The URL to open for a server bound to ``host``: with its token, when it asks for one."""
     name = "localhost" if host in ("127.0.0.1", "::1") else host.strip("[]")
@@ -292,7 +306,11 @@ def serve(
     if not 0 < port < 65536:
         print(f"fds: error: port: must be between 1 and 65535, not {port}", file=sys.stderr)
         return 2
-    max_sessions = int(os.environ.get("FDS_MAX_SESSIONS", DEFAULT_MAX_SESSIONS))
+    try:
+        max_sessions = session_cap(os.environ.get("FDS_MAX_SESSIONS"))
+    except ValueError as e:
+        print(f"fds: error: {e}", file=sys.stderr)
+        return 2
     try:
         policy = AccessPolicy.from_settings(
             host, port, token=token, no_token=no_token, allow_origins=allow_origins, allow_hosts=allow_hosts

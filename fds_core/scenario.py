@@ -31,6 +31,8 @@ from pydantic import (
     model_validator,
 )
 
+from .inputs import Bool, Float, InputError, Int, one_line, read_bounded
+
 #: Caps that keep a scenario (from a file, a flag or a browser upload) cheap to plan.
 MAX_NODES = 5000
 MAX_OBSTACLES = 500
@@ -38,8 +40,14 @@ MAX_POLYGON_VERTICES = 64
 MAX_ITERATIONS = 100_000
 MAX_COORDINATE = 1.0e6
 MAX_FILE_BYTES = 1_000_000
+#: The least side of a map, and of a map against its coordinates (below: sizes vanish in rounding).
+MIN_MAP_SIDE = 1e-6
+MIN_MAP_SIDE_RELATIVE = 1e-9
+#: The least width of an obstacle, as a fraction of the map's longer side (a thinner one's energy is NaN).
+MIN_OBSTACLE_FRACTION = 1e-6
 
-Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
+
+Coordinate = Annotated[Float, Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
 Point = tuple[Coordinate, Coordinate]
 Array = NDArray[np.float64]
 
@@ -62,6 +70,12 @@ class Bounds(_Model):
             raise ValueError("xmax must be greater than xmin")
         if not self.ymax > self.ymin:
             raise ValueError("ymax must be greater than ymin")
+        least = max(
+            MIN_MAP_SIDE, MIN_MAP_SIDE_RELATIVE * max(abs(self.xmin), abs(self.xmax), abs(self.ymin), abs(self.ymax))
+        )
+        for side, length in (("xmax - xmin", self.width), ("ymax - ymin", self.height)):
+            if length < least:
+                raise ValueError(f"{side} is {length:.3g}: a map's side must be at least {least:.3g}")
         return self
 
     @property
@@ -141,7 +155,7 @@ class Shape(_Model):
 
     velocity: Point = (0.0, 0.0)
     waypoints: list[Point] | None = Field(default=None, min_length=1, max_length=1000)
-    speed: float | None = Field(default=None, gt=0, le=MAX_COORDINATE)
+    speed: Float | None = Field(default=None, gt=0, le=MAX_COORDINATE)
 
     #: The sliders of this type, between the common x / y and vx / vy (see :meth:`controls`).
     CONTROLS: ClassVar[tuple[Control, ...]] = ()
@@ -195,6 +209,14 @@ class Shape(_Model):
         """The largest distance from the reference point to the outline."""
         cx, cy = self.reference_point()
         return max(math.hypot(vx - cx, vy - cy) for vx, vy in self.polygon() or ())
+
+    def width(self) -> float:
+        """The least width across: the shortest edge, or the outline's height over its longest edge."""
+        v = np.array(self.polygon(), dtype=np.float64)
+        edges = np.hypot(*(np.roll(v, -1, axis=0) - v).T)
+        area2 = abs(float(np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1])))
+        longest = float(edges.max())
+        return float(min(edges.min(), area2 / longest)) if longest > 0 else 0.0
 
     def moved_to(self, x: float, y: float) -> Self:
         """A copy with its reference point at (x, y)."""
@@ -265,7 +287,7 @@ VELOCITY_CONTROLS = (_velocity_control(0), _velocity_control(1))
 
 class Circle(_Centred):
     type: Literal["circle"] = "circle"
-    radius: float = Field(gt=0, le=MAX_COORDINATE)
+    radius: Float = Field(gt=0, le=MAX_COORDINATE)
 
     CONTROLS = (
         _length("radius", "radius", "Map units", 1 / 2, lambda ob: ob.radius, lambda ob, v, b: ob._replace(radius=v)),
@@ -281,6 +303,9 @@ class Circle(_Centred):
     def extent(self) -> float:
         return float(self.radius)
 
+    def width(self) -> float:
+        return 2.0 * float(self.radius)
+
     def scaled(self, k: float) -> Circle:
         return self._replace(radius=self.radius * k)
 
@@ -294,10 +319,10 @@ class Rectangle(_Centred):
 
     type: Literal["rectangle"] = "rectangle"
     size: tuple[
-        Annotated[float, Field(gt=0, le=MAX_COORDINATE)],
-        Annotated[float, Field(gt=0, le=MAX_COORDINATE)],
+        Annotated[Float, Field(gt=0, le=MAX_COORDINATE)],
+        Annotated[Float, Field(gt=0, le=MAX_COORDINATE)],
     ]
-    angle: float = Field(default=0.0, ge=-360_000, le=360_000)
+    angle: Float = Field(default=0.0, ge=-360_000, le=360_000)
 
     CONTROLS = (
         _length(
@@ -333,6 +358,9 @@ class Rectangle(_Centred):
 
     def polygon(self) -> list[tuple[float, float]]:
         return self.corners()
+
+    def width(self) -> float:
+        return float(min(self.size))
 
     def scaled(self, k: float) -> Rectangle:
         return self._replace(size=(self.size[0] * k, self.size[1] * k))
@@ -430,18 +458,18 @@ class PlannerSettings(_Model):
     README), each with the alternative available.
     """
 
-    nodes: int = Field(default=40, ge=2, le=MAX_NODES, description="path nodes, start and goal included")
-    T: float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="temperature (map units); null: S/50")
+    nodes: Int = Field(default=40, ge=2, le=MAX_NODES, description="path nodes, start and goal included")
+    T: Float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="temperature (map units); null: S/50")
     step_mode: StepMode = "variable"
-    step: float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="fixed step λ; null: S/200")
-    l0: float | None = Field(
+    step: Float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="fixed step λ; null: S/200")
+    l0: Float | None = Field(
         default=None, gt=0, le=MAX_COORDINATE, description="variable step l̂ = max(G)·l0; null: S/10"
     )
-    max_iterations: int = Field(default=2000, ge=1, le=MAX_ITERATIONS)
-    tolerance: float = Field(
+    max_iterations: Int = Field(default=2000, ge=1, le=MAX_ITERATIONS)
+    tolerance: Float = Field(
         default=1e-3, ge=0, lt=1, description="stop when 10 iterations gain less than this fraction"
     )
-    collision_weight: float = Field(default=1.0, ge=0, le=1e6)
+    collision_weight: Float = Field(default=1.0, ge=0, le=1e6)
 
     # Readings of the paper, and what the default planner adds to it.
     circle_form: Literal["boundary", "literal", "squared"] = "boundary"
@@ -449,28 +477,28 @@ class PlannerSettings(_Model):
     energy_units: Literal["map", "raw"] = "map"
     path_energy: Literal["map", "normalized", "raw"] = "map"
     collision_energy: Literal["segments", "line", "mean", "sum"] = "segments"
-    support: float | None = Field(
+    support: Float | None = Field(
         default=2.0,
         gt=0,
         le=50,
         description="each obstacle's energy is 0 beyond support·T outside it; null: the paper's far-field floor",
     )
-    endpoints_in_G: bool = False
-    interior_slope: float = Field(default=1.0, ge=0, le=1e6)
-    segment_samples: int | None = Field(
+    endpoints_in_G: Bool = False
+    interior_slope: Float = Field(default=1.0, ge=0, le=1e6)
+    segment_samples: Int | None = Field(
         default=None, ge=1, le=256, description="samples per segment (line); null: auto"
     )
-    adaptive_step: bool = False
-    min_G: float = Field(
+    adaptive_step: Bool = False
+    min_G: Float = Field(
         default=0.01, ge=0, le=1, description="the variable step takes max(G) as at least this: l̂ >= min_G·l0"
     )
-    symmetry_break: bool = True
+    symmetry_break: Bool = True
     order: Literal["sequential", "red-black"] = "red-black"
-    multilevel: bool = Field(default=True, description="FDS on coarser copies of the path first, then finer")
-    global_stage: bool = Field(
+    multilevel: Bool = Field(default=True, description="FDS on coarser copies of the path first, then finer")
+    global_stage: Bool = Field(
         default=True, description="when the direct pass ends in collision: a roadmap's path seeds FDS again"
     )
-    cutoff: float | None = Field(
+    cutoff: Float | None = Field(
         default=None,
         ge=1,
         le=1000,
@@ -521,9 +549,9 @@ class ResolvedSettings:
 class Simulation(_Model):
     """The dynamic run of ``fds simulate`` (paper §3.3)."""
 
-    robot_speed: float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="units per step; null: S/20")
-    max_steps: int = Field(default=200, ge=1, le=10_000)
-    substeps: int = Field(default=20, ge=1, le=1000, description="samples per step of the swept safety check")
+    robot_speed: Float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="units per step; null: S/20")
+    max_steps: Int = Field(default=200, ge=1, le=10_000)
+    substeps: Int = Field(default=20, ge=1, le=1000, description="samples per step of the swept safety check")
 
 
 class Scenario(_Model):
@@ -542,6 +570,13 @@ class Scenario(_Model):
             p = getattr(self, name)
             if not self.bounds.contains(p):
                 raise ValueError(f"{name} {list(p)} lies outside bounds")
+        least = MIN_OBSTACLE_FRACTION * self.bounds.size
+        for i, ob in enumerate(self.obstacles):
+            if not ob.width() >= least:  # NaN included
+                raise ValueError(
+                    f"obstacles[{i}] is {ob.width():.3g} across: an obstacle must be at least {least:.3g} across"
+                    " (a millionth of the map's longer side)"
+                )
         return self
 
     def with_planner(self, **update: Any) -> Scenario:
@@ -577,9 +612,7 @@ def format_validation_error(err: ValidationError, root: str = "") -> str:
     return _one_line(f"{loc or 'scenario'}: {msg}{tail}")
 
 
-def _one_line(text: str) -> str:
-    """Control characters (a newline in a key, a terminal escape) shown escaped: the error stays one line."""
-    return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)
+_one_line = one_line
 
 
 def revalidate(data: Any) -> Scenario:
@@ -607,6 +640,8 @@ def parse_scenario_text(text: str | bytes, source: str = "scenario") -> Scenario
         raise ScenarioError(f"{source}: not valid JSON ({e.msg}, line {e.lineno} column {e.colno})") from None
     except RecursionError:
         raise ScenarioError(f"{source}: JSON nested too deeply") from None
+    except ValueError as e:  # an integer of more digits than Python converts (4,300)
+        raise ScenarioError(f"{source}: not a usable number ({_one_line(str(e)).split(';')[0]})") from None
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: a scenario is a JSON object, not {type(data).__name__}")
     return revalidate(data)
@@ -634,14 +669,11 @@ def load_scenario(name_or_path: str) -> Scenario:
             raise ScenarioError(f"scenario: no preset or file named {name_or_path!r} (presets: {names})")
         if path.is_dir():
             raise ScenarioError(f"scenario: {name_or_path!r} is a folder, not a file")
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise ScenarioError(f"{path.name}: file is larger than {MAX_FILE_BYTES // 1000} kB")
-        raw = path.read_bytes()
-    except OSError as e:
-        raise ScenarioError(f"{path.name}: cannot read ({e.strerror})") from None
-    return parse_scenario_text(raw, source=path.name)
+    try:  # at most the cap and one byte, of a regular file only: never /dev/zero's endless bytes or a FIFO's wait
+        raw = read_bounded(path, MAX_FILE_BYTES, name=name_or_path)
+    except InputError as e:
+        raise ScenarioError(str(e)) from None
+    return parse_scenario_text(raw, source=one_line(path.name))
 
 
 def scenario_schema() -> dict[str, Any]:
