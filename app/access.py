@@ -32,11 +32,11 @@ import os
 import re
 import secrets
 import sys
-import threading
-import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from urllib.parse import parse_qs, urlsplit
+
+from .serverlog import ServerLog
 
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
 #: Names of the token's query parameter and cookie (the cookie's name ends with the port the browser used).
@@ -45,6 +45,10 @@ COOKIE_PREFIX = "fds_token"
 _TOKEN_RE = re.compile(r"[A-Za-z0-9._~-]{8,512}")
 _HOSTNAME_RE = re.compile(r"[a-z0-9_]([a-z0-9_-]*[a-z0-9_])?(\.[a-z0-9_]([a-z0-9_-]*[a-z0-9_])?)*\.?")
 _DEFAULT_PORTS = {"http": 80, "https": 443}
+#: The kinds of refusal the log counts (see :class:`app.serverlog.ServerLog`).
+KIND_HOST = "requests refused for their Host"
+KIND_ORIGIN = "websockets refused for their Origin"
+KIND_TOKEN = "requests refused for their token"
 
 
 class AccessError(ValueError):
@@ -156,6 +160,8 @@ class Verdict:
     headers: Mapping[str, str] = field(default_factory=dict)
     #: Why it was refused, for the log (empty when it is not worth a log line).
     reason: str = ""
+    #: The kind of refusal, for counting in the log: a fixed phrase, never a value the client sent.
+    kind: str = ""
 
     @property
     def allowed(self) -> bool:
@@ -228,11 +234,24 @@ class AccessPolicy:
         allow_origins: Sequence[str] = (),
         allow_hosts: Sequence[str] = (),
         environ: Mapping[str, str] | None = None,
+        token_file: str | None = None,
     ) -> AccessPolicy:
-        """The flags, each falling back on its environment variable: ``FDS_TOKEN``, ``FDS_NO_TOKEN``,
-        ``FDS_ALLOW_ORIGINS`` and ``FDS_ALLOW_HOSTS`` (lists separated by commas or spaces)."""
+        """The flags, each falling back on its environment variable: ``FDS_TOKEN`` (or ``FDS_TOKEN_FILE``),
+        ``FDS_NO_TOKEN``, ``FDS_ALLOW_ORIGINS`` and ``FDS_ALLOW_HOSTS`` (lists separated by commas or spaces).
+
+        ``token_file`` (``--token-file``): a file holding the token, which, unlike ``--token``, other users of
+        the machine do not see in ``ps``."""
         env = os.environ if environ is None else environ
         token_field = origin_field = host_field = ""
+        if token_file is None and token is None and not no_token and env.get("FDS_TOKEN_FILE"):
+            token_file, token_field = env["FDS_TOKEN_FILE"], "FDS_TOKEN_FILE"
+        if token_file is not None:
+            if token is not None:
+                raise AccessError("--token-file: a token file and --token together")
+            token, token_field = (
+                read_token_file(token_file, token_field or "--token-file"),
+                token_field or "--token-file",
+            )
         if token is None and not no_token:  # either flag wins over both variables
             if env.get("FDS_TOKEN"):
                 token, token_field = env["FDS_TOKEN"], "FDS_TOKEN"
@@ -294,33 +313,39 @@ class AccessPolicy:
         what = "websocket" if req.is_websocket else "request"
         hosts = req.values("host")
         if len(hosts) != 1:
-            return _refuse(f"{what} from {req.peer}: {len(hosts)} Host headers", "one Host header, please")
+            return _refuse(f"{what} from {req.peer}: {len(hosts)} Host headers", "one Host header, please", KIND_HOST)
         host = split_host(hosts[0])
         if host is None or not self.host_allowed(host[0]):
             return _refuse(
                 f"{what} from {req.peer}: Host {_shown(hosts[0])} is not allowed (add the name with --allow-host)",
                 f"Host {hosts[0]!r} is not allowed: start the server with --allow-host NAME to serve it",
+                KIND_HOST,
             )
         if req.is_websocket:
             origins = req.values("origin")
             if len(origins) > 1:
-                return _refuse(f"websocket from {req.peer}: {len(origins)} Origin headers", "one Origin, please")
+                return _refuse(
+                    f"websocket from {req.peer}: {len(origins)} Origin headers", "one Origin, please", KIND_ORIGIN
+                )
             if origins and not self.origin_allowed(origins[0], hosts[0]):
                 return _refuse(
                     f"websocket from {req.peer}: Origin {_shown(origins[0])} is not allowed"
                     " (add it with --allow-origin)",
                     f"Origin {origins[0]!r} is not allowed: start the server with --allow-origin ORIGIN to serve it",
+                    KIND_ORIGIN,
                 )
         if self.token is None:
             return Verdict() if req.is_websocket else Verdict(headers=self.page_headers())
         query = parse_qs(urlsplit(req.path).query).get(TOKEN_PARAM, [])
         given = query[-1] if query else None
-        cookie = _cookie_token(req.values("cookie"), self.token)
+        cookie = _cookie_token(req.values("cookie"), self.cookie_name(host[1]), self.token)
         if req.is_websocket:
             if self.token_matches(given) or cookie:
                 return Verdict()
             why = "wrong token" if given is not None else "no token"
-            return _refuse(f"websocket from {req.peer}: {why}", "this server needs its token: open the URL it printed")
+            return _refuse(
+                f"websocket from {req.peer}: {why}", "this server needs its token: open the URL it printed", KIND_TOKEN
+            )
         page = self.page_headers()
         if given is not None:
             if not self.token_matches(given):
@@ -330,6 +355,7 @@ class AccessPolicy:
                     "text/html; charset=utf-8",
                     headers=page,
                     reason=f"request from {req.peer}: wrong token",
+                    kind=KIND_TOKEN,
                 )
             cookie_header = f"{self.cookie_name(host[1])}={self.token}; Path=/; HttpOnly; SameSite=Strict"
             return Verdict(headers={**page, "Set-Cookie": cookie_header})
@@ -350,17 +376,34 @@ class AccessPolicy:
         return {"Content-Security-Policy": f"frame-ancestors {ancestors}", "Referrer-Policy": "no-referrer"}
 
 
-def _refuse(reason: str, body: str) -> Verdict:
-    return Verdict(403, body + "\n", reason=reason)
+def read_token_file(path: str, field: str = "--token-file") -> str:
+    """The token in the file ``path`` (its first line, without surrounding spaces); AccessError naming ``field``."""
+    from fds_core.inputs import InputError, read_bounded
+
+    try:
+        text = read_bounded(path, 4096, name=f"{field}: {path}").decode("utf-8")
+    except InputError as e:
+        raise AccessError(str(e)) from None
+    except UnicodeDecodeError:
+        raise AccessError(f"{field}: {_shown(path)} is not UTF-8 text") from None
+    lines = text.strip().splitlines()
+    if not lines:
+        raise AccessError(f"{field}: {_shown(path)} is empty")
+    return lines[0].strip()
 
 
-def _cookie_token(headers: Sequence[str], token: str) -> bool:
-    """Does any ``fds_token*`` cookie hold ``token``?"""
+def _refuse(reason: str, body: str, kind: str) -> Verdict:
+    return Verdict(403, body + "\n", reason=reason, kind=kind)
+
+
+def _cookie_token(headers: Sequence[str], cookie: str, token: str) -> bool:
+    """Does the cookie named ``cookie`` hold ``token``?  (Browsers send a host's cookies to every port on it;
+    each server reads only the one named for the port it is reached on.)"""
     found = False
     for header in headers:
         for pair in header.split(";"):
             name, sep, value = pair.strip().partition("=")
-            if sep and name.startswith(COOKIE_PREFIX) and _same(value.strip().strip('"'), token):
+            if sep and name == cookie and _same(value.strip().strip('"'), token):
                 found = True
     return found
 
@@ -390,37 +433,31 @@ autocomplete="off" autofocus required></label><button type="submit">Open</button
 class Gate:
     """An :class:`AccessPolicy` in front of a server: decides each request and logs each refusal.
 
-    The log is bounded: the same refusal is logged at most once per ``quiet`` seconds, with a count of the
-    ones left out, so a page that retries in a loop cannot fill it.
+    The log is bounded (:class:`app.serverlog.ServerLog`): refusals are counted by kind (a refused Host, a
+    refused Origin, a missing or wrong token), not by the value refused, and of each kind one line is written
+    at most every ``quiet`` seconds, with a count of the ones left out, so a page that retries in a loop, or
+    sends a new Host each time, cannot fill it.
     """
 
     def __init__(self, policy: AccessPolicy, log: Callable[[str], None] | None = None, quiet: float = 10.0) -> None:
         self.policy = policy
-        self._log = log or _stderr
-        self.quiet = quiet
-        self._last: dict[str, tuple[float, int]] = {}
-        self._lock = threading.Lock()
+        self.log = ServerLog(log or _stderr, quiet=quiet)
         self.refused = 0
+
+    @property
+    def quiet(self) -> float:
+        return self.log.quiet
+
+    @quiet.setter
+    def quiet(self, seconds: float) -> None:
+        self.log.quiet = seconds
 
     def __call__(self, req: Request) -> Verdict:
         verdict = self.policy.decide(req)
         if verdict.reason:
-            self._note(verdict.reason)
-        return verdict
-
-    def _note(self, reason: str) -> None:
-        kind, _, why = reason.partition(" from ")
-        key = kind + ": " + why.partition(": ")[2]  # the same cause from any peer
-        now = time.monotonic()
-        with self._lock:
             self.refused += 1
-            last, skipped = self._last.get(key, (-1e9, 0))
-            if now - last < self.quiet:
-                self._last[key] = (last, skipped + 1)
-                return
-            self._last[key] = (now, 0)
-        more = f" ({skipped} more like it not logged)" if skipped else ""
-        self._log(f"fds: refused a {reason}{more}")
+            self.log.note(verdict.kind or "refusals", f"fds: refused a {verdict.reason}")
+        return verdict
 
 
 def _stderr(line: str) -> None:

@@ -17,6 +17,7 @@ the middle of a long iteration or a tab's session is still being built.
 
 from __future__ import annotations
 
+import errno
 import os
 import signal
 import socket
@@ -28,10 +29,12 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from fds_core import backend
+from fds_core.inputs import one_line
 from fds_core.scenario import MAX_FILE_BYTES, Scenario
 
 from . import viser_adapter
 from .access import AccessError, AccessPolicy, Gate, _shown, is_loopback, is_wildcard
+from .serverlog import ServerLog
 from .session import Session, _safe_name
 
 DEFAULT_HOST = "127.0.0.1"
@@ -45,15 +48,46 @@ class PortInUse(Exception):
     pass
 
 
+def _probe_addresses(host: str) -> list[str]:
+    """Where a server on ``host`` would clash: loopback on both address families (both print as ``localhost``),
+    every interface on both (``0.0.0.0`` and ``::`` overlap), another address as given."""
+    name = host.strip().strip("[]")
+    pairs = (("127.0.0.1", "::1"), ("0.0.0.0", "::"))
+    if name == "localhost":
+        return list(pairs[0])
+    for pair in pairs:
+        if name in pair:
+            return [name, *(a for a in pair if a != name)]
+    return [name]
+
+
+def _bind_probe(address: str, port: int) -> OSError | None:
+    family = socket.AF_INET6 if ":" in address else socket.AF_INET
+    try:
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            if family == socket.AF_INET6:
+                s.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)
+            s.bind((address, port))
+    except OSError as e:
+        return e
+    return None
+
+
 def check_port_free(host: str, port: int) -> None:
-    """Raise :class:`PortInUse` if ``host:port`` cannot be bound right now."""
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    with socket.socket(family, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind((host, port))
-        except OSError as e:
-            raise PortInUse(f"port {port} on {host} is in use ({e.strerror}); pick another with --port") from None
+    """Raise :class:`PortInUse` if ``host:port`` cannot be bound right now, or if a server on the other address
+    family holds the port where a browser would reach it under the same name (``localhost:PORT`` is both
+    127.0.0.1 and ::1)."""
+    first, *others = _probe_addresses(host)
+    error = _bind_probe(first, port)
+    if error is not None:
+        raise PortInUse(f"port {port} on {host} is in use ({error.strerror}); pick another with --port")
+    for other in others:
+        error = _bind_probe(other, port)
+        if error is not None and error.errno == errno.EADDRINUSE:  # no IPv6 at all is not a clash
+            raise PortInUse(
+                f"port {port} is in use on {other}, which browsers reach under the same name; pick another with --port"
+            )
 
 
 def _warm_up_kernel() -> None:
@@ -63,6 +97,15 @@ def _warm_up_kernel() -> None:
         kernel.warm_up()
     except Exception:  # the numpy planner still works; the first plan just compiles or falls back
         pass
+
+
+#: Seconds an upload may go without a part before it is dropped.
+UPLOAD_STALL_SECONDS = 30.0
+#: How often the server sweeps stalled uploads and writes the log's held-back counts.
+HOUSEKEEPING_SECONDS = 1.0
+KIND_STALLED = "uploads dropped for stalling"
+KIND_OVERSIZE = "uploads refused for their size"
+KIND_FULL = "tabs told the server is full"
 
 
 class App:
@@ -78,7 +121,8 @@ class App:
         log: Callable[[str], None] | None = None,
     ) -> None:
         """``access``: who may connect (by default: loopback names and origins only, and a random token when
-        ``host`` is beyond loopback); ``log``: where refusals are logged, one line each (default stderr)."""
+        ``host`` is beyond loopback); ``log``: where the server's log lines go (default stderr), bounded by
+        :class:`app.serverlog.ServerLog` (refusals and client faults counted by kind)."""
         check_port_free(host, port)
         # Compile the planner's kernel (or load it from numba's cache) while the first page loads,
         # not in the first tab's first plan.
@@ -87,7 +131,10 @@ class App:
         self.max_sessions = max_sessions
         self.access = access or AccessPolicy.build(host, port)
         self.gate = Gate(self.access, log=log)
-        self.server = viser_adapter.start_server(host, port, self.gate, label="FDS Planner", verbose=False)
+        self.limits = viser_adapter.Limits(log=self._note, bad_message=self._bad_message)
+        self.server = viser_adapter.start_server(
+            host, port, self.gate, limits=self.limits, label="FDS Planner", verbose=False
+        )
         if self.server.get_port() != port:  # lost a race for the port after our check
             self.server.stop()
             raise PortInUse(f"port {port} on {host} is in use; pick another with --port")
@@ -97,11 +144,24 @@ class App:
         self.sessions: dict[int, Session] = {}
         self._starting: set[int] = set()  # clients whose session is being built
         self._gone: set[int] = set()  # ... and who left meanwhile
+        self.waiting: dict[int, tuple[Any, Any]] = {}  # full-server tabs in line: client id -> (client, notice)
+        self._upload_seen: dict[tuple[int, str], float] = {}  # (client, transfer) -> when its last part came
+        self.upload_stall = UPLOAD_STALL_SECONDS
         self._stopped = False
         self._lock = threading.Lock()
+        self._quit = threading.Event()
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         self._cap_uploads()
+        threading.Thread(target=self._housekeeping, name="server-housekeeping", daemon=True).start()
+
+    @property
+    def log(self) -> ServerLog:
+        """The server's bounded log (the gate's: refusals and client faults share its per-minute budget)."""
+        return self.gate.log
+
+    def _note(self, kind: str, line: str) -> None:
+        self.gate.log.note(kind, line)
 
     @property
     def url(self) -> str:
@@ -121,10 +181,13 @@ class App:
             if not full:
                 self._starting.add(cid)
         if full:
-            client.gui.add_markdown(
-                f"**This server is full** ({self.max_sessions} sessions). Close another tab or try again later."
-            )
+            self._turn_away(client)
             return
+        self._open_session(client)
+
+    def _open_session(self, client: Any) -> None:
+        """Build ``client``'s session (it is in ``_starting``) and keep it, unless the tab left meanwhile."""
+        cid = client.client_id
         try:
             session = Session(client, self.scenario)
         except Exception:
@@ -139,6 +202,55 @@ class App:
                 self.sessions[cid] = session
         if gone:  # the tab closed (or the server stopped) while its session was being built
             _close_in_background(session, cid)
+            self._admit_waiting()
+
+    def _turn_away(self, client: Any) -> None:
+        """A tab over the session cap: told so, its messages no longer decoded, and in line for a freed slot
+        (at most as many in line as there are sessions; past that, its connection is closed: try later)."""
+        cid = client.client_id
+        with self._lock:
+            room = len(self.waiting) < max(self.max_sessions, 16)
+        self._note(
+            KIND_FULL, f"fds: server full ({self.max_sessions} sessions): a tab is {'in line' if room else 'closed'}"
+        )
+        if not room:
+            viser_adapter.close_client(self.server, cid, "this server is full: try again later")
+            return
+        viser_adapter.mute(self.server, cid)
+        notice = client.gui.add_markdown(
+            f"**This server is full** ({self.max_sessions} sessions). Keep this tab open: it joins by itself"
+            " as soon as a session ends (when another tab is closed)."
+        )
+        with self._lock:
+            self.waiting[cid] = (client, notice)
+        if self._stopped or cid not in self.server.get_clients():  # it left while it was being told
+            self._leave_line(cid)
+        else:
+            self._admit_waiting()  # a slot may have freed while this tab was told
+
+    def _leave_line(self, cid: int) -> None:
+        with self._lock:
+            self.waiting.pop(cid, None)
+
+    def _admit_waiting(self) -> None:
+        """Give a freed slot to the tab that has waited longest, if any (its session is built on a thread of its
+        own: viser's callback pool must not wait for it)."""
+        with self._lock:
+            if self._stopped or not self.waiting or len(self.sessions) + len(self._starting) >= self.max_sessions:
+                return
+            cid = next(iter(self.waiting))
+            client, notice = self.waiting.pop(cid)
+            self._starting.add(cid)
+
+        def admit() -> None:
+            viser_adapter.mute(self.server, cid, muted=False)
+            try:
+                notice.remove()
+            except Exception:  # the tab left meanwhile: its session is dropped as it is built
+                pass
+            self._open_session(client)
+
+        threading.Thread(target=admit, name=f"admit-{cid}", daemon=True).start()
 
     def _disconnect(self, client: Any) -> None:
         cid = client.client_id
@@ -146,34 +258,100 @@ class App:
             session = self.sessions.pop(cid, None)
             if session is None and cid in self._starting:
                 self._gone.add(cid)
+            self.waiting.pop(cid, None)
+            for key in [k for k in self._upload_seen if k[0] == cid]:
+                del self._upload_seen[key]
         if session is not None:
             # Not on viser's callback pool: a planner in a long iteration would hold a worker for seconds.
             _close_in_background(session, cid)
+            self._admit_waiting()
+
+    def _bad_message(self, client_id: int, line: str) -> None:
+        """A message from ``client_id`` that viser could not use (an unknown property, text for a number): its
+        session says so; nothing changed."""
+        with self._lock:
+            session = self.sessions.get(client_id)
+        if session is not None:
+            session._show_error(f"ignored a change the server cannot use: {line}")
 
     def _cap_uploads(self) -> None:
-        """Refuse an upload over :data:`MAX_FILE_BYTES` while it streams in, not once it is whole.
+        """Uploads kept within bounds while they stream in, not once they are whole: per client, one upload in
+        flight (a new one drops the one before), at most :data:`MAX_FILE_BYTES` announced or received, and
+        none silent for :data:`UPLOAD_STALL_SECONDS`.
 
         viser buffers every part of an upload until the last arrives, however
-        many the client announces.  This handler sees each part just before
-        viser's own does: once the size announced or received passes the cap,
-        it drops the transfer (viser then ignores its remaining parts) and the
-        session shows why, as for any file that does not load.
+        many the client announces.  These handlers see each start and part just
+        before viser's own do: a transfer past a limit is dropped (viser then
+        ignores its remaining parts) and the session shows why, as for any file
+        that does not load.
         """
+
+        def on_start(client_id: int, transfer_id: str) -> None:
+            with self._lock:
+                session = self.sessions.get(client_id)
+                self._upload_seen[(client_id, transfer_id)] = time.monotonic()
+            if session is None:
+                return
+            for other in viser_adapter.uploads(session.gui):  # viser records this one after this handler
+                if other != transfer_id:
+                    viser_adapter.drop_upload(session.gui, other)
 
         def on_part(client_id: int, transfer_id: str, size: int) -> None:
             with self._lock:
                 session = self.sessions.get(client_id)
+                self._upload_seen[(client_id, transfer_id)] = time.monotonic()
             if session is None:
                 return
             upload = viser_adapter.upload(session.gui, transfer_id)
             if upload is None:
                 return
             if max(upload.total_bytes, upload.received_bytes + size) > MAX_FILE_BYTES:
-                viser_adapter.drop_upload(session.gui, transfer_id)
-                name = _safe_name(upload.filename)
-                session._show_error(f"not loaded: {name}: file is larger than {MAX_FILE_BYTES // 1000} kB")
+                self._drop_upload(
+                    session, transfer_id, upload.filename, f"file is larger than {MAX_FILE_BYTES // 1000} kB"
+                )
 
+        viser_adapter.on_file_start(self.server, on_start)
         viser_adapter.on_file_part(self.server, on_part)
+
+    def _drop_upload(self, session: Session, transfer_id: str, filename: str, why: str) -> None:
+        viser_adapter.drop_upload(session.gui, transfer_id)
+        with self._lock:
+            self._upload_seen.pop((session.client.client_id, transfer_id), None)
+        kind = KIND_STALLED if "stalled" in why else KIND_OVERSIZE
+        self._note(kind, f"fds: client {session.client.client_id}: upload dropped: {why}")
+        session._show_error(f"not loaded: {_safe_name(filename)}: {why}")
+
+    def sweep_uploads(self, now: float | None = None) -> int:
+        """Drop every upload that has stalled or announced more than the cap; how many were dropped."""
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            sessions = list(self.sessions.items())
+        dropped = 0
+        for cid, session in sessions:
+            for tid in viser_adapter.uploads(session.gui):
+                upload = viser_adapter.upload(session.gui, tid)
+                with self._lock:
+                    seen = self._upload_seen.setdefault((cid, tid), now)
+                if upload is None:
+                    continue
+                if upload.total_bytes > MAX_FILE_BYTES:
+                    self._drop_upload(session, tid, upload.filename, f"file is larger than {MAX_FILE_BYTES // 1000} kB")
+                elif now - seen > self.upload_stall:
+                    self._drop_upload(
+                        session, tid, upload.filename, f"upload stalled ({self.upload_stall:g} s without data)"
+                    )
+                else:
+                    continue
+                dropped += 1
+        return dropped
+
+    def _housekeeping(self) -> None:
+        while not self._quit.wait(HOUSEKEEPING_SECONDS):
+            try:
+                self.sweep_uploads()
+                self.gate.log.flush()
+            except Exception as e:  # keep sweeping; say what went wrong, once per kind and interval
+                self._note("housekeeping faults", f"fds: housekeeping: {type(e).__name__}: {e}")
 
     def stop(self, timeout: float = 0.5) -> bool:
         """Close every session at once, wait at most ``timeout`` seconds for them, then stop the server.
@@ -182,15 +360,18 @@ class App:
         still inside one long iteration ends on its own when that iteration
         does (its threads are daemons and publish nothing once closed).
         """
+        self._quit.set()
         with self._lock:
             self._stopped = True
             sessions = list(self.sessions.items())
             self.sessions.clear()
+            self.waiting.clear()
         closers = [_close_in_background(s, cid) for cid, s in sessions]
         deadline = time.monotonic() + timeout
         for t in closers:
             t.join(max(0.0, deadline - time.monotonic()))
         self.server.stop()
+        self.gate.log.flush()
         return not any(t.is_alive() for t in closers)
 
 
@@ -289,11 +470,13 @@ def serve(
     no_token: bool = False,
     allow_origins: Sequence[str] = (),
     allow_hosts: Sequence[str] = (),
+    token_file: str | None = None,
 ) -> int:
     """Run until interrupted (Ctrl-C or SIGTERM). Returns the exit status.
 
-    ``token``, ``no_token``, ``allow_origins`` and ``allow_hosts`` are the access flags; each falls back on its
-    environment variable (``FDS_TOKEN``, ``FDS_NO_TOKEN``, ``FDS_ALLOW_ORIGINS``, ``FDS_ALLOW_HOSTS``).
+    ``token``, ``token_file``, ``no_token``, ``allow_origins`` and ``allow_hosts`` are the access flags; each
+    falls back on its environment variable (``FDS_TOKEN``, ``FDS_TOKEN_FILE``, ``FDS_NO_TOKEN``,
+    ``FDS_ALLOW_ORIGINS``, ``FDS_ALLOW_HOSTS``).
     """
     host = host or os.environ.get("FDS_HOST") or DEFAULT_HOST
     if port is None:
@@ -313,7 +496,13 @@ def serve(
         return 2
     try:
         policy = AccessPolicy.from_settings(
-            host, port, token=token, no_token=no_token, allow_origins=allow_origins, allow_hosts=allow_hosts
+            host,
+            port,
+            token=token,
+            no_token=no_token,
+            allow_origins=allow_origins,
+            allow_hosts=allow_hosts,
+            token_file=token_file,
         )
     except AccessError as e:
         print(f"fds: error: {e}", file=sys.stderr)
@@ -326,7 +515,7 @@ def serve(
     except viser_adapter.AdapterError as e:
         print(f"fds: internal error: the visualiser cannot start safely: {e}", file=sys.stderr)
         return 1
-    notes, lines = startup_messages(scenario.name, host, port, policy.token)
+    notes, lines = startup_messages(one_line(scenario.name), host, port, policy.token)
     for note in notes:
         print(note, file=sys.stderr, flush=True)
     for line in lines:

@@ -35,6 +35,7 @@ from fds_core.energy import EnergyField
 from fds_core.export import path_csv, path_json
 from fds_core.scenario import Scenario, ScenarioError, load_scenario, parse_scenario_text, preset_names
 
+from . import viser_adapter
 from .dynamic import DynamicPlayer
 from .panels import (
     ComparePanel,
@@ -425,12 +426,13 @@ class Session:
         import imageio.v3 as iio
 
         cam = self.client.camera
-        w, h = int(cam.image_width or 0), int(cam.image_height or 0)
+        w, h = viser_adapter.render_size(int(cam.image_width or 0), int(cam.image_height or 0))  # <= 4096 a side
         if w <= 0 or h <= 0:
             self._show_error("the view has no size yet: try again once the page has drawn")
             return
         try:
-            img = self.client.get_render(height=h, width=w, transport_format="png", timeout=20.0)
+            with viser_adapter.larger_messages(self.client, viser_adapter.RENDER_MESSAGE_BYTES):
+                img = self.client.get_render(height=h, width=w, transport_format="png", timeout=20.0)
         except Exception as e:  # the tab went away or never answered
             self._show_error(f"the view could not be rendered ({type(e).__name__})")
             return

@@ -13,6 +13,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
+from .inputs import one_line
 from .scenario import PAPER_READING, Scenario, ScenarioError, load_scenario, preset_names, revalidate, scenario_schema
 
 
@@ -93,7 +94,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     mode = f"fixed step λ = {result.step:g}" if p.step_mode == "fixed" else f"variable step l̂ = max(G)·{result.l0:g}"
     last = result.history[-1]
     clear = "collision-free" if result.collision_free else "IN COLLISION"
-    print(f"{sc.name}: {result.planner}, {mode}, T = {result.T:g}, {p.nodes} nodes")
+    print(f"{one_line(sc.name)}: {result.planner}, {mode}, T = {result.T:g}, {p.nodes} nodes")
     print(f"  iterations     {result.iterations} ({result.stop_reason.replace('_', ' ')})")
     print(
         f"  energy         {result.initial_energy:.4f} -> {result.final_energy:.4f}"
@@ -139,7 +140,7 @@ def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
         return 0
     clear = "collision-free" if result.collision_free else "IN COLLISION"
     its = result.planner_iterations
-    print(f"{sc.name}: OMPL {peers.OMPL_PLANNERS[args.planner]}, budget {budget:g} s, seed {seed}")
+    print(f"{one_line(sc.name)}: OMPL {peers.OMPL_PLANNERS[args.planner]}, budget {budget:g} s, seed {seed}")
     print(f"  status         {result.stop_reason.replace('_', ' ')}" + (f" ({its} iterations)" if its else ""))
     print(f"  path           {len(result.path)} waypoints, energy {result.final_energy:.4f}")
     print(f"  path length    {result.path_length:.4f}")
@@ -161,7 +162,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result.summary()))
         return 0
-    print(f"{sc.name}: robot speed {result.robot_speed:g} per step, {len(sc.obstacles)} obstacle(s)")
+    print(f"{one_line(sc.name)}: robot speed {result.robot_speed:g} per step, {len(sc.obstacles)} obstacle(s)")
     print(
         f"{'step':>4}  {'iterations':>10}  {'initial E':>9}  {'final E':>9}  {'robot x':>8}  {'robot y':>8}"
         f"  {'clearance':>9}  note"
@@ -293,6 +294,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         host=args.host,
         port=args.port,
         token=args.token,
+        token_file=args.token_file,
         no_token=args.no_token,
         allow_origins=args.allow_origins,
         allow_hosts=args.allow_hosts,
@@ -312,7 +314,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="paper-static", help="a preset name or a scenario file")
     p.add_argument(
         "--token",
-        help="the token the browser must present (default: a random one when listening beyond loopback; env FDS_TOKEN)",
+        help="the token the browser must present (default: a random one when listening beyond loopback; env"
+        " FDS_TOKEN); other users of this machine see it in ps: prefer --token-file or FDS_TOKEN",
+    )
+    p.add_argument(
+        "--token-file",
+        dest="token_file",
+        metavar="FILE",
+        help="read the token from FILE's first line (not shown in ps; env FDS_TOKEN_FILE)",
     )
     p.add_argument(
         "--no-token", action="store_true", dest="no_token", help="no token even beyond loopback (with a warning)"

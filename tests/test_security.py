@@ -273,19 +273,25 @@ def test_websockets_refused_before_any_scene_data(local: Served, headers: list[t
 
 
 def test_the_log_is_bounded(local: Served) -> None:
-    """A page retrying in a loop gets each refusal, but the log gets one line per 10 s for the same cause."""
+    """A page retrying in a loop, with a new Origin each time, gets each refusal, but the log gets one line per
+    10 s for the same kind of refusal, whatever the value refused."""
+    from app.serverlog import ServerLog
+
     n = len(local.logs)
     before = local.app.gate.refused
-    local.app.gate.quiet = 10.0
+    kept = local.app.gate.log
+    local.app.gate.log = ServerLog(local.logs.append, quiet=10.0)
     try:
-        for _ in range(5):
-            assert websocket(local.port, [("Host", "127.0.0.1"), ("Origin", "http://flood.example")]).status == 403
-    finally:
+        for i in range(5):
+            origin = f"http://flood-{i}.example"
+            assert websocket(local.port, [("Host", "127.0.0.1"), ("Origin", origin)]).status == 403
+        assert local.app.gate.refused == before + 5
+        assert len(local.logs) == n + 1
         local.app.gate.quiet = 0.0
-    assert local.app.gate.refused == before + 5
-    assert len(local.logs) == n + 1
-    assert websocket(local.port, [("Host", "127.0.0.1"), ("Origin", "http://flood.example")]).status == 403
-    assert len(local.logs) == n + 2 and local.logs[-1].endswith("(4 more like it not logged)")
+        assert websocket(local.port, [("Host", "127.0.0.1"), ("Origin", "http://flood.example")]).status == 403
+        assert len(local.logs) == n + 2 and local.logs[-1].endswith("(4 more like it not logged)")
+    finally:
+        local.app.gate.log = kept
 
 
 # -- behind a reverse proxy: --allow-host and --allow-origin ------------------------------------------------
