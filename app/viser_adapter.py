@@ -249,6 +249,7 @@ class Limits:
     log: Callable[[str, str], None] | None = None
     bad_message: Callable[[int, str], None] | None = None
     largest: int = 0  # the largest message decoded so far, in bytes
+    dropped: int = 0  # messages from muted connections, dropped undecoded
 
     def report(self, kind: str, line: str) -> None:
         if self.log is not None:
@@ -279,6 +280,7 @@ async def _consumer(websocket: Any, handle_message: Callable[[Any], None], messa
                 )
             raise
         if websocket in _muted:
+            limits.dropped += 1
             continue
         try:
             if not isinstance(raw, bytes):

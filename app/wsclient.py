@@ -9,15 +9,19 @@ thread drains what the server sends, as a browser would.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
+from typing import Any
 
 import msgspec
 import viser
+import zstandard
 from websockets.sync.client import ClientConnection, connect
 from websockets.typing import Subprotocol
 
 
-def camera_message(x: float = 5.0) -> bytes:
-    """A browser's camera report; ``x`` places it (so the server side can tell clients apart)."""
+def camera_message(x: float = 5.0, width: int = 1280, height: int = 720) -> bytes:
+    """A browser's camera report; ``x`` places it (so the server side can tell clients apart); ``width`` and
+    ``height``: the canvas size it declares."""
     return msgspec.msgpack.encode(
         {
             "type": "ViewerCameraMessage",
@@ -26,19 +30,34 @@ def camera_message(x: float = 5.0) -> bytes:
             "fov": 1.0,
             "near": 0.01,
             "far": 1000.0,
-            "image_height": 720,
-            "image_width": 1280,
+            "image_height": height,
+            "image_width": width,
             "look_at": [5.0, 5.0, 0.0],
             "up_direction": [0.0, 0.0, 1.0],
         }
     )
 
 
+def decode_window(data: bytes) -> list[dict[str, Any]]:
+    """The messages in one window the server sent (viser's wire format: sizes, zstd-compressed msgpack, then
+    raw binary buffers, which stay as placeholders here)."""
+    inner_size = int.from_bytes(data[0:8], "little")
+    packed_size = int.from_bytes(data[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(data[16 : 16 + packed_size], max_output_size=inner_size)
+    messages: list[dict[str, Any]] = msgspec.msgpack.decode(inner)["messages"]
+    return messages
+
+
 class RawClient:
-    def __init__(self, port: int, host: str = "127.0.0.1") -> None:
+    """``on_messages``: called with each window's messages, decoded (by default nothing is decoded)."""
+
+    def __init__(
+        self, port: int, host: str = "127.0.0.1", on_messages: Callable[[list[dict[str, Any]]], None] | None = None
+    ) -> None:
         self.url = f"ws://{host}:{port}"
         self.ws: ClientConnection | None = None
         self.received = 0
+        self.on_messages = on_messages
         self._reader: threading.Thread | None = None
 
     def connect(self, send_camera: bool = True) -> RawClient:
@@ -58,8 +77,10 @@ class RawClient:
     def _drain(self) -> None:
         assert self.ws is not None
         try:
-            for _msg in self.ws:
+            for msg in self.ws:
                 self.received += 1
+                if self.on_messages is not None and isinstance(msg, bytes):
+                    self.on_messages(decode_window(msg))
         except Exception:
             pass
 
