@@ -249,7 +249,7 @@ def test_save_png_asks_at_most_4096_a_side_whatever_the_canvas_declares(served: 
             downloads.append(len(content))
             original(name, content, **kw)
 
-        s.client.send_file_download = record  # type: ignore[method-assign]
+        s.client.send_file_download = record  # type: ignore[method-assign,assignment]
         t = threading.Thread(target=s._save_png, daemon=True)
         t.start()
         t.join(60)
