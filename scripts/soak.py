@@ -11,8 +11,14 @@ and sessions, the threads, the resident memory and the changes sent, then three 
 * churn: ``--seconds`` of clients joining and leaving at random, each dragging its obstacle at up to 20 Hz;
 * left: every client gone, and what remains (threads, memory).
 
-Usage: ``python scripts/soak.py [--seconds 120] [--max-clients 40]``.  Bounded: it stops by itself after
-``--seconds`` plus the other phases (each with its own time limit) and exits 1 if anything failed.
+Then, with ``--findings`` (or alone, with ``--only-findings``), issue 22's findings replayed against a
+server of their own while another client works (:mod:`soak_findings`): its table gives each finding's peak
+and settled memory, the other client's ``GET /`` and plan times, the log lines and tracebacks, and the exit
+status of each of the command line's bad inputs.
+
+Usage: ``python scripts/soak.py [--seconds 120] [--max-clients 40] [--findings | --only-findings]``.  Bounded:
+it stops by itself after ``--seconds`` plus the other phases (each with its own time limit) and exits 1 if
+anything failed.
 """
 
 from __future__ import annotations
@@ -274,10 +280,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--interval", type=float, default=10.0, help="seconds between rows")
     p.add_argument("--scenario", default="paper-static")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--findings", action="store_true", help="then replay issue 22's findings (scripts/soak_findings.py)")
+    p.add_argument("--only-findings", action="store_true", help="only replay the findings")
     args = p.parse_args(argv)
     if not 0 < args.seconds <= 3600:
         p.error("--seconds: between 0 and 3600")
-    return Soak(args).run()
+    status = 0 if args.only_findings else Soak(args).run()
+    if args.findings or args.only_findings:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from soak_findings import Findings
+
+        print()
+        status = max(status, Findings(args.scenario).run())
+    return status
 
 
 if __name__ == "__main__":
