@@ -444,3 +444,30 @@ def test_the_largest_message_decoded_in_normal_use_is_recorded(served: Served) -
         assert np.isfinite(served.app.limits.largest)
     finally:
         c.close()
+
+
+def test_a_full_tab_in_a_browser_is_told_and_joins_when_a_slot_frees() -> None:
+    from support import CHROMIUM, chromium
+
+    if CHROMIUM is None:
+        pytest.skip("no Chromium on this machine (scripts/test.sh installs Debian's chromium)")
+    logs: list[str] = []
+    app = App(load_scenario("paper-static"), "127.0.0.1", free_port(), max_sessions=1, log=logs.append)
+    try:
+        with chromium() as browser:
+            first = browser.new_context()
+            page = first.new_page()
+            page.goto(f"http://127.0.0.1:{app.port}/")
+            page.wait_for_selector("text=collision-free", timeout=90_000)
+            second = browser.new_context()
+            waiting = second.new_page()
+            waiting.goto(f"http://127.0.0.1:{app.port}/")
+            waiting.wait_for_selector("text=This server is full", timeout=60_000)
+            assert waiting.locator("text=joins by itself").count() == 1
+            first.close()  # a slot frees: the waiting tab gets the session, without a reload
+            waiting.wait_for_selector("text=collision-free", timeout=90_000)
+            assert waiting.locator("text=This server is full").count() == 0
+            assert len(app.sessions) == 1 and not app.waiting
+            second.close()
+    finally:
+        app.stop()
