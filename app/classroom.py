@@ -1,12 +1,10 @@
 """``fds serve`` for a class: settings, the address students open, who is connected, and work kept in the
 browser.
 
-* **The cap** on sessions (``--max-sessions``, ``FDS_MAX_SESSIONS``): every tab is a session, and a plan
-  costs CPU, so the cap is what the machine serves at a class's pace (docs/deployment.md, "Sizing").
 * **A stable link**: ``FDS_TOKEN_FILE`` names a file that holds the token; the first start creates it
   (random, mode 600), every later start reads it, so a link handed out keeps working after a restart.
-* **The address students use**: ``FDS_PUBLIC_URL`` (the address as the class reaches it, say through a
-  published port or a proxy), else this machine's LAN address when it listens on every interface.
+* **The address students use**, printed once: ``FDS_PUBLIC_URL`` (the address as the class reaches it, say
+  through a published port or a proxy), else this machine's LAN address when it listens on every interface.
 * **Who is connected**: a log line for each session opened, closed or refused, with the client's address
   (from ``X-Forwarded-For`` when the peer is one of ``FDS_TRUSTED_PROXIES``), and the count of live
   sessions at ``/healthz``.
@@ -38,10 +36,13 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
 
+from fds_core import backend
 from fds_core.scenario import Scenario, ScenarioError, parse_scenario_text
 
-#: The most sessions one server may be set to hold (a typo guard: a class, not a city).
-MAX_SESSIONS_LIMIT = 1000
+from . import viser_adapter
+from .access import Request, Verdict, is_loopback, is_wildcard
+from .serverlog import ServerLog
+
 #: The localStorage key (viser adds its own prefix) a session's scenario is kept under.
 STORE_KEY = "fds-planner-scenario"
 #: Seconds between two looks at the sessions' scenarios to write the changed ones to their browsers.
@@ -56,26 +57,6 @@ _TOKEN_RE = re.compile(r"[A-Za-z0-9._~-]{8,512}")
 
 class SettingError(ValueError):
     """A bad classroom setting: the message names the flag or variable."""
-
-
-def max_sessions_setting(flag: int | None, environ: Mapping[str, str], default: int) -> int:
-    """``--max-sessions`` if given, else ``FDS_MAX_SESSIONS``, else ``default``: a whole number from 1 to
-    :data:`MAX_SESSIONS_LIMIT`."""
-    if flag is not None:
-        value: object = flag
-        field = "--max-sessions"
-    elif environ.get("FDS_MAX_SESSIONS", "").strip():
-        value, field = environ["FDS_MAX_SESSIONS"].strip(), "FDS_MAX_SESSIONS"
-    else:
-        return default
-    if isinstance(value, str):
-        if not value.isdigit() or len(value) > 6:
-            raise SettingError(f"{field}: not a whole number of sessions: {value[:40]!r}")
-        value = int(value)
-    assert isinstance(value, int)
-    if not 1 <= value <= MAX_SESSIONS_LIMIT:
-        raise SettingError(f"{field}: must be between 1 and {MAX_SESSIONS_LIMIT}, not {value}")
-    return value
 
 
 def stable_token(path: str) -> str:
@@ -117,6 +98,22 @@ def stable_token(path: str) -> str:
     return text
 
 
+def access_environment(
+    token: str | None, token_file: str | None, no_token: bool, environ: Mapping[str, str]
+) -> dict[str, str]:
+    """The environment :meth:`app.access.AccessPolicy.from_settings` reads, with ``FDS_TOKEN_FILE`` made: when
+    no flag names a token and a token is wanted, the file is created once with a random token (the image sets
+    the variable).  ``FDS_TOKEN`` and ``FDS_NO_TOKEN`` win over it, as the flags do: it is left out then."""
+    env = dict(environ)
+    opted_out = no_token or env.get("FDS_NO_TOKEN", "").strip().lower() in ("1", "true", "yes")
+    if token is None and token_file is None and env.get("FDS_TOKEN_FILE"):
+        if opted_out or env.get("FDS_TOKEN"):
+            del env["FDS_TOKEN_FILE"]
+        else:
+            stable_token(env["FDS_TOKEN_FILE"])
+    return env
+
+
 def public_url(environ: Mapping[str, str]) -> str | None:
     """``FDS_PUBLIC_URL`` without a trailing slash, checked: the address students open, if set."""
     value = environ.get("FDS_PUBLIC_URL", "").strip()
@@ -152,6 +149,56 @@ def lan_address() -> str | None:
 
 def with_token(url: str, token: str | None) -> str:
     return url + (f"/?token={token}" if token else "")
+
+
+def address(host: str, port: int, token: str | None = None) -> str:
+    """The URL to open for a server bound to ``host``: with its token, when it asks for one."""
+    name = "localhost" if host in ("127.0.0.1", "::1") else host.strip("[]")
+    if ":" in name:
+        name = f"[{name}]"
+    return f"http://{name}:{port}" + (f"/?token={token}" if token else "")
+
+
+def startup_messages(
+    name: str,
+    host: str,
+    port: int,
+    token: str | None,
+    *,
+    public: str | None = None,
+    lan: str | None = None,
+    container: bool = False,
+) -> tuple[list[str], list[str]]:
+    """What ``fds serve`` says when it starts: (warnings and notes for stderr, the address line for stdout).
+
+    The address line is the one students open, once: ``public`` (``FDS_PUBLIC_URL``) when given; on every
+    interface, this machine's ``lan`` address; in a ``container`` without ``public``, the container's own
+    port on this machine, with a note saying how to print the students' address."""
+    notes = []
+    if is_wildcard(host):
+        who = "anyone who can reach this machine" + (" and has the token" if token else "")
+        notes.append(f"fds: warning: listening on all interfaces ({host}); {who} can use it")
+    if token is None and not is_loopback(host):
+        notes.append(
+            f"fds: warning: no token (--no-token) while listening beyond loopback ({host}): anyone who can"
+            " reach this machine can drive the visualiser"
+        )
+    url = address(host, port, token)
+    if public is not None:
+        url = with_token(public, token)
+    elif is_wildcard(host) and lan is not None and not container:
+        url = address(lan, port, token)
+        notes.append(f"fds: note: on this machine, {address('127.0.0.1', port)} works too")
+    elif is_wildcard(host):
+        url = address("127.0.0.1", port, token)
+        where = (
+            "inside a container, this is its own port: students open your machine's address and the port you published"
+            if container
+            else "no address on a local network was found: students open this machine's address"
+        )
+        notes.append(f"fds: note: {where}; set FDS_PUBLIC_URL=http://ADDRESS:PORT to print the address they use")
+    lines = [f"FDS Planner: {name} at {url}  (planner: {backend.name()}; Ctrl-C to stop)"]
+    return notes, lines
 
 
 # -- client addresses ---------------------------------------------------------------------------------------
@@ -213,54 +260,11 @@ def forwarded_peer(req: Any, proxies: TrustedProxies) -> Any:
     return req if client == host else replace(req, peer=client)
 
 
-# -- the log of sessions --------------------------------------------------------------------------------
-
-
-class SessionLog:
-    """One line per session opened and closed, and per refusal (those at most one per ``quiet`` seconds,
-    with a count of the ones left out, as a tab that retries in a loop would fill the log)."""
-
-    def __init__(self, log: Callable[[str], None] | None = None, quiet: float = 10.0) -> None:
-        self._log = log or _stderr
-        self.quiet = quiet
-        self._refused_at = -1e9
-        self._refused_skipped = 0
-        self._lock = threading.Lock()
-        self.refused = 0
-
-    def opened(self, cid: int, addr: str, live: int, cap: int) -> None:
-        self._log(f"fds: session {cid} opened for {addr} ({live} of {cap} live)")
-
-    def closed(self, cid: int, addr: str, seconds: float, live: int, cap: int) -> None:
-        self._log(f"fds: session {cid} closed for {addr} after {_duration(seconds)} ({live} of {cap} live)")
-
-    def refused_full(self, addr: str, cap: int) -> None:
-        now = time.monotonic()
-        with self._lock:
-            self.refused += 1
-            if now - self._refused_at < self.quiet:
-                self._refused_skipped += 1
-                return
-            skipped, self._refused_skipped, self._refused_at = self._refused_skipped, 0, now
-        more = f" ({skipped} more refused since, not logged)" if skipped else ""
-        self._log(f"fds: refused a session for {addr}: the server is full ({cap} sessions){more}")
+# -- the log of sessions, the health answer ------------------------------------------------------------
 
 
 def _duration(seconds: float) -> str:
     return f"{seconds:.0f} s" if seconds < 120 else f"{seconds / 60:.0f} min"
-
-
-def _stderr(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
-
-
-def full_message(cap: int) -> str:
-    """What a tab refused for want of a slot shows."""
-    return (
-        f"**This server is full** ({cap} sessions, its cap). This tab joins by itself when a session ends:"
-        " keep it open. Closing another tab of yours frees a slot at once; the teacher can raise the cap"
-        " (`--max-sessions`) if the machine has the cores for it."
-    )
 
 
 def health(live: int, starting: int, cap: int) -> str:
@@ -312,9 +316,9 @@ def parse_stored(text: str | None, lesson: str) -> tuple[Scenario, Scenario, str
 class BrowserStore:
     """Keeps each session's scenario in its browser, and gives it back when the tab connects again."""
 
-    def __init__(self, default: Scenario, log: Callable[[str], None] | None = None) -> None:
+    def __init__(self, default: Scenario, log: Callable[[str], object] | None = None) -> None:
         self.lesson = lesson_key(default)
-        self._log = log or _stderr
+        self._log = log or (lambda line: print(line, file=sys.stderr, flush=True))
         self._saved: dict[int, Scenario | None] = {}  # client id -> last scenario written (None: not yet)
         self._ready: set[int] = set()  # clients whose kept scenario was read (or not answered)
         self._lock = threading.Lock()
@@ -431,3 +435,80 @@ class PageScript:
                     self._cache.clear()
                 self._cache[key] = done
         return done
+
+
+# -- the classroom side of one server ---------------------------------------------------------------------------
+
+
+class Classroom:
+    """What :class:`app.server.App` does for a class: its request guard (the client's address behind a trusted
+    proxy, ``/healthz``), its page script, a log line per session opened and closed, and each session's
+    scenario kept in its browser."""
+
+    def __init__(
+        self, app: Any, scenario: Scenario, log: Callable[[str], None] | None, proxies: TrustedProxies | None
+    ) -> None:
+        self.app = app
+        self.proxies = proxies or TrustedProxies()
+        # one line per session opened or closed (a class of 30 arriving is 30 lines), at most 60 a minute
+        self.log = ServerLog(log, quiet=0.0, per_minute=60)
+        self.store = BrowserStore(scenario, lambda line: self.log.note("scenarios restored", line))
+        self.page = PageScript()
+        self._opened_at: dict[int, tuple[float, str]] = {}
+        self._lock = threading.Lock()
+
+    def start(self) -> None:
+        self.store.start(self._live_sessions)
+
+    def stop(self) -> None:
+        self.store.stop()
+        self.log.flush()
+
+    def guard(self, req: Request) -> Verdict:
+        """The app's gate, with the client's own address behind a trusted proxy, and ``/healthz``."""
+        app = self.app
+        req = forwarded_peer(req, self.proxies)
+        if not req.is_websocket and urlsplit(req.path).path == "/healthz":
+            probe = app.gate(replace(req, path="/"))  # the Host check, as for the start page (no token)
+            if probe.status not in (None, 200):
+                return probe
+            live = starting = 0
+            if hasattr(app, "_lock"):  # (viser answers while the app is still setting up its sessions)
+                with app._lock:
+                    live, starting = len(app.sessions), len(app._starting)
+            body = health(live, starting, app.max_sessions)
+            return Verdict(200, body, "application/json", headers=app.access.page_headers())
+        return app.gate(req)  # type: ignore[no-any-return]
+
+    def client_address(self, cid: int) -> str:
+        addr, forwarded = viser_adapter.client_peer(self.app.server, cid)
+        return self.proxies.client(addr, forwarded)
+
+    def _live_sessions(self) -> list[tuple[int, Any]]:
+        with self.app._lock:
+            return list(self.app.sessions.items())
+
+    def opened(self, cid: int, session: Any) -> None:
+        addr = self.client_address(cid)
+        with self.app._lock:
+            if cid not in self.app.sessions:  # it closed meanwhile
+                return
+            live = len(self.app.sessions)
+        with self._lock:
+            self._opened_at[cid] = (time.monotonic(), addr)
+        self.log.note(
+            "sessions opened", f"fds: session {cid} opened for {addr} ({live} of {self.app.max_sessions} live)"
+        )
+        self.store.restore(cid, session)
+
+    def closed(self, cid: int) -> None:
+        self.store.forget(cid)
+        with self._lock:
+            t0, addr = self._opened_at.pop(cid, (time.monotonic(), "?"))
+        with self.app._lock:
+            live = len(self.app.sessions)
+        self.log.note(
+            "sessions closed",
+            f"fds: session {cid} closed for {addr} after {_duration(time.monotonic() - t0)}"
+            f" ({live} of {self.app.max_sessions} live)",
+        )

@@ -18,6 +18,7 @@ the middle of a long iteration or a tab's session is still being built.
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import os
 import signal
@@ -26,17 +27,16 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import replace
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
-from urllib.parse import urlsplit
 
-from fds_core import backend
+from fds_core.inputs import one_line
 from fds_core.scenario import MAX_FILE_BYTES, Scenario
 
 from . import classroom, viser_adapter
-from .access import AccessError, AccessPolicy, Gate, Request, Verdict, is_loopback, is_wildcard
-from .classroom import SettingError, TrustedProxies
+from .access import AccessError, AccessPolicy, Gate, _shown, is_wildcard
+from .classroom import SettingError, TrustedProxies, address, startup_messages
+from .serverlog import ServerLog
 from .session import Session, _safe_name
 
 DEFAULT_HOST = "127.0.0.1"
@@ -53,15 +53,46 @@ class PortInUse(Exception):
     pass
 
 
+def _probe_addresses(host: str) -> list[str]:
+    """Where a server on ``host`` would clash: loopback on both address families (both print as ``localhost``),
+    every interface on both (``0.0.0.0`` and ``::`` overlap), another address as given."""
+    name = host.strip().strip("[]")
+    pairs = (("127.0.0.1", "::1"), ("0.0.0.0", "::"))
+    if name == "localhost":
+        return list(pairs[0])
+    for pair in pairs:
+        if name in pair:
+            return [name, *(a for a in pair if a != name)]
+    return [name]
+
+
+def _bind_probe(address: str, port: int) -> OSError | None:
+    family = socket.AF_INET6 if ":" in address else socket.AF_INET
+    try:
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            if family == socket.AF_INET6:
+                s.setsockopt(socket.IPPROTO_IPV6, socket.IPV6_V6ONLY, 1)
+            s.bind((address, port))
+    except OSError as e:
+        return e
+    return None
+
+
 def check_port_free(host: str, port: int) -> None:
-    """Raise :class:`PortInUse` if ``host:port`` cannot be bound right now."""
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    with socket.socket(family, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind((host, port))
-        except OSError as e:
-            raise PortInUse(f"port {port} on {host} is in use ({e.strerror}); pick another with --port") from None
+    """Raise :class:`PortInUse` if ``host:port`` cannot be bound right now, or if a server on the other address
+    family holds the port where a browser would reach it under the same name (``localhost:PORT`` is both
+    127.0.0.1 and ::1)."""
+    first, *others = _probe_addresses(host)
+    error = _bind_probe(first, port)
+    if error is not None:
+        raise PortInUse(f"port {port} on {host} is in use ({error.strerror}); pick another with --port")
+    for other in others:
+        error = _bind_probe(other, port)
+        if error is not None and error.errno == errno.EADDRINUSE:  # no IPv6 at all is not a clash
+            raise PortInUse(
+                f"port {port} is in use on {other}, which browsers reach under the same name; pick another with --port"
+            )
 
 
 def _warm_up_kernel() -> None:
@@ -71,6 +102,15 @@ def _warm_up_kernel() -> None:
         kernel.warm_up()
     except Exception:  # the numpy planner still works; the first plan just compiles or falls back
         pass
+
+
+#: Seconds an upload may go without a part before it is dropped.
+UPLOAD_STALL_SECONDS = 30.0
+#: How often the server sweeps stalled uploads and writes the log's held-back counts.
+HOUSEKEEPING_SECONDS = 1.0
+KIND_STALLED = "uploads dropped for stalling"
+KIND_OVERSIZE = "uploads refused for their size"
+KIND_FULL = "tabs told the server is full"
 
 
 class App:
@@ -87,8 +127,9 @@ class App:
         proxies: TrustedProxies | None = None,
     ) -> None:
         """``access``: who may connect (by default: loopback names and origins only, and a random token when
-        ``host`` is beyond loopback); ``log``: where refusals and sessions are logged, one line each (default
-        stderr); ``proxies``: whose ``X-Forwarded-For`` names the client in those lines."""
+        ``host`` is beyond loopback); ``log``: where the server's log lines go (default stderr), bounded by
+        :class:`app.serverlog.ServerLog` (refusals and client faults counted by kind, sessions opened and
+        closed one line each); ``proxies``: whose ``X-Forwarded-For`` names the client in those lines."""
         check_port_free(host, port)
         # Compile the planner's kernel (or load it from numba's cache) while the first page loads,
         # not in the first tab's first plan.
@@ -97,10 +138,17 @@ class App:
         self.max_sessions = max_sessions
         self.access = access or AccessPolicy.build(host, port)
         self.gate = Gate(self.access, log=log)
-        self._classroom_setup(scenario, log, proxies)
+        self.limits = viser_adapter.Limits(log=self._note, bad_message=self._bad_message)
+        self.classroom = classroom.Classroom(self, scenario, log, proxies)
         with _quiet_stdout():  # viser's own banner names localhost:PORT without the token: ours says it right
             self.server = viser_adapter.start_server(
-                host, port, self._guard, rewrite=self.page, label="FDS Planner", verbose=False
+                host,
+                port,
+                self.classroom.guard,
+                limits=self.limits,
+                rewrite=self.classroom.page,
+                label="FDS Planner",
+                verbose=False,
             )
         if self.server.get_port() != port:  # lost a race for the port after our check
             self.server.stop()
@@ -111,12 +159,25 @@ class App:
         self.sessions: dict[int, Session] = {}
         self._starting: set[int] = set()  # clients whose session is being built
         self._gone: set[int] = set()  # ... and who left meanwhile
+        self.waiting: dict[int, tuple[Any, Any]] = {}  # full-server tabs in line: client id -> (client, notice)
+        self._upload_seen: dict[tuple[int, str], float] = {}  # (client, transfer) -> when its last part came
+        self.upload_stall = UPLOAD_STALL_SECONDS
         self._stopped = False
         self._lock = threading.Lock()
+        self._quit = threading.Event()
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
         self._cap_uploads()
-        self.store.start(lambda: self._live_sessions())
+        threading.Thread(target=self._housekeeping, name="server-housekeeping", daemon=True).start()
+        self.classroom.start()
+
+    @property
+    def log(self) -> ServerLog:
+        """The server's bounded log (the gate's: refusals and client faults share its per-minute budget)."""
+        return self.gate.log
+
+    def _note(self, kind: str, line: str) -> None:
+        self.gate.log.note(kind, line)
 
     @property
     def url(self) -> str:
@@ -136,9 +197,13 @@ class App:
             if not full:
                 self._starting.add(cid)
         if full:
-            self.session_log.refused_full(self._client_address(cid), self.max_sessions)
-            client.gui.add_markdown(classroom.full_message(self.max_sessions))
+            self._turn_away(client)
             return
+        self._open_session(client)
+
+    def _open_session(self, client: Any) -> None:
+        """Build ``client``'s session (it is in ``_starting``) and keep it, unless the tab left meanwhile."""
+        cid = client.client_id
         try:
             session = Session(client, self.scenario)
         except Exception:
@@ -153,8 +218,59 @@ class App:
                 self.sessions[cid] = session
         if gone:  # the tab closed (or the server stopped) while its session was being built
             _close_in_background(session, cid)
+            self._admit_waiting()
         else:
-            self._opened(cid, session)
+            self.classroom.opened(cid, session)
+
+    def _turn_away(self, client: Any) -> None:
+        """A tab over the session cap: told so, its messages no longer decoded, and in line for a freed slot
+        (at most as many in line as there are sessions; past that, its connection is closed: try later)."""
+        cid = client.client_id
+        with self._lock:
+            room = len(self.waiting) < max(self.max_sessions, 16)
+        self._note(
+            KIND_FULL,
+            f"fds: server full ({self.max_sessions} sessions): refused a session for"
+            f" {self.classroom.client_address(cid)}; the tab is {'in line' if room else 'closed'}",
+        )
+        if not room:
+            viser_adapter.close_client(self.server, cid, "this server is full: try again later")
+            return
+        viser_adapter.mute(self.server, cid)
+        notice = client.gui.add_markdown(
+            f"**This server is full** ({self.max_sessions} sessions). Keep this tab open: it joins by itself"
+            " as soon as a session ends (when another tab is closed)."
+        )
+        with self._lock:
+            self.waiting[cid] = (client, notice)
+        if self._stopped or cid not in self.server.get_clients():  # it left while it was being told
+            self._leave_line(cid)
+        else:
+            self._admit_waiting()  # a slot may have freed while this tab was told
+
+    def _leave_line(self, cid: int) -> None:
+        with self._lock:
+            self.waiting.pop(cid, None)
+
+    def _admit_waiting(self) -> None:
+        """Give a freed slot to the tab that has waited longest, if any (its session is built on a thread of its
+        own: viser's callback pool must not wait for it)."""
+        with self._lock:
+            if self._stopped or not self.waiting or len(self.sessions) + len(self._starting) >= self.max_sessions:
+                return
+            cid = next(iter(self.waiting))
+            client, notice = self.waiting.pop(cid)
+            self._starting.add(cid)
+
+        def admit() -> None:
+            viser_adapter.mute(self.server, cid, muted=False)
+            try:
+                notice.remove()
+            except Exception:  # the tab left meanwhile: its session is dropped as it is built
+                pass
+            self._open_session(client)
+
+        threading.Thread(target=admit, name=f"admit-{cid}", daemon=True).start()
 
     def _disconnect(self, client: Any) -> None:
         cid = client.client_id
@@ -162,86 +278,101 @@ class App:
             session = self.sessions.pop(cid, None)
             if session is None and cid in self._starting:
                 self._gone.add(cid)
+            self.waiting.pop(cid, None)
+            for key in [k for k in self._upload_seen if k[0] == cid]:
+                del self._upload_seen[key]
         if session is not None:
-            self._closed(cid)
+            self.classroom.closed(cid)
             # Not on viser's callback pool: a planner in a long iteration would hold a worker for seconds.
             _close_in_background(session, cid)
+            self._admit_waiting()
+
+    def _bad_message(self, client_id: int, line: str) -> None:
+        """A message from ``client_id`` that viser could not use (an unknown property, text for a number): its
+        session says so; nothing changed."""
+        with self._lock:
+            session = self.sessions.get(client_id)
+        if session is not None:
+            session._show_error(f"ignored a change the server cannot use: {line}")
 
     def _cap_uploads(self) -> None:
-        """Refuse an upload over :data:`MAX_FILE_BYTES` while it streams in, not once it is whole.
+        """Uploads kept within bounds while they stream in, not once they are whole: per client, one upload in
+        flight (a new one drops the one before), at most :data:`MAX_FILE_BYTES` announced or received, and
+        none silent for :data:`UPLOAD_STALL_SECONDS`.
 
         viser buffers every part of an upload until the last arrives, however
-        many the client announces.  This handler sees each part just before
-        viser's own does: once the size announced or received passes the cap,
-        it drops the transfer (viser then ignores its remaining parts) and the
-        session shows why, as for any file that does not load.
+        many the client announces.  These handlers see each start and part just
+        before viser's own do: a transfer past a limit is dropped (viser then
+        ignores its remaining parts) and the session shows why, as for any file
+        that does not load.
         """
+
+        def on_start(client_id: int, transfer_id: str) -> None:
+            with self._lock:
+                session = self.sessions.get(client_id)
+                self._upload_seen[(client_id, transfer_id)] = time.monotonic()
+            if session is None:
+                return
+            for other in viser_adapter.uploads(session.gui):  # viser records this one after this handler
+                if other != transfer_id:
+                    viser_adapter.drop_upload(session.gui, other)
 
         def on_part(client_id: int, transfer_id: str, size: int) -> None:
             with self._lock:
                 session = self.sessions.get(client_id)
+                self._upload_seen[(client_id, transfer_id)] = time.monotonic()
             if session is None:
                 return
             upload = viser_adapter.upload(session.gui, transfer_id)
             if upload is None:
                 return
             if max(upload.total_bytes, upload.received_bytes + size) > MAX_FILE_BYTES:
-                viser_adapter.drop_upload(session.gui, transfer_id)
-                name = _safe_name(upload.filename)
-                session._show_error(f"not loaded: {name}: file is larger than {MAX_FILE_BYTES // 1000} kB")
+                self._drop_upload(
+                    session, transfer_id, upload.filename, f"file is larger than {MAX_FILE_BYTES // 1000} kB"
+                )
 
+        viser_adapter.on_file_start(self.server, on_start)
         viser_adapter.on_file_part(self.server, on_part)
 
-    # -- the classroom: who is connected, health, work kept in the browser ---------------------------------
+    def _drop_upload(self, session: Session, transfer_id: str, filename: str, why: str) -> None:
+        viser_adapter.drop_upload(session.gui, transfer_id)
+        with self._lock:
+            self._upload_seen.pop((session.client.client_id, transfer_id), None)
+        kind = KIND_STALLED if "stalled" in why else KIND_OVERSIZE
+        self._note(kind, f"fds: client {session.client.client_id}: upload dropped: {why}")
+        session._show_error(f"not loaded: {_safe_name(filename)}: {why}")
 
-    def _classroom_setup(
-        self, scenario: Scenario, log: Callable[[str], None] | None, proxies: TrustedProxies | None
-    ) -> None:
-        self.proxies = proxies or TrustedProxies()
-        self.session_log = classroom.SessionLog(log)
-        self.store = classroom.BrowserStore(scenario, log)
-        self.page = classroom.PageScript()
-        self._opened_at: dict[int, tuple[float, str]] = {}
-
-    def _guard(self, req: Request) -> Verdict:
-        """The access gate, with the client's own address behind a trusted proxy, and ``/healthz``."""
-        req = classroom.forwarded_peer(req, self.proxies)
-        if not req.is_websocket and urlsplit(req.path).path == "/healthz":
-            probe = self.gate(replace(req, path="/"))  # the Host check, as for the start page (no token)
-            if probe.status not in (None, 200):
-                return probe
-            live = starting = 0
-            if hasattr(self, "_lock"):  # (viser answers while __init__ is still setting up the sessions)
+    def sweep_uploads(self, now: float | None = None) -> int:
+        """Drop every upload that has stalled or announced more than the cap; how many were dropped."""
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            sessions = list(self.sessions.items())
+        dropped = 0
+        for cid, session in sessions:
+            for tid in viser_adapter.uploads(session.gui):
+                upload = viser_adapter.upload(session.gui, tid)
                 with self._lock:
-                    live, starting = len(self.sessions), len(self._starting)
-            body = classroom.health(live, starting, self.max_sessions)
-            return Verdict(200, body, "application/json", headers=self.access.page_headers())
-        return self.gate(req)
+                    seen = self._upload_seen.setdefault((cid, tid), now)
+                if upload is None:
+                    continue
+                if upload.total_bytes > MAX_FILE_BYTES:
+                    self._drop_upload(session, tid, upload.filename, f"file is larger than {MAX_FILE_BYTES // 1000} kB")
+                elif now - seen > self.upload_stall:
+                    self._drop_upload(
+                        session, tid, upload.filename, f"upload stalled ({self.upload_stall:g} s without data)"
+                    )
+                else:
+                    continue
+                dropped += 1
+        return dropped
 
-    def _client_address(self, cid: int) -> str:
-        addr, forwarded = viser_adapter.client_peer(self.server, cid)
-        return self.proxies.client(addr, forwarded)
-
-    def _live_sessions(self) -> list[tuple[int, Session]]:
-        with self._lock:
-            return list(self.sessions.items())
-
-    def _opened(self, cid: int, session: Session) -> None:
-        addr = self._client_address(cid)
-        with self._lock:
-            if cid not in self.sessions:  # it closed meanwhile
-                return
-            self._opened_at[cid] = (time.monotonic(), addr)
-            live = len(self.sessions)
-        self.session_log.opened(cid, addr, live, self.max_sessions)
-        self.store.restore(cid, session)
-
-    def _closed(self, cid: int) -> None:
-        self.store.forget(cid)
-        with self._lock:
-            t0, addr = self._opened_at.pop(cid, (time.monotonic(), "?"))
-            live = len(self.sessions)
-        self.session_log.closed(cid, addr, time.monotonic() - t0, live, self.max_sessions)
+    def _housekeeping(self) -> None:
+        while not self._quit.wait(HOUSEKEEPING_SECONDS):
+            try:
+                self.sweep_uploads()
+                self.gate.log.flush()
+            except Exception as e:  # keep sweeping; say what went wrong, once per kind and interval
+                self._note("housekeeping faults", f"fds: housekeeping: {type(e).__name__}: {e}")
 
     def stop(self, timeout: float = 0.5) -> bool:
         """Close every session at once, wait at most ``timeout`` seconds for them, then stop the server.
@@ -250,16 +381,19 @@ class App:
         still inside one long iteration ends on its own when that iteration
         does (its threads are daemons and publish nothing once closed).
         """
-        self.store.stop()
+        self._quit.set()
+        self.classroom.stop()
         with self._lock:
             self._stopped = True
             sessions = list(self.sessions.items())
             self.sessions.clear()
+            self.waiting.clear()
         closers = [_close_in_background(s, cid) for cid, s in sessions]
         deadline = time.monotonic() + timeout
         for t in closers:
             t.join(max(0.0, deadline - time.monotonic()))
         self.server.stop()
+        self.gate.log.flush()
         return not any(t.is_alive() for t in closers)
 
 
@@ -316,67 +450,36 @@ def _finish_callbacks(deadline: float) -> bool:
     return not _exit_waits_for()
 
 
-def address(host: str, port: int, token: str | None = None) -> str:
-    """The URL to open for a server bound to ``host``: with its token, when it asks for one."""
-    name = "localhost" if host in ("127.0.0.1", "::1") else host.strip("[]")
-    if ":" in name:
-        name = f"[{name}]"
-    return f"http://{name}:{port}" + (f"/?token={token}" if token else "")
+#: The most sessions a server may be told to hold (each is two threads and a few MB).
+MAX_SESSIONS_CAP = 10_000
 
 
-def startup_messages(
-    name: str,
-    host: str,
-    port: int,
-    token: str | None,
-    *,
-    public: str | None = None,
-    lan: str | None = None,
-    container: bool = False,
-) -> tuple[list[str], list[str]]:
-    """What ``fds serve`` says when it starts: (warnings and notes for stderr, the address line for stdout).
-
-    The address line is the one students open, once: ``public`` (``FDS_PUBLIC_URL``) when given; on every
-    interface, this machine's ``lan`` address; in a ``container`` without ``public``, the container's own
-    port on this machine, with a note saying how to print the students' address."""
-    notes = []
-    if is_wildcard(host):
-        who = "anyone who can reach this machine" + (" and has the token" if token else "")
-        notes.append(f"fds: warning: listening on all interfaces ({host}); {who} can use it")
-    if token is None and not is_loopback(host):
-        notes.append(
-            f"fds: warning: no token (--no-token) while listening beyond loopback ({host}): anyone who can"
-            " reach this machine can drive the visualiser"
-        )
-    url = address(host, port, token)
-    if public is not None:
-        url = classroom.with_token(public, token)
-    elif is_wildcard(host) and lan is not None and not container:
-        url = address(lan, port, token)
-        notes.append(f"fds: note: on this machine, {address('127.0.0.1', port)} works too")
-    elif is_wildcard(host):
-        url = address("127.0.0.1", port, token)
-        where = (
-            "inside a container, this is its own port: students open your machine's address and the port you published"
-            if container
-            else "no address on a local network was found: students open this machine's address"
-        )
-        notes.append(f"fds: note: {where}; set FDS_PUBLIC_URL=http://ADDRESS:PORT to print the address they use")
-    lines = [f"FDS Planner: {name} at {url}  (planner: {backend.name()}; Ctrl-C to stop)"]
-    return notes, lines
+def session_cap(value: str | None, field: str = "FDS_MAX_SESSIONS") -> int:
+    """The session cap from its setting (unset or empty: the default); ValueError naming ``field`` otherwise."""
+    if value is None or not value.strip():
+        return DEFAULT_MAX_SESSIONS
+    text = value.strip()
+    if not text.isdigit() or len(text) > 6 or not 1 <= int(text) <= MAX_SESSIONS_CAP:
+        raise ValueError(f"{field}: must be a whole number from 1 to {MAX_SESSIONS_CAP}, not {_shown(value)}")
+    return int(text)
 
 
 def classroom_settings(
-    max_sessions: int | None, token: str | None, no_token: bool, environ: Any
-) -> tuple[int, str | None, str | None, TrustedProxies]:
-    """The cap, the token (``FDS_TOKEN_FILE``'s, when no other is given and a token is wanted), the address
-    students open (``FDS_PUBLIC_URL``) and the trusted proxies (``FDS_TRUSTED_PROXIES``); a bad one raises
+    max_sessions: int | None, token: str | None, token_file: str | None, no_token: bool, environ: Mapping[str, str]
+) -> tuple[int, dict[str, str], str | None, TrustedProxies]:
+    """The cap (``--max-sessions``, else ``FDS_MAX_SESSIONS``), the environment the access settings are read
+    from (:func:`app.classroom.access_environment`: the token file made once), the address students open
+    (``FDS_PUBLIC_URL``) and the trusted proxies (``FDS_TRUSTED_PROXIES``); a bad one raises
     :class:`SettingError` naming it."""
-    cap = classroom.max_sessions_setting(max_sessions, environ, DEFAULT_MAX_SESSIONS)
-    opted_out = no_token or environ.get("FDS_NO_TOKEN", "").strip().lower() in ("1", "true", "yes")
-    if token is None and not opted_out and not environ.get("FDS_TOKEN") and environ.get("FDS_TOKEN_FILE"):
-        token = classroom.stable_token(environ["FDS_TOKEN_FILE"])
-    return cap, token, classroom.public_url(environ), TrustedProxies(environ.get("FDS_TRUSTED_PROXIES", ""))
+    try:
+        if max_sessions is not None:
+            cap = session_cap(str(max_sessions), "--max-sessions")
+        else:
+            cap = session_cap(environ.get("FDS_MAX_SESSIONS"))
+    except ValueError as e:
+        raise SettingError(str(e)) from None
+    env = classroom.access_environment(token, token_file, no_token, environ)
+    return cap, env, classroom.public_url(env), TrustedProxies(env.get("FDS_TRUSTED_PROXIES", ""))
 
 
 def serve(
@@ -388,14 +491,15 @@ def serve(
     no_token: bool = False,
     allow_origins: Sequence[str] = (),
     allow_hosts: Sequence[str] = (),
+    token_file: str | None = None,
     max_sessions: int | None = None,
 ) -> int:
     """Run until interrupted (Ctrl-C or SIGTERM). Returns the exit status.
 
-    ``token``, ``no_token``, ``allow_origins`` and ``allow_hosts`` are the access flags; each falls back on its
-    environment variable (``FDS_TOKEN``, ``FDS_NO_TOKEN``, ``FDS_ALLOW_ORIGINS``, ``FDS_ALLOW_HOSTS``).
-    ``max_sessions`` falls back on ``FDS_MAX_SESSIONS``; the classroom's variables are read by
-    :func:`classroom_settings`.
+    ``token``, ``token_file``, ``no_token``, ``allow_origins`` and ``allow_hosts`` are the access flags; each
+    falls back on its environment variable (``FDS_TOKEN``, ``FDS_TOKEN_FILE``, ``FDS_NO_TOKEN``,
+    ``FDS_ALLOW_ORIGINS``, ``FDS_ALLOW_HOSTS``).  ``max_sessions`` falls back on ``FDS_MAX_SESSIONS``; the
+    classroom's variables are read by :func:`classroom_settings`.
     """
     host = host or os.environ.get("FDS_HOST") or DEFAULT_HOST
     if port is None:
@@ -409,9 +513,16 @@ def serve(
         print(f"fds: error: port: must be between 1 and 65535, not {port}", file=sys.stderr)
         return 2
     try:
-        cap, token, public, proxies = classroom_settings(max_sessions, token, no_token, os.environ)
+        cap, access_env, public, proxies = classroom_settings(max_sessions, token, token_file, no_token, os.environ)
         policy = AccessPolicy.from_settings(
-            host, port, token=token, no_token=no_token, allow_origins=allow_origins, allow_hosts=allow_hosts
+            host,
+            port,
+            token=token,
+            no_token=no_token,
+            allow_origins=allow_origins,
+            allow_hosts=allow_hosts,
+            token_file=token_file,
+            environ=access_env,
         )
     except (AccessError, SettingError) as e:
         print(f"fds: error: {e}", file=sys.stderr)
@@ -426,7 +537,7 @@ def serve(
         return 1
     lan = classroom.lan_address() if is_wildcard(host) and public is None else None
     notes, lines = startup_messages(
-        scenario.name, host, port, policy.token, public=public, lan=lan, container=classroom.in_container()
+        one_line(scenario.name), host, port, policy.token, public=public, lan=lan, container=classroom.in_container()
     )
     for note in notes:
         print(note, file=sys.stderr, flush=True)

@@ -33,9 +33,9 @@ TAIL = f"  (planner: {backend.name()}; Ctrl-C to stop)"
 
 
 def test_the_cap_from_the_flag_the_variable_or_the_default() -> None:
-    assert classroom.max_sessions_setting(None, {}, 40) == 40
-    assert classroom.max_sessions_setting(None, {"FDS_MAX_SESSIONS": " 30 "}, 40) == 30
-    assert classroom.max_sessions_setting(12, {"FDS_MAX_SESSIONS": "30"}, 40) == 12  # the flag wins
+    assert classroom_settings(None, None, None, False, {})[0] == DEFAULT_MAX_SESSIONS
+    assert classroom_settings(None, None, None, False, {"FDS_MAX_SESSIONS": " 30 "})[0] == 30
+    assert classroom_settings(12, None, None, False, {"FDS_MAX_SESSIONS": "30"})[0] == 12  # the flag wins
 
 
 @pytest.mark.parametrize(
@@ -52,7 +52,7 @@ def test_the_cap_from_the_flag_the_variable_or_the_default() -> None:
 )
 def test_bad_caps_name_their_field(flag: int | None, env: str, field: str) -> None:
     with pytest.raises(SettingError, match=field):
-        classroom.max_sessions_setting(flag, {"FDS_MAX_SESSIONS": env}, 40)
+        classroom_settings(flag, None, None, False, {"FDS_MAX_SESSIONS": env})
 
 
 @pytest.mark.parametrize(
@@ -93,14 +93,20 @@ def test_the_token_file_is_created_once_then_read(tmp_path: Path) -> None:
 
 
 def test_which_token_serves(tmp_path: Path) -> None:
+    """The token file is made once when a token is wanted; the flags, FDS_TOKEN and FDS_NO_TOKEN win over it."""
     path = str(tmp_path / "token")
-    _, kept, _, _ = classroom_settings(None, None, False, {"FDS_TOKEN_FILE": path})
+
+    def token(tok: str | None = None, no_token: bool = False, **env: str) -> str | None:
+        access_env = classroom.access_environment(tok, None, no_token, {"FDS_TOKEN_FILE": path, **env})
+        return AccessPolicy.from_settings("0.0.0.0", 8080, token=tok, no_token=no_token, environ=access_env).token
+
+    kept = token()
     assert kept is not None and kept == Path(path).read_text().strip()
-    assert classroom_settings(None, None, False, {"FDS_TOKEN_FILE": path})[1] == kept  # a restart: the same
-    assert classroom_settings(None, TOKEN, False, {"FDS_TOKEN_FILE": path})[1] == TOKEN  # the flag wins
-    assert classroom_settings(None, None, False, {"FDS_TOKEN_FILE": path, "FDS_TOKEN": TOKEN})[1] is None
-    assert classroom_settings(None, None, False, {"FDS_TOKEN_FILE": path, "FDS_NO_TOKEN": "1"})[1] is None
-    assert classroom_settings(None, None, True, {"FDS_TOKEN_FILE": path})[1] is None
+    assert token() == kept  # a restart: the same
+    assert token(TOKEN) == TOKEN  # the flag wins
+    assert token(FDS_TOKEN=TOKEN) == TOKEN
+    assert token(FDS_NO_TOKEN="1") is None
+    assert token(no_token=True) is None
 
 
 def test_the_address_students_open_is_printed_once() -> None:
@@ -162,7 +168,7 @@ def _health(port: int) -> dict[str, int]:
 def test_sessions_opened_closed_and_refused_are_logged_and_counted() -> None:
     logs: list[str] = []
     with serving("paper-static", max_sessions=2, log=logs.append) as app:
-        app.session_log.quiet = 0.0
+        app.log.quiet = 0.0
         assert _health(app.port) == {"status": "ok", "sessions": 0, "starting": 0, "max_sessions": 2}
         a, b = RawClient(app.port).connect(), RawClient(app.port).connect()
         opened = _wait_lines(logs, "opened for 127.0.0.1", 2)
@@ -170,13 +176,17 @@ def test_sessions_opened_closed_and_refused_are_logged_and_counted() -> None:
         assert _health(app.port)["sessions"] == 2
         c = RawClient(app.port).connect()
         (refused,) = _wait_lines(logs, "refused a session for 127.0.0.1")
-        assert "full (2 sessions)" in refused
+        assert "server full (2 sessions)" in refused and "in line" in refused
         a.close()
         (closed,) = _wait_lines(logs, "closed for 127.0.0.1")
         assert "(1 of 2 live)" in closed
-        expect(lambda: _health(app.port)["sessions"] == 1, what="the health count to drop to 1")
+        # the tab in line joins the freed slot: opened, and counted
+        _wait_lines(logs, "opened for 127.0.0.1", 3)
+        expect(lambda: _health(app.port)["sessions"] == 2, what="the health count back at 2")
         for client in (b, c):
             client.close()
+        _wait_lines(logs, "closed for 127.0.0.1", 3)
+        expect(lambda: _health(app.port)["sessions"] == 0, what="the health count down to 0")
 
 
 def test_health_answers_without_the_token_but_not_for_other_names() -> None:
@@ -193,7 +203,7 @@ def test_behind_a_trusted_proxy_the_log_names_the_client() -> None:
     port = free_port()
     policy = AccessPolicy.build("127.0.0.1", port, allow_origins=[])
     with _served(port, access=policy, log=logs.append, proxies=TrustedProxies("127.0.0.1")) as app:
-        app.gate.quiet = 0.0
+        app.log.quiet = 0.0
         a = request(port, [("Host", "evil.example"), ("X-Forwarded-For", "203.0.113.9")])
         assert a.status == 403
         _wait_lines(logs, "from 203.0.113.9: Host")
@@ -220,8 +230,3 @@ def test_kept_scenarios_belong_to_their_lesson() -> None:
     assert classroom.parse_stored(text.replace('"preset"', '"javascript:"'), lesson) is None
     assert classroom.parse_stored(json.dumps({"lesson": lesson, "source": "preset"}), lesson) is None
     assert classroom.parse_stored("not json", lesson) is None
-
-
-def test_the_server_is_full_message_says_what_to_do() -> None:
-    text = classroom.full_message(30)
-    assert "30 sessions" in text and "joins by itself" in text and "--max-sessions" in text
