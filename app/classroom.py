@@ -53,6 +53,7 @@ RESTORE_WAIT = 5.0
 MAX_STORED_BYTES = 1_000_000
 PAGE_SCRIPT_FILE = Path(__file__).resolve().parent.parent / "static" / "classroom.js"
 _TOKEN_RE = re.compile(r"[A-Za-z0-9._~-]{8,512}")
+_HOST_RE = re.compile(r"[a-z0-9_]([a-z0-9_-]*[a-z0-9_])?(\.[a-z0-9_]([a-z0-9_-]*[a-z0-9_])?)*")
 
 
 class SettingError(ValueError):
@@ -205,20 +206,44 @@ def startup_messages(
 
 
 class TrustedProxies:
-    """The proxies whose ``X-Forwarded-For`` names the client (``FDS_TRUSTED_PROXIES``: addresses or
-    networks, comma-separated)."""
+    """The proxies whose ``X-Forwarded-For`` names the client (``FDS_TRUSTED_PROXIES``: addresses, networks or
+    host names, comma-separated; a name is looked up when a request comes, at most every
+    :attr:`LOOKUP_EVERY` seconds, as a proxy container's address is known only once it runs)."""
+
+    LOOKUP_EVERY = 30.0
 
     def __init__(self, spec: str = "") -> None:
         self.networks: list[ipaddress.IPv4Network | ipaddress.IPv6Network] = []
+        self.names: list[str] = []
+        self._looked_up: tuple[float, frozenset[str]] = (-1e18, frozenset())
         for item in re.split(r"[,\s]+", spec.strip()):
             if not item:
                 continue
             try:
                 self.networks.append(ipaddress.ip_network(item, strict=False))
             except ValueError:
-                raise SettingError(
-                    f"FDS_TRUSTED_PROXIES: {item[:60]!r} is not an address or network such as 10.89.0.0/16"
-                ) from None
+                if not _HOST_RE.fullmatch(item.lower()):
+                    raise SettingError(
+                        f"FDS_TRUSTED_PROXIES: {item[:60]!r} is not an address, network or host name"
+                        " such as 10.89.0.0/16 or proxy"
+                    ) from None
+                self.names.append(item.lower())
+
+    def __bool__(self) -> bool:
+        return bool(self.networks or self.names)
+
+    def _named(self) -> frozenset[str]:
+        at, found = self._looked_up
+        if not self.names or time.monotonic() - at < self.LOOKUP_EVERY:
+            return found
+        addrs: set[str] = set()
+        for name in self.names:
+            try:
+                addrs.update(str(info[4][0]) for info in socket.getaddrinfo(name, None, proto=socket.IPPROTO_TCP))
+            except OSError:  # not up yet: looked up again next time
+                pass
+        self._looked_up = (time.monotonic() if addrs else at, frozenset(addrs))
+        return self._looked_up[1]
 
     def trusts(self, addr: str) -> bool:
         try:
@@ -227,14 +252,14 @@ class TrustedProxies:
             return False
         if isinstance(ip, ipaddress.IPv6Address) and ip.ipv4_mapped is not None:
             ip = ip.ipv4_mapped
-        return any(ip in n for n in self.networks)
+        return any(ip in n for n in self.networks) or str(ip) in self._named()
 
     def client(self, peer: str | None, forwarded: Sequence[str] = ()) -> str:
         """The client's address: the peer's, or, when the peer is a trusted proxy, the last address in
         ``X-Forwarded-For`` that is not itself a trusted proxy (the ones before it are the client's say)."""
         if not peer:
             return "?"
-        if not self.networks or not self.trusts(peer):
+        if not self or not self.trusts(peer):
             return peer
         hops = [h.strip() for v in forwarded for h in v.split(",") if h.strip()]
         for hop in reversed(hops):
@@ -253,7 +278,7 @@ def _is_ip(value: str) -> bool:
 
 def forwarded_peer(req: Any, proxies: TrustedProxies) -> Any:
     """An :class:`app.access.Request` whose ``peer`` is the client behind a trusted proxy, for the log."""
-    if not proxies.networks:
+    if not proxies:
         return req
     host, _, _port = req.peer.rpartition(":")
     client = proxies.client(host, req.values("x-forwarded-for"))

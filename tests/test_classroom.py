@@ -62,7 +62,7 @@ def test_bad_caps_name_their_field(flag: int | None, env: str, field: str) -> No
         (["--max-sessions", "many"], {}, "--max-sessions"),
         ([], {"FDS_MAX_SESSIONS": "abc"}, "FDS_MAX_SESSIONS"),
         ([], {"FDS_PUBLIC_URL": "192.168.1.20:8080"}, "FDS_PUBLIC_URL"),
-        ([], {"FDS_TRUSTED_PROXIES": "the-proxy"}, "FDS_TRUSTED_PROXIES"),
+        ([], {"FDS_TRUSTED_PROXIES": "10.0.0.0/33"}, "FDS_TRUSTED_PROXIES"),
         ([], {"FDS_TOKEN_FILE": "/proc/version"}, "FDS_TOKEN_FILE"),
     ],
 )
@@ -137,6 +137,11 @@ def test_the_client_behind_a_trusted_proxy() -> None:
     assert proxies.client("192.0.2.50", ["203.0.113.9"]) == "192.0.2.50"  # not a proxy: its say is ignored
     assert proxies.client("10.89.0.3", ["not-an-address"]) == "10.89.0.3"
     assert proxies.client("10.89.0.3", []) == "10.89.0.3"
+    by_name = TrustedProxies("localhost")  # a proxy container by its service name, looked up when asked
+    assert by_name.client("127.0.0.1", ["203.0.113.9"]) == "203.0.113.9"
+    assert by_name.client("10.89.0.3", ["203.0.113.9"]) == "10.89.0.3"
+    with pytest.raises(SettingError, match="FDS_TRUSTED_PROXIES"):
+        TrustedProxies("10.0.0.0/8, not a name!")
     req = Request("/", {"x-forwarded-for": ("203.0.113.9",)}, peer="10.89.0.3:5151")
     assert classroom.forwarded_peer(req, proxies).peer == "203.0.113.9"
 
