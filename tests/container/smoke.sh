@@ -61,7 +61,17 @@ DOC_SCENARIO='docker run -p 8080:8080 -v "$PWD/scenes:/scenes:ro" fds-planner se
 DOC_PRESETS='docker run --rm fds-planner presets'
 # shellcheck disable=SC2016
 DOC_PLAN='docker run --rm -v "$PWD/scenes:/scenes:ro" fds-planner plan /scenes/my-scene.json --json'
-DOC_LINES=("$DOC_BUILD" "$DOC_RUN" "$DOC_SCENARIO" "$DOC_PRESETS" "$DOC_PLAN")
+# a class: the token kept on a volume, the students' address printed (issue 25)
+DOC_CLASS='docker run -d --name fds-class -p 8080:8080 -v fds-data:/data -e FDS_PUBLIC_URL=http://192.168.1.20:8080 fds-planner'
+DOC_RESTART='docker restart fds-class'
+DOC_LOGS='docker logs fds-class'
+DOC_RM='docker rm -f fds-class'
+# replicas behind nginx (deploy/compose.yaml), run by tests/container/compose.sh's functions below
+DOC_COMPOSE_UP='docker compose -f deploy/compose.yaml up -d'
+DOC_COMPOSE_DOWN='docker compose -f deploy/compose.yaml down'
+DOC_COMPOSE_TLS='docker compose -f deploy/compose.yaml -f deploy/compose.tls.yaml up -d'
+DOC_LINES=("$DOC_BUILD" "$DOC_RUN" "$DOC_SCENARIO" "$DOC_PRESETS" "$DOC_PLAN" "$DOC_CLASS" "$DOC_RESTART" "$DOC_LOGS"
+    "$DOC_RM" "$DOC_COMPOSE_UP" "$DOC_COMPOSE_DOWN" "$DOC_COMPOSE_TLS")
 for line in "${DOC_LINES[@]}"; do
     grep -qxF "$line" "$DOCS" || die "$DOCS has no line: $line"
 done
@@ -83,7 +93,7 @@ fi
 
 # ---------------------------------------------------------------- the tools
 PKGS=(podman runc conmon netavark aardvark-dns iptables catatonit slirp4netns uidmap fuse-overlayfs
-    debootstrap debian-archive-keyring ca-certificates util-linux tar)
+    debootstrap debian-archive-keyring ca-certificates util-linux tar podman-compose openssl)
 missing=()
 for p in "${PKGS[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -220,9 +230,18 @@ docker() {
     shift
     case $sub in
     build) pm 900 build --pull=never --format docker --network host "$@" ;;
+    restart | rm | logs | stop) pm 120 "$sub" "$@" ;;
+    compose) compose "$@" ;;
     run)
         local args=() try
         if [[ " $* " == *" -p "* ]]; then
+            # detached under a name in any case: the line's own -d and --name are taken as given
+            local given=() skip=""
+            for a in "$@"; do
+                if [ "$skip" = name ]; then NAME=$a skip="" && continue; fi
+                case $a in -d) ;; --name) skip=name ;; *) given+=("$a") ;; esac
+            done
+            set -- "${given[@]}"
             for try in 1 2 3; do
                 args=()
                 for a in "$@"; do args+=("${a/#8080:8080/$HOST_PORT:8080}"); done
@@ -290,17 +309,22 @@ wait_log() {
     done
     return 1
 }
-stop_with_sigterm() {  # NAME: SIGTERM, then it must be gone within 5 s with status 0
-    local t0 t1 code
+stop_with_sigterm() {  # NAME: SIGTERM, then the server stops within its budget and is gone with status 0
+    local t0 t1 code log took
     t0=$(date +%s%N)
     pm 30 kill --signal TERM "$1" >/dev/null
     code=$(pm 15 wait "$1") || die "$1 did not stop within 15 s of SIGTERM"
     t1=$(date +%s%N)
     local ms=$(((t1 - t0) / 1000000))
     [ "$code" = 0 ] || die "$1 exited with status $code after SIGTERM"
-    [ "$ms" -le 5000 ] || die "$1 took $ms ms to stop after SIGTERM"
-    logs_have "$1" 'FDS Planner stopped' || die "$1 did not log its clean stop"
-    say "SIGTERM: $1 stopped in $ms ms, exit status 0"
+    # The server's own time from the signal to its last line (its budget is 1 s); podman's kill and wait
+    # around it take seconds more on a loaded machine, so the whole round trip is bounded more loosely.
+    log=$(pm 30 logs "$1" 2>&1) || true
+    took=$(sed -n 's/^FDS Planner stopped (\([0-9.]*\) s)$/\1/p' <<<"$log" | tail -1)
+    [ -n "$took" ] || die "$1 did not log its clean stop"
+    awk -v t="$took" 'BEGIN { exit !(t <= 1.5) }' || die "$1 took $took s to stop after SIGTERM (budget 1 s)"
+    [ "$ms" -le 10000 ] || die "$1 took $ms ms to be gone after SIGTERM"
+    say "SIGTERM: $1 stopped in $took s (gone in $ms ms with podman's kill and wait), exit status 0"
 }
 
 # ------------------------------------------------------------ the server
@@ -323,7 +347,11 @@ TOKEN=$(pm 30 logs "$NAME" 2>&1 | sed -n 's/.*FDS Planner: .*[?&]token=\([A-Za-z
 
 # Origin/Host checks (issue 15): another site's page and a DNS-rebinding Host get 403; the page's own origin, with the token from the log, is served
 pm 30 logs "$NAME" 2>&1 | "$PYTHON" "$HERE/origin_check.py" "http://127.0.0.1:$HOST_PORT/" --log - --viser-version "$VISER_VERSION" || die "the container's server does not refuse other origins (or refuses its own page)"
-wait_log "$NAME" 'FDS Planner: paper-static at http://0.0.0.0:8080' || die "unexpected startup log"
+# One address line, the one to open on this machine (a container knows neither the published port nor the
+# machine's address: FDS_PUBLIC_URL says them), and no second banner of viser's without the token.
+wait_log "$NAME" "FDS Planner: paper-static at http://localhost:8080/?token=$TOKEN " || die "unexpected startup log"
+[ "$(pm 30 logs "$NAME" 2>&1 | grep -c 'localhost:8080')" = 1 ] || die "the address is printed more than once"
+logs_have "$NAME" 'FDS_PUBLIC_URL' || die "the log does not say how to print the students' address"
 logs_have "$NAME" '(planner: numba;' || {
     pm 30 logs "$NAME" >&2
     die "the server's banner does not name numba's compiled planner"
@@ -370,6 +398,84 @@ say "installed packages match constraints.txt ($(echo "$installed" | wc -l) pins
 stop_with_sigterm "$NAME"
 pm 30 rm "$NAME" >/dev/null
 say "server checks passed in $(elapsed "$T")"
+
+# ------------------------------------------------------------ a class
+# docs/deployment.md's class line: the token kept on a volume across a restart and a new container, the
+# students' address printed, /healthz counting sessions, a log line per session opened and closed.
+T=$(date +%s)
+class_token() {  # the token of the last start-up line in the log
+    pm 30 logs "$NAME" 2>&1 | sed -n 's/.*FDS Planner: .*[?&]token=\([A-Za-z0-9._~-]*\).*/\1/p' | tail -1
+}
+health() { "$PYTHON" "$HERE/probe.py" health "http://127.0.0.1:$HOST_PORT/healthz" "$@"; }
+say "$DOC_CLASS"
+docker run -d --name fds-class -p 8080:8080 -v fds-data:/data -e FDS_PUBLIC_URL=http://192.168.1.20:8080 fds-planner
+[ "$NAME" = fds-class ] || die "the class line's --name was not taken"
+wait_http || die "no HTTP 200 from the class container"
+wait_log "$NAME" 'FDS Planner: paper-static at http://192.168.1.20:8080/?token=' || {
+    pm 30 logs "$NAME" >&2
+    die "the class container does not print FDS_PUBLIC_URL with its token"
+}
+TOKEN1=$(class_token)
+health --sessions 0 || die "/healthz does not say 0 sessions"
+"$PYTHON" "$HERE/probe.py" ws 127.0.0.1 "$HOST_PORT" "$VISER_VERSION" "/?token=$TOKEN1" || die "no session with the class token"
+wait_log "$NAME" 'fds: session [0-9]* opened for ' || die "no log line for the session opened"
+wait_log "$NAME" 'fds: session [0-9]* closed for ' || die "no log line for the session closed"
+say "$DOC_RESTART"
+docker restart fds-class >/dev/null
+wait_http || die "no HTTP 200 after docker restart"
+wait_log "$NAME" 'FDS Planner stopped' || die "no clean stop on docker restart"
+for _ in $(seq 60); do [ "$(pm 30 logs "$NAME" 2>&1 | grep -c 'FDS Planner: paper-static at')" -ge 2 ] && break; sleep 0.5; done
+[ "$(class_token)" = "$TOKEN1" ] || die "docker restart changed the token ($TOKEN1 -> $(class_token))"
+say "$DOC_LOGS"
+out=$(docker logs fds-class 2>&1) # (read whole: grep -q would stop podman mid-write, and pipefail fail)
+grep -q "token=$TOKEN1" <<<"$out" || die "docker logs does not show the link"
+say "$DOC_RM"
+docker rm -f fds-class >/dev/null
+docker run -d --name fds-class -p 8080:8080 -v fds-data:/data -e FDS_PUBLIC_URL=http://192.168.1.20:8080 fds-planner
+wait_http || die "no HTTP 200 from the second class container"
+wait_log "$NAME" 'FDS Planner: paper-static at http://192.168.1.20:8080/?token=' || die "no start-up line"
+[ "$(class_token)" = "$TOKEN1" ] || die "a new container on the same volume changed the token"
+health --sessions 0 || die "/healthz of the second container"
+pm 30 rm -f fds-class >/dev/null
+pm 30 volume rm fds-data >/dev/null
+out=$(pm 60 run --rm -e FDS_MAX_SESSIONS=thirty fds-planner serve 2>&1) && die "FDS_MAX_SESSIONS=thirty was accepted"
+grep -q 'FDS_MAX_SESSIONS' <<<"$out" && ! grep -q Traceback <<<"$out" || die "FDS_MAX_SESSIONS=thirty: $out"
+say "class checks passed in $(elapsed "$T"): the link kept across a restart and a new container ($TOKEN1)"
+
+# The classroom load test (scripts/classroom.py) when FDS_CLASSROOM_LOAD=1 (or single, or replicas: one of the
+# two): 30 students on paper-static and
+# narrow-passage, against one container here and against the two replicas behind the proxy below.  It runs
+# on the host with the checkout's .venv-test (viser's protocol); figures go to docs/deployment.md, "Sizing".
+LOAD_PY=$ROOT/.venv-test/bin/python
+LOAD_ARGS=(--students "${FDS_LOAD_STUDENTS:-30}" --seconds "${FDS_LOAD_SECONDS:-60}" --every 5)
+classroom_load() {  # single | replicas
+    [ -x "$LOAD_PY" ] || die "FDS_CLASSROOM_LOAD=1 needs $LOAD_PY (FDS_TEST_ONLY=install bash scripts/test.sh)"
+    local preset pids r
+    for preset in paper-static narrow-passage; do
+        if [ "$1" = single ]; then
+            pm 60 run -d --name fds-load -p "127.0.0.1:$HOST_PORT:8080" -e FDS_TOKEN=classroom-load-token \
+                -e "FDS_MAX_SESSIONS=${FDS_LOAD_CAP:-40}" fds-planner serve --scenario "$preset" >/dev/null
+            wait_http || die "the load test's container did not answer"
+            pids=(--pid "$(pm 30 inspect fds-load --format '{{.State.Pid}}')")
+            "$LOAD_PY" scripts/classroom.py "http://127.0.0.1:$HOST_PORT/?token=classroom-load-token" \
+                --preset "$preset" "${LOAD_ARGS[@]}" "${pids[@]}" | sed 's/^/== load (one container): /'
+            pm 30 rm -f fds-load >/dev/null
+        else
+            FDS_SCENARIO=$preset compose -f deploy/compose.yaml up -d
+            "$PYTHON" "$HERE/probe.py" http "http://127.0.0.1:$HOST_PORT/" --wait 90 >/dev/null || die "no proxy"
+            pids=()
+            for r in $(replicas); do
+                wait_log "$r" "FDS Planner: $preset at" || die "$r did not start on $preset"
+                pids+=(--pid "$(pm 30 inspect "$r" --format '{{.State.Pid}}')")
+            done
+            NAME=$(replicas | head -1)
+            "$LOAD_PY" scripts/classroom.py "http://127.0.0.1:$HOST_PORT/?token=$(class_token)" \
+                --preset "$preset" "${LOAD_ARGS[@]}" "${pids[@]}" | sed 's/^/== load (2 replicas behind nginx): /'
+            compose -f deploy/compose.yaml down
+        fi
+    done
+}
+case ${FDS_CLASSROOM_LOAD:-} in 1 | single) classroom_load single ;; esac
 
 # ------------------------------------------------ the compiled kernel
 # The image ships numba's cache of the kernel, compiled at build time: a fresh
@@ -424,4 +530,86 @@ echo "$out" | "$PYTHON" -c 'import json, sys; r = json.load(sys.stdin); print("p
     die "fds plan --json printed: $out"
 say "scenario, presets and plan checks passed in $(elapsed "$T")"
 
-pm 60 rmi -f fds-planner "$BASE_REF" >/dev/null
+# ------------------------------------------------ replicas behind nginx
+# deploy/compose.yaml as docs/deployment.md runs it, with podman-compose for `docker compose` and Debian's
+# nginx standing in for the official image (tests/container/nginx-standin): two replicas sharing one token,
+# the proxy on 127.0.0.1 only, each browser kept on one replica by its cookie, the client's address in the
+# replicas' log from X-Forwarded-For, and TLS with a Secure cookie.
+T=$(date +%s)
+NGINX_REF=localhost/fds-nginx-standin:latest
+say "the proxy's stand-in: Debian's nginx on the stand-in base (tests/container/nginx-standin/Containerfile)"
+pm 600 build --pull=never --format docker --network host --build-arg "BASE=$BASE_REF" -t "$NGINX_REF" \
+    "$HERE/nginx-standin" >"$WORK/nginx-build.log" 2>&1 || {
+    tail -20 "$WORK/nginx-build.log" >&2
+    die "building the nginx stand-in failed"
+}
+TLS_PORT=$(free_port)
+compose() {  # `docker compose ARGS` on podman-compose, published on this run's ports
+    FDS_NGINX_IMAGE=$NGINX_REF FDS_PUBLISH=127.0.0.1:$HOST_PORT FDS_PUBLISH_TLS=127.0.0.1:$TLS_PORT \
+        FDS_PUBLIC_URL=http://127.0.0.1:$HOST_PORT FDS_TLS_DIR=$WORK/tls FDS_SCENARIO=${FDS_SCENARIO:-paper-static} \
+        timeout --kill-after=10 300 podman-compose "$@" 9>&- >>"$WORK/compose.log" 2>&1 || {
+        tail -30 "$WORK/compose.log" >&2
+        die "podman-compose $* failed"
+    }
+}
+replicas() { pm 30 ps --format '{{.Names}}' | grep -E '_fds-[0-9]+_' | sort; }
+opened() { pm 30 logs "$1" 2>&1 | grep -c 'fds: session [0-9]* opened for ' || true; }
+say "$DOC_COMPOSE_UP"
+docker compose -f deploy/compose.yaml up -d
+mapfile -t REPLICAS < <(replicas)
+[ "${#REPLICAS[@]}" = 2 ] || die "compose started ${#REPLICAS[@]} replicas, not 2: ${REPLICAS[*]}"
+"$PYTHON" "$HERE/probe.py" http "http://127.0.0.1:$HOST_PORT/" --wait 90 || {
+    for r in "${REPLICAS[@]}"; do pm 30 logs "$r" >&2; done
+    die "no HTTP 200 through the proxy"
+}
+for r in "${REPLICAS[@]}"; do wait_log "$r" 'FDS Planner: paper-static at http://127.0.0.1:' || die "$r printed no address"; done
+NAME=${REPLICAS[0]} TOKEN1=$(class_token)
+NAME=${REPLICAS[1]} TOKEN2=$(class_token)
+[ -n "$TOKEN1" ] && [ "$TOKEN1" = "$TOKEN2" ] || die "the replicas serve different tokens ($TOKEN1, $TOKEN2)"
+"$PYTHON" "$HERE/origin_check.py" "http://127.0.0.1:$HOST_PORT/?token=$TOKEN1" --viser-version "$VISER_VERSION" ||
+    die "through the proxy, other origins are not refused (or its own page is)"
+health || die "no /healthz through the proxy"
+# one browser (one cookie) stays on one replica; sixteen browsers spread over both
+a0=$(opened "${REPLICAS[0]}") b0=$(opened "${REPLICAS[1]}")
+for _ in 1 2 3; do
+    "$PYTHON" "$HERE/probe.py" ws 127.0.0.1 "$HOST_PORT" "$VISER_VERSION" "/?token=$TOKEN1" "fds_replica=one-browser" >/dev/null ||
+        die "no websocket session through the proxy"
+done
+for _ in $(seq 60); do [ $(($(opened "${REPLICAS[0]}") - a0 + $(opened "${REPLICAS[1]}") - b0)) -ge 3 ] && break; sleep 0.5; done
+da=$(($(opened "${REPLICAS[0]}") - a0)) db=$(($(opened "${REPLICAS[1]}") - b0))
+{ [ "$da" = 3 ] && [ "$db" = 0 ]; } || { [ "$da" = 0 ] && [ "$db" = 3 ]; } ||
+    die "three websockets of one browser went to both replicas ($da and $db)"
+a0=$(opened "${REPLICAS[0]}") b0=$(opened "${REPLICAS[1]}")
+for i in $(seq 16); do
+    "$PYTHON" "$HERE/probe.py" ws 127.0.0.1 "$HOST_PORT" "$VISER_VERSION" "/?token=$TOKEN1" "fds_replica=browser-$i" >/dev/null ||
+        die "no websocket session through the proxy"
+done
+for _ in $(seq 60); do [ $(($(opened "${REPLICAS[0]}") - a0 + $(opened "${REPLICAS[1]}") - b0)) -ge 16 ] && break; sleep 0.5; done
+da=$(($(opened "${REPLICAS[0]}") - a0)) db=$(($(opened "${REPLICAS[1]}") - b0))
+[ "$da" -gt 0 ] && [ "$db" -gt 0 ] && [ $((da + db)) = 16 ] || die "sixteen browsers: $da and $db sessions on the replicas"
+say "sticky: one browser's three websockets on one replica; sixteen browsers as $da + $db"
+# the replicas name the client nginx saw (X-Forwarded-For from the trusted proxy), not the proxy itself
+log=$(pm 30 logs "${REPLICAS[0]}" 2>&1)
+grep -q 'opened for ' <<<"$log" || die "no session log line on ${REPLICAS[0]}"
+PROXY=$(pm 30 ps --format '{{.Names}}' | grep -E '_proxy_' | head -1)
+PROXY_IP=$(pm 30 inspect "$PROXY" --format '{{range .NetworkSettings.Networks}}{{.IPAddress}} {{end}}' | awk '{ print $1 }')
+[ -n "$PROXY_IP" ] || die "no address for the proxy container $PROXY"
+grep -q "opened for $PROXY_IP " <<<"$log" && die "the replica logs the proxy's address ($PROXY_IP), not the client's"
+say "the replicas log the client's address: $(grep -o 'opened for [^ ]*' <<<"$log" | sort -u | tr '\n' ' ')"
+say "$DOC_COMPOSE_DOWN"
+docker compose -f deploy/compose.yaml down
+case ${FDS_CLASSROOM_LOAD:-} in 1 | replicas) classroom_load replicas ;; esac
+
+# TLS at the proxy: a throw-away self-signed certificate for localhost
+mkdir -p "$WORK/tls"
+openssl req -x509 -newkey rsa:2048 -nodes -days 2 -subj /CN=localhost -keyout "$WORK/tls/privkey.pem" \
+    -out "$WORK/tls/fullchain.pem" >/dev/null 2>&1 || die "openssl could not make a test certificate"
+chmod 644 "$WORK/tls/"*.pem
+say "$DOC_COMPOSE_TLS"
+docker compose -f deploy/compose.yaml -f deploy/compose.tls.yaml up -d
+FDS_PROBE_TOKEN=$TOKEN1 "$PYTHON" "$HERE/probe.py" https-cookie "https://localhost:$TLS_PORT/" "$WORK/tls/fullchain.pem" --wait 90 ||
+    die "no Secure token cookie over TLS"
+docker compose -f deploy/compose.yaml -f deploy/compose.tls.yaml down
+say "replicas behind nginx passed in $(elapsed "$T")"
+
+pm 60 rmi -f fds-planner "$BASE_REF" "$NGINX_REF" >/dev/null
