@@ -33,7 +33,7 @@ import numpy as np
 
 from .geometry import Array, compile_shapes, segment_clearance
 from .scenario import Obstacle, Scenario, revalidate
-from .search import plan
+from .search import PlanResult, plan
 from .text import Progress
 
 
@@ -61,6 +61,56 @@ def _breaks(ob: Obstacle, t0: float, t1: float) -> list[float]:
     legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     times = np.cumsum(np.where(legs > 0, legs / ob.speed, 1.0))
     return [float(t) for t in times if t0 < t < t1]
+
+
+def displacements(ob: Obstacle, ts: Array) -> Array:
+    """:func:`displacement` at each of the times ``ts``: (n, 2)."""
+    ts = np.asarray(ts, dtype=np.float64)
+    if ob.waypoints is None:
+        return ts[:, None] * np.array(ob.velocity, dtype=np.float64)[None]
+    assert ob.speed is not None
+    pts = np.vstack([np.array(ob.reference_point()), np.array(ob.waypoints, dtype=np.float64)])
+    legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    times = np.concatenate([[0.0], np.cumsum(np.where(legs > 0, legs / ob.speed, 1.0))])
+    x = np.interp(ts, times, pts[:, 0]) - pts[0, 0]
+    y = np.interp(ts, times, pts[:, 1]) - pts[0, 1]
+    return np.stack([x, y], axis=1)
+
+
+def arrival_times(path: Array, speed: float) -> Array:
+    """When the robot, leaving ``path[0]`` now and walking at ``speed``, reaches each node (steps from now)."""
+    seg = np.linalg.norm(np.diff(np.asarray(path, dtype=np.float64), axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(seg)]) / speed
+
+
+def predicted_obstacles(sc: Scenario, t0: float, path: Array, speed: float) -> tuple[list[Obstacle], list[float]]:
+    """Each obstacle where it will be when the robot, following ``path`` from time ``t0``, comes nearest it.
+
+    The robot walks ``path`` at ``speed``; a moving obstacle is placed at its position at the moment its
+    reference point comes closest to the robot.  Within an obstacle's
+    energy, a few of ``T`` round that point, the path is reached within about that distance over the
+    robot's speed of the moment, so the plan sees each obstacle where it will be when the robot reaches
+    that part of the path.  Returns the obstacles (still ones unchanged) and each one's time (``t0`` for
+    a still one).
+    """
+    dense = respace(path, max(4 * len(path), math.ceil(_length(path) / (0.25 * speed)) + 1))
+    ts = arrival_times(dense, speed)
+    out: list[Obstacle] = []
+    times: list[float] = []
+    for ob in sc.obstacles:
+        if not ob.moving:
+            out.append(ob)
+            times.append(t0)
+            continue
+        centre = np.array(ob.reference_point()) + displacements(ob, t0 + ts)
+        i = int(np.argmin(np.linalg.norm(dense - centre, axis=1)))
+        out.append(obstacle_at(ob, t0 + float(ts[i])))
+        times.append(t0 + float(ts[i]))
+    return out, times
+
+
+def _length(path: Array) -> float:
+    return float(np.linalg.norm(np.diff(np.asarray(path, dtype=np.float64), axis=0), axis=1).sum())
 
 
 def obstacle_at(ob: Obstacle, t: float) -> Obstacle:
@@ -150,6 +200,7 @@ class StepRecord:
     clearance: float  # swept, during this step
     safe: bool
     planning_ms: float
+    predicted: list[list[float]] = field(default_factory=list)  # the centres planned against (prediction)
 
 
 @dataclass
@@ -182,6 +233,20 @@ class SimulationResult:
         }
 
 
+#: How many times a step's plan may be made against the obstacles predicted from its own timing.
+PREDICTION_PASSES = 2
+
+
+def _with_obstacles(sc: Scenario, obstacles: list[Obstacle]) -> Scenario:
+    data = sc.model_dump()
+    data["obstacles"] = [ob.model_dump() for ob in obstacles]
+    return revalidate(data)
+
+
+def _centre_distance(a: Obstacle, b: Obstacle) -> float:
+    return math.dist(a.reference_point(), b.reference_point())
+
+
 def _clamp(sc: Scenario, p: Array) -> Array:
     b = sc.bounds
     return np.array([min(max(p[0], b.xmin), b.xmax), min(max(p[1], b.ymin), b.ymax)])
@@ -211,15 +276,41 @@ class Simulator:
     def done(self) -> bool:
         return self.result.reached_goal or self.time >= self.scenario.simulation.max_steps
 
+    def _plan(self, k: float, robot: Array, warm: Array | None) -> tuple[PlanResult, int, float, list[list[float]]]:
+        """The step's plan from ``robot`` at time ``k``: (the plan, its iterations, its initial energy, the
+        predicted centres it planned against — empty when it planned against the obstacles now).
+
+        With prediction, each moving obstacle stands where it will be when the robot, walking the warm
+        start (or the straight line) at its speed, comes nearest it (:func:`predicted_obstacles`); if the
+        plan's own timing moves any of them by more than ``T``, the plan is made again from itself.
+        """
+        sc = self.scenario
+        now = scenario_at(sc, k, start=robot)
+        if not (sc.simulation.predict and any(ob.moving for ob in sc.obstacles)):
+            result = plan(now, path=warm)
+            return result, result.iterations, result.initial_energy, []
+        guide = warm if warm is not None else np.array([robot, self.goal])
+        ghosts, _ = predicted_obstacles(sc, k, guide, self.speed)
+        result = plan(_with_obstacles(now, ghosts), path=warm)
+        iterations, initial = result.iterations, result.initial_energy
+        for _ in range(PREDICTION_PASSES - 1):
+            again, _ = predicted_obstacles(sc, k, result.path, self.speed)
+            shift = max(_centre_distance(a, b) for a, b in zip(ghosts, again, strict=True))
+            if shift <= result.T:
+                break
+            ghosts = again
+            result = plan(_with_obstacles(now, ghosts), path=result.path)
+            iterations += result.iterations
+        return result, iterations, initial, [list(map(float, ob.reference_point())) for ob in ghosts]
+
     def step(self) -> StepRecord | None:
         """Plan, move, record; ``None`` once the goal is reached or the steps run out."""
         if self.done:
             return None
         t0 = time.perf_counter()
         sc, speed, goal, robot, k = self.scenario, self.speed, self.goal, self.robot, self.time
-        now = scenario_at(sc, float(k), start=robot)
         warm = respace(self.ahead, sc.planner.nodes) if self.ahead is not None and len(self.ahead) >= 2 else None
-        result = plan(now, path=warm)
+        result, iterations, initial_energy, ghosts = self._plan(float(k), robot, warm)
         # The full step along the plan; if it would touch an obstacle, a shorter one; else wait.  Never
         # follow a plan that has no way through (an obstacle parked on the goal): wait if that is safe.
         options = [1.0, 0.5, 0.25] if result.collision_free else []
@@ -252,8 +343,8 @@ class Simulator:
         centres = [(np.array(ob.reference_point()) + displacement(ob, k + 1.0)).tolist() for ob in sc.obstacles]
         record = StepRecord(
             step=k + 1,
-            iterations=result.iterations,
-            initial_energy=result.initial_energy,
+            iterations=iterations,
+            initial_energy=initial_energy,
             final_energy=result.final_energy,
             robot=robot.tolist(),
             obstacle_centers=centres,
@@ -262,7 +353,8 @@ class Simulator:
             waited=waited,
             clearance=clearance,
             safe=clearance > 0,
-            planning_ms=result.elapsed_ms,
+            planning_ms=(time.perf_counter() - t0) * 1000.0,
+            predicted=ghosts,
         )
         self.result.steps.append(record)
         self.result.reached_goal = bool(np.linalg.norm(goal - robot) == 0)

@@ -524,6 +524,11 @@ class Simulation(_Model):
     robot_speed: float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="units per step; null: S/20")
     max_steps: int = Field(default=200, ge=1, le=10_000)
     substeps: int = Field(default=20, ge=1, le=1000, description="samples per step of the swept safety check")
+    predict: bool = Field(
+        default=True,
+        description="plan against where each moving obstacle will be when the robot reaches it;"
+        " false: where it is now (the paper's reading)",
+    )
 
 
 class Scenario(_Model):
