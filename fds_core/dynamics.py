@@ -23,7 +23,6 @@ unsafe.
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -31,91 +30,13 @@ from typing import Any
 
 import numpy as np
 
-from .geometry import Array, compile_shapes, segment_clearance
+from .geometry import Array
+from .motion import Motion, obstacle_at
+from .motion import displacement as displacement  # re-exported: where callers look
+from .motion import displacements as displacements
 from .scenario import Obstacle, Scenario, revalidate
 from .search import PlanResult, plan
 from .text import Progress
-
-
-def displacement(ob: Obstacle, t: float) -> np.ndarray:
-    """How far the obstacle has moved at time ``t`` (steps): (2,)."""
-    if ob.waypoints is None:
-        return np.array(ob.velocity, dtype=np.float64) * t
-    assert ob.speed is not None
-    pts = np.vstack([np.array(ob.reference_point()), np.array(ob.waypoints, dtype=np.float64)])
-    for a, b in itertools.pairwise(pts):
-        leg = float(np.linalg.norm(b - a))
-        duration = leg / ob.speed if leg > 0 else 1.0  # a repeated waypoint: wait there one step
-        if t <= duration:
-            return (a + (b - a) * (t / duration)) - pts[0]
-        t -= duration
-    return pts[-1] - pts[0]
-
-
-def _breaks(ob: Obstacle, t0: float, t1: float) -> list[float]:
-    """Times in (t0, t1) where the obstacle's motion turns a waypoint."""
-    if ob.waypoints is None:
-        return []
-    assert ob.speed is not None
-    pts = np.vstack([np.array(ob.reference_point()), np.array(ob.waypoints, dtype=np.float64)])
-    legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    times = np.cumsum(np.where(legs > 0, legs / ob.speed, 1.0))
-    return [float(t) for t in times if t0 < t < t1]
-
-
-def displacements(ob: Obstacle, ts: Array) -> Array:
-    """:func:`displacement` at each of the times ``ts``: (n, 2)."""
-    ts = np.asarray(ts, dtype=np.float64)
-    if ob.waypoints is None:
-        return ts[:, None] * np.array(ob.velocity, dtype=np.float64)[None]
-    assert ob.speed is not None
-    pts = np.vstack([np.array(ob.reference_point()), np.array(ob.waypoints, dtype=np.float64)])
-    legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    times = np.concatenate([[0.0], np.cumsum(np.where(legs > 0, legs / ob.speed, 1.0))])
-    x = np.interp(ts, times, pts[:, 0]) - pts[0, 0]
-    y = np.interp(ts, times, pts[:, 1]) - pts[0, 1]
-    return np.stack([x, y], axis=1)
-
-
-def arrival_times(path: Array, speed: float) -> Array:
-    """When the robot, leaving ``path[0]`` now and walking at ``speed``, reaches each node (steps from now)."""
-    seg = np.linalg.norm(np.diff(np.asarray(path, dtype=np.float64), axis=0), axis=1)
-    return np.concatenate([[0.0], np.cumsum(seg)]) / speed
-
-
-def predicted_obstacles(sc: Scenario, t0: float, path: Array, speed: float) -> tuple[list[Obstacle], list[float]]:
-    """Each obstacle where it will be when the robot, following ``path`` from time ``t0``, comes nearest it.
-
-    The robot walks ``path`` at ``speed``; a moving obstacle is placed at its position at the moment its
-    reference point comes closest to the robot.  Within an obstacle's
-    energy, a few of ``T`` round that point, the path is reached within about that distance over the
-    robot's speed of the moment, so the plan sees each obstacle where it will be when the robot reaches
-    that part of the path.  Returns the obstacles (still ones unchanged) and each one's time (``t0`` for
-    a still one).
-    """
-    dense = respace(path, max(4 * len(path), math.ceil(_length(path) / (0.25 * speed)) + 1))
-    ts = arrival_times(dense, speed)
-    out: list[Obstacle] = []
-    times: list[float] = []
-    for ob in sc.obstacles:
-        if not ob.moving:
-            out.append(ob)
-            times.append(t0)
-            continue
-        centre = np.array(ob.reference_point()) + displacements(ob, t0 + ts)
-        i = int(np.argmin(np.linalg.norm(dense - centre, axis=1)))
-        out.append(obstacle_at(ob, t0 + float(ts[i])))
-        times.append(t0 + float(ts[i]))
-    return out, times
-
-
-def _length(path: Array) -> float:
-    return float(np.linalg.norm(np.diff(np.asarray(path, dtype=np.float64), axis=0), axis=1).sum())
-
-
-def obstacle_at(ob: Obstacle, t: float) -> Obstacle:
-    d = displacement(ob, t)
-    return ob.translated(float(d[0]), float(d[1]))
 
 
 def scenario_at(sc: Scenario, t: float, start: Array | None = None) -> Scenario:
@@ -125,6 +46,15 @@ def scenario_at(sc: Scenario, t: float, start: Array | None = None) -> Scenario:
     if start is not None:
         data["start"] = [float(start[0]), float(start[1])]
     return revalidate(data)
+
+
+def _planning_scene(sc: Scenario, still: list[Obstacle], shift: Array, start: Array) -> Scenario:
+    """``sc`` with each obstacle (``still``: its copy without motion) moved by ``shift``, planning from
+    ``start``: what the planner sees (built without validating again: every value comes from ``sc``'s)."""
+    obstacles = [
+        ob if not d.any() else ob.translated(float(d[0]), float(d[1])) for ob, d in zip(still, shift, strict=True)
+    ]
+    return sc.model_copy(update={"obstacles": obstacles, "start": (float(start[0]), float(start[1]))})
 
 
 def respace(path: Array, nodes: int) -> Array:
@@ -158,32 +88,9 @@ def advance(path: Array, distance: float) -> tuple[Array, Array]:
 
 
 def swept_clearance(sc: Scenario, t0: float, walked: Array) -> float:
-    """Exact minimum clearance between the robot walking ``walked`` during [t0, t0 + 1] and every obstacle.
-
-    The robot moves at constant speed along ``walked`` (a single point: it waits).
-    """
-    walked = np.asarray(walked, dtype=np.float64)
-    seg = np.linalg.norm(np.diff(walked, axis=0), axis=1)
-    total = float(seg.sum())
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    robot_breaks = (cum[1:-1] / total).tolist() if total > 0 else []
-    best = math.inf
-    for ob in sc.obstacles:
-        taus = sorted({0.0, 1.0, *robot_breaks, *[t - t0 for t in _breaks(ob, t0, t0 + 1.0)]})
-        taus_arr = np.array(taus)
-        if total > 0:
-            rx = np.interp(taus_arr * total, cum, walked[:, 0])
-            ry = np.interp(taus_arr * total, cum, walked[:, 1])
-        else:
-            rx = np.full(len(taus), walked[0, 0])
-            ry = np.full(len(taus), walked[0, 1])
-        d0 = displacement(ob, t0)
-        rel = np.stack([rx, ry], axis=1) - np.array([displacement(ob, t0 + t) - d0 for t in taus])
-        shapes = compile_shapes([obstacle_at(ob, t0)])
-        if len(rel) == 1:
-            rel = np.vstack([rel, rel])
-        best = min(best, float(segment_clearance(shapes, rel[:-1], rel[1:]).min()))
-    return best
+    """Exact minimum clearance between the robot walking ``walked`` during [t0, t0 + 1] and every obstacle
+    (:meth:`fds_core.motion.Motion.swept`)."""
+    return Motion(sc.obstacles).swept(t0, walked)
 
 
 @dataclass
@@ -237,16 +144,6 @@ class SimulationResult:
 PREDICTION_PASSES = 2
 
 
-def _with_obstacles(sc: Scenario, obstacles: list[Obstacle]) -> Scenario:
-    data = sc.model_dump()
-    data["obstacles"] = [ob.model_dump() for ob in obstacles]
-    return revalidate(data)
-
-
-def _centre_distance(a: Obstacle, b: Obstacle) -> float:
-    return math.dist(a.reference_point(), b.reference_point())
-
-
 def _clamp(sc: Scenario, p: Array) -> Array:
     b = sc.bounds
     return np.array([min(max(p[0], b.xmin), b.xmax), min(max(p[1], b.ymin), b.ymax)])
@@ -266,6 +163,10 @@ class Simulator:
         self.robot = np.array(sc.start, dtype=np.float64)
         self.ahead: Array | None = None  # the rest of the previous plan, from the robot on
         self.result = SimulationResult(sc.name, self.speed)
+        self.motion = Motion(sc.obstacles)
+        self._still = [
+            ob.model_copy(update={"velocity": (0.0, 0.0), "waypoints": None, "speed": None}) for ob in sc.obstacles
+        ]
 
     @property
     def time(self) -> int:
@@ -281,27 +182,26 @@ class Simulator:
         predicted centres it planned against — empty when it planned against the obstacles now).
 
         With prediction, each moving obstacle stands where it will be when the robot, walking the warm
-        start (or the straight line) at its speed, comes nearest it (:func:`predicted_obstacles`); if the
+        start (or the straight line) at its speed, comes nearest it (:meth:`Motion.predicted`); if the
         plan's own timing moves any of them by more than ``T``, the plan is made again from itself.
         """
-        sc = self.scenario
-        now = scenario_at(sc, k, start=robot)
-        if not (sc.simulation.predict and any(ob.moving for ob in sc.obstacles)):
-            result = plan(now, path=warm)
+        sc, motion = self.scenario, self.motion
+        now = np.array([motion.at(j, np.array([k]))[0] for j in range(len(sc.obstacles))]).reshape(-1, 2)
+        if not (sc.simulation.predict and any(motion.moving)):
+            result = plan(_planning_scene(sc, self._still, now, robot), path=warm)
             return result, result.iterations, result.initial_energy, []
         guide = warm if warm is not None else np.array([robot, self.goal])
-        ghosts, _ = predicted_obstacles(sc, k, guide, self.speed)
-        result = plan(_with_obstacles(now, ghosts), path=warm)
+        shift, _ = motion.predicted(k, guide, self.speed)
+        result = plan(_planning_scene(sc, self._still, shift, robot), path=warm)
         iterations, initial = result.iterations, result.initial_energy
         for _ in range(PREDICTION_PASSES - 1):
-            again, _ = predicted_obstacles(sc, k, result.path, self.speed)
-            shift = max(_centre_distance(a, b) for a, b in zip(ghosts, again, strict=True))
-            if shift <= result.T:
+            again, _ = motion.predicted(k, result.path, self.speed)
+            if float(np.linalg.norm(again - shift, axis=1).max()) <= result.T:
                 break
-            ghosts = again
-            result = plan(_with_obstacles(now, ghosts), path=result.path)
+            shift = again
+            result = plan(_planning_scene(sc, self._still, shift, robot), path=result.path)
             iterations += result.iterations
-        return result, iterations, initial, [list(map(float, ob.reference_point())) for ob in ghosts]
+        return result, iterations, initial, (motion.ref + shift).tolist()
 
     def step(self) -> StepRecord | None:
         """Plan, move, record; ``None`` once the goal is reached or the steps run out."""
@@ -317,12 +217,12 @@ class Simulator:
         best: tuple[float, float, Array, Array] | None = None
         for fraction in options:
             w, r_ = advance(result.path, fraction * speed)
-            c = swept_clearance(sc, float(k), w)
+            c = self.motion.swept(float(k), w)
             if best is None or c > best[1]:
                 best = (fraction, c, w, r_)
             if c > 0:
                 break
-        staying = swept_clearance(sc, float(k), robot[None, :])
+        staying = self.motion.swept(float(k), robot[None, :])
         if best is None or (best[1] <= 0 and staying > best[1]):
             waited, clearance, walked, rest = True, staying, robot[None, :], result.path.copy()
         else:
@@ -331,7 +231,7 @@ class Simulator:
             for angle in np.arange(8) * np.pi / 4:
                 to = _clamp(sc, robot + speed * np.array([np.cos(angle), np.sin(angle)]))
                 w = np.array([robot, to])
-                c = swept_clearance(sc, float(k), w)
+                c = self.motion.swept(float(k), w)
                 if c > clearance:
                     waited, clearance, walked, rest = False, c, w, np.vstack([to, result.path[1:]])
         if not waited:
@@ -340,7 +240,7 @@ class Simulator:
                 robot = goal.copy()
         self.robot = robot
         self.ahead = np.vstack([robot, rest[1:]]) if len(rest) > 1 else np.array([robot, goal])
-        centres = [(np.array(ob.reference_point()) + displacement(ob, k + 1.0)).tolist() for ob in sc.obstacles]
+        centres = self.motion.centres(k + 1.0).tolist()
         record = StepRecord(
             step=k + 1,
             iterations=iterations,
