@@ -186,8 +186,8 @@ class Simulator:
         plan's own timing moves any of them by more than ``T``, the plan is made again from itself.
         """
         sc, motion = self.scenario, self.motion
-        now = np.array([motion.at(j, np.array([k]))[0] for j in range(len(sc.obstacles))]).reshape(-1, 2)
         if not (sc.simulation.predict and any(motion.moving)):
+            now = motion.shifts(np.array([k]))[:, 0]
             result = plan(_planning_scene(sc, self._still, now, robot), path=warm)
             return result, result.iterations, result.initial_energy, []
         guide = warm if warm is not None else np.array([robot, self.goal])

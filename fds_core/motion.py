@@ -71,16 +71,28 @@ class Motion:
         self.top = np.array([_top_speed(ob) for ob in self.obstacles])
         self.moving = [ob.moving for ob in self.obstacles]
         self._shapes = [compile_shapes([ob]) for ob in self.obstacles]
+        self._velocity = np.array(
+            [ob.velocity if tr is None else (0.0, 0.0) for ob, tr in zip(self.obstacles, self.tracks, strict=True)],
+            dtype=np.float64,
+        ).reshape(-1, 2)
 
     def at(self, j: int, ts: Array) -> Array:
         """Obstacle ``j``'s displacement at the times ``ts``: (n, 2)."""
         return _at(self.obstacles[j], self.tracks[j], ts)
 
+    def shifts(self, ts: Array) -> Array:
+        """Every obstacle's displacement at each of the times ``ts``: (M, n, 2)."""
+        ts = np.asarray(ts, dtype=np.float64).reshape(-1)
+        out = ts[None, :, None] * self._velocity[:, None, :]
+        for j, tr in enumerate(self.tracks):
+            if tr is not None:
+                out[j, :, 0] = np.interp(ts, tr[0], tr[1][:, 0])
+                out[j, :, 1] = np.interp(ts, tr[0], tr[1][:, 1])
+        return out
+
     def centres(self, t: float) -> Array:
         """Every reference point at time ``t``: (M, 2)."""
-        if not self.obstacles:
-            return np.zeros((0, 2))
-        return self.ref + np.array([self.at(j, np.array([t]))[0] for j in range(len(self.obstacles))])
+        return self.ref + self.shifts(np.array([t]))[:, 0]
 
     def _breaks(self, j: int, t0: float, t1: float) -> list[float]:
         track = self.tracks[j]
@@ -139,12 +151,7 @@ class Motion:
         target = np.linspace(0.0, length, n) if length > 0 else np.zeros(1)
         dense = np.stack([np.interp(target, s, path[:, 0]), np.interp(target, s, path[:, 1])], axis=1)
         ts = t0 + target / speed
-        shift = np.zeros((len(self.obstacles), 2))
-        when = np.full(len(self.obstacles), t0)
-        for j, moving in enumerate(self.moving):
-            if not moving:
-                continue
-            d = self.at(j, ts)
-            i = int(np.argmin(np.linalg.norm(dense - (self.ref[j] + d), axis=1)))
-            shift[j], when[j] = d[i], ts[i]
-        return shift, when
+        d = self.shifts(ts)  # (M, n, 2)
+        i = np.argmin(((dense[None] - (self.ref[:, None] + d)) ** 2).sum(axis=-1), axis=1)
+        rows = np.arange(len(self.obstacles))
+        return d[rows, i], ts[i]
