@@ -33,6 +33,8 @@ from fds_core import planners as planner_registry
 from fds_core.dynamics import Simulator, StepRecord, scenario_at, table1_csv
 from fds_core.energy import EnergyField
 from fds_core.export import path_csv, path_json
+from fds_core.result import energy_settings, plan_document
+from fds_core.result import summary as plan_summary
 from fds_core.scenario import Scenario, ScenarioError, load_scenario, parse_scenario_text, preset_names
 
 from .dynamic import DynamicPlayer
@@ -387,32 +389,26 @@ class Session:
         return "".join(ch if ch.isalnum() or ch in "-_" else "-" for ch in self.scenario.name) or "scenario"
 
     def path_summary(self) -> dict[str, Any] | None:
-        """The plan on screen as ``fds plan --json`` would give it (``None`` before the first plan)."""
+        """The plan on screen as ``fds plan --json`` gives it (:func:`fds_core.result.plan_document`: the same
+        keys and values, the settings in force resolved), then its step mode (``None`` before the first plan)."""
         snap = self.latest
         if snap is None:
             return None
-        r = snap.field.settings
-        return {
-            "scenario": snap.scenario.name,
-            "planner": "fds",
-            "iterations": snap.iteration,
-            "stop_reason": snap.stop_reason or "planning",
-            "initial_energy": snap.history[0].total if snap.history else snap.record.total,
-            "final_energy": snap.record.total,
-            "final_path_energy": snap.record.path,
-            "final_collision_energy": snap.record.collision,
-            "energy_history": [h.total for h in snap.history],
-            "path": snap.path.tolist(),
-            "path_length": snap.path_length,
-            "min_clearance": snap.min_clearance if np.isfinite(snap.min_clearance) else None,
-            "collision_free": snap.collision_free,
-            "elapsed_ms": snap.elapsed_ms,
-            "T": r.T,
-            "step_mode": snap.scenario.planner.step_mode,
-            "step": r.step,
-            "l0": r.l0,
-            "nodes": len(snap.path),
-        }
+        figures = plan_summary(
+            planner="fds",
+            iterations=snap.iteration,
+            stop_reason=snap.stop_reason or "planning",
+            note="",
+            history=snap.history or (snap.record,),
+            path=snap.path,
+            path_length=snap.path_length,
+            min_clearance=snap.min_clearance,
+            collision_free=snap.collision_free,
+            elapsed_ms=snap.elapsed_ms,
+            settings=energy_settings(snap.field),
+        )
+        doc = plan_document(snap.scenario.name, figures, snap.field.engine)
+        return {**doc, "step_mode": snap.scenario.planner.step_mode}
 
     def _on_camera(self, choice: str) -> None:
         if choice == "Save PNG":

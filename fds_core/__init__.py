@@ -6,9 +6,11 @@ The library knows nothing of the visualiser.  Its data flow is one-way::
 """
 
 from .energy import Energies, EnergyField
+from .records import IterationRecord
 from .reference import reference_plan
+from .result import PlanResult, PlanState
 from .scenario import PlannerSettings, Scenario, ScenarioError, load_scenario, parse_scenario_text, preset_names
-from .search import IterationRecord, PlanResult, PlanState, iterate, plan, straight_path
+from .search import iterate, plan, straight_path
 
 __all__ = [
     "Energies",

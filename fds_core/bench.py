@@ -38,9 +38,10 @@ from . import backend, kernel
 from .energy import EnergyField
 from .geometry import Array
 from .planners import REGISTRY, PlannerSpec, available
+from .result import PlanResult
 from .scenario import Scenario, load_scenario
 from .scenes import random_scene
-from .search import PlanResult, initial_path
+from .search import initial_path
 from .text import Progress
 from .text import fmt as _fmt
 from .text import say as _say
@@ -770,10 +771,7 @@ def attempt(group: str, sc: Scenario, name: str, fn: PlanFn, seed: int | None = 
 
     r = fn(sc)
     ok, clearance = certify(sc, r.path)
-    from .peers import PeerResult
-
-    # OMPL's results carry the planner's own count (or None).
-    its = r.planner_iterations if isinstance(r, PeerResult) else r.iterations
+    its = r.reported_iterations  # the planner's own count (OMPL's: None where it reports none)
     return Attempt(
         group=group,
         scene=sc.name,

@@ -11,9 +11,13 @@ import json
 import os
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from .scenario import PAPER_READING, Scenario, ScenarioError, load_scenario, preset_names, revalidate, scenario_schema
+from .text import NotFinite, dumps
+
+if TYPE_CHECKING:  # the CLI starts without the planner; a command imports what it runs
+    from .result import PlanResult
 
 
 class UsageError(Exception):
@@ -68,6 +72,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 def cmd_plan(args: argparse.Namespace) -> int:
     from . import backend
     from .planners import REGISTRY
+    from .result import plan_document
 
     spec = REGISTRY[args.planner]
     sc = scenario_from_args(args)
@@ -85,15 +90,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
     # numpy or the compiled kernel, whichever costs this one run less (fds_core.backend); elapsed_ms is
     # the plan alone, load_ms everything before it (start-up, kernel loading)
     result, engine, load_ms = backend.plan_once(sc, spec.plan)
-    _write_out(args, sc, result)
+    _write_out(args, sc, result, engine)
     if args.json:
-        print(json.dumps({"scenario": sc.name, **result.summary(), "load_ms": load_ms, "backend": engine}))
+        _print_json(plan_document(sc.name, result.summary(), engine, load_ms=load_ms))
         return 0
     p = sc.planner
-    mode = f"fixed step λ = {result.step:g}" if p.step_mode == "fixed" else f"variable step l̂ = max(G)·{result.l0:g}"
+    used = result.settings
+    mode = f"fixed step λ = {used['step']:g}" if p.step_mode == "fixed" else f"variable step l̂ = max(G)·{used['l0']:g}"
     last = result.history[-1]
     clear = "collision-free" if result.collision_free else "IN COLLISION"
-    print(f"{sc.name}: {result.planner}, {mode}, T = {result.T:g}, {p.nodes} nodes")
+    print(f"{sc.name}: {result.planner}, {mode}, T = {used['T']:g}, {p.nodes} nodes")
     print(f"  iterations     {result.iterations} ({result.stop_reason.replace('_', ' ')})")
     print(
         f"  energy         {result.initial_energy:.4f} -> {result.final_energy:.4f}"
@@ -105,20 +111,22 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_out(args: argparse.Namespace, sc: Scenario, result: Any) -> None:
+def _write_out(args: argparse.Namespace, sc: Scenario, result: PlanResult, engine: str) -> None:
     """``--out path.csv|path.json``: the plan's path (and, in JSON, its figures) to a file."""
     if args.out is None:
         return
     from .export import write_path
+    from .result import plan_document
 
     try:
-        write_path(args.out, {"scenario": sc.name, **result.summary()})
+        write_path(args.out, plan_document(sc.name, result.summary(), engine))
     except ValueError as e:
         raise UsageError(str(e)) from None
 
 
 def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
     from . import peers
+    from .result import plan_document
 
     budget = peers.DEFAULT_BUDGET_S if args.budget is None else args.budget
     seed = peers.DEFAULT_SEED if args.seed is None else args.seed
@@ -132,10 +140,10 @@ def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
 
     load_ms = backend.process_ms()
     result = peers.ompl_plan(sc, args.planner, budget=budget, seed=seed)
-    _write_out(args, sc, result)
+    _write_out(args, sc, result, "ompl")
     if args.json:
         # backend "ompl": OMPL's own compiled planners; load_ms the start-up before the plan, as for FDS
-        print(json.dumps({"scenario": sc.name, **result.summary(), "load_ms": load_ms, "backend": "ompl"}))
+        _print_json(plan_document(sc.name, result.summary(), "ompl", load_ms=load_ms))
         return 0
     clear = "collision-free" if result.collision_free else "IN COLLISION"
     its = result.planner_iterations
@@ -159,7 +167,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         sc = revalidate(data)
     result = simulate(sc)
     if args.json:
-        print(json.dumps(result.summary()))
+        _print_json(result.summary())
         return 0
     print(f"{sc.name}: robot speed {result.robot_speed:g} per step, {len(sc.obstacles)} obstacle(s)")
     print(
@@ -188,7 +196,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
         sc = load_scenario(name)
         rows.append({"name": name, "description": sc.description, "obstacles": len(sc.obstacles)})
     if args.json:
-        print(json.dumps(rows))
+        _print_json(rows)
     else:
         width = max(len(r["name"]) for r in rows)
         for r in rows:
@@ -197,7 +205,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
 
 
 def cmd_schema(args: argparse.Namespace) -> int:
-    print(json.dumps(scenario_schema(), indent=2))
+    _print_json(scenario_schema(), indent=2)
     return 0
 
 
@@ -299,6 +307,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
     )
 
 
+def _print_json(obj: Any, **kw: Any) -> None:
+    """One JSON object on stdout, strictly (:func:`fds_core.result.dumps`: no NaN, no infinity)."""
+    print(dumps(obj, **kw))
+
+
 def _progress(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
@@ -383,6 +396,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (UsageError, ScenarioError) as e:
         print(f"fds: error: {e}", file=sys.stderr)
         return 2
+    except NotFinite as e:  # a figure the run could not compute: say which, rather than print a bare NaN
+        print(f"fds: error: the plan failed: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:

@@ -6,11 +6,12 @@ write the same formats.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .text import dumps
 
 FORMATS = (".csv", ".json")
 
@@ -25,7 +26,7 @@ def path_json(summary: dict[str, Any]) -> str:
     """The plan's figures and its nodes (``nodes``: ``{"i", "x", "y"}`` per node, beside ``path``)."""
     out = dict(summary)
     out["nodes"] = [{"i": i, "x": float(x), "y": float(y)} for i, (x, y) in enumerate(summary["path"])]
-    return json.dumps(out, indent=1, allow_nan=False)
+    return dumps(out, indent=1)
 
 
 def check_out(file: str | Path) -> Path:

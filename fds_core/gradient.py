@@ -23,8 +23,9 @@ from .backend import Engine
 from .energy import EnergyField
 from .geometry import Array
 from .records import IterationRecord, record
+from .result import PlanResult, PlanState, collect
 from .scenario import PlannerSettings, Scenario
-from .search import STALL_WINDOW, PlanResult, PlanState, collect, initial_path
+from .search import STALL_WINDOW, initial_path
 
 #: Central-difference spacing, as a fraction of the map's longer side.
 H_FRACTION = 1e-6

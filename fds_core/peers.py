@@ -19,10 +19,10 @@ run with the same seed, scenario and planner samples the same states; the budget
 (a run that ends on a time budget is only as repeatable as the machine's speed).  Runs in parallel
 threads share that generator.
 
-The result is a :class:`~fds_core.search.PlanResult` like FDS's: the path (OMPL's waypoints, start to
+The result is a :class:`~fds_core.result.PlanResult` like FDS's: the path (OMPL's waypoints, start to
 goal), its exact clearance, and its energy on the scenario's own landscape (one record, the path
 returned), ``iterations`` the planner's own count where OMPL reports one (BIT*) and ``None`` otherwise,
-with the seed, the budget and OMPL's status in ``extras``.
+with the seed, the budget and OMPL's status in ``info``.
 """
 
 from __future__ import annotations
@@ -39,8 +39,9 @@ from numpy.typing import NDArray
 
 from .energy import EnergyField
 from .geometry import Array, compile_shapes, path_clearance, path_length, segment_clearance, signed_distance
+from .records import IterationRecord
+from .result import PlanResult, PlanState
 from .scenario import Scenario
-from .search import IterationRecord, PlanResult, PlanState
 
 _ob: Any = None
 _og: Any = None
@@ -94,12 +95,14 @@ class PeerResult(PlanResult):
     planner_iterations: int | None = None
     info: dict[str, object] = dataclasses.field(default_factory=dict)
 
+    @property
+    def reported_iterations(self) -> int | None:
+        return self.planner_iterations
+
     def summary(self) -> dict[str, object]:
-        """``fds plan --json``: FDS's keys, ``iterations`` the planner's own count (or null), plus its facts."""
-        out = super().summary()
-        out["iterations"] = self.planner_iterations
-        out.update(self.info)
-        return out
+        """``fds plan --json``: the plan's figures, ``iterations`` the planner's own count (or null), then
+        its run's facts (no ``T``, ``step`` or ``l0``: OMPL has none)."""
+        return {**super().summary(), **self.info}
 
 
 def ompl_version() -> str | None:
@@ -237,7 +240,7 @@ def ompl_plan(
     """Plan ``scenario`` with one of OMPL's planners (see the module's docstring).
 
     ``budget`` is in seconds; ``cancel`` is polled while OMPL plans (``stop_reason == "cancelled"``; PRM*
-    polls it only once its budget is spent, see ``ptc`` below); ``target_length`` stops an optimising
+    polls it only once its budget is spent, see :func:`_terminate`); ``target_length`` stops an optimising
     planner as soon as its path is shorter.  Raises :class:`PeersUnavailable` without OMPL, ``ValueError``
     (naming the field) for a bad argument.
     """
@@ -248,113 +251,137 @@ def ompl_plan(
     t0 = time.perf_counter()
     _quiet()
     _set_seed(seed)
-    energy = EnergyField(scenario)
     checks = _Checks(scenario)
-    b = scenario.bounds
-    space = _ob.RealVectorStateSpace(2)
-    bounds = _ob.RealVectorBounds(2)
-    bounds.setLow(0, b.xmin)
-    bounds.setHigh(0, b.xmax)
-    bounds.setLow(1, b.ymin)
-    bounds.setHigh(1, b.ymax)
-    space.setBounds(bounds)
-    si = _ob.SpaceInformation(space)
-    si.setStateValidityChecker(checks.state)
-    validator = _motion_validator(si, checks)
-    si.setMotionValidator(validator)
-    si.setup()
-    ss = _og.SimpleSetup(si)
-    start, goal = space.allocState(), space.allocState()
-    start[0], start[1] = float(scenario.start[0]), float(scenario.start[1])
-    goal[0], goal[1] = float(scenario.goal[0]), float(scenario.goal[1])
-    ss.setStartAndGoalStates(start, goal)
-    objective = _ob.PathLengthOptimizationObjective(si)
-    # The default threshold (0) is never met: an optimising planner uses its whole budget.
-    objective.setCostThreshold(_ob.Cost(target_length if target_length is not None else 0.0))
-    ss.setOptimizationObjective(objective)
-    algorithm = _allocate(planner, si)
-    ss.setPlanner(algorithm)
-    ss.setup()
-
-    cancelled = False
+    run = _Run(scenario, planner, checks, target_length)
+    cancelled = [False]
 
     def stop() -> bool:
-        nonlocal cancelled
         if cancel is not None and cancel():
-            cancelled = True
-        return cancelled
+            cancelled[0] = True
+        return cancelled[0]
 
-    deadline = t0 + budget
-
-    def ptc(until: float) -> Any:
-        timed = _ob.timedPlannerTerminationCondition(max(until - time.perf_counter(), 0.0))
-        if planner == "prmstar":
-            # PRM* asks the condition from a second thread of its own, which it joins holding the GIL: a
-            # condition written in Python would deadlock there.  PRM* stops at its budget only.
-            return timed
-        return _ob.plannerOrTerminationCondition(timed, _ob.PlannerTerminationCondition(stop))
-
-    status = ss.solve(ptc(deadline))
+    status = run.ss.solve(_terminate(planner, t0 + budget, stop))
     solve_ms = (time.perf_counter() - t0) * 1000.0
-    reason = "cancelled" if cancelled else _status_reason(status)
+    reason = "cancelled" if cancelled[0] else _status_reason(status)
     simplify_ms = 0.0
-    have = bool(ss.haveSolutionPath()) and reason != "cancelled"
+    have = bool(run.ss.haveSolutionPath()) and reason != "cancelled"
     if have and planner == "rrtconnect" and reason == "exact_solution":
         t1 = time.perf_counter()
         # OMPL's fixed round of shortcutting and smoothing (its simplifyMax): no clock in it, so a seed
         # gives one path whatever the machine's speed.
-        ss.simplifySolution(0.0)
+        run.ss.simplifySolution(0.0)
         simplify_ms = (time.perf_counter() - t1) * 1000.0
-    if have:
+    path = _reaching_path(scenario, run.ss if have else None)
+    iterations = int(run.algorithm.numIterations()) if planner == "bitstar" else None
+    states = _vertex_count(run.ss) if planner != "bitstar" else None  # BIT*'s planner data would keep its setup alive
+    elapsed = (time.perf_counter() - t0) * 1000.0
+    facts = {
+        "seed": seed,
+        "budget_s": budget,
+        "ompl": ompl_version(),
+        "status": status.asString(),
+        "solve_ms": solve_ms,
+        "simplify_ms": simplify_ms,
+        "states": states,
+        "state_checks": checks.states,
+        "motion_checks": checks.motions,
+        "target_length": target_length,
+        "reached_target": bool(
+            target_length is not None and reason == "exact_solution" and path_length(path) < target_length
+        ),
+    }
+    del run  # OMPL's objects hold Python callbacks: let them go now
+    return _result(scenario, planner, path, reason, elapsed, iterations, facts)
+
+
+class _Run:
+    """OMPL's set-up for one plan: the state space over the bounds, the exact checks, the planner."""
+
+    def __init__(self, scenario: Scenario, planner: str, checks: _Checks, target_length: float | None) -> None:
+        assert _ob is not None and _og is not None
+        b = scenario.bounds
+        space = _ob.RealVectorStateSpace(2)
+        bounds = _ob.RealVectorBounds(2)
+        bounds.setLow(0, b.xmin)
+        bounds.setHigh(0, b.xmax)
+        bounds.setLow(1, b.ymin)
+        bounds.setHigh(1, b.ymax)
+        space.setBounds(bounds)
+        si = _ob.SpaceInformation(space)
+        si.setStateValidityChecker(checks.state)
+        self.validator = _motion_validator(si, checks)
+        si.setMotionValidator(self.validator)
+        si.setup()
+        ss = _og.SimpleSetup(si)
+        start, goal = space.allocState(), space.allocState()
+        start[0], start[1] = float(scenario.start[0]), float(scenario.start[1])
+        goal[0], goal[1] = float(scenario.goal[0]), float(scenario.goal[1])
+        ss.setStartAndGoalStates(start, goal)
+        objective = _ob.PathLengthOptimizationObjective(si)
+        # The default threshold (0) is never met: an optimising planner uses its whole budget.
+        objective.setCostThreshold(_ob.Cost(target_length if target_length is not None else 0.0))
+        ss.setOptimizationObjective(objective)
+        self.algorithm = _allocate(planner, si)
+        ss.setPlanner(self.algorithm)
+        ss.setup()
+        self.si, self.ss = si, ss
+
+
+def _terminate(planner: str, until: float, stop: Callable[[], bool]) -> Any:
+    """OMPL's termination condition: the budget's end, or ``stop`` answering true."""
+    assert _ob is not None
+    timed = _ob.timedPlannerTerminationCondition(max(until - time.perf_counter(), 0.0))
+    if planner == "prmstar":
+        # PRM* asks the condition from a second thread of its own, which it joins holding the GIL: a
+        # condition written in Python would deadlock there.  PRM* stops at its budget only.
+        return timed
+    return _ob.plannerOrTerminationCondition(timed, _ob.PlannerTerminationCondition(stop))
+
+
+def _reaching_path(scenario: Scenario, ss: Any) -> Array:
+    """OMPL's solution (``ss`` None: none) from the start to the goal; the straight line when none."""
+    path = np.zeros((0, 2))
+    if ss is not None:
         path = np.array([[s[0], s[1]] for s in ss.getSolutionPath().getStates()], dtype=np.float64)
-    else:
-        path = np.zeros((0, 2))
     sg = np.array([scenario.start, scenario.goal], dtype=np.float64)
     if len(path) == 0:
-        path = sg.copy()  # nothing found: the straight line, judged like any other path
-    else:
-        if not np.array_equal(path[0], sg[0]):
-            path = np.vstack([sg[:1], path])
-        if not np.array_equal(path[-1], sg[1]):
-            path = np.vstack([path, sg[1:]])  # an approximate solution stops short; the path must reach the goal
-    iterations = int(algorithm.numIterations()) if planner == "bitstar" else None
-    states = _vertex_count(ss) if planner != "bitstar" else None  # BIT*'s planner data would keep its setup alive
-    elapsed = (time.perf_counter() - t0) * 1000.0
+        return sg.copy()  # nothing found: the straight line, judged like any other path
+    if not np.array_equal(path[0], sg[0]):
+        path = np.vstack([sg[:1], path])
+    if not np.array_equal(path[-1], sg[1]):
+        path = np.vstack([path, sg[1:]])  # an approximate solution stops short; the path must reach the goal
+    return path
+
+
+def _result(
+    scenario: Scenario,
+    planner: str,
+    path: Array,
+    reason: str,
+    elapsed: float,
+    iterations: int | None,
+    facts: dict[str, object],
+) -> PeerResult:
+    """OMPL's path judged by exact geometry, its energy measured on the scenario's own field (one record).
+
+    OMPL's planners have no ``T``, step or ``l0``: the result's :attr:`~PlanResult.settings` are empty,
+    not the energy field's."""
+    energy = EnergyField(scenario)
     clearance = path_clearance(energy.shapes, path)
     e = energy.energies(path)
-    record = IterationRecord(0, e.total, e.path, e.collision, 0.0, 0)
-    result = PeerResult(
+    return PeerResult(
         path=path,
-        initial_path=sg,
-        history=[record],
+        initial_path=np.array([scenario.start, scenario.goal], dtype=np.float64),
+        history=[IterationRecord(0, e.total, e.path, e.collision, 0.0, 0)],
         stop_reason=reason,
         elapsed_ms=elapsed,
         path_length=path_length(path),
         min_clearance=clearance,
         collision_free=bool(clearance > 0),
-        T=energy.T,
-        step=energy.step,
-        l0=energy.l0,
         planner=planner,
         planner_iterations=iterations,
-        info={
-            "seed": seed,
-            "budget_s": budget,
-            "ompl": ompl_version(),
-            "status": status.asString(),
-            "solve_ms": solve_ms,
-            "simplify_ms": simplify_ms,
-            "states": states,
-            "state_checks": checks.states,
-            "motion_checks": checks.motions,
-            "target_length": target_length,
-            "reached_target": bool(
-                target_length is not None and reason == "exact_solution" and path_length(path) < target_length
-            ),
-        },
+        info=facts,
     )
-    del ss, algorithm, si, validator  # OMPL's objects hold Python callbacks: let them go now
-    return result
 
 
 @dataclass(frozen=True)

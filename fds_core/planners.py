@@ -28,8 +28,9 @@ from .energy import EnergyField
 from .geometry import Array
 from .gradient import gradient_iterate
 from .reference import reference_iterate
+from .result import PlanResult, PlanState, collect
 from .scenario import Scenario
-from .search import PlanResult, PlanState, collect, iterate
+from .search import iterate
 
 Cancel = Callable[[], bool]
 

@@ -29,8 +29,10 @@ import numpy as np
 
 from .energy import EnergyField
 from .geometry import Array
+from .records import IterationRecord
+from .result import PlanResult, PlanState, collect
 from .scenario import PlannerSettings, Scenario
-from .search import TIE_TOLERANCE, IterationRecord, PlanResult, PlanState, collect, straight_path
+from .search import TIE_TOLERANCE, straight_path
 
 
 def reference_iterate(

@@ -25,8 +25,9 @@ from typing import Any
 import numpy as np
 
 from .energy import EnergyField
+from .result import PlanResult
 from .scenario import Circle, PlannerSettings, Scenario, load_scenario
-from .search import PlanResult, plan, straight_path
+from .search import plan, straight_path
 from .text import Progress, fmt
 from .text import say as _say
 
@@ -66,7 +67,7 @@ def run_summary(r: PlanResult) -> dict[str, Any]:
         "min_clearance": r.min_clearance,
         "collision_free": r.collision_free,
         "elapsed_ms": r.elapsed_ms,
-        "T": r.T,
+        "T": r.settings["T"],
     }
 
 
@@ -356,7 +357,7 @@ def static_markdown(
     target = float(P["initial_energy"])  # type: ignore[arg-type]
     d, lit = readings["default"], readings["literal"]
     lit_nodes, lit_T = int(cal["pick"]["nodes"]), float(cal["pick"]["T"])
-    S, T, N = sc.bounds.size, d["variable"].T, sc.planner.nodes
+    S, T, N = sc.bounds.size, d["variable"].settings["T"], sc.planner.nodes
     support = sc.planner.support
     vanish = "with its far-field floor as printed" if support is None else f"rescaled to vanish {support:g}T outside it"
     lines = [
@@ -481,7 +482,7 @@ def _default_story(readings: dict[str, dict[str, PlanResult]], claims: list[dict
     lowest = min(RUNS, key=lambda k: d[k].final_energy)
     fewest = min(RUNS, key=lambda k: d[k].iterations)
     steps = [h.step for h in d["variable"].history[1:]]
-    S, T = sc.bounds.size, d["variable"].T
+    S, T = sc.bounds.size, d["variable"].settings["T"]
     lead = (
         "The default reading keeps the paper's qualitative story: every claim above holds."
         if len(held) == len(claims)

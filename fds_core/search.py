@@ -39,17 +39,17 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Generator, Iterator
-from dataclasses import dataclass
 
 import numpy as np
 
 from . import backend, kernel
 from .backend import Engine
 from .energy import EnergyField
-from .geometry import Array, path_length
+from .geometry import Array
 from .kernel import STALL_WINDOW
 from .records import IterationRecord
 from .records import record as _record
+from .result import PlanResult, PlanState, collect
 from .roadmap import Seed, resample, seed_paths
 from .scenario import PlannerSettings, Scenario
 
@@ -68,80 +68,6 @@ STEP_PER_SEGMENT = 0.25
 BATCH_SECONDS = 0.004
 FIRST_BATCH = 1
 MAX_BATCH = 256
-
-
-@dataclass
-class PlanState:
-    """What a planner publishes after each iteration."""
-
-    iteration: int
-    path: Array
-    record: IterationRecord
-    done: bool = False
-    stop_reason: str = ""
-    clearance: float | None = None  # the path's exact clearance, when the planner already measured it
-    note: str = ""  # why, when the stop reason needs it (e.g. no_path: the start lies inside an obstacle)
-
-
-@dataclass
-class PlanResult:
-    path: Array
-    initial_path: Array
-    history: list[IterationRecord]
-    stop_reason: str  # "converged", "max_iterations", "cancelled", "in_collision" or "no_path"
-    elapsed_ms: float
-    path_length: float
-    min_clearance: float
-    collision_free: bool
-    T: float
-    step: float
-    l0: float
-    planner: str = "fds"
-    note: str = ""  # why, when the stop reason needs it
-
-    @property
-    def iterations(self) -> int:
-        return len(self.history) - 1
-
-    @property
-    def initial_energy(self) -> float:
-        return self.history[0].total
-
-    @property
-    def final_energy(self) -> float:
-        return self.history[-1].total
-
-    @property
-    def energy_history(self) -> list[float]:
-        return [r.total for r in self.history]
-
-    def summary(self) -> dict[str, object]:
-        """The JSON object of ``fds plan --json``."""
-        last = self.history[-1]
-        return {
-            "planner": self.planner,
-            "iterations": self.iterations,
-            "stop_reason": self.stop_reason,
-            "note": self.note,
-            "initial_energy": self.initial_energy,
-            "final_energy": self.final_energy,
-            "final_path_energy": last.path,
-            "final_collision_energy": last.collision,
-            "energy_history": self.energy_history,
-            "step_history": [r.step for r in self.history],
-            "path": self.path.tolist(),
-            "path_length": self.path_length,
-            "min_clearance": _finite_or_none(self.min_clearance),
-            "collision_free": self.collision_free,
-            "elapsed_ms": self.elapsed_ms,
-            "T": self.T,
-            "step": self.step,
-            "l0": self.l0,
-        }
-
-
-def _finite_or_none(x: float) -> float | None:
-    return x if np.isfinite(x) else None
 
 
 def straight_path(start: Array, goal: Array, nodes: int) -> Array:
@@ -622,30 +548,6 @@ def _move_group(field: EnergyField, path: Array, idx: np.ndarray, step: float, l
     return int(accept.sum())
 
 
-def finish(field: EnergyField, states: list[PlanState], initial: Array, elapsed_ms: float) -> PlanResult:
-    """Measure the last state with exact geometry and package the run."""
-    history = [st.record for st in states]
-    last = states[-1]
-    clearance = last.clearance if last.clearance is not None else field.clearance(last.path)
-    reason = last.stop_reason
-    if clearance <= 0 and reason == "converged":
-        reason = "in_collision"  # a plan that ends in collision has failed, whatever stopped it
-    return PlanResult(
-        path=last.path,
-        initial_path=initial,
-        history=history,
-        stop_reason=reason,
-        elapsed_ms=elapsed_ms,
-        path_length=path_length(last.path),
-        min_clearance=clearance,
-        collision_free=bool(clearance > 0),
-        T=field.T,
-        step=field.step,
-        l0=field.l0,
-        note=last.note,
-    )
-
-
 def plan(
     scenario: Scenario,
     settings: PlannerSettings | None = None,
@@ -661,24 +563,3 @@ def plan(
     t0 = time.perf_counter()
     field = EnergyField(scenario, settings, engine)
     return collect(field, iterate(field, path, cancel), t0, "fds", on_iteration)
-
-
-def collect(
-    field: EnergyField,
-    states: Iterator[PlanState],
-    t0: float,
-    planner: str,
-    on_iteration: Callable[[PlanState], None] | None = None,
-) -> PlanResult:
-    """Run a planner's states to the end and package them; ``elapsed_ms`` from ``t0``, planning only."""
-    kept: list[PlanState] = []
-    for st in states:
-        if st.done and kept and kept[-1].iteration == st.iteration:
-            kept.pop()  # the final state restates the last iteration, with the best path found
-        kept.append(st)
-        if on_iteration is not None:
-            on_iteration(st)
-    elapsed = (time.perf_counter() - t0) * 1000.0
-    result = finish(field, kept, kept[0].path, elapsed)
-    result.planner = planner
-    return result

@@ -6,7 +6,10 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
 import re
+import subprocess
+import sys
 from types import SimpleNamespace
 from typing import Any
 
@@ -274,8 +277,42 @@ def test_the_path_downloads_as_csv_and_json(session) -> None:
     assert [n["i"] for n in doc["nodes"]] == list(range(len(got)))
     assert doc["path_length"] == pytest.approx(path_length(got))
     assert doc["collision_free"] is True and doc["iterations"] == s.latest.iteration
-    for key in ("final_energy", "initial_energy", "min_clearance", "T", "step_mode", "scenario"):
-        assert key in doc
+    assert doc["step_mode"] == "variable"
+
+
+#: The keys that time a run: they differ from one run to the next.
+TIMINGS = ("elapsed_ms", "load_ms")
+
+
+def test_the_path_json_download_equals_fds_plan_json_value_by_value(session) -> None:
+    """The download is ``fds plan --json``'s object: every key of the CLI's (but its timings) is there with
+    the same value, the settings in force resolved (paper-static's automatic lengths: T 0.2, λ 0.05, l0 1),
+    never null."""
+    s = session
+    sent: list[bytes] = []
+    s.client.send_file_download = lambda name, body, **kw: sent.append(body)
+    s._on_save("path JSON")
+    doc = json.loads(sent[0])
+    engine = s.latest.field.engine  # the CLI picks its engine per run: ask it for the session's
+    env = {**os.environ, "FDS_KERNEL": engine}
+    out = subprocess.run(
+        [sys.executable, "-m", "fds_core.cli", "plan", "paper-static", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
+    assert out.returncode == 0, out.stderr
+    cli = json.loads(out.stdout)
+    assert cli["backend"] == engine
+    assert (doc["T"], doc["step"], doc["l0"]) == (0.2, 0.05, 1.0)
+    for key, value in cli.items():
+        if key in TIMINGS:
+            assert key == "load_ms" or isinstance(doc[key], float)
+            continue
+        assert key in doc, key
+        assert doc[key] == value, key
+    assert set(doc) - set(cli) == {"nodes", "step_mode"}, "the download adds its nodes (as i, x, y) and step mode"
 
 
 # -- 16: undo / redo ------------------------------------------------------------------------------

@@ -115,7 +115,9 @@ def test_results_look_like_fds_results():
     for name in OMPL:
         r = peers.ompl_plan(sc, name, budget=0.05)
         s = r.summary()
-        assert set(s) >= fds_keys | {"seed", "budget_s", "status"}
+        # FDS's figures, but not its settings: OMPL has no T, step or l0, and takes none from the energy field.
+        assert set(s) >= (fds_keys - {"T", "step", "l0"}) | {"seed", "budget_s", "status"}
+        assert not {"T", "step", "l0"} & set(s) and r.settings == {}
         assert s["iterations"] is None or (name == "bitstar" and isinstance(s["iterations"], int))
         assert s["energy_history"] == [s["final_energy"]] and s["initial_energy"] == s["final_energy"]
         json.dumps(s, allow_nan=False)
@@ -166,7 +168,7 @@ def test_cli_plan_with_an_ompl_planner(name, capsys):
     out = json.loads(capsys.readouterr().out)
     assert cli.main(["plan", "paper-static", "--json"]) == 0
     fds_out = json.loads(capsys.readouterr().out)
-    assert set(out) >= set(fds_out)
+    assert set(out) >= set(fds_out) - {"T", "step", "l0"} and not {"T", "step", "l0"} & set(out)
     assert out["planner"] == name and out["seed"] == 5 and out["budget_s"] == 0.05
     sc = load_scenario("paper-static")
     path = np.array(out["path"])
