@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from .scenario import PAPER_READING, Scenario, ScenarioError, load_scenario, preset_names, revalidate, scenario_schema
-from .text import NotFinite, dumps
+from .text import MissingPart, NotFinite, dumps
 
 if TYPE_CHECKING:  # the CLI starts without the planner; a command imports what it runs
     from .result import PlanResult
@@ -228,9 +228,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         kw = {"sweep_n": (50, 100, 200), "sweep_m": (1, 10), "main_cases": bench.cases()[:1]}
     out: dict[str, Any] = {"planner": bench.run(progress, **kw)}
     if not args.no_app:
-        from fds_planner.app import bench as app_bench
-
-        out["app"] = app_bench.run(progress)
+        out["app"] = app_part("bench", "fds bench (the visualiser's figures; --no-app leaves them out)")(progress)
     from .backend import startup
 
     if progress is not None:
@@ -289,12 +287,31 @@ def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | No
     return 0
 
 
-def cmd_serve(args: argparse.Namespace) -> int:
+#: The visualiser registers its parts under this entry-point group (``pyproject.toml``): ``serve`` (the
+#: server) and ``bench`` (its figures in ``fds bench``).  The core finds them there and never imports the app.
+APP_ENTRY_POINTS = "fds_planner.app"
+
+
+def app_part(name: str, command: str) -> Callable[..., Any]:
+    """The visualiser's part ``name`` (see :data:`APP_ENTRY_POINTS`); UsageError saying how to install it."""
+    from importlib.metadata import entry_points
+
+    found = list(entry_points(group=APP_ENTRY_POINTS, name=name))
+    if not found:
+        raise UsageError(f"{command}: the visualiser is not installed (in a checkout: pip install .)")
     try:
-        from fds_planner.app.server import serve
-    except ImportError as e:  # viser is a core dependency; say so rather than trace back
-        print(f"fds: internal error: the visualiser cannot start ({e})", file=sys.stderr)
-        return 1
+        part: Callable[..., Any] = found[0].load()
+    except ImportError as e:  # the app is registered but one of its dependencies is missing
+        missing = e.name or "a dependency"
+        raise UsageError(
+            f"{command}: the visualiser cannot start: {missing} is not installed"
+            f" (pip install {missing}; in a checkout: pip install .)"
+        ) from None
+    return part
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    serve = app_part("serve", "fds serve")
     sc = load_scenario(args.scenario)
     return serve(
         sc,
@@ -393,7 +410,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
         func: Callable[[argparse.Namespace], int] = args.func
         return func(args)
-    except (UsageError, ScenarioError) as e:
+    except (UsageError, ScenarioError, MissingPart) as e:
         print(f"fds: error: {e}", file=sys.stderr)
         return 2
     except NotFinite as e:  # a figure the run could not compute: say which, rather than print a bare NaN

@@ -14,7 +14,6 @@ cannot contradict its own tables.  Only the paper's own numbers are constants
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -28,7 +27,7 @@ from .energy import EnergyField
 from .result import PlanResult
 from .scenario import Circle, PlannerSettings, Scenario, load_scenario
 from .search import plan, straight_path
-from .text import Progress, fmt
+from .text import MissingPart, Progress, dumps, fmt
 from .text import say as _say
 
 #: The paper's numbers for §3.1–3.2 (static scene, Figs. 3–5).
@@ -920,12 +919,17 @@ def draw_dynamic_figures(out: Path, sc: Scenario, r: Any, crossing: int) -> list
 SECTIONS: list[Callable[[Path, Progress], Section]] = [static_section, dynamic_section]
 
 
-def reproduce(out: str | Path, progress: Progress = None) -> dict[str, Any]:
-    """Run every section, write ``report.md``, ``results.json`` and the figures into ``out``."""
+def require_figures() -> None:
+    """:class:`~fds_core.text.MissingPart` unless matplotlib, which draws the figures, is installed."""
     try:
         import matplotlib  # noqa: F401
     except ImportError:
-        raise RuntimeError("fds reproduce draws with matplotlib: pip install 'fds-planner[report]'") from None
+        raise MissingPart("fds reproduce (its figures)", "matplotlib", "report") from None
+
+
+def reproduce(out: str | Path, progress: Progress = None) -> dict[str, Any]:
+    """Run every section, write ``report.md``, ``results.json`` and the figures into ``out``."""
+    require_figures()
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     sections = [make(outdir, progress) for make in SECTIONS]
@@ -934,7 +938,7 @@ def reproduce(out: str | Path, progress: Progress = None) -> dict[str, Any]:
         report += [f"## {s.title}", "", s.markdown, ""]
     (outdir / "report.md").write_text("\n".join(report), encoding="utf-8")
     results = {s.title: s.results for s in sections}
-    (outdir / "results.json").write_text(json.dumps(results, indent=1, default=_json_default), encoding="utf-8")
+    (outdir / "results.json").write_text(dumps(results, indent=1, default=_json_default), encoding="utf-8")
     return results
 
 

@@ -57,3 +57,15 @@ def dumps(obj: Any, **kw: Any) -> str:
         if found is None:
             raise
         raise NotFinite(f"{found}: not a finite number, so not written as JSON") from None
+
+
+class MissingPart(Exception):
+    """An optional part of the project is not installed; ``str()`` names the command that installs it, for an
+    installed package and for a checkout (the CLI prints it on one line and exits 2)."""
+
+    def __init__(self, what: str, module: str, extra: str) -> None:
+        super().__init__(
+            f"{what} needs {module}, which is not installed: pip install {module}"
+            f" (in a checkout: pip install '.[{extra}]')"
+        )
+        self.module = module

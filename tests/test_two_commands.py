@@ -146,6 +146,9 @@ def test_the_test_command_leaves_the_running_servers_environment_alone(tmp_path:
     install = readme_main_command()[: -len(SERVE)]
     subprocess.run(["bash", "-c", install], cwd=clone, env=env, check=True, capture_output=True, timeout=1200)
     venv = clone / ".venv"
+    # Every documented command works after it: fds reproduce's figures need matplotlib (the report extra).
+    figures = "from fds_core.reproduce import require_figures; require_figures()"
+    subprocess.run([str(venv / "bin" / "python"), "-c", figures], cwd=clone, env=env, check=True, timeout=120)
     port = free_port()
     server = subprocess.Popen(
         [str(venv / "bin" / "fds"), "serve", "--port", str(port)],
