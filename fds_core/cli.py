@@ -7,7 +7,6 @@ naming the field, no traceback); 1 for an internal error.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -222,69 +221,50 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     progress = None if args.json else _progress
     if args.success or args.peers:
-        return _bench_tables(args, progress)
-    kw: dict[str, Any] = {}
-    if args.quick:
-        kw = {"sweep_n": (50, 100, 200), "sweep_m": (1, 10), "main_cases": bench.cases()[:1]}
-    out: dict[str, Any] = {"planner": bench.run(progress, **kw)}
-    if not args.no_app:
-        out["app"] = app_part("bench", "fds bench (the visualiser's figures; --no-app leaves them out)")(progress)
-    from .backend import startup
-
-    if progress is not None:
-        progress("start-up: one-off fds plan runs against the interpreter's floor")
-    out["startup"] = startup(3 if args.quick else 9)
-    md = "## Planners\n\n" + out["planner"]["markdown"]
-    if "app" in out:
-        md += "\n\n## Visualiser\n\n" + out["app"]["markdown"]
-    md += "\n\n## Start-up\n\n" + out["startup"]["markdown"]
-    if args.out:
-        from pathlib import Path
-
-        d = Path(args.out)
-        d.mkdir(parents=True, exist_ok=True)
-        if bench.plot(out["planner"], d / "bench_scaling.png"):
-            md += "\n\n![cost per iteration against N and M](bench_scaling.png)"
-        (d / "bench.md").write_text(md + "\n", encoding="utf-8")
-        (d / "bench.json").write_text(json.dumps(out, indent=1), encoding="utf-8")
-    print(json.dumps(out) if args.json else md)
+        parts = _bench_tables(args, progress)
+    else:
+        parts = _bench_full(args, progress)
+    print(bench.write(parts, args.out, args.json))
     return 0
 
 
-def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | None) -> int:
-    """``fds bench --success`` and/or ``--peers``: those tables only (each takes minutes in full)."""
-    from pathlib import Path
+def _bench_full(args: argparse.Namespace, progress: Callable[[str], None] | None) -> list[Any]:
+    """``fds bench``: the planners, the visualiser (unless ``--no-app``) and the start-up."""
+    from . import bench
+    from .backend import startup
 
+    kw: dict[str, Any] = {}
+    if args.quick:
+        kw = {"sweep_n": (50, 100, 200), "sweep_m": (1, 10), "main_cases": bench.cases()[:1]}
+    caption = "cost per iteration against N and M"
+    parts = [bench.Part("planner", "Planners", bench.run(progress, **kw), bench.plot, "bench_scaling.png", caption)]
+    if not args.no_app:
+        app_bench = app_part("bench", "fds bench (the visualiser's figures; --no-app leaves them out)")
+        parts.append(bench.Part("app", "Visualiser", app_bench(progress)))
+    if progress is not None:
+        progress("start-up: one-off fds plan runs against the interpreter's floor")
+    parts.append(bench.Part("startup", "Start-up", startup(3 if args.quick else 9)))
+    return parts
+
+
+def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | None) -> list[Any]:
+    """``fds bench --success`` and/or ``--peers``: those tables only (each takes minutes in full)."""
     from . import bench, peers
 
     if args.peers and not peers.available():
         raise UsageError(f"--peers: {peers.INSTALL_HINT}")
-    out: dict[str, Any] = {}
-    # (key, heading, figure drawer, figure file) per section, in order.
-    sections: list[tuple[str, str, Callable[[dict[str, Any], Path], bool], str]] = []
+    parts = []
     if args.success:
         kw: dict[str, Any] = {"ns": (20, 40), "ms": (1, 5), "scenes": 4, "per_m": 2} if args.quick else {}
-        out["success"] = bench.success(progress, **kw)
-        sections.append(("success", "Success on generated solvable scenes", bench.plot_success, "bench_success.png"))
+        heading = "Success on generated solvable scenes"
+        parts.append(
+            bench.Part("success", heading, bench.success(progress, **kw), bench.plot_success, "bench_success.png")
+        )
     if args.peers:
         kw = {"repeats": 1, "budget": 0.05, "scenes": 2, "presets": ["paper-static"], "reach_budget": 0.5}
-        out["peers"] = bench.peers_bench(progress, **(kw if args.quick else {}))
-        sections.append(("peers", "FDS and OMPL's planners", bench.plot_peers, "bench_peers.png"))
-    d = Path(args.out) if args.out else None
-    if d is not None:
-        d.mkdir(parents=True, exist_ok=True)
-    parts = []
-    for key, heading, draw, name in sections:
-        part = f"## {heading}\n\n" + out[key]["markdown"]
-        if d is not None and draw(out[key], d / name):
-            part += f"\n\n![{heading}]({name})"
-        parts.append(part)
-    text = "\n\n".join(parts)
-    if d is not None:
-        (d / "bench.md").write_text(text + "\n", encoding="utf-8")
-        (d / "bench.json").write_text(json.dumps(out, indent=1), encoding="utf-8")
-    print(json.dumps(out) if args.json else text)
-    return 0
+        data = bench.peers_bench(progress, **(kw if args.quick else {}))
+        parts.append(bench.Part("peers", "FDS and OMPL's planners", data, bench.plot_peers, "bench_peers.png"))
+    return parts
 
 
 #: The visualiser registers its parts under this entry-point group (``pyproject.toml``): ``serve`` (the

@@ -421,3 +421,41 @@ class EnergyField:
         X, Y = np.meshgrid(np.linspace(b.xmin, b.xmax, nx), np.linspace(b.ymin, b.ymax, ny))
         G = self.node_energy(np.stack([X.ravel(), Y.ravel()], axis=1)).reshape(X.shape)
         return X, Y, G
+
+
+def energy_gradient(f: EnergyField, path: Array) -> tuple[float, Array]:
+    """The total energy of ``path`` and its gradient with respect to every node: (float, (n, 2)).
+
+    Analytic: eq. (7)'s springs, and the collision energy's samples (line: each sample's density gradient
+    shared between its segment's two ends by its position ``t``; mean and sum: at the counted nodes).
+    """
+    s = f.settings
+    n = len(path)
+    coef = f.path_coefficient(n)
+    dp = np.diff(path, axis=0)
+    L = coef * float((dp**2).sum())
+    grad = np.zeros_like(path)
+    grad[:-1] -= 2 * coef * dp
+    grad[1:] += 2 * coef * dp
+    C = 0.0
+    if f.shapes.count and n >= 2:
+        w = s.collision_weight
+        if f.sampled:
+            m = f.samples
+            t = (np.arange(m) + 0.5) / m
+            A, B = path[:-1], path[1:]
+            pts = (A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]).reshape(-1, 2)
+            dens, g = f.density_gradient(pts)
+            scale = 1.0 / m if s.collision_energy == "segments" else 1.0 / (m * (n - 1))
+            C = float(dens.sum() * scale)
+            g = g.reshape(n - 1, m, 2) * scale
+            grad[:-1] += w * ((1 - t)[None, :, None] * g).sum(1)
+            grad[1:] += w * (t[None, :, None] * g).sum(1)
+        else:
+            lo, hi = (0, n) if s.endpoints_in_G else (1, n - 1)
+            if hi > lo:
+                dens, g = f.density_gradient(path[lo:hi])
+                cc = f.collision_coefficient(n)
+                C = cc * float(dens.sum())
+                grad[lo:hi] += w * cc * g
+    return L + s.collision_weight * C, grad

@@ -6,7 +6,7 @@ optional warm-start path, stopping when asked.  Each planner's own module provid
 (:func:`fds_core.search.iterate`, :func:`fds_core.reference.reference_iterate`,
 :func:`fds_core.gradient.gradient_iterate`, :class:`fds_core.peers.OmplPlanner`), and the registry holds
 it as it is.  A :class:`PlannerSpec` adds the name, the label and the colour the CLI, the bench and the
-browser show, and plans a scenario into a :class:`~fds_core.search.PlanResult` (:meth:`PlannerSpec.plan`).
+browser show, and plans a scenario into a :class:`~fds_core.result.PlanResult` (:meth:`PlannerSpec.plan`).
 
 Adding a planner: write its module with a function of :class:`Planner`'s shape, and give it one
 :class:`PlannerSpec` below; the CLI's choices, the bench's tables and the Compare menu follow.

@@ -18,7 +18,7 @@ import pytest
 from conftest import scenario
 
 from fds_core import kernel, search
-from fds_core.bench import energy_gradient
+from fds_core.energy import energy_gradient
 from fds_core.energy import EnergyField
 from fds_core.scenario import PlannerSettings, load_scenario, preset_names
 from fds_core.scenes import random_scene
