@@ -277,3 +277,18 @@ def bad_runs():
 @pytest.mark.parametrize("case", SUBPROCESS_BAD)
 def test_bad_command_line_in_a_real_interpreter(case, bad_runs):
     assert_usage_error(bad_runs[case], *BAD_ARGS[case][1])
+
+
+def test_a_figure_that_is_not_finite_is_a_stated_failure_not_a_bare_nan(monkeypatch, capsys) -> None:
+    """Strict JSON: where a run's figure comes out NaN, ``--json`` prints nothing and says which in one line."""
+    from fds_core import result, text
+
+    real = result.PlanResult.summary
+    monkeypatch.setattr(result.PlanResult, "summary", lambda self: {**real(self), "final_energy": math.nan})
+    assert main(["plan", "paper-static", "--json"]) == 1
+    out = capsys.readouterr()
+    assert out.out == ""
+    assert out.err == "fds: error: the plan failed: final_energy is nan: not a finite number, so not written as JSON\n"
+    with pytest.raises(text.NotFinite, match=r"energy_history\[2\] is inf"):
+        text.dumps({"energy_history": [1.0, 2.0, math.inf]})
+    assert text.dumps({"a": [1.5, None]}) == '{"a": [1.5, null]}'
