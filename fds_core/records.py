@@ -1,30 +1,18 @@
 """What every energy planner records per iteration: the path's energies, the step and the nodes moved.
 
-:class:`IterationRecord` is one entry of a run's history; :func:`record` measures a path into one, with
-the compiled kernel when it is loaded (:mod:`fds_core.backend`) and with numpy otherwise (the same value,
-to rounding).  FDS (:mod:`fds_core.search`) and gradient descent (:mod:`fds_core.gradient`) share it.
+:class:`~fds_core.result.IterationRecord` is one entry of a run's history; :func:`record` measures a path
+into one, with the compiled kernel when it is loaded (:mod:`fds_core.backend`) and with numpy otherwise
+(the same value, to rounding).  FDS (:mod:`fds_core.search`) and gradient descent (:mod:`fds_core.gradient`) share it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 from . import kernel
 from .energy import EnergyField
 from .geometry import Array
+from .result import IterationRecord
 
-
-@dataclass(frozen=True)
-class IterationRecord:
-    iteration: int  # 0 is the initial path
-    total: float
-    path: float
-    collision: float
-    step: float  # the step used in this iteration (0 for the initial path)
-    moved: int  # nodes moved in this iteration
-
-    def as_dict(self) -> dict[str, float | int]:
-        return dict(self.__dict__)
+__all__ = ["IterationRecord", "record"]
 
 
 def record(field: EnergyField, path: Array, iteration: int, step: float, moved: int) -> IterationRecord:

@@ -1,6 +1,7 @@
 """What every planner returns, and the one JSON form of a plan.
 
-A planner's run is a sequence of :class:`PlanState` (one per iteration); :func:`collect` runs it to the
+A planner's run is a sequence of :class:`PlanState` (one per iteration, each with its
+:class:`IterationRecord`, measured by :func:`fds_core.records.record`); :func:`collect` runs it to the
 end and packages it as a :class:`PlanResult`: the path, its exact clearance, its energies, why it stopped,
 and the planner's own settings in force (:attr:`PlanResult.settings`: ``T``, ``step`` and ``l0`` for the
 energy planners, nothing for OMPL's, which have none of them).  :func:`summary` is the JSON object of
@@ -19,7 +20,19 @@ import numpy as np
 
 from .energy import EnergyField
 from .geometry import Array, path_length
-from .records import IterationRecord
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    iteration: int  # 0 is the initial path
+    total: float
+    path: float
+    collision: float
+    step: float  # the step used in this iteration (0 for the initial path)
+    moved: int  # nodes moved in this iteration
+
+    def as_dict(self) -> dict[str, float | int]:
+        return dict(self.__dict__)
 
 
 @dataclass
