@@ -24,6 +24,8 @@ from .geometry import Array, path_length
 
 @dataclass(frozen=True)
 class IterationRecord:
+    """One entry of a run's history: the path's energies after an iteration, the step used, the nodes moved."""
+
     iteration: int  # 0 is the initial path
     total: float
     path: float

@@ -40,6 +40,7 @@ def test_fds_plan_offers_every_registered_planner(capsys: pytest.CaptureFixture[
 
 
 def test_the_compare_menu_lists_every_available_planner_but_fds() -> None:
+    pytest.importorskip("viser", reason="the visualiser's own test: the core's tests run without the app")
     from app.scene import COMPARE_RGB
     from app.session import COMPARE
 
