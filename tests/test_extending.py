@@ -29,9 +29,10 @@ def _blocks(heading: str) -> list[str]:
 @pytest.fixture
 def straight(monkeypatch) -> planners.PlannerSpec:
     """The page's planner, registered in the registry for this test only."""
-    module, line = _blocks("## A new planner")[:2]
+    module, registry = _blocks("## A new planner")[:2]
     ns: dict = {}
     exec(module, ns)
+    line = next(ln for ln in registry.splitlines() if "PlannerSpec(" in ln)
     spec = eval(line.strip().rstrip(","), {"PlannerSpec": planners.PlannerSpec, **ns})
     monkeypatch.setitem(planners.REGISTRY, spec.name, spec)
     return spec

@@ -18,8 +18,7 @@ import pytest
 from conftest import scenario
 
 from fds_core import kernel, search
-from fds_core.energy import energy_gradient
-from fds_core.energy import EnergyField
+from fds_core.energy import EnergyField, energy_gradient
 from fds_core.scenario import PlannerSettings, load_scenario, preset_names
 from fds_core.scenes import random_scene
 from fds_core.search import initial_path, plan
