@@ -7,13 +7,16 @@ naming the field, no traceback); 1 for an internal error.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from .scenario import PAPER_READING, Scenario, ScenarioError, load_scenario, preset_names, revalidate, scenario_schema
+from .text import MissingPart, NotFinite, dumps
+
+if TYPE_CHECKING:  # the CLI starts without the planner; a command imports what it runs
+    from .result import PlanResult
 
 
 class UsageError(Exception):
@@ -68,6 +71,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 def cmd_plan(args: argparse.Namespace) -> int:
     from . import backend
     from .planners import REGISTRY
+    from .result import plan_document
 
     spec = REGISTRY[args.planner]
     sc = scenario_from_args(args)
@@ -85,15 +89,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
     # numpy or the compiled kernel, whichever costs this one run less (fds_core.backend); elapsed_ms is
     # the plan alone, load_ms everything before it (start-up, kernel loading)
     result, engine, load_ms = backend.plan_once(sc, spec.plan)
-    _write_out(args, sc, result)
+    _write_out(args, sc, result, engine)
     if args.json:
-        print(json.dumps({"scenario": sc.name, **result.summary(), "load_ms": load_ms, "backend": engine}))
+        _print_json(plan_document(sc.name, result.summary(), engine, load_ms=load_ms))
         return 0
     p = sc.planner
-    mode = f"fixed step λ = {result.step:g}" if p.step_mode == "fixed" else f"variable step l̂ = max(G)·{result.l0:g}"
+    used = result.settings
+    mode = f"fixed step λ = {used['step']:g}" if p.step_mode == "fixed" else f"variable step l̂ = max(G)·{used['l0']:g}"
     last = result.history[-1]
     clear = "collision-free" if result.collision_free else "IN COLLISION"
-    print(f"{sc.name}: {result.planner}, {mode}, T = {result.T:g}, {p.nodes} nodes")
+    print(f"{sc.name}: {result.planner}, {mode}, T = {used['T']:g}, {p.nodes} nodes")
     print(f"  iterations     {result.iterations} ({result.stop_reason.replace('_', ' ')})")
     print(
         f"  energy         {result.initial_energy:.4f} -> {result.final_energy:.4f}"
@@ -105,20 +110,22 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_out(args: argparse.Namespace, sc: Scenario, result: Any) -> None:
+def _write_out(args: argparse.Namespace, sc: Scenario, result: PlanResult, engine: str) -> None:
     """``--out path.csv|path.json``: the plan's path (and, in JSON, its figures) to a file."""
     if args.out is None:
         return
     from .export import write_path
+    from .result import plan_document
 
     try:
-        write_path(args.out, {"scenario": sc.name, **result.summary()})
+        write_path(args.out, plan_document(sc.name, result.summary(), engine))
     except ValueError as e:
         raise UsageError(str(e)) from None
 
 
 def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
     from . import peers
+    from .result import plan_document
 
     budget = peers.DEFAULT_BUDGET_S if args.budget is None else args.budget
     seed = peers.DEFAULT_SEED if args.seed is None else args.seed
@@ -132,10 +139,10 @@ def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
 
     load_ms = backend.process_ms()
     result = peers.ompl_plan(sc, args.planner, budget=budget, seed=seed)
-    _write_out(args, sc, result)
+    _write_out(args, sc, result, "ompl")
     if args.json:
         # backend "ompl": OMPL's own compiled planners; load_ms the start-up before the plan, as for FDS
-        print(json.dumps({"scenario": sc.name, **result.summary(), "load_ms": load_ms, "backend": "ompl"}))
+        _print_json(plan_document(sc.name, result.summary(), "ompl", load_ms=load_ms))
         return 0
     clear = "collision-free" if result.collision_free else "IN COLLISION"
     its = result.planner_iterations
@@ -159,7 +166,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         sc = revalidate(data)
     result = simulate(sc)
     if args.json:
-        print(json.dumps(result.summary()))
+        _print_json(result.summary())
         return 0
     print(f"{sc.name}: robot speed {result.robot_speed:g} per step, {len(sc.obstacles)} obstacle(s)")
     print(
@@ -188,7 +195,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
         sc = load_scenario(name)
         rows.append({"name": name, "description": sc.description, "obstacles": len(sc.obstacles)})
     if args.json:
-        print(json.dumps(rows))
+        _print_json(rows)
     else:
         width = max(len(r["name"]) for r in rows)
         for r in rows:
@@ -197,7 +204,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
 
 
 def cmd_schema(args: argparse.Namespace) -> int:
-    print(json.dumps(scenario_schema(), indent=2))
+    _print_json(scenario_schema(), indent=2)
     return 0
 
 
@@ -214,79 +221,77 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
     progress = None if args.json else _progress
     if args.success or args.peers:
-        return _bench_tables(args, progress)
-    kw: dict[str, Any] = {}
-    if args.quick:
-        kw = {"sweep_n": (50, 100, 200), "sweep_m": (1, 10), "main_cases": bench.cases()[:1]}
-    out: dict[str, Any] = {"planner": bench.run(progress, **kw)}
-    if not args.no_app:
-        from fds_planner.app import bench as app_bench
-
-        out["app"] = app_bench.run(progress)
-    from .backend import startup
-
-    if progress is not None:
-        progress("start-up: one-off fds plan runs against the interpreter's floor")
-    out["startup"] = startup(3 if args.quick else 9)
-    md = "## Planners\n\n" + out["planner"]["markdown"]
-    if "app" in out:
-        md += "\n\n## Visualiser\n\n" + out["app"]["markdown"]
-    md += "\n\n## Start-up\n\n" + out["startup"]["markdown"]
-    if args.out:
-        from pathlib import Path
-
-        d = Path(args.out)
-        d.mkdir(parents=True, exist_ok=True)
-        if bench.plot(out["planner"], d / "bench_scaling.png"):
-            md += "\n\n![cost per iteration against N and M](bench_scaling.png)"
-        (d / "bench.md").write_text(md + "\n", encoding="utf-8")
-        (d / "bench.json").write_text(json.dumps(out, indent=1), encoding="utf-8")
-    print(json.dumps(out) if args.json else md)
+        parts = _bench_tables(args, progress)
+    else:
+        parts = _bench_full(args, progress)
+    print(bench.write(parts, args.out, args.json))
     return 0
 
 
-def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | None) -> int:
-    """``fds bench --success`` and/or ``--peers``: those tables only (each takes minutes in full)."""
-    from pathlib import Path
+def _bench_full(args: argparse.Namespace, progress: Callable[[str], None] | None) -> list[Any]:
+    """``fds bench``: the planners, the visualiser (unless ``--no-app``) and the start-up."""
+    from . import bench
+    from .backend import startup
 
+    kw: dict[str, Any] = {}
+    if args.quick:
+        kw = {"sweep_n": (50, 100, 200), "sweep_m": (1, 10), "main_cases": bench.cases()[:1]}
+    caption = "cost per iteration against N and M"
+    parts = [bench.Part("planner", "Planners", bench.run(progress, **kw), bench.plot, "bench_scaling.png", caption)]
+    if not args.no_app:
+        app_bench = app_part("bench", "fds bench (the visualiser's figures; --no-app leaves them out)")
+        parts.append(bench.Part("app", "Visualiser", app_bench(progress)))
+    if progress is not None:
+        progress("start-up: one-off fds plan runs against the interpreter's floor")
+    parts.append(bench.Part("startup", "Start-up", startup(3 if args.quick else 9)))
+    return parts
+
+
+def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | None) -> list[Any]:
+    """``fds bench --success`` and/or ``--peers``: those tables only (each takes minutes in full)."""
     from . import bench, peers
 
     if args.peers and not peers.available():
         raise UsageError(f"--peers: {peers.INSTALL_HINT}")
-    out: dict[str, Any] = {}
-    # (key, heading, figure drawer, figure file) per section, in order.
-    sections: list[tuple[str, str, Callable[[dict[str, Any], Path], bool], str]] = []
+    parts = []
     if args.success:
         kw: dict[str, Any] = {"ns": (20, 40), "ms": (1, 5), "scenes": 4, "per_m": 2} if args.quick else {}
-        out["success"] = bench.success(progress, **kw)
-        sections.append(("success", "Success on generated solvable scenes", bench.plot_success, "bench_success.png"))
+        heading = "Success on generated solvable scenes"
+        parts.append(
+            bench.Part("success", heading, bench.success(progress, **kw), bench.plot_success, "bench_success.png")
+        )
     if args.peers:
         kw = {"repeats": 1, "budget": 0.05, "scenes": 2, "presets": ["paper-static"], "reach_budget": 0.5}
-        out["peers"] = bench.peers_bench(progress, **(kw if args.quick else {}))
-        sections.append(("peers", "FDS and OMPL's planners", bench.plot_peers, "bench_peers.png"))
-    d = Path(args.out) if args.out else None
-    if d is not None:
-        d.mkdir(parents=True, exist_ok=True)
-    parts = []
-    for key, heading, draw, name in sections:
-        part = f"## {heading}\n\n" + out[key]["markdown"]
-        if d is not None and draw(out[key], d / name):
-            part += f"\n\n![{heading}]({name})"
-        parts.append(part)
-    text = "\n\n".join(parts)
-    if d is not None:
-        (d / "bench.md").write_text(text + "\n", encoding="utf-8")
-        (d / "bench.json").write_text(json.dumps(out, indent=1), encoding="utf-8")
-    print(json.dumps(out) if args.json else text)
-    return 0
+        data = bench.peers_bench(progress, **(kw if args.quick else {}))
+        parts.append(bench.Part("peers", "FDS and OMPL's planners", data, bench.plot_peers, "bench_peers.png"))
+    return parts
+
+
+#: The visualiser registers its parts under this entry-point group (``pyproject.toml``): ``serve`` (the
+#: server) and ``bench`` (its figures in ``fds bench``).  The core finds them there and never imports the app.
+APP_ENTRY_POINTS = "fds_planner.app"
+
+
+def app_part(name: str, command: str) -> Callable[..., Any]:
+    """The visualiser's part ``name`` (see :data:`APP_ENTRY_POINTS`); UsageError saying how to install it."""
+    from importlib.metadata import entry_points
+
+    found = list(entry_points(group=APP_ENTRY_POINTS, name=name))
+    if not found:
+        raise UsageError(f"{command}: the visualiser is not installed (in a checkout: pip install .)")
+    try:
+        part: Callable[..., Any] = found[0].load()
+    except ImportError as e:  # the app is registered but one of its dependencies is missing
+        missing = e.name or "a dependency"
+        raise UsageError(
+            f"{command}: the visualiser cannot start: {missing} is not installed"
+            f" (pip install {missing}; in a checkout: pip install .)"
+        ) from None
+    return part
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    try:
-        from fds_planner.app.server import serve
-    except ImportError as e:  # viser is a core dependency; say so rather than trace back
-        print(f"fds: internal error: the visualiser cannot start ({e})", file=sys.stderr)
-        return 1
+    serve = app_part("serve", "fds serve")
     sc = load_scenario(args.scenario)
     return serve(
         sc,
@@ -297,6 +302,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
         allow_origins=args.allow_origins,
         allow_hosts=args.allow_hosts,
     )
+
+
+def _print_json(obj: Any, **kw: Any) -> None:
+    """One JSON object on stdout, strictly (:func:`fds_core.result.dumps`: no NaN, no infinity)."""
+    print(dumps(obj, **kw))
 
 
 def _progress(message: str) -> None:
@@ -380,9 +390,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = parser.parse_args(argv)
         func: Callable[[argparse.Namespace], int] = args.func
         return func(args)
-    except (UsageError, ScenarioError) as e:
+    except (UsageError, ScenarioError, MissingPart) as e:
         print(f"fds: error: {e}", file=sys.stderr)
         return 2
+    except NotFinite as e:  # a figure the run could not compute: say which, rather than print a bare NaN
+        print(f"fds: error: the plan failed: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:
