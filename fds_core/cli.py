@@ -159,12 +159,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .dynamics import simulate
 
     sc = load_scenario(args.scenario)
-    sim = {k: v for k, v in (("robot_speed", args.speed), ("max_steps", args.max_steps)) if v is not None}
+    given = (("robot_speed", args.speed), ("max_steps", args.max_steps), ("predict", args.predict))
+    sim = {k: v for k, v in given if v is not None}
     if sim:
         data = sc.model_dump()
         data["simulation"] = {**data["simulation"], **sim}
         sc = revalidate(data)
-    result = simulate(sc)
+    result = simulate(sc, controller=args.controller)
     if args.json:
         _print_json(result.summary())
         return 0
@@ -220,7 +221,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
     progress = None if args.json else _progress
-    if args.success or args.peers:
+    if args.success or args.peers or args.crowds:
         parts = _bench_tables(args, progress)
     else:
         parts = _bench_full(args, progress)
@@ -264,6 +265,11 @@ def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | No
         kw = {"repeats": 1, "budget": 0.05, "scenes": 2, "presets": ["paper-static"], "reach_budget": 0.5}
         data = bench.peers_bench(progress, **(kw if args.quick else {}))
         parts.append(bench.Part("peers", "FDS and OMPL's planners", data, bench.plot_peers, "bench_peers.png"))
+    if args.crowds:
+        from .bench.crowds import crowds
+
+        data = crowds(progress, counts=(10,), seeds=2) if args.quick else crowds(progress)
+        parts.append(bench.Part("crowds", "Crowds: FDS against ORCA", data))
     return parts
 
 
@@ -355,6 +361,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", type=float, help="robot speed, map units per step")
     p.add_argument("--max-steps", type=int, dest="max_steps", help="give up after this many steps")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--controller", choices=("fds", "orca"), default="fds", help="who steers the robot: FDS, or ORCA (peers extra)"
+    )
+    p.add_argument(
+        "--predict",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="plan against where each obstacle will be when the robot reaches it; --no-predict: where it is now"
+        " (the paper's reading); default: the scenario's simulation.predict",
+    )
     p.set_defaults(func=cmd_simulate)
     p = sub.add_parser("reproduce", help="the paper's experiments: figures, report.md, results.json")
     p.add_argument("--out", default="reproduction", help="output folder (default: ./reproduction)")
@@ -374,6 +390,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--peers",
         action="store_true",
         help="only the peers' table: FDS against OMPL's planners on the same scenes (needs the peers extra)",
+    )
+    p.add_argument(
+        "--crowds",
+        action="store_true",
+        help="only the crowds' table: the dynamic run among 10, 30 and 50 moving obstacles, FDS against ORCA",
     )
     p.set_defaults(func=cmd_bench)
     p = sub.add_parser("presets", help="list the built-in scenarios")

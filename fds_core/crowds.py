@@ -95,6 +95,13 @@ def _bounding(ob: Obstacle) -> float:
     return float(r) if r is not None else ob.extent()
 
 
+def orca_available() -> bool:
+    """Whether ORCA (PyPI ``pyrvo``, the ``peers`` extra) can be imported."""
+    import importlib.util
+
+    return importlib.util.find_spec("pyrvo") is not None
+
+
 def _orca() -> Any:
     try:
         import pyrvo

@@ -196,7 +196,7 @@ class Simulator:
         iterations, initial = result.iterations, result.initial_energy
         for _ in range(PREDICTION_PASSES - 1):
             again, _ = motion.predicted(k, result.path, self.speed)
-            if float(np.linalg.norm(again - shift, axis=1).max()) <= result.T:
+            if float(np.linalg.norm(again - shift, axis=1).max()) <= result.settings["T"]:
                 break
             shift = again
             result = plan(_planning_scene(sc, self._still, shift, robot), path=result.path)
@@ -262,8 +262,13 @@ class Simulator:
         return record
 
 
-def simulate(sc: Scenario, progress: Progress = None) -> SimulationResult:
-    """Run the robot from start to goal among the moving obstacles (see the module's docstring)."""
+def simulate(sc: Scenario, progress: Progress = None, controller: str = "fds") -> SimulationResult:
+    """Run the robot from start to goal among the moving obstacles (see the module's docstring);
+    ``controller="orca"``: ORCA steers it instead (:class:`fds_core.crowds.OrcaSimulator`)."""
+    if controller != "fds":
+        from .crowds import run
+
+        return run(sc, controller)
     sim = Simulator(sc)
     if np.linalg.norm(sim.goal - sim.robot) == 0:
         sim.result.reached_goal = True
