@@ -1,7 +1,10 @@
 """The visualiser's Dynamic mode: the paper's §3.3 run played step by step in a background thread.
 
-Play runs :class:`fds_core.dynamics.Simulator` at a chosen number of steps
-per second; Step runs one; Reset starts over from the session's scenario.
+Play runs :class:`fds_core.dynamics.Simulator` (or, with the ORCA controller,
+:class:`fds_core.crowds.OrcaSimulator`) at a chosen number of steps per second;
+Step runs one; Reset starts over from the session's scenario, with the options
+chosen (:meth:`DynamicPlayer.configure`: the controller, and whether the plan
+predicts the obstacles or takes them where they are now).
 Every step goes to ``publish`` (the session draws it); nothing here knows
 viser.
 """
@@ -12,21 +15,26 @@ import threading
 import traceback
 from collections.abc import Callable
 
+from fds_core.crowds import OrcaSimulator
 from fds_core.dynamics import Simulator, StepRecord
 from fds_core.scenario import Scenario
+
+Runner = Simulator | OrcaSimulator
 
 
 class DynamicPlayer:
     def __init__(
         self,
-        publish: Callable[[Simulator, StepRecord], None],
+        publish: Callable[[Runner, StepRecord], None],
         on_error: Callable[[str], None],
         name: str = "dynamic",
     ) -> None:
         self._publish = publish
         self._on_error = on_error
         self._cond = threading.Condition()
-        self._sim: Simulator | None = None
+        self._sim: Runner | None = None
+        self.controller = "fds"  # or "orca"
+        self.predict: bool | None = None  # None: the scenario's own simulation.predict
         self._playing = False
         self._steps = 0
         self._rate = 2.0  # steps per second
@@ -34,15 +42,29 @@ class DynamicPlayer:
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
-    def reset(self, scenario: Scenario) -> None:
+    def configure(self, controller: str, predict: bool | None) -> None:
+        """The options the next :meth:`reset` runs with."""
+        if controller not in ("fds", "orca"):
+            raise ValueError(f"controller: 'fds' or 'orca', got {controller!r}")
         with self._cond:
-            self._sim = Simulator(scenario)
+            self.controller, self.predict = controller, predict
+
+    def _runner(self, scenario: Scenario) -> Runner:
+        if self.predict is not None and self.predict != scenario.simulation.predict:
+            sim = scenario.simulation.model_copy(update={"predict": self.predict})
+            scenario = scenario.model_copy(update={"simulation": sim})
+        return OrcaSimulator(scenario) if self.controller == "orca" else Simulator(scenario)
+
+    def reset(self, scenario: Scenario) -> None:
+        runner = self._runner(scenario)  # ORCA missing raises here, before the run changes
+        with self._cond:
+            self._sim = runner
             self._playing = False
             self._steps = 0
             self._cond.notify_all()
 
     @property
-    def simulator(self) -> Simulator | None:
+    def simulator(self) -> Runner | None:
         return self._sim
 
     @property

@@ -30,14 +30,14 @@ import numpy as np
 import viser
 
 from fds_core import planners as planner_registry
-from fds_core.dynamics import Simulator, StepRecord, scenario_at, table1_csv
+from fds_core.dynamics import StepRecord, scenario_at, table1_csv
 from fds_core.energy import EnergyField
 from fds_core.export import path_csv, path_json
 from fds_core.result import energy_settings, plan_document
 from fds_core.result import summary as plan_summary
 from fds_core.scenario import Scenario, ScenarioError, load_scenario, parse_scenario_text, preset_names
 
-from .dynamic import DynamicPlayer
+from .dynamic import DynamicPlayer, Runner
 from .panels import (
     ComparePanel,
     DynamicPanel,
@@ -48,6 +48,7 @@ from .panels import (
     ViewPanel,
 )
 from .panels._common import Edit
+from .panels.dynamic import show_ghosts
 from .replanner import Failure, Planner, Replanner, Snapshot
 from .scene import COMPARE_RGB, SceneView, frame_camera
 
@@ -116,7 +117,10 @@ class Session:
             on_reset=self.reset_dynamic,
             on_rate=self.player.set_rate,
             on_download=self._download_table,
+            on_options=self._on_dynamic_options,
+            load_preset=self.load_preset,
         )
+        self.dynamic_panel.show_scenario(scenario)
         self.compare_panel = ComparePanel(gui, tuple(COMPARE), self.set_compare)
         with gui.add_folder("Help", expand_by_default=False):
             self.help_md: viser.GuiMarkdownHandle = gui.add_markdown(help_text())
@@ -240,6 +244,9 @@ class Session:
         self.obstacles_panel.show(new, moving=any(ob.moving for ob in new.obstacles) if force else None)
         self.planner_panel.sync(new)
         self.scenario_panel.show_name(new, self.source, self.initial)
+        if force:  # a whole new scenario: the Dynamic folder shows its own reading of the obstacles
+            self.player.configure(self.player.controller, None)
+            self.dynamic_panel.show_scenario(new)
         self._stop_dynamic(new)
         self.replanner.submit(new, warm=not force)
         if self.compare is not None:
@@ -300,6 +307,15 @@ class Session:
             self.player.play()
         self.dynamic_panel.show_playing(self.player.playing)
 
+    def _on_dynamic_options(self, controller: str, predict: bool) -> None:
+        """The Dynamic folder's controller or prediction changed: the run starts over with them."""
+        self.player.configure(controller, predict)
+        try:
+            self.reset_dynamic()
+        except RuntimeError as e:  # ORCA without its package: say so, and steer with FDS
+            self.player.configure("fds", predict)
+            self._show_error(str(e))
+
     def reset_dynamic(self) -> None:
         """Start the dynamic run over and show the static plan again."""
         with self._lock:
@@ -308,7 +324,7 @@ class Session:
         if self.latest is not None:
             self._on_snapshot(self.latest)
 
-    def _on_dynamic_step(self, sim: Simulator, rec: StepRecord) -> None:
+    def _on_dynamic_step(self, sim: Runner, rec: StepRecord) -> None:
         if self._closed:
             return
         if not self.dynamic_active:
@@ -323,6 +339,7 @@ class Session:
         self.view.show_path(field, np.array(rec.path), first)
         trail = np.array([base.start] + [st.robot for st in sim.result.steps], dtype=np.float64)
         self.view.show_robot(field, trail)
+        show_ghosts(self.client.scene, field, base, rec)
         self.dynamic_panel.show_step(sim.result, rec)
 
     def _download_table(self) -> None:

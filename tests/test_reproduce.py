@@ -303,6 +303,15 @@ def test_dynamic_prose_is_true_of_its_table(reproduction: Path) -> None:
     # "takes up to I iterations a step there (step s)".
     most, s = map(int, _one(r"takes up to (\d+) iterations a step there \(step (\d+)\)", md))
     assert (most, s) == (max(ours_it), ours_it.index(max(ours_it)) + 1)
+    # "... T in all (the paper's U)": the iterations summed over the table's columns.
+    total, paper_total = map(int, _one(r"(\d+) in all \(the paper's (\d+)\)", md))
+    assert (total, paper_total) == (sum(ours_it), sum(paper_it))
+    # The other reading of the obstacle's motion is run on the same scene and reported as it ran.
+    other = d["other_reading"]
+    n_other, it_other = map(
+        int, _one(r"the same scene (?:reaches|does not reach) the goal in (\d+) steps and (\d+)", md)
+    )
+    assert (n_other, it_other) == (other["steps"], other["iterations"])
 
 
 def test_dynamic_section_follows_the_scenario_it_is_given(tmp_path: Path) -> None:

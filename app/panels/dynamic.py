@@ -1,5 +1,7 @@
-"""The Dynamic folder: the paper's §3.3 run played step by step (Play / Step / Reset, its speed), the
-step's readouts, the per-step chart and Table 1."""
+"""The Dynamic folder: the paper's §3.3 run played step by step (Play / Step / Reset, its speed), who steers
+(FDS or ORCA) and how the plan sees the obstacles (predicted, or where they are now), the crowd presets, the
+step's readouts, the per-step chart, Table 1 (beside the paper's on its own scene) and the predicted
+positions the plan was made against, drawn as ghosts."""
 
 from __future__ import annotations
 
@@ -9,6 +11,21 @@ import numpy as np
 import viser
 
 from fds_core.dynamics import SimulationResult, StepRecord
+from fds_core.energy import EnergyField
+from fds_core.reproduce.common import PAPER_TABLE1
+from fds_core.scenario import Scenario
+
+from ..scene import outlines_3d, polyline_segments
+from ._common import set_value
+
+#: The crowd presets the folder offers (static/presets), label -> preset name.
+CROWD_PRESETS = {
+    "corridor, oncoming traffic": "crowd-corridor",
+    "crossing stream": "crowd-crossing",
+    "dense plaza": "crowd-plaza",
+}
+CONTROLLERS = {"FDS (this planner)": "fds", "ORCA (pyrvo)": "orca"}
+GHOST_RGB = (150, 150, 160)
 
 IDLE = "Press Play or Step to run the robot among the moving obstacles."
 
@@ -22,8 +39,23 @@ class DynamicPanel:
         on_reset: Callable[[], None],
         on_rate: Callable[[float], None],
         on_download: Callable[[], None],
+        on_options: Callable[[str, bool], None] | None = None,
+        load_preset: Callable[[str], None] | None = None,
     ) -> None:
         with gui.add_folder("Dynamic", expand_by_default=False):
+            self.controller: viser.GuiDropdownHandle[str] = gui.add_dropdown(
+                "Controller", tuple(CONTROLLERS), initial_value=next(iter(CONTROLLERS)), hint="Who steers the robot"
+            )
+            self.predict: viser.GuiCheckboxHandle = gui.add_checkbox(
+                "Predict obstacles",
+                initial_value=True,
+                hint="Plan against where each obstacle will be when the robot gets there (off: where it is now,"
+                " the paper's reading)",
+            )
+            self.crowd: viser.GuiDropdownHandle[str] = gui.add_dropdown(
+                "Crowd preset", tuple(CROWD_PRESETS), initial_value=next(iter(CROWD_PRESETS))
+            )
+            self.load_crowd: viser.GuiButtonHandle = gui.add_button("Load crowd", hint="Load the crowd preset")
             self.play: viser.GuiButtonHandle = gui.add_button("Play")
             self.step: viser.GuiButtonHandle = gui.add_button("Step", hint="Advance the robot by one time step")
             self.reset: viser.GuiButtonHandle = gui.add_button("Reset run")
@@ -63,6 +95,20 @@ class DynamicPanel:
         self.reset.on_click(lambda _: on_reset())
         self.rate.on_update(lambda e: on_rate(e.target.value))
         self.download.on_click(lambda _: on_download())
+        if on_options is not None:
+
+            def options(event: viser.GuiEvent) -> None:
+                if event.client is not None:  # a user's change, not the scenario's value set here
+                    on_options(CONTROLLERS[self.controller.value], self.predict.value)
+
+            self.controller.on_update(options)
+            self.predict.on_update(options)
+        if load_preset is not None:
+            self.load_crowd.on_click(lambda _: load_preset(CROWD_PRESETS[self.crowd.value]))
+
+    def show_scenario(self, sc: Scenario) -> None:
+        """The prediction box follows the scenario's own setting (the paper's scene plans against now)."""
+        set_value(self.predict, sc.simulation.predict)
 
     def show_playing(self, playing: bool) -> None:
         self.play.label = "Pause" if playing else "Play"
@@ -82,10 +128,7 @@ class DynamicPanel:
             f"| energy | {rec.initial_energy:.4f} → {rec.final_energy:.4f} |\n| clearance | {rec.clearance:.4f} |\n"
             f"| waits | {res.waits} |"
         )
-        rows = res.steps[-12:]
-        self.table_md.content = "| time step | iterations | initial E | final E |\n|---:|---:|---:|---:|\n" + "\n".join(
-            f"| {st.step} | {st.iterations} | {st.initial_energy:.4f} | {st.final_energy:.4f} |" for st in rows
-        )
+        self.table_md.content = table_markdown(res)
         x = np.array([st.step for st in res.steps], dtype=np.float64)
         self.chart.data = (
             x,
@@ -94,3 +137,47 @@ class DynamicPanel:
         )
         if res.reached_goal:
             self.play.label = "Play"
+
+
+def _paper(key: str, i: int) -> str:
+    values = PAPER_TABLE1[key]
+    v = values[i] if i < len(values) else None
+    return "—" if v is None else (str(v) if key == "iterations" else f"{v:.4f}")
+
+
+def table_markdown(res: SimulationResult, rows: int = 12) -> str:
+    """The run's last ``rows`` steps as Table 1; on the paper's own scene, the paper's figures beside ours."""
+    steps = res.steps[-rows:]
+    if res.scenario != "paper-dynamic":
+        head = "| time step | iterations | initial E | final E |\n|---:|---:|---:|---:|\n"
+        return head + "\n".join(
+            f"| {st.step} | {st.iterations} | {st.initial_energy:.4f} | {st.final_energy:.4f} |" for st in steps
+        )
+    head = "| step | iterations paper / ours | initial E paper / ours | final E paper / ours |\n|---:|---:|---:|---:|\n"
+    body = "\n".join(
+        f"| {st.step} | {_paper('iterations', st.step - 1)} / {st.iterations}"
+        f" | {_paper('initial_energy', st.step - 1)} / {st.initial_energy:.4f}"
+        f" | {_paper('final_energy', st.step - 1)} / {st.final_energy:.4f} |"
+        for st in steps
+    )
+    total = sum(st.iterations for st in res.steps)
+    paper = PAPER_TABLE1["iterations"]
+    return (
+        head
+        + body
+        + f"\n\nIn all: the paper's {len(paper)} steps and {sum(paper)} iterations, ours {len(res.steps)} and {total}"
+        " so far. Our energies are in the energy's map units, the paper's in units it does not give:"
+        " compare the shapes, not the values."
+    )
+
+
+def show_ghosts(scene: viser.SceneApi, field: EnergyField, sc: Scenario, rec: StepRecord) -> None:
+    """The obstacles where the plan predicted them (grey outlines); none when it planned against now."""
+    scene.remove_by_name("/dynamic/ghosts")
+    if not rec.predicted:
+        return
+    ghosts = [ob.moved_to(*c) for ob, c in zip(sc.obstacles, rec.predicted, strict=True) if ob.moving]
+    for k, pts in enumerate(outlines_3d(field, ghosts, None)):
+        scene.add_line_segments(
+            f"/dynamic/ghosts/{k}", polyline_segments(pts), colors=GHOST_RGB, thickness=0.003 * field.bounds.size
+        )

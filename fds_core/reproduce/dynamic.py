@@ -65,6 +65,9 @@ def dynamic_section(out: Path, progress: Progress = None, sc: Scenario | None = 
     sc = load_scenario("paper-dynamic") if sc is None else sc
     _say(progress, f"§3.3: simulating {sc.name}")
     r = simulate(sc)
+    other = _other_reading(sc)
+    _say(progress, f"§3.3: simulating {sc.name}, " + ("predicted" if other.simulation.predict else "positions now"))
+    r_other = simulate(other)
     steps = r.steps
     P = PAPER_TABLE1
     n_paper = _paper_steps()
@@ -78,7 +81,9 @@ def dynamic_section(out: Path, progress: Progress = None, sc: Scenario | None = 
         f" the obstacle's: at its own the paper's run takes {n_paper} steps, its initial energy peaking at step"
         f" {paper_e_step}; ours takes {len(steps)}, ours peaking at step {_peak(initial)[0]}.",
         "Each step the robot replans warm-started from the rest of its previous plan, moves, and the obstacle"
-        " moves; safety is checked with exact geometry swept over the step.",
+        " moves; safety is checked with exact geometry swept over the step. The plan sees the obstacle "
+        + _reading(sc)
+        + ".",
         "",
         "| step | iterations (paper) | iterations (ours) | initial E (paper) | initial E (ours) |"
         " final E (paper) | final E (ours) | robot | clearance |",
@@ -102,6 +107,12 @@ def dynamic_section(out: Path, progress: Progress = None, sc: Scenario | None = 
         "",
         _dynamic_story(sc, r, crossing),
         "",
+        "### What still differs from the paper",
+        "",
+        *_differences(sc, r, crossing),
+        "",
+        _other_sentence(other, r_other),
+        "",
     ]
     lines += [f"![{Path(f).stem}]({f})" for f in figures]
     results = {
@@ -109,6 +120,7 @@ def dynamic_section(out: Path, progress: Progress = None, sc: Scenario | None = 
         "ours": r.summary(),
         "crossing_step": crossing,
         "claims": claims,
+        "other_reading": {"predict": other.simulation.predict, **_run_figures(r_other)},
     }
     return Section("§3.3 Dynamic environment", "\n".join(lines), results, figures)
 
@@ -203,9 +215,84 @@ def _dynamic_story(sc: Scenario, r: Any, crossing: int) -> str:
         f" {both} rise while the obstacle crosses (ours to {top:.2f}, the paper's to {paper_top:.2f}) and fall"
         f" once it has passed (ours {end_e:.4f} the step before the goal, the paper's {paper_end:.4f} at its"
         f" last step). {quiet} of our {len(steps)} steps are quiet (one iteration: the first moves nothing and"
-        f" ends the run), {paper_quiet} of the paper's {len(P['iterations'])}. Where ours differ is the crossing:"
+        f" ends the run), {paper_quiet} of the paper's {len(P['iterations'])}. At the crossing"
         " the robot passes the obstacle on the side "
         + ("the obstacle heads for" if same_way else "away from the obstacle's heading")
         + where
-        + f", and the step {step} takes up to {peak.iterations} iterations a step there (step {peak.step})."
+        + f"; with the step {step} it takes up to {peak.iterations} iterations a step there (step {peak.step}),"
+        f" {sum(st.iterations for st in steps)} in all (the paper's {sum(P['iterations'])})."
     )
+
+
+def _reading(sc: Scenario) -> str:
+    if sc.simulation.predict:
+        return "where it will be when the robot reaches each part of the path (prediction)"
+    return "where it is at the moment of planning, as the paper's does"
+
+
+def _other_reading(sc: Scenario) -> Scenario:
+    """The scenario with the other reading of the obstacle's motion (prediction on or off)."""
+    return sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"predict": not sc.simulation.predict})})
+
+
+def _run_figures(r: Any) -> dict[str, Any]:
+    return {
+        "steps": len(r.steps),
+        "iterations": sum(st.iterations for st in r.steps),
+        "reached_goal": bool(r.reached_goal),
+        "collision_free": bool(all(st.safe for st in r.steps)),
+        "min_clearance": float(r.min_clearance),
+    }
+
+
+def _other_sentence(other: Scenario, r: Any) -> str:
+    f = _run_figures(r)
+    how = "With prediction" if other.simulation.predict else "Planning against the obstacle where it is now"
+    end = "reaches the goal" if f["reached_goal"] else "does not reach the goal"
+    safe = "never touching the obstacle" if f["collision_free"] else "**touching the obstacle**"
+    return (
+        f"{how} (`simulation.predict: {str(other.simulation.predict).lower()}`) the same scene {end} in"
+        f" {f['steps']} steps and {f['iterations']} iterations in all, {safe} (min clearance"
+        f" {f['min_clearance']:.4f})."
+    )
+
+
+def _differences(sc: Scenario, r: Any, crossing: int) -> list[str]:
+    """What still differs from the paper's Table 1, each item worded from the run's numbers and the paper's."""
+    steps = r.steps
+    P = PAPER_TABLE1
+    ours_it = [st.iterations for st in steps]
+    first = next((st.step for st in steps if st.iterations > 1), None)
+    paper_first = next(i + 1 for i, n in enumerate(P["iterations"]) if n > 1)
+    peak_step, peak = _peak(ours_it)
+    paper_peak_step, paper_peak = _peak(P["iterations"])
+    ratio = steps[0].initial_energy / P["initial_energy"][0]
+    units = (
+        "the energy's map units (eq. (7) over a tenth of the map's side squared)"
+        if sc.planner.energy_units == "map"
+        else "the scenario's raw coordinates"
+    )
+    n_paper = _paper_steps()
+    count = (
+        "as many steps as"
+        if len(steps) == n_paper
+        else ("more steps than" if len(steps) > n_paper else "fewer steps than")
+    )
+    items = [
+        f"* **Energies.** Ours are in {units}; the paper gives neither its units nor its node count. At step 1"
+        f" ours is {ratio:.3g} times the paper's ({steps[0].initial_energy:.4f} against"
+        f" {P['initial_energy'][0]:g}): the shapes compare, the values do not.",
+        "* **When replanning starts.** "
+        + (
+            f"Ours first replans at step {first}, the paper's at step {paper_first}: the paper gives neither the"
+            " obstacle's speed nor the robot's, and its obstacle's energy reaches the path sooner."
+            if first is not None
+            else "Ours never replans."
+        ),
+        f"* **The peak.** Ours is {peak} iterations at step {peak_step} (the obstacle crosses the start–goal line"
+        f" at step {crossing}), the paper's {paper_peak} at step {paper_peak_step};"
+        f" in all ours takes {sum(ours_it)} iterations, the paper's {sum(P['iterations'])}.",
+        f"* **Steps.** Ours takes {len(steps)}, {count} the paper's {n_paper}, with a min clearance of"
+        f" {r.min_clearance:.4f} (exact, swept).",
+    ]
+    return items

@@ -299,13 +299,14 @@ def static_markdown(
         f"Scene `{sc.name}`: {_scene_sentence(sc)}.",
         "The paper gives neither T nor the number of nodes for this test.",
         "",
-        "Two readings are run with the same search:",
+        "Two readings are run, each with its own search settings:",
         "",
         f"* **default** — the project's reading (docs: the readings table): T = {T:g} (S/{S / T:g}), {N}"
         f" nodes, circle energy 0.5 on the circle, each obstacle's energy {vanish},"
         " eq. (7) in map units against the segments' summed mean energy (the paper's per-move balance),"
         f" interior ramp, multilevel FDS, l̂ = max(G)·l0 with max(G) at least {sc.planner.min_G:g};",
-        f"* **literal** — every equation as printed (eq. 3 `u = r − d²`, eq. 7 raw, eq. 5 summed over nodes),"
+        f"* **literal** — every equation as printed (eq. 3 `u = r − d²`, eq. 7 raw, eq. 5 summed over nodes)"
+        " and the paper's loop alone (node by node, one level, no start bend, no global stage, no tolerance),"
         f" with N = {lit_nodes} nodes and T = {lit_T:g}: of the calibration below, the pair whose straight path's"
         f" initial energy ({lit['variable'].initial_energy:.4f}) is nearest the paper's {target:g}.",
         "",
@@ -430,14 +431,32 @@ def _default_story(readings: dict[str, dict[str, PlanResult]], claims: list[dict
         if lowest == fewest
         else f"{LABELS[lowest]} ends lowest and {LABELS[fewest]} takes the fewest iterations"
     )
-    annealed = (
-        f"; the variable step's l̂ goes from {steps[0]:.3g} to {steps[-1]:.3g} by itself as the path leaves the field."
-        if steps
-        else "."
-    )
+    annealed = _step_sentence(sc, steps)
     story = f" Of the three runs, {ranks}{annealed}"
     return (
         lead
         + story
         + f" The table below says how far the orderings hold away from N = {sc.planner.nodes} and T = S/{S / T:g}."
+    )
+
+
+def _step_sentence(sc: Scenario, steps: list[float]) -> str:
+    """What the variable step did, worded from its values: where it sat at its cap (a quarter of the
+    coarsest level's segment) or its floor (``min_G·l0``), and how often."""
+    from ..search import STEP_PER_SEGMENT, level_counts
+
+    if not steps:
+        return "."
+    pl = sc.planner
+    l0 = pl.l0 if pl.l0 is not None else sc.bounds.size / 10.0
+    floor = pl.min_G * l0
+    seg = float(np.linalg.norm(np.subtract(sc.goal, sc.start))) / (level_counts(pl.nodes)[0] - 1)
+    cap = STEP_PER_SEGMENT * seg if pl.multilevel else math.inf
+    at_floor = sum(abs(x - floor) <= 1e-12 * max(1.0, floor) for x in steps)
+    at_cap = sum(abs(x - cap) <= 1e-12 * max(1.0, cap) for x in steps)
+    start = " (the cap: a quarter of the coarsest level's segment)" if abs(steps[0] - cap) <= 1e-12 * cap else ""
+    end = " (the floor min_G·l0)" if abs(steps[-1] - floor) <= 1e-12 * max(1.0, floor) else ""
+    return (
+        f"; the variable step's l̂ runs from {steps[0]:.3g}{start} to {steps[-1]:.3g}{end}, {at_cap} of its"
+        f" {len(steps)} iterations at the cap and {at_floor} at the floor."
     )
