@@ -166,7 +166,13 @@ class OrcaSimulator:
         spent = (time.perf_counter() - t0) * 1000.0  # ORCA's decision; the check below is the bench's
         p = sim.get_agent_position(self._robot)
         b = sc.bounds
-        new = np.array([min(max(p.x, b.xmin), b.xmax), min(max(p.y, b.ymin), b.ymax)])
+        move = np.array([p.x, p.y]) - self.robot
+        length = float(np.linalg.norm(move))
+        if length > self.speed:  # RVO2 computes in single precision: no step longer than the robot's speed
+            move *= self.speed / length
+        new = np.array(
+            [min(max(self.robot[0] + move[0], b.xmin), b.xmax), min(max(self.robot[1] + move[1], b.ymin), b.ymax)]
+        )
         if float(np.linalg.norm(new - self.goal)) <= 1e-9 * max(b.size, 1.0):
             new = self.goal.copy()
         walked = np.array([self.robot, new])

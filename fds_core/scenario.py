@@ -547,6 +547,11 @@ class Scenario(_Model):
             p = getattr(self, name)
             if not self.bounds.contains(p):
                 raise ValueError(f"{name} {list(p)} lies outside bounds")
+        v = self.simulation.robot_speed
+        if v is not None and v > self.bounds.size:
+            raise ValueError(
+                f"simulation.robot_speed {v:g} is more than the map's size ({self.bounds.size:g}) per step"
+            )
         return self
 
     def with_planner(self, **update: Any) -> Scenario:
