@@ -223,7 +223,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from fds_planner.app import bench as app_bench
 
         out["app"] = app_bench.run(progress)
-    from .backend import startup
+    from .startup import startup
 
     if progress is not None:
         progress("start-up: one-off fds plan runs against the interpreter's floor")

@@ -71,15 +71,14 @@ Total energy: ``E = L + collision_weight · C``.
 from __future__ import annotations
 
 import copy
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import backend
-from .backend import Engine
-from .geometry import Array, Shapes, compile_shapes, edge_values, min_width, path_clearance
+from . import engines
+from .engines import Engine
+from .geometry import Array, Shapes, compile_shapes, edge_values, min_width
 from .scenario import Bounds, PlannerSettings, Scenario
 
 #: The automatic number of samples per segment stops here; refinement may go further.
@@ -118,7 +117,7 @@ class EnergyField:
     pure function of the points or the path.  ``engine`` says who evaluates and
     searches it for a planner: ``"numba"`` (the compiled kernel, the same values
     to rounding) or ``"numpy"``; ``None``: the process's default, chosen at first
-    use (:func:`fds_core.backend.default`).
+    use (:func:`fds_core.engines.default`).
     """
 
     def __init__(
@@ -142,12 +141,15 @@ class EnergyField:
         self.floor, self.peak = support_levels(s.support, self.tau)
         self.scale = 1.0 / (self.peak - self.floor)
         self.samples = s.segment_samples if s.segment_samples is not None else self._auto_samples()
+        #: The field this one copies for another node count (:meth:`for_nodes`), else ``None``: the same
+        #: obstacles and settings but the nodes and the samples per segment.
+        self.base: EnergyField | None = None
 
     @property
     def engine(self) -> Engine:
         """``numba`` or ``numpy``: the engine a planner runs this field on (see the class)."""
         if not self._engine_ready:
-            self._engine = backend.resolve(self._engine)
+            self._engine = engines.resolve(self._engine)
             self._engine_ready = True
         assert self._engine is not None
         return self._engine
@@ -171,17 +173,9 @@ class EnergyField:
         return int(np.clip(np.ceil(seg / spacing), 1, MAX_AUTO_SAMPLES))
 
     def clearance(self, path: Array) -> float:
-        """The path's exact clearance (:func:`~fds_core.geometry.path_clearance`), by the field's engine: the
-        kernel's compiled geometry (the same formulas, numpy's values to the bit, ~60× faster) or numpy's."""
-        path = np.asarray(path, dtype=np.float64)
-        if self.engine != "numba" or len(path) < 2:
-            return path_clearance(self.shapes, path)
-        from . import kernel
-
-        exact = self.__dict__.get("_exact")
-        if exact is None:
-            exact = self._exact = kernel.exact_shapes(self.shapes)
-        return float(kernel.polyline_clearance(exact, np.ascontiguousarray(path), -np.inf))
+        """The path's exact clearance (:func:`~fds_core.geometry.path_clearance`), by the field's engine
+        (:func:`fds_core.engines.path_clearance`: the same value to the bit)."""
+        return engines.path_clearance(self.engine, self.shapes, np.asarray(path, dtype=np.float64))
 
     def for_nodes(self, nodes: int, samples: int | None) -> EnergyField:
         """The same energy for a path of ``nodes`` nodes (a multilevel search's coarser copy), each segment
@@ -189,9 +183,7 @@ class EnergyField:
         other = copy.copy(self)
         other.settings = self.settings.model_copy(update={"nodes": nodes, "segment_samples": samples})
         other.samples = samples if samples is not None else other._auto_samples()
-        kf = other.__dict__.pop("_kernel_field", None)
-        if kf is not None:  # the kernel's arrays carry over; only the samples per segment differ
-            other._kernel_field = dataclasses.replace(kf, par=kf.par._replace(samples=int(other.samples)))  # type: ignore[attr-defined]
+        other.base = self.base if self.base is not None else self
         return other
 
     # -- per point -------------------------------------------------------------

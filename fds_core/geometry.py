@@ -24,9 +24,11 @@ Array = NDArray[np.float64]
 _PAD_OFFSET = 1.0e300
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Shapes:
-    """Obstacles as arrays, in two groups; ``order`` maps them back to scenario order."""
+    """Obstacles as arrays, in two groups; ``order`` maps them back to scenario order.
+
+    Compared and hashed by identity (the kernel keeps its copy of a ``Shapes`` in a weak dictionary)."""
 
     centers: Array  # (C, 2)
     radii: Array  # (C,)
@@ -136,14 +138,31 @@ def signed_distance(shapes: Shapes, points: Array) -> Array:
     points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     dc = np.linalg.norm(points[:, None, :] - shapes.centers[None], axis=-1) - shapes.radii[None]
     if len(shapes.edge_counts):
-        e = edge_values(shapes, points)  # (n, P, K)
-        inside_depth = e.min(axis=-1)  # >= 0 inside
         a, b = _polygon_edges(shapes)
-        outside = _point_segment_distance(points[:, None, None, :], a[None], b[None]).min(axis=-1)
-        dp = np.where(inside_depth >= 0, -inside_depth, outside)
+        dp = _polygon_signed(points, shapes.normals, shapes.offsets, a, b)
     else:
         dp = np.zeros((len(points), 0))
     return shapes.to_scenario_order(dc, dp)
+
+
+def polygon_distance(shapes: Shapes, k: int, points: Array) -> Array:
+    """Exact signed distance from ``points`` (n, 2) to polygon ``k`` alone (negative inside): (n,), the same
+    values as its column of :func:`signed_distance`."""
+    m = int(shapes.edge_counts[k])
+    a = shapes.vertices[k : k + 1, :m]
+    b = np.roll(a, -1, axis=1)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    return _polygon_signed(pts, shapes.normals[k : k + 1, :m], shapes.offsets[k : k + 1, :m], a, b)[:, 0]
+
+
+def _polygon_signed(points: Array, normals: Array, offsets: Array, a: Array, b: Array) -> Array:
+    """The polygon signed distance: (n, P) from points (n, 2) to polygons given by their edges' normals
+    (P, K, 2) and offsets (P, K) and their edges as segments ``a``–``b`` (P, K, 2).  Inside, minus the depth
+    (the least distance to an edge line); outside, the distance to the nearest edge."""
+    e = np.einsum("nd,pkd->npk", points, normals) + offsets[None]  # (n, P, K): each edge line's distance
+    inside_depth = e.min(axis=-1)  # >= 0 inside
+    outside = _point_segment_distance(points[:, None, None, :], a[None], b[None]).min(axis=-1)
+    return np.where(inside_depth >= 0, -inside_depth, outside)  # type: ignore[no-any-return]
 
 
 def _polygon_edges(shapes: Shapes) -> tuple[Array, Array]:

@@ -12,7 +12,8 @@ How (:func:`seed_paths`):
    the straight segment between two free neighbouring centres is collision-free);
 2. the start and the goal are joined to the nearest free cells that they see by a collision-free
    segment (exact :func:`~fds_core.geometry.segment_clearance`);
-3. Dijkstra's shortest path over the 8-connected free cells;
+3. A* (straight-line distance to the goal as its heuristic: the shortest path) over the 8-connected free
+   cells (:mod:`fds_core.kernel.grid`);
 4. string pulling: from each kept vertex, the farthest later vertex reachable by one segment whose
    exact clearance is at least the margin;
 5. the margins ``T`` (the width of the energy's soft edge, so FDS starts where the energy is low),
@@ -27,12 +28,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import kernel
-from .geometry import Array, Shapes, segment_clearance, segments_clear, signed_distance
+from .engines import Engine
+from .geometry import Array, Shapes, polygon_distance, segment_clearance, segments_clear, signed_distance
+from .kernel.grid import Grid, astar
+from .kernel.layout import Exact
 from .scenario import Bounds
 
 #: Grid cells along the map's longer side: the first try, then the finer last one.
@@ -48,7 +52,9 @@ class Seed:
     margin: float = 0.0
 
 
-def seed_paths(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: float) -> list[Seed]:
+def seed_paths(
+    shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: float, engine: Engine = "numpy"
+) -> list[Seed]:
     """Collision-free polylines from ``start`` to ``goal``, one per margin that finds a distinct one, widest
     margin first (see the module's doc); or a single :class:`Seed` without a path that says why none.
 
@@ -57,6 +63,9 @@ def seed_paths(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: flo
     better path is for the energy to decide (:func:`fds_core.search.iterate` shapes each and keeps the
     best).  A narrower margin's path that takes the same route as a wider one's (:func:`same_route`) is
     left out: FDS would shape both into the same path.
+
+    ``engine``: the field's; on the kernel, the exact tests and the search are its compiled ones (the same
+    values to the bit, the same steps).
     """
     start = np.asarray(start, dtype=np.float64)
     goal = np.asarray(goal, dtype=np.float64)
@@ -67,11 +76,11 @@ def seed_paths(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: flo
         return [Seed(None, "the start lies inside an obstacle")]
     if ends[1] <= 0:
         return [Seed(None, "the goal lies inside an obstacle")]
-    # Exact tests by the compiled kernel where it is loaded (microseconds a segment, numpy's values to the
-    # bit), else by numpy (the grid's bound first, exact geometry where it cannot vouch).
-    exact = kernel.exact_shapes(shapes) if kernel.HAVE_NUMBA else None
-    if exact is not None:
-        direct = float(kernel.segment_clearance_min(exact, *start, *goal, -math.inf))
+    # Exact tests by the compiled kernel on its engine (microseconds a segment, numpy's values to the bit),
+    # else by numpy (the grid's bound first, exact geometry where it cannot vouch).
+    compiled = _compiled() if engine == "numba" else None
+    if compiled is not None:
+        direct = float(compiled.segment_clearance_min(compiled.of(shapes), *start, *goal, -math.inf))
     else:
         direct = float(segment_clearance(shapes, start[None], goal[None]).min())
     if direct > 0:
@@ -80,7 +89,7 @@ def seed_paths(shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: flo
         cell = bounds.size / res
         floor = 0.75 * cell  # > half the diagonal (0.707 cell): neighbouring free centres see each other
         margins = sorted({max(T, floor), max(T / 2, floor), floor}, reverse=True)
-        grid = _Grid(shapes, bounds, res, margins[0], exact)
+        grid = _Grid(shapes, bounds, res, margins[0], compiled)
         found: list[Seed] = []
         for margin in margins:
             cells = grid.search(start, goal, margin)
@@ -119,7 +128,7 @@ def same_route(shapes: Shapes, a: Array, b: Array) -> bool:
 class _Grid:
     """Cell centres over the bounds and their exact clearance (computed once per grid)."""
 
-    def __init__(self, shapes: Shapes, bounds: Bounds, res: int, reach: float, exact: kernel.Exact | None) -> None:
+    def __init__(self, shapes: Shapes, bounds: Bounds, res: int, reach: float, compiled: ModuleType | None) -> None:
         self.shapes = shapes
         self.cell = bounds.size / res
         self.nx = max(math.ceil(bounds.width / self.cell), 1)
@@ -134,14 +143,16 @@ class _Grid:
         self.lo = np.array([bounds.xmin, bounds.ymin])
         self.pitch = np.array([bounds.width / self.nx, bounds.height / self.ny])
         self.floor = np.minimum(self.clear, reach)  # what the grid vouches for at each centre
-        self.exact = exact  # the kernel's copy of the obstacles (see seed_paths), or None: numpy's geometry
+        self.compiled = compiled  # the kernel's exact geometry and search (see seed_paths), or None: numpy's
+        self.exact: Exact | None = compiled.of(shapes) if compiled is not None else None  # its obstacles
         self._dist: dict[tuple[float, float], Array] = {}
 
     def clears(self, a: Array, b: Array, need: float) -> NDArray[np.bool_]:
         """Whether each segment from ``a`` to a row of ``b`` keeps a clearance above ``need`` (exact)."""
         b = np.atleast_2d(b)
-        if self.exact is not None:
-            return kernel.segments_clear(self.exact, np.repeat(a[None], len(b), axis=0), np.ascontiguousarray(b), need)
+        if self.compiled is not None:
+            a_rows = np.repeat(a[None], len(b), axis=0)
+            return self.compiled.segments_clear(self.exact, a_rows, np.ascontiguousarray(b), need)
         ok = self.segment_lower(a, b) > need
         if not ok.all():  # the grid cannot vouch for these: exact geometry decides
             ok[~ok] = segments_clear(self.shapes, np.repeat(a[None], int((~ok).sum()), axis=0), b[~ok], need)
@@ -201,8 +212,9 @@ class _Grid:
         for c in targets:
             is_target[c[0] * self.ny + c[1]] = True
         prev = np.full(self.nx * self.ny, -2, dtype=np.int64)
-        grid = kernel.Grid(free.ravel(), self.nx, self.ny, self.cell, self.xs, self.ys)
-        found = kernel.astar(grid, src, d0, is_target, goal, prev)
+        grid = Grid(free.ravel(), self.nx, self.ny, self.cell, self.xs, self.ys)
+        search = self.compiled.astar if self.compiled is not None else astar
+        found = search(grid, src, d0, is_target, goal, prev)
         if found < 0:
             return None
         chain: list[Array] = [goal]
@@ -230,24 +242,10 @@ def _clearance(shapes: Shapes, xs: Array, ys: Array, pts: Array, reach: float) -
         if j < n_c:
             d = np.hypot(p[:, 0] - shapes.centers[j, 0], p[:, 1] - shapes.centers[j, 1]) - shapes.radii[j]
         else:
-            d = _polygon_distance(shapes, j - n_c, p)
+            d = polygon_distance(shapes, j - n_c, p)
         block = clear[i0:i1, j0:j1]
         np.minimum(block, d.reshape(block.shape), out=block)
     return clear
-
-
-def _polygon_distance(shapes: Shapes, k: int, p: Array) -> Array:
-    """Exact signed distance from points ``p`` to polygon ``k`` (negative inside)."""
-    m = int(shapes.edge_counts[k])
-    n, off = shapes.normals[k, :m], shapes.offsets[k, :m]
-    e = p @ n.T + off  # (q, m): signed distance to each edge line, positive inside
-    inside = e.min(axis=1)
-    a = shapes.vertices[k, :m]
-    b = np.roll(a, -1, axis=0)
-    ab = b - a
-    t = np.clip(((p[:, None, :] - a[None]) * ab[None]).sum(-1) / (ab * ab).sum(-1)[None], 0.0, 1.0)
-    out = np.linalg.norm(p[:, None, :] - (a[None] + t[..., None] * ab[None]), axis=-1).min(axis=1)
-    return np.where(inside >= 0, -inside, out)
 
 
 def _pull(grid: _Grid, points: list[Array], margin: float) -> Array:
@@ -315,3 +313,10 @@ def resample(poly: Array, nodes: int) -> Array:
     out = np.stack([np.interp(s, cum, poly[:, 0]), np.interp(s, cum, poly[:, 1])], axis=1)
     out[0], out[-1] = poly[0], poly[-1]
     return out
+
+
+def _compiled() -> ModuleType:
+    """The kernel's compiled exact geometry and A* (imports numba: only for a field on the kernel)."""
+    from .kernel import exact
+
+    return exact

@@ -43,11 +43,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import backend, kernel
-from .backend import Engine
+from . import engines
 from .energy import EnergyField
+from .engines import Engine
 from .geometry import Array, path_length
-from .kernel import STALL_WINDOW
+from .kernel.field import keep_masks
+from .kernel.layout import STALL_WINDOW, node_box
 from .records import IterationRecord
 from .records import record as _record
 from .roadmap import Seed, resample, seed_paths
@@ -195,7 +196,9 @@ def _clip(field: EnergyField, path: Array) -> Array:
 def _total(field: EnergyField, path: Array) -> float:
     """The path's total energy, by the field's engine (the same value, to rounding)."""
     if field.engine == "numba":
-        return kernel.energies(field, path)[2]
+        from .kernel import runner  # numba's compiled kernel: only a process that plans on it
+
+        return runner.energies(field, path)[2]
     return field.total(path)
 
 
@@ -239,7 +242,7 @@ def iterate(
     if reason == "blocked":
         reason = "converged"
     if reason == "converged" and best[2] <= 0 and s.global_stage:
-        seeds = seed_paths(field.shapes, field.bounds, current[0], current[-1], field.T)
+        seeds = seed_paths(field.shapes, field.bounds, current[0], current[-1], field.T, field.engine)
         if seeds[0].path is None:
             reason, note = "no_path", seeds[0].reason
         else:
@@ -528,14 +531,16 @@ class _Descent:
         and node, kept across levels and plans: a process re-plans much the same scene); the process's
         first is one iteration.
         """
+        from .kernel import runner  # numba's compiled kernel: only a process that plans on it
+
         s = self.field.settings
         bounds = np.concatenate([self.lo, self.hi])
         n = len(path)
         pace = _Descent.pace
         batch = FIRST_BATCH if pace is None else _batch_size(BATCH_SECONDS / (pace * n))
         self.last_fine = None
-        ks = kernel.State(level, path, bounds, self.tol, self.min_step, self.max_step(path))
-        recorder: kernel.Recorder | None = None
+        ks = runner.State(level, path, bounds, self.tol, self.min_step, self.max_step(path))
+        recorder: runner.Recorder | None = None
         while True:
             budget = s.max_iterations - self.iteration
             if budget <= 0:
@@ -550,7 +555,7 @@ class _Descent:
             if view is not None and len(snaps):  # the full paths and their energies, the batch at once
                 fines = view.many(snaps)
                 if recorder is None:
-                    recorder = kernel.Recorder(self.field, view.fine)
+                    recorder = runner.Recorder(self.field, view.fine)
                 full = recorder.many(fines)
             for k, (total, path_e, coll, step, moved) in enumerate(recs.tolist()):
                 if cancel is not None and cancel():
@@ -601,10 +606,8 @@ def _move_group(field: EnergyField, path: Array, idx: np.ndarray, step: float, l
     keep = edge_state = None
     if field.settings.cutoff is not None and field.shapes.count:
         a, b = path[idx - 1], path[idx + 1]
-        box = kernel.node_box(
-            a[:, 0], a[:, 1], b[:, 0], b[:, 1], cand[:, 2, 0], cand[:, 3, 1], cand[:, 0, 0], cand[:, 1, 1]
-        )
-        k, es = kernel.keep_masks(field, *box)
+        box = node_box(a[:, 0], a[:, 1], b[:, 0], b[:, 1], cand[:, 2, 0], cand[:, 3, 1], cand[:, 0, 0], cand[:, 1, 1])
+        k, es = keep_masks(field, *box)
         keep, edge_state = k[:, None, :], es[:, None]
     e = field.local_energy(allq, prev, nxt, len(path), keep, edge_state)  # (g, 5)
     inside = np.all((cand >= lo) & (cand <= hi), axis=-1)
@@ -657,7 +660,7 @@ def plan(
     """Plan a path for ``scenario`` with the default FDS planner; ``elapsed_ms`` counts planning only.
 
     ``engine``: ``"numba"`` or ``"numpy"`` (the same decisions); ``None``, the process's default."""
-    engine = backend.resolve(engine)  # a first plan may load the kernel here, before the clock starts
+    engine = engines.resolve(engine)  # a first plan may load the kernel here, before the clock starts
     t0 = time.perf_counter()
     field = EnergyField(scenario, settings, engine)
     return collect(field, iterate(field, path, cancel), t0, "fds", on_iteration)

@@ -177,7 +177,9 @@ def test_text_output_names_the_engine() -> None:
 
 
 def test_startup_figures_cover_the_floor_and_the_engines() -> None:
-    out = backend.startup(runs=1)
+    from fds_core.startup import startup
+
+    out = startup(runs=1)
     commands = [r["command"] for r in out["rows"]]
     assert commands[0] == "import numpy, pydantic"
     assert "fds plan paper-static" in commands and "fds plan paper-static, FDS_KERNEL=numpy" in commands

@@ -1,0 +1,133 @@
+"""Which engine runs a planner — numba's compiled kernel or numpy — and when the kernel loads.
+
+Both engines take the same decisions (``tests/test_fast.py`` runs them side by side); they differ in cost.
+The kernel plans 25–140× faster, but a process pays to get it: importing numba (~0.2 s) and loading the
+compiled functions from numba's cache (~0.3–0.5 s; ~12 s to compile them the first time).
+
+The engine is passed: each :class:`~fds_core.energy.EnergyField` has one (``engine=``, ``"numba"`` or
+``"numpy"``), which every planner, the roadmap and the clearance ask for, and so does
+:func:`fds_core.search.plan`.  A field given none takes the process's default, :func:`default`, chosen once,
+the first time it is asked: the kernel when numba is installed (this loads it), else numpy.  A process that
+plans many times (the visualiser, ``fds bench``, a library user's loop) gets the kernel, and one that never
+plans (``fds presets``, ``fds schema``) never imports numba.  :mod:`fds_core.backend` chooses by the size of
+a problem instead, for a one-off ``fds plan``.
+
+``FDS_KERNEL`` (environment, read once: :data:`fds_core.kernel.setup.POLICY`): ``numpy`` never loads the
+kernel; ``numba`` always chooses it; unset or ``auto``, as above.
+
+Loading imports the kernel's compiled modules (once: a module is never executed again) and runs
+:func:`fds_core.kernel.warm.warm_up`, under a lock; the default stays undecided until the kernel is ready, so
+a planner thread that asks meanwhile waits for it and gets the kernel, never a mixture.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Literal
+
+from . import geometry
+from .geometry import Array, Shapes
+from .kernel import setup
+
+#: Who evaluates the energy and runs the search: numba's compiled kernel or numpy (the same decisions).
+Engine = Literal["numba", "numpy"]
+
+
+def policy() -> str:
+    """``FDS_KERNEL`` as this process read it: ``numba``, ``numpy`` or ``auto``."""
+    return setup.POLICY
+
+
+def installed() -> bool:
+    """Whether numba can be imported (without importing it)."""
+    return setup.installed()
+
+
+class _State:
+    lock = threading.RLock()
+    load_seconds: float | None = None  # what load() took, once it has run
+    kernel: bool | None = None  # the process's default engine once chosen: True the kernel, False numpy
+
+
+def loaded() -> bool:
+    """Whether this process's default engine is the compiled kernel, loaded (without loading it)."""
+    return _State.kernel is True
+
+
+def name() -> Engine:
+    """The process's default engine, or the one it will get once a planner asks."""
+    if _State.kernel is None:
+        return "numba" if policy() != "numpy" and installed() else "numpy"
+    return "numba" if _State.kernel else "numpy"
+
+
+def default() -> Engine:
+    """The engine a planner uses when it is given none: chosen once per process, here, the first time it is
+    asked (loading the kernel when that is the choice; see :func:`load`)."""
+    return "numba" if load() is not None else "numpy"
+
+
+def resolve(engine: Engine | None) -> Engine:
+    """``engine``, or the process's :func:`default` for ``None``; ``"numba"`` loads the kernel if need be."""
+    if engine is None:
+        return default()
+    if engine == "numba":
+        with _State.lock:
+            if _State.kernel is False and _State.load_seconds is not None:
+                return engine  # loaded, though this process's default is numpy
+            if load() is None and _load_anyway() is None:
+                raise RuntimeError("the numba engine is not available here (numba missing or FDS_KERNEL=numpy)")
+    elif engine != "numpy":
+        raise ValueError(f"unknown engine {engine!r}: numba or numpy")
+    return engine
+
+
+def load() -> float | None:
+    """Load the compiled kernel (import numba, load or compile every function); the seconds it took.
+
+    ``None`` when this process plans with numpy: numba missing, ``FDS_KERNEL=numpy``, or numpy chosen
+    before (:func:`use_numpy`).  Once per process; thread-safe (a second caller waits for the first).
+    """
+    with _State.lock:
+        if _State.kernel is False:
+            return None
+        if _State.kernel is True:
+            return _State.load_seconds
+        seconds = _load_anyway()
+        _State.kernel = seconds is not None
+        return seconds
+
+
+def _load_anyway() -> float | None:
+    """Import and warm the kernel whatever this process's default; ``None`` where numba is not there."""
+    with _State.lock:
+        if _State.load_seconds is not None:
+            return _State.load_seconds
+        if policy() == "numpy" or not installed():
+            return None
+        t0 = time.perf_counter()
+        if setup.numba_module() is None:  # numba is there but would not import: numpy
+            return None
+        from .kernel import warm  # imports numba's compiled modules: only a process that plans on them
+
+        warm.warm_up()  # load every function from numba's cache (or compile them) now, not in a plan
+        _State.load_seconds = time.perf_counter() - t0
+        return _State.load_seconds
+
+
+def use_numpy() -> None:
+    """Make numpy this process's default engine, unless one was chosen already (the kernel is not loaded)."""
+    with _State.lock:
+        if _State.kernel is None:
+            _State.kernel = False
+
+
+def path_clearance(engine: Engine, shapes: Shapes, path: Array) -> float:
+    """The polyline's exact clearance (:func:`fds_core.geometry.path_clearance`) by ``engine``: the kernel's
+    compiled geometry (the same formulas, numpy's values to the bit, ~60× faster) or numpy's."""
+    if engine != "numba" or len(path) < 2:
+        return geometry.path_clearance(shapes, path)
+    from .kernel import exact  # numba's compiled geometry: only a process that plans on the kernel
+
+    return exact.path_clearance(shapes, path)

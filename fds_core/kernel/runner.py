@@ -1,0 +1,86 @@
+"""The kernel's Python side: a descent's stage (:class:`State`), the records' energies (:class:`Recorder`,
+:func:`energies`), on a field's arrays (:class:`~fds_core.kernel.field.KernelField`).
+
+Importing this module imports numba (see :mod:`.setup`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..energy import EnergyField
+from ..geometry import Array
+from .density import _energies, _records, _refresh, _totals, _work_numpy
+from .field import KernelField
+from .layout import StepRule, Work, caches, new_stage
+from .sweep import _run
+
+
+def work(kf: KernelField, n: int) -> Work:
+    """Scratch memory for :func:`~.density._refresh` on a path of ``n`` nodes."""
+    return _work_numpy(n, kf.par)  # type: ignore[no-any-return]
+
+
+class State:
+    """One stage of a descent in the kernel: the field's arrays, exact caches and the step rule's state."""
+
+    def __init__(
+        self, field: EnergyField, path: Array, bounds: Array, tol: float, min_step: float, max_step: float = np.inf
+    ) -> None:
+        s = field.settings
+        self.kf = kf = KernelField.of(field)
+        n = len(path)
+        rule = StepRule(
+            fixed=s.step_mode == "fixed",
+            step=float(field.step),
+            l0=float(field.l0),
+            min_step=float(min_step),
+            adaptive=bool(s.adaptive_step),
+            tolerance=float(s.tolerance),
+            min_G=float(s.min_G),
+            max_step=float(max_step),
+        )
+        self.stage = new_stage(n, s.order, bounds, tol, rule)
+        self.caches = caches(n)
+        _refresh(path, kf.ob, kf.par, self.caches, work(kf, n))
+        _totals(path, self.caches, kf.par, kf.has_obstacles)
+        self.stage.win[0] = self.caches.totals[2]
+
+    def run(self, path: Array, iterations: int) -> tuple[Array, Array, bool]:
+        """Up to ``iterations`` iterations in place: the path after each, their records, whether it converged."""
+        n = len(path)
+        snaps = np.empty((iterations, n, 2))
+        recs = np.empty((iterations, 5))
+        kf = self.kf
+        count, converged = _run(path, self.stage, kf.ob, kf.par, self.caches, snaps, recs)
+        return snaps[:count], recs[:count], bool(converged)
+
+
+class Recorder:
+    """Exact energies of a sequence of full paths that change a little each time (the multilevel search's
+    records): caches kept between calls, so each refreshes only the segments whose ends moved."""
+
+    def __init__(self, field: EnergyField, path: Array) -> None:
+        self.kf = KernelField.of(field)
+        n = len(path)
+        self.prev = np.ascontiguousarray(path, dtype=np.float64).copy()
+        self.caches = caches(n)
+        self.work = work(self.kf, n)
+        _refresh(self.prev, self.kf.ob, self.kf.par, self.caches, self.work)
+
+    def many(self, paths: Array) -> Array:
+        """(path, collision, total, max(G)) of each of ``paths`` (k, n, 2), in order: (k, 4)."""
+        kf = self.kf
+        out = np.empty((len(paths), 4))
+        _records(np.ascontiguousarray(paths, dtype=np.float64), self.prev, kf.ob, kf.par, self.caches, self.work, out)
+        return out
+
+
+def energies(field: EnergyField, path: Array) -> tuple[float, float, float, float]:
+    """(path, collision, total, max(G)) of ``path``, exact, by the kernel."""
+    kf = KernelField.of(field)
+    n = len(path)
+    ca = caches(n)
+    _energies(np.ascontiguousarray(path, dtype=np.float64), kf.ob, kf.par, ca, work(kf, n))
+    L, C, E, G = ca.totals.tolist()
+    return L, C, E, G
