@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from .engines import Engine
 from .geometry import Array, compile_shapes, segment_clearance
 from .scenario import Obstacle, Scenario, revalidate
 from .search import plan
@@ -194,8 +195,9 @@ def robot_speed(sc: Scenario) -> float:
 class Simulator:
     """The dynamic run one step at a time (the visualiser plays it; :func:`simulate` runs it through)."""
 
-    def __init__(self, sc: Scenario) -> None:
+    def __init__(self, sc: Scenario, engine: Engine | None = None) -> None:
         self.scenario = sc
+        self.engine = engine  # every step's plan runs on it (None: the process's default)
         self.speed = robot_speed(sc)
         self.goal = np.array(sc.goal, dtype=np.float64)
         self.robot = np.array(sc.start, dtype=np.float64)
@@ -219,7 +221,7 @@ class Simulator:
         sc, speed, goal, robot, k = self.scenario, self.speed, self.goal, self.robot, self.time
         now = scenario_at(sc, float(k), start=robot)
         warm = respace(self.ahead, sc.planner.nodes) if self.ahead is not None and len(self.ahead) >= 2 else None
-        result = plan(now, path=warm)
+        result = plan(now, path=warm, engine=self.engine)
         # The full step along the plan; if it would touch an obstacle, a shorter one; else wait.  Never
         # follow a plan that has no way through (an obstacle parked on the goal): wait if that is safe.
         options = [1.0, 0.5, 0.25] if result.collision_free else []
@@ -270,9 +272,10 @@ class Simulator:
         return record
 
 
-def simulate(sc: Scenario, progress: Progress = None) -> SimulationResult:
-    """Run the robot from start to goal among the moving obstacles (see the module's docstring)."""
-    sim = Simulator(sc)
+def simulate(sc: Scenario, progress: Progress = None, engine: Engine | None = None) -> SimulationResult:
+    """Run the robot from start to goal among the moving obstacles (see the module's docstring); each step
+    plans on ``engine`` (``None``: the process's default)."""
+    sim = Simulator(sc, engine)
     if np.linalg.norm(sim.goal - sim.robot) == 0:
         sim.result.reached_goal = True
     while (st := sim.step()) is not None:

@@ -32,10 +32,13 @@ scenario (``T`` and steps included) scales the field and the path with it.
 Path energy, eq. (7): ``L = Σ |p_{i+1} - p_i|²``.  Raw, it weighs a 100 x 100
 map's length ten thousand times more than a 1 x 1 map's, so on a large map
 the cheapest path runs straight through the obstacle.  The default
-(``path_energy="normalized"``) divides by the map's diagonal squared and
-multiplies by the number of segments: ``L̃ = n_seg·Σ|Δp|² / D²``, which for an
-evenly spaced path is ``(length / D)²`` — 1 for the paper's diagonal,
-whatever the map's size or the number of nodes.
+(``path_energy="map"``) measures it in the energy's units, tenths of the map's
+longer side: ``L = Σ|Δp|² / U²`` with ``U = S/10``, so the paper's 10 x 10 map
+is left as printed and any map weighs its path as that one does.
+``"normalized"`` divides by the map's diagonal squared and multiplies by the
+number of segments: ``L̃ = n_seg·Σ|Δp|² / D²``, which for an evenly spaced
+path is ``(length / D)²`` — 1 for the paper's diagonal, whatever the map's
+size or the number of nodes.
 
 Interior slope (not in the paper): inside an obstacle the energy above
 saturates — deep inside a large obstacle it is flat to the last digit — so
@@ -51,13 +54,15 @@ margin of about ``T`` and leaves the paper's field untouched farther than
 Collision energy of a path: the paper sums ``g_i`` over the nodes
 (``collision_energy="sum"``), which grows with the number of nodes and cannot
 see a segment that cuts a corner or jumps a thin wall between two nodes
-standing outside.  The default (``"line"``) is the mean of the density over
+standing outside.  The default (``"segments"``) samples the density along
 the whole polyline, ``segment_samples`` points evenly spaced in each segment
 (midpoints of equal parts; automatic: spaced at most half of ``T`` and half
-of the thinnest obstacle on an evenly split straight path).  This is the
-paper's node sum refined onto the segments — ``Σ g(p_i)`` is a Riemann sum of
-``∫ g(p(t)) dt`` over the path's parameter — normalised so it does not grow
-with the number of nodes.  It is deliberately not weighted by arc length:
+of the thinnest obstacle on an evenly split straight path), and sums the
+segments' means: the paper's node sum refined onto the segments, each
+segment counting as a node does.  ``"line"`` divides that sum by the number
+of segments — ``Σ g(p_i)`` is a Riemann sum of ``∫ g(p(t)) dt`` over the
+path's parameter, and this its mean — so it does not grow with the number
+of nodes.  Neither is weighted by arc length:
 that would charge a node's sideways move inside an obstacle for the length
 it adds there, and trap it; the path energy's springs keep the spacing even
 instead.

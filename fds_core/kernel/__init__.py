@@ -98,6 +98,8 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from .setup import numba_module
+
 #: Names this package answered before it was split into modules, and the module that holds each now.  They
 #: are looked up when first asked for (importing this package imports no numba; most of them do).  The
 #: structure test (``tests/test_structure.py``) reads this table as the package's imports.
@@ -127,8 +129,6 @@ _MOVED = {
 
 def __getattr__(name: str) -> Any:
     if name == "numba":
-        from .setup import numba_module
-
         return numba_module()
     where = _MOVED.get(name)
     if where is None:
