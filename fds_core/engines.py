@@ -116,6 +116,12 @@ def _load_anyway() -> float | None:
         return _State.load_seconds
 
 
+def warm_up() -> float:
+    """:func:`load`, for a caller that only wants the kernel ready where this process plans on it: the seconds
+    loading took, 0 where the process plans with numpy."""
+    return load() or 0.0
+
+
 def use_numpy() -> None:
     """Make numpy this process's default engine, unless one was chosen already (the kernel is not loaded)."""
     with _State.lock:

@@ -123,13 +123,16 @@ _MOVED = {
     "polyline_clearance": "exact",
     "segment_clearance_min": "exact",
     "segments_clear": "exact",
-    "warm_up": "warm",
 }
 
 
 def __getattr__(name: str) -> Any:
     if name == "numba":
         return numba_module()
+    if name == "warm_up":  # as it always meant: load the kernel where this process plans on it
+        from .. import engines
+
+        return engines.warm_up
     where = _MOVED.get(name)
     if where is None:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
