@@ -10,7 +10,7 @@ import numpy as np
 
 from ..energy import EnergyField
 from ..geometry import Array
-from .density import _energies, _records, _refresh, _totals, _work_numpy
+from .density import _energies, _records, _refresh, _work_numpy
 from .field import KernelField
 from .layout import StepRule, Work, caches, new_stage
 from .sweep import _run
@@ -42,8 +42,7 @@ class State:
         )
         self.stage = new_stage(n, s.order, bounds, tol, rule)
         self.caches = caches(n)
-        _refresh(path, kf.ob, kf.par, self.caches, work(kf, n))
-        _totals(path, self.caches, kf.par, kf.has_obstacles)
+        _energies(path, kf.ob, kf.par, self.caches, work(kf, n))  # the caches, then the totals: one call
         self.stage.win[0] = self.caches.totals[2]
 
     def run(self, path: Array, iterations: int) -> tuple[Array, Array, bool]:
