@@ -10,7 +10,7 @@ import numpy as np
 
 from ..energy import EnergyField
 from ..geometry import Array
-from .density import _energies, _records, _refresh, _work_numpy
+from .density import _energies, _records, _work_numpy
 from .field import KernelField
 from .layout import StepRule, Work, caches, new_stage
 from .sweep import _run
@@ -62,10 +62,11 @@ class Recorder:
     def __init__(self, field: EnergyField, path: Array) -> None:
         self.kf = KernelField.of(field)
         n = len(path)
-        self.prev = np.ascontiguousarray(path, dtype=np.float64).copy()
+        # No path seen yet: every node of the first differs from NaN, so the first call refreshes every
+        # value (the same function on the same points as a refresh here would be: the same values).
+        self.prev = np.full((n, 2), np.nan)
         self.caches = caches(n)
         self.work = work(self.kf, n)
-        _refresh(self.prev, self.kf.ob, self.kf.par, self.caches, self.work)
 
     def many(self, paths: Array) -> Array:
         """(path, collision, total, max(G)) of each of ``paths`` (k, n, 2), in order: (k, 4)."""
