@@ -231,7 +231,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def _bench_full(args: argparse.Namespace, progress: Callable[[str], None] | None) -> list[Any]:
     """``fds bench``: the planners, the visualiser (unless ``--no-app``) and the start-up."""
     from . import bench
-    from .backend import startup
+    from .startup import startup
 
     kw: dict[str, Any] = {}
     if args.quick:
