@@ -156,8 +156,11 @@ def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from .crowds import orca_available, run
     from .dynamics import simulate
 
+    if args.controller == "orca" and not orca_available():
+        raise UsageError("--controller orca: ORCA needs the 'peers' extra (pip install 'fds-planner[peers]': pyrvo)")
     sc = load_scenario(args.scenario)
     given = (("robot_speed", args.speed), ("max_steps", args.max_steps), ("predict", args.predict))
     sim = {k: v for k, v in given if v is not None}
@@ -165,7 +168,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         data = sc.model_dump()
         data["simulation"] = {**data["simulation"], **sim}
         sc = revalidate(data)
-    result = simulate(sc, controller=args.controller)
+    result = simulate(sc) if args.controller == "fds" else run(sc, args.controller)
     if args.json:
         _print_json(result.summary())
         return 0
@@ -232,7 +235,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 def _bench_full(args: argparse.Namespace, progress: Callable[[str], None] | None) -> list[Any]:
     """``fds bench``: the planners, the visualiser (unless ``--no-app``) and the start-up."""
     from . import bench
-    from .backend import startup
+    from .startup import startup
 
     kw: dict[str, Any] = {}
     if args.quick:

@@ -30,12 +30,14 @@ from typing import Any
 
 import numpy as np
 
+from .engines import Engine
 from .geometry import Array
 from .motion import Motion, obstacle_at
 from .motion import displacement as displacement  # re-exported: where callers look
 from .motion import displacements as displacements
+from .result import PlanResult
 from .scenario import Obstacle, Scenario, revalidate
-from .search import PlanResult, plan
+from .search import plan
 from .text import Progress
 
 
@@ -156,8 +158,9 @@ def robot_speed(sc: Scenario) -> float:
 class Simulator:
     """The dynamic run one step at a time (the visualiser plays it; :func:`simulate` runs it through)."""
 
-    def __init__(self, sc: Scenario) -> None:
+    def __init__(self, sc: Scenario, engine: Engine | None = None) -> None:
         self.scenario = sc
+        self.engine = engine  # every step's plan runs on it (None: the process's default)
         self.speed = robot_speed(sc)
         self.goal = np.array(sc.goal, dtype=np.float64)
         self.robot = np.array(sc.start, dtype=np.float64)
@@ -188,18 +191,18 @@ class Simulator:
         sc, motion = self.scenario, self.motion
         if not (sc.simulation.predict and any(motion.moving)):
             now = motion.shifts(np.array([k]))[:, 0]
-            result = plan(_planning_scene(sc, self._still, now, robot), path=warm)
+            result = plan(_planning_scene(sc, self._still, now, robot), path=warm, engine=self.engine)
             return result, result.iterations, result.initial_energy, []
         guide = warm if warm is not None else np.array([robot, self.goal])
         shift, _ = motion.predicted(k, guide, self.speed)
-        result = plan(_planning_scene(sc, self._still, shift, robot), path=warm)
+        result = plan(_planning_scene(sc, self._still, shift, robot), path=warm, engine=self.engine)
         iterations, initial = result.iterations, result.initial_energy
         for _ in range(PREDICTION_PASSES - 1):
             again, _ = motion.predicted(k, result.path, self.speed)
             if float(np.linalg.norm(again - shift, axis=1).max()) <= result.settings["T"]:
                 break
             shift = again
-            result = plan(_planning_scene(sc, self._still, shift, robot), path=result.path)
+            result = plan(_planning_scene(sc, self._still, shift, robot), path=result.path, engine=self.engine)
             iterations += result.iterations
         return result, iterations, initial, (motion.ref + shift).tolist()
 
@@ -262,14 +265,10 @@ class Simulator:
         return record
 
 
-def simulate(sc: Scenario, progress: Progress = None, controller: str = "fds") -> SimulationResult:
-    """Run the robot from start to goal among the moving obstacles (see the module's docstring);
-    ``controller="orca"``: ORCA steers it instead (:class:`fds_core.crowds.OrcaSimulator`)."""
-    if controller != "fds":
-        from .crowds import run
-
-        return run(sc, controller)
-    sim = Simulator(sc)
+def simulate(sc: Scenario, progress: Progress = None, engine: Engine | None = None) -> SimulationResult:
+    """Run the robot from start to goal among the moving obstacles (see the module's docstring); each step
+    plans on ``engine`` (``None``: the process's default).  ORCA steering instead: :func:`fds_core.crowds.run`."""
+    sim = Simulator(sc, engine)
     if np.linalg.norm(sim.goal - sim.robot) == 0:
         sim.result.reached_goal = True
     while (st := sim.step()) is not None:

@@ -7,7 +7,7 @@ Parts, each a module returning one JSON object with its ``"markdown"``:
 * :mod:`~fds_core.bench.success` (``--success``): FDS on generated solvable scenes, against N and M;
 * :mod:`~fds_core.bench.peers` (``--peers``): every planner, OMPL's included, on the same scenes;
 * the visualiser's figures (``app.bench``, found through its entry point) and the start-up
-  (:func:`fds_core.backend.startup`).
+  (:func:`fds_core.startup.startup`).
 
 Every table is a :class:`~fds_core.bench.report.Section`, rendered by :func:`~fds_core.bench.report.render`;
 :func:`~fds_core.bench.report.write` is the one writer of ``bench.md`` and ``bench.json``.
