@@ -291,12 +291,15 @@ def test_dynamic_prose_is_true_of_its_table(reproduction: Path) -> None:
     q = _peak_step(ours_e0)
     assert rise["holds"] == (1 < q < len(ours_e0) and ours_e0[0] < max(ours_e0) and ours_e0[-1] < max(ours_e0))
     # "(ours to X, the paper's to Y)", "(ours Z the step before the goal, the paper's W at its last step)".
-    X, Y = map(float, _one(rf"\(ours to ({NUM}), the paper's to ({NUM})\)", md))
+    X, Y = map(float, _one(rf"\(ours to ({NUM})(?: at step \d+)?, the paper's to ({NUM})\)", md))
     assert X == round(max(ours_e0), 2) and Y == round(max(paper_e0), 2)
     Z, W = map(float, _one(rf"\(ours ({NUM}) the step before the goal, the paper's ({NUM}) at its last step\)", md))
     assert Z == ours_e1[-2] and W == paper_e1[-1]
     if "like the paper's they rise" in md:
         assert rise["holds"] and 1 < _peak_step(paper_e0) < len(paper_e0)
+    if "ours do not rise while the obstacle crosses" in md:
+        assert not rise["holds"]
+        assert f"at step {_peak_step(ours_e0)}, the paper's" in md
     # "q of our N steps are quiet ..., p of the paper's P".
     qn, qN, qp, qP = map(int, _one(r"(\d+) of our (\d+) steps are quiet .*?, (\d+) of the paper's (\d+)\.", md))
     assert (qn, qN, qp, qP) == (ours_it.count(1), len(rows), paper_it.count(1), len(paper_it))

@@ -211,9 +211,15 @@ def _dynamic_story(sc: Scenario, r: Any, crossing: int) -> str:
     step = f"l̂ = max(G)·{pl.l0:g}" if pl.step_mode == "variable" else f"λ = {pl.step:g}"
     return (
         "Energies are in our reading (eq. (7) in map units against the segments' summed collision energy,"
-        " weight 1, and no floor: each obstacle's energy is 0 beyond its support), so"
-        f" {both} rise while the obstacle crosses (ours to {top:.2f}, the paper's to {paper_top:.2f}) and fall"
-        f" once it has passed (ours {end_e:.4f} the step before the goal, the paper's {paper_end:.4f} at its"
+        " weight 1, and no floor: each obstacle's energy is 0 beyond its support), so "
+        + (
+            f"{both} rise while the obstacle crosses (ours to {top:.2f}, the paper's to {paper_top:.2f}) and fall"
+            if _rise_and_fall(initial)
+            else "ours do not rise while the obstacle crosses as the paper's do: the path energy of the plan that"
+            f" is left, shrinking step by step, outweighs the collision energy (ours to {top:.2f} at step"
+            f" {_peak(initial)[0]}, the paper's to {paper_top:.2f}); both fall"
+        )
+        + f" once it has passed (ours {end_e:.4f} the step before the goal, the paper's {paper_end:.4f} at its"
         f" last step). {quiet} of our {len(steps)} steps are quiet (one iteration: the first moves nothing and"
         f" ends the run), {paper_quiet} of the paper's {len(P['iterations'])}. At the crossing"
         " the robot passes the obstacle on the side "
@@ -292,6 +298,13 @@ def _differences(sc: Scenario, r: Any, crossing: int) -> list[str]:
         f"* **The peak.** Ours is {peak} iterations at step {peak_step} (the obstacle crosses the start–goal line"
         f" at step {crossing}), the paper's {paper_peak} at step {paper_peak_step};"
         f" in all ours takes {sum(ours_it)} iterations, the paper's {sum(P['iterations'])}.",
+        "* **The initial energies' shape.** "
+        + (
+            "Like the paper's, ours rise while the obstacle crosses and fall once it has passed."
+            if _rise_and_fall([st.initial_energy for st in steps])
+            else "The paper's rise while the obstacle crosses; ours fall from the first step, the path term of"
+            " the shrinking plan (in map units) outweighing the collision term: the claim above fails."
+        ),
         f"* **Steps.** Ours takes {len(steps)}, {count} the paper's {n_paper}, with a min clearance of"
         f" {r.min_clearance:.4f} (exact, swept).",
     ]
