@@ -42,6 +42,9 @@ def test_prediction_and_orca_start_the_run_over_with_them(session) -> None:
     s.player.step()
     assert wait_for(lambda: s.player.simulator.time == 1)
     assert len(s.player.simulator.result.steps[0].predicted) == 1  # the ghost the plan was made against
+    # The step is drawn, ghost included, before its readouts show.
+    assert wait_for(lambda: "| time step | 1 |" in s.dynamic_panel.status_md.content)
+    assert s.player.alive
     s._on_dynamic_options("orca", True)
     orca = s.player.simulator
     assert isinstance(orca, OrcaSimulator) and orca.time == 0
