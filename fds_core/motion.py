@@ -60,6 +60,10 @@ def _top_speed(ob: Obstacle) -> float:
     return float(ob.speed) if ob.speed is not None else math.hypot(*ob.velocity)
 
 
+#: :meth:`Motion.shifts` looks up every obstacle at once for at most this many times.
+FLAT_UP_TO = 32
+
+
 class Motion:
     """A scene's obstacles compiled for a dynamic run: their tracks, their shapes at time 0, their reach."""
 
@@ -75,6 +79,24 @@ class Motion:
             [ob.velocity if tr is None else (0.0, 0.0) for ob, tr in zip(self.obstacles, self.tracks, strict=True)],
             dtype=np.float64,
         ).reshape(-1, 2)
+        self._flat()
+
+    def _flat(self) -> None:
+        """Every waypoint track in one sorted array, keyed by ``j·H + t`` (``H`` past every track's end), so
+        that :meth:`shifts` finds every obstacle's leg at every time with one ``searchsorted``."""
+        rows = [j for j, tr in enumerate(self.tracks) if tr is not None]
+        self._rows = np.array(rows, dtype=np.int64)
+        if not rows:
+            return
+        tracks = [self.tracks[j] for j in rows]
+        self._end = np.array([tr[0][-1] for tr in tracks if tr is not None])
+        self._span = float(self._end.max()) + 1.0
+        lengths = np.array([len(tr[0]) for tr in tracks if tr is not None])
+        self._first = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        self._last = self._first + lengths - 1
+        self._t = np.concatenate([tr[0] for tr in tracks if tr is not None])
+        self._d = np.concatenate([tr[1] for tr in tracks if tr is not None])
+        self._key = self._t + np.repeat(np.arange(len(rows)) * self._span, lengths)
 
     def at(self, j: int, ts: Array) -> Array:
         """Obstacle ``j``'s displacement at the times ``ts``: (n, 2)."""
@@ -84,10 +106,22 @@ class Motion:
         """Every obstacle's displacement at each of the times ``ts``: (M, n, 2)."""
         ts = np.asarray(ts, dtype=np.float64).reshape(-1)
         out = ts[None, :, None] * self._velocity[:, None, :]
-        for j, tr in enumerate(self.tracks):
-            if tr is not None:
+        if len(ts) > FLAT_UP_TO:  # many times: one interpolation per obstacle costs less
+            for j in self._rows.tolist():
+                tr = self.tracks[j]
+                assert tr is not None
                 out[j, :, 0] = np.interp(ts, tr[0], tr[1][:, 0])
                 out[j, :, 1] = np.interp(ts, tr[0], tr[1][:, 1])
+        elif len(self._rows):
+            t = np.clip(ts[None, :], 0.0, self._end[:, None])  # (W, n): before 0 and past the end, held
+            k = np.arange(len(self._rows))[:, None]
+            i = np.searchsorted(self._key, t + k * self._span, side="right") - 1
+            i = np.clip(i, self._first[:, None], np.maximum(self._last[:, None] - 1, self._first[:, None]))
+            ta, tb = self._t[i], self._t[np.minimum(i + 1, self._last[:, None])]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                frac = np.where(tb > ta, np.clip((t - ta) / (tb - ta), 0.0, 1.0), 0.0)
+            da, db = self._d[i], self._d[np.minimum(i + 1, self._last[:, None])]
+            out[self._rows] = da + frac[..., None] * (db - da)
         return out
 
     def centres(self, t: float) -> Array:

@@ -122,3 +122,19 @@ def test_swept_check_visiting_the_nearest_first_is_the_minimum_over_all() -> Non
         walked = rng.uniform(0, 10, size=(3, 2))
         each = min(Motion([ob]).swept(float(k), walked) for ob in sc.obstacles)
         assert m.swept(float(k), walked) == each
+
+
+def test_motion_tables_at_few_times_match_too() -> None:
+    """Few times go through the one-lookup table, many through one interpolation per obstacle."""
+    from fds_core.crowds import crowd_scene
+    from fds_core.motion import FLAT_UP_TO
+
+    sc = crowd_scene(20, 9)
+    m = Motion(sc.obstacles)
+    for ts in (
+        np.array([-1.0, 0.0, 3.25]),
+        np.linspace(0.0, 400.0, FLAT_UP_TO),
+        np.linspace(0.0, 400.0, 3 * FLAT_UP_TO),
+    ):
+        expect = np.array([[displacement(ob, t) for t in ts] for ob in sc.obstacles])
+        np.testing.assert_allclose(m.shifts(ts), expect, atol=1e-12)
