@@ -305,7 +305,9 @@ def test_paper_dynamic_preset_is_the_papers_scene():
     # it moves along the diagonal from (2, 0) towards (0, 2)
     vx, vy = c.velocity
     assert vx < 0 < vy and vx == pytest.approx(-vy)
-    assert sc.planner.T == pytest.approx(0.28) and sc.planner.l0 == pytest.approx(0.02)
+    # the paper's T = 0.28 in the energy's unit (a tenth of the map's side), its l̂ = max(G)·0.02
+    assert sc.planner.energy_units == "map" and sc.planner.T == pytest.approx(0.28 * b.size / 10)
+    assert sc.planner.l0 == pytest.approx(0.02)
     assert sc.planner.step_mode == "variable"
 
 
