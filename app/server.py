@@ -33,7 +33,7 @@ from fds_core.inputs import one_line
 from fds_core.scenario import MAX_FILE_BYTES, Scenario
 
 from . import viser_adapter
-from .access import AccessError, AccessPolicy, Gate, _shown, is_loopback, is_wildcard
+from .access import AccessPolicy, Gate, _shown, is_loopback, is_wildcard
 from .serverlog import ServerLog
 from .session import Session, _safe_name
 
@@ -289,7 +289,8 @@ class App:
         def on_start(client_id: int, transfer_id: str) -> None:
             with self._lock:
                 session = self.sessions.get(client_id)
-                self._upload_seen[(client_id, transfer_id)] = time.monotonic()
+                if session is not None:
+                    self._upload_seen[(client_id, transfer_id)] = time.monotonic()
             if session is None:
                 return
             for other in viser_adapter.uploads(session.gui):  # viser records this one after this handler
@@ -299,12 +300,11 @@ class App:
         def on_part(client_id: int, transfer_id: str, size: int) -> None:
             with self._lock:
                 session = self.sessions.get(client_id)
+            upload = viser_adapter.upload(session.gui, transfer_id) if session is not None else None
+            if session is None or upload is None:
+                return
+            with self._lock:
                 self._upload_seen[(client_id, transfer_id)] = time.monotonic()
-            if session is None:
-                return
-            upload = viser_adapter.upload(session.gui, transfer_id)
-            if upload is None:
-                return
             if max(upload.total_bytes, upload.received_bytes + size) > MAX_FILE_BYTES:
                 self._drop_upload(
                     session, transfer_id, upload.filename, f"file is larger than {MAX_FILE_BYTES // 1000} kB"
@@ -326,6 +326,10 @@ class App:
         now = time.monotonic() if now is None else now
         with self._lock:
             sessions = list(self.sessions.items())
+        live = {(cid, tid) for cid, session in sessions for tid in viser_adapter.uploads(session.gui)}
+        with self._lock:  # transfers that ended (loaded, dropped, or their tab gone) are forgotten
+            for key in [k for k in self._upload_seen if k not in live]:
+                del self._upload_seen[key]
         dropped = 0
         for cid, session in sessions:
             for tid in viser_adapter.uploads(session.gui):
@@ -422,6 +426,19 @@ def _finish_callbacks(deadline: float) -> bool:
     return not _exit_waits_for()
 
 
+def port_setting(port: int | None) -> int:
+    """The port: the flag's, else ``FDS_PORT``, else the default; ValueError naming the one that is wrong."""
+    if port is None:
+        env = os.environ.get("FDS_PORT")
+        try:
+            port = int(env) if env else DEFAULT_PORT
+        except ValueError:
+            raise ValueError(f"FDS_PORT: not a port number: {env!r}") from None
+    if not 0 < port < 65536:
+        raise ValueError(f"port: must be between 1 and 65535, not {port}")
+    return port
+
+
 #: The most sessions a server may be told to hold (each is two threads and a few MB).
 MAX_SESSIONS_CAP = 10_000
 
@@ -479,22 +496,9 @@ def serve(
     ``FDS_ALLOW_ORIGINS``, ``FDS_ALLOW_HOSTS``).
     """
     host = host or os.environ.get("FDS_HOST") or DEFAULT_HOST
-    if port is None:
-        env = os.environ.get("FDS_PORT")
-        try:
-            port = int(env) if env else DEFAULT_PORT
-        except ValueError:
-            print(f"fds: error: FDS_PORT: not a port number: {env!r}", file=sys.stderr)
-            return 2
-    if not 0 < port < 65536:
-        print(f"fds: error: port: must be between 1 and 65535, not {port}", file=sys.stderr)
-        return 2
-    try:
+    try:  # every setting checked before anything starts: one line naming the one that is wrong
+        port = port_setting(port)
         max_sessions = session_cap(os.environ.get("FDS_MAX_SESSIONS"))
-    except ValueError as e:
-        print(f"fds: error: {e}", file=sys.stderr)
-        return 2
-    try:
         policy = AccessPolicy.from_settings(
             host,
             port,
@@ -504,7 +508,7 @@ def serve(
             allow_hosts=allow_hosts,
             token_file=token_file,
         )
-    except AccessError as e:
+    except ValueError as e:  # AccessError among them
         print(f"fds: error: {e}", file=sys.stderr)
         return 2
     try:

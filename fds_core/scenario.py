@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -640,8 +641,9 @@ def parse_scenario_text(text: str | bytes, source: str = "scenario") -> Scenario
         raise ScenarioError(f"{source}: not valid JSON ({e.msg}, line {e.lineno} column {e.colno})") from None
     except RecursionError:
         raise ScenarioError(f"{source}: JSON nested too deeply") from None
-    except ValueError as e:  # an integer of more digits than Python converts (4,300)
-        raise ScenarioError(f"{source}: not a usable number ({_one_line(str(e)).split(';')[0]})") from None
+    except ValueError:  # an integer of more digits than Python converts
+        limit = sys.get_int_max_str_digits()
+        raise ScenarioError(f"{source}: not a usable number (an integer of more than {limit} digits)") from None
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: a scenario is a JSON object, not {type(data).__name__}")
     return revalidate(data)

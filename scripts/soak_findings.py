@@ -269,10 +269,11 @@ class Findings:
 
     def f4_messages(self) -> str:
         closes = [self._big_message(full=False) for _ in range(3)]
-        fillers = [RawClient(self.port).connect() for _ in range(2)]
+        fillers: list[RawClient] = []
         try:
-            for f in fillers:
-                self.session_of_new_client(f)  # the server is now full (3 sessions)
+            for _ in range(2):  # one at a time, so that each new session is known as its client's
+                fillers.append(RawClient(self.port).connect())
+                self.session_of_new_client(fillers[-1])  # then the server is full (3 sessions)
             closes += [self._big_message(full=True) for _ in range(3)]
         finally:
             for f in fillers:
