@@ -128,6 +128,31 @@ def _candidate(rng: np.random.Generator, kind: str, center: Array, area: float) 
     raise ValueError(f"kinds: unknown obstacle kind {kind!r} (choose from {', '.join(KINDS)})")
 
 
+def _checked(size: float, obstacles: int, kinds: Sequence[str]) -> tuple[str, ...]:
+    """``kinds`` as a tuple, once the generator's arguments are known to make sense."""
+    if obstacles < 0:
+        raise ValueError(f"obstacles must be >= 0, got {obstacles}")
+    if not size > 0:
+        raise ValueError(f"size must be > 0, got {size}")
+    kinds = tuple(kinds)
+    if not kinds:
+        raise ValueError("kinds: give at least one obstacle kind")
+    for k in kinds:
+        if k not in KINDS:
+            raise ValueError(f"kinds: unknown obstacle kind {k!r} (choose from {', '.join(KINDS)})")
+    return kinds
+
+
+def _corners(rng: np.random.Generator, S: float) -> tuple[np.ndarray, np.ndarray]:
+    """Start and goal: a pair of opposite corners of the S x S map, picked by the seed, either way round."""
+    corners = [np.array([0.0, 0.0]), np.array([S, S]), np.array([0.0, S]), np.array([S, 0.0])]
+    pick = int(rng.integers(0, 4))
+    start, goal = corners[2 * (pick // 2)], corners[2 * (pick // 2) + 1]
+    if pick % 2:
+        start, goal = goal, start
+    return start, goal
+
+
 def generated_scene(
     seed: int,
     size: float = 10.0,
@@ -148,23 +173,10 @@ def generated_scene(
     node count, so one scene can be planned at many N.  The seed also picks which pair of opposite
     corners are start and goal, and which way round.
     """
-    if obstacles < 0:
-        raise ValueError(f"obstacles must be >= 0, got {obstacles}")
-    if not size > 0:
-        raise ValueError(f"size must be > 0, got {size}")
-    kinds = tuple(kinds)
-    if not kinds:
-        raise ValueError("kinds: give at least one obstacle kind")
-    for k in kinds:
-        if k not in KINDS:
-            raise ValueError(f"kinds: unknown obstacle kind {k!r} (choose from {', '.join(KINDS)})")
+    kinds = _checked(size, obstacles, kinds)
     rng = _rng(seed, size, obstacles, kinds)
     S = float(size)
-    corners = [np.array([0.0, 0.0]), np.array([S, S]), np.array([0.0, S]), np.array([S, 0.0])]
-    pick = int(rng.integers(0, 4))
-    start, goal = corners[2 * (pick // 2)], corners[2 * (pick // 2) + 1]
-    if pick % 2:
-        start, goal = goal, start
+    start, goal = _corners(rng, S)
     witness = _witness(rng, start, goal, S)
     A, B = witness[:-1], witness[1:]
     margin = 0.01 * S
