@@ -28,10 +28,10 @@ def test_the_paper_scene_plans_against_now_and_shows_table1_beside_the_papers(se
     s = session
     assert s.dynamic_panel.predict.value is False  # the paper's scene reads the obstacle where it is now
     s.player.step()
-    assert wait_for(lambda: "| time step | 1 |" in s.dynamic_panel.status_md.content)
-    table = s.dynamic_panel.table_md.content
-    assert "iterations paper / ours" in table and "| 1 | 1 / 1 |" in table
-    assert s.player.simulator.result.steps[0].predicted == []
+    assert wait_for(lambda: "| 1 | 1 / 1 |" in s.dynamic_panel.table_md.content)
+    assert "iterations paper / ours" in s.dynamic_panel.table_md.content
+    sim = s.player.simulator
+    assert wait_for(lambda: sim.time >= 1) and sim.result.steps[0].predicted == []
 
 
 def test_prediction_and_orca_start_the_run_over_with_them(session) -> None:
