@@ -368,22 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_plan_flags(p)
     p.add_argument("--out", help="also write the path to this file: .csv (i,x,y) or .json (with the figures)")
     p.set_defaults(func=cmd_plan)
-    p = sub.add_parser("simulate", help="the dynamic run: obstacles move, the robot advances and replans")
-    p.add_argument("scenario", help="a preset name (e.g. paper-dynamic) or a scenario JSON file")
-    p.add_argument("--speed", type=float, help="robot speed, map units per step")
-    p.add_argument("--max-steps", type=int, dest="max_steps", help="give up after this many steps")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument(
-        "--controller", choices=("fds", "orca"), default="fds", help="who steers the robot: FDS, or ORCA (peers extra)"
-    )
-    p.add_argument(
-        "--predict",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="plan against where each obstacle will be when the robot reaches it; --no-predict: where it is now"
-        " (the paper's reading); default: the scenario's simulation.predict",
-    )
-    p.set_defaults(func=cmd_simulate)
+    _add_simulate(sub)
     p = sub.add_parser("reproduce", help="the paper's experiments: figures, report.md, results.json")
     p.add_argument("--out", default="reproduction", help="output folder (default: ./reproduction)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
@@ -415,6 +400,26 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("schema", help="print the JSON Schema of a scenario file")
     p.set_defaults(func=cmd_schema)
     return parser
+
+
+def _add_simulate(sub: Any) -> None:
+    """``fds simulate``'s arguments."""
+    p = sub.add_parser("simulate", help="the dynamic run: obstacles move, the robot advances and replans")
+    p.add_argument("scenario", help="a preset name (e.g. paper-dynamic) or a scenario JSON file")
+    p.add_argument("--speed", type=float, help="robot speed, map units per step")
+    p.add_argument("--max-steps", type=int, dest="max_steps", help="give up after this many steps")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--controller", choices=("fds", "orca"), default="fds", help="who steers the robot: FDS, or ORCA (peers extra)"
+    )
+    p.add_argument(
+        "--predict",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="plan against where each obstacle will be when the robot reaches it; --no-predict: where it is now"
+        " (the paper's reading); default: the scenario's simulation.predict",
+    )
+    p.set_defaults(func=cmd_simulate)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
