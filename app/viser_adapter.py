@@ -118,6 +118,7 @@ def _install() -> None:
         )
     server = _Module(websockets.asyncio.server, serve=_guarded_serve)
     infra.websockets = _Module(websockets, asyncio=_Module(websockets.asyncio, server=server))
+    _original["consumer"] = infra._message_consumer
     infra._message_consumer = _consumer
     handler_class = infra.WebsockMessageHandler
     handler_class._handle_incoming_message = _handled(handler_class._handle_incoming_message)
@@ -256,6 +257,7 @@ class Limits:
             self.log(kind, line)
 
 
+_original: dict[str, Any] = {}  # viser's own message loop, for servers started some other way
 _limits_by_loop: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, Limits] = weakref.WeakKeyDictionary()
 _muted: weakref.WeakSet[Any] = weakref.WeakSet()  # connections whose messages are read and dropped
 
@@ -268,7 +270,10 @@ def _peer(websocket: Any) -> str:
 async def _consumer(websocket: Any, handle_message: Callable[[Any], None], message_class: Any) -> None:
     """viser's message loop, bounded: a muted connection's messages are dropped undecoded; a frame that does not
     decode is one log line and closes the connection (code 1003); one over the size limit, the same (1009)."""
-    limits = _limits_by_loop.get(asyncio.get_running_loop()) or Limits()
+    limits = _limits_by_loop.get(asyncio.get_running_loop())
+    if limits is None:  # a server not started through this module: viser's own loop
+        await _original["consumer"](websocket, handle_message, message_class)
+        return
     while True:
         try:
             raw = await websocket.recv()

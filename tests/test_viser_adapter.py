@@ -18,7 +18,7 @@ import pytest
 import viser
 import websockets
 from rawhttp import request, websocket
-from support import free_port
+from support import free_port, wait_for
 
 from app import access, viser_adapter
 
@@ -127,3 +127,36 @@ def test_servers_started_without_the_adapter_are_left_alone() -> None:
         assert a.status == 200 and a.header("x-guarded") is None
     finally:
         server.stop()
+
+
+def test_a_viser_whose_message_loop_moved_is_caught(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The message limits replace viser's read loop and wrap its handler dispatch: either gone, and the
+    server refuses to start without them."""
+    infra = importlib.import_module("viser.infra._infra")
+
+    async def _message_consumer(websocket: object, handle: object) -> None:  # another signature
+        pass
+
+    monkeypatch.setattr(infra, "_message_consumer", _message_consumer)
+    assert any("_message_consumer" in p for p in viser_adapter.static_problems())
+    monkeypatch.undo()
+    monkeypatch.delattr(infra.WebsockMessageHandler, "_handle_incoming_message")
+    assert any("_handle_incoming_message" in p for p in viser_adapter.static_problems())
+
+
+def test_a_started_server_keeps_its_limits(started: tuple[viser.ViserServer, Recorder, int]) -> None:
+    server, _, port = started
+    from app.wsclient import RawClient
+
+    c = RawClient(port).connect()
+    try:
+        assert wait_for(lambda: server.get_clients() != {}, 10)
+        (cid,) = server.get_clients()
+        conn = server._websock_server._live_connections[cid]
+        assert conn.protocol.max_message_size == viser_adapter.MAX_MESSAGE_BYTES
+        assert viser_adapter.mute(server, cid)
+        assert conn.protocol.max_message_size == viser_adapter.MUTED_MESSAGE_BYTES
+        viser_adapter.mute(server, cid, muted=False)
+        assert conn.protocol.max_message_size == viser_adapter.MAX_MESSAGE_BYTES
+    finally:
+        c.close()
