@@ -39,17 +39,18 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Generator, Iterator
-from dataclasses import dataclass
 
 import numpy as np
 
-from . import backend, kernel
-from .backend import Engine
+from . import engines
 from .energy import EnergyField
-from .geometry import Array, path_length
-from .kernel import STALL_WINDOW
+from .engines import Engine
+from .geometry import Array
+from .kernel.field import keep_masks
+from .kernel.layout import STALL_WINDOW, node_box
 from .records import IterationRecord
 from .records import record as _record
+from .result import PlanResult, PlanState, collect
 from .roadmap import Seed, resample, seed_paths
 from .scenario import PlannerSettings, Scenario
 
@@ -68,80 +69,6 @@ STEP_PER_SEGMENT = 0.25
 BATCH_SECONDS = 0.004
 FIRST_BATCH = 1
 MAX_BATCH = 256
-
-
-@dataclass
-class PlanState:
-    """What a planner publishes after each iteration."""
-
-    iteration: int
-    path: Array
-    record: IterationRecord
-    done: bool = False
-    stop_reason: str = ""
-    clearance: float | None = None  # the path's exact clearance, when the planner already measured it
-    note: str = ""  # why, when the stop reason needs it (e.g. no_path: the start lies inside an obstacle)
-
-
-@dataclass
-class PlanResult:
-    path: Array
-    initial_path: Array
-    history: list[IterationRecord]
-    stop_reason: str  # "converged", "max_iterations", "cancelled", "in_collision" or "no_path"
-    elapsed_ms: float
-    path_length: float
-    min_clearance: float
-    collision_free: bool
-    T: float
-    step: float
-    l0: float
-    planner: str = "fds"
-    note: str = ""  # why, when the stop reason needs it
-
-    @property
-    def iterations(self) -> int:
-        return len(self.history) - 1
-
-    @property
-    def initial_energy(self) -> float:
-        return self.history[0].total
-
-    @property
-    def final_energy(self) -> float:
-        return self.history[-1].total
-
-    @property
-    def energy_history(self) -> list[float]:
-        return [r.total for r in self.history]
-
-    def summary(self) -> dict[str, object]:
-        """The JSON object of ``fds plan --json``."""
-        last = self.history[-1]
-        return {
-            "planner": self.planner,
-            "iterations": self.iterations,
-            "stop_reason": self.stop_reason,
-            "note": self.note,
-            "initial_energy": self.initial_energy,
-            "final_energy": self.final_energy,
-            "final_path_energy": last.path,
-            "final_collision_energy": last.collision,
-            "energy_history": self.energy_history,
-            "step_history": [r.step for r in self.history],
-            "path": self.path.tolist(),
-            "path_length": self.path_length,
-            "min_clearance": _finite_or_none(self.min_clearance),
-            "collision_free": self.collision_free,
-            "elapsed_ms": self.elapsed_ms,
-            "T": self.T,
-            "step": self.step,
-            "l0": self.l0,
-        }
-
-
-def _finite_or_none(x: float) -> float | None:
-    return x if np.isfinite(x) else None
 
 
 def straight_path(start: Array, goal: Array, nodes: int) -> Array:
@@ -195,7 +122,9 @@ def _clip(field: EnergyField, path: Array) -> Array:
 def _total(field: EnergyField, path: Array) -> float:
     """The path's total energy, by the field's engine (the same value, to rounding)."""
     if field.engine == "numba":
-        return kernel.energies(field, path)[2]
+        from .kernel import runner  # numba's compiled kernel: only a process that plans on it
+
+        return runner.energies(field, path)[2]
     return field.total(path)
 
 
@@ -239,7 +168,7 @@ def iterate(
     if reason == "blocked":
         reason = "converged"
     if reason == "converged" and best[2] <= 0 and s.global_stage:
-        seeds = seed_paths(field.shapes, field.bounds, current[0], current[-1], field.T)
+        seeds = seed_paths(field.shapes, field.bounds, current[0], current[-1], field.T, field.engine)
         if seeds[0].path is None:
             reason, note = "no_path", seeds[0].reason
         else:
@@ -528,14 +457,16 @@ class _Descent:
         and node, kept across levels and plans: a process re-plans much the same scene); the process's
         first is one iteration.
         """
+        from .kernel import runner  # numba's compiled kernel: only a process that plans on it
+
         s = self.field.settings
         bounds = np.concatenate([self.lo, self.hi])
         n = len(path)
         pace = _Descent.pace
         batch = FIRST_BATCH if pace is None else _batch_size(BATCH_SECONDS / (pace * n))
         self.last_fine = None
-        ks = kernel.State(level, path, bounds, self.tol, self.min_step, self.max_step(path))
-        recorder: kernel.Recorder | None = None
+        ks = runner.State(level, path, bounds, self.tol, self.min_step, self.max_step(path))
+        recorder: runner.Recorder | None = None
         while True:
             budget = s.max_iterations - self.iteration
             if budget <= 0:
@@ -550,7 +481,7 @@ class _Descent:
             if view is not None and len(snaps):  # the full paths and their energies, the batch at once
                 fines = view.many(snaps)
                 if recorder is None:
-                    recorder = kernel.Recorder(self.field, view.fine)
+                    recorder = runner.Recorder(self.field, view.fine)
                 full = recorder.many(fines)
             for k, (total, path_e, coll, step, moved) in enumerate(recs.tolist()):
                 if cancel is not None and cancel():
@@ -601,10 +532,8 @@ def _move_group(field: EnergyField, path: Array, idx: np.ndarray, step: float, l
     keep = edge_state = None
     if field.settings.cutoff is not None and field.shapes.count:
         a, b = path[idx - 1], path[idx + 1]
-        box = kernel.node_box(
-            a[:, 0], a[:, 1], b[:, 0], b[:, 1], cand[:, 2, 0], cand[:, 3, 1], cand[:, 0, 0], cand[:, 1, 1]
-        )
-        k, es = kernel.keep_masks(field, *box)
+        box = node_box(a[:, 0], a[:, 1], b[:, 0], b[:, 1], cand[:, 2, 0], cand[:, 3, 1], cand[:, 0, 0], cand[:, 1, 1])
+        k, es = keep_masks(field, *box)
         keep, edge_state = k[:, None, :], es[:, None]
     e = field.local_energy(allq, prev, nxt, len(path), keep, edge_state)  # (g, 5)
     inside = np.all((cand >= lo) & (cand <= hi), axis=-1)
@@ -622,30 +551,6 @@ def _move_group(field: EnergyField, path: Array, idx: np.ndarray, step: float, l
     return int(accept.sum())
 
 
-def finish(field: EnergyField, states: list[PlanState], initial: Array, elapsed_ms: float) -> PlanResult:
-    """Measure the last state with exact geometry and package the run."""
-    history = [st.record for st in states]
-    last = states[-1]
-    clearance = last.clearance if last.clearance is not None else field.clearance(last.path)
-    reason = last.stop_reason
-    if clearance <= 0 and reason == "converged":
-        reason = "in_collision"  # a plan that ends in collision has failed, whatever stopped it
-    return PlanResult(
-        path=last.path,
-        initial_path=initial,
-        history=history,
-        stop_reason=reason,
-        elapsed_ms=elapsed_ms,
-        path_length=path_length(last.path),
-        min_clearance=clearance,
-        collision_free=bool(clearance > 0),
-        T=field.T,
-        step=field.step,
-        l0=field.l0,
-        note=last.note,
-    )
-
-
 def plan(
     scenario: Scenario,
     settings: PlannerSettings | None = None,
@@ -657,28 +562,7 @@ def plan(
     """Plan a path for ``scenario`` with the default FDS planner; ``elapsed_ms`` counts planning only.
 
     ``engine``: ``"numba"`` or ``"numpy"`` (the same decisions); ``None``, the process's default."""
-    engine = backend.resolve(engine)  # a first plan may load the kernel here, before the clock starts
+    engine = engines.resolve(engine)  # a first plan may load the kernel here, before the clock starts
     t0 = time.perf_counter()
     field = EnergyField(scenario, settings, engine)
     return collect(field, iterate(field, path, cancel), t0, "fds", on_iteration)
-
-
-def collect(
-    field: EnergyField,
-    states: Iterator[PlanState],
-    t0: float,
-    planner: str,
-    on_iteration: Callable[[PlanState], None] | None = None,
-) -> PlanResult:
-    """Run a planner's states to the end and package them; ``elapsed_ms`` from ``t0``, planning only."""
-    kept: list[PlanState] = []
-    for st in states:
-        if st.done and kept and kept[-1].iteration == st.iteration:
-            kept.pop()  # the final state restates the last iteration, with the best path found
-        kept.append(st)
-        if on_iteration is not None:
-            on_iteration(st)
-    elapsed = (time.perf_counter() - t0) * 1000.0
-    result = finish(field, kept, kept[0].path, elapsed)
-    result.planner = planner
-    return result
