@@ -69,8 +69,13 @@ def read_bounded(path: str | os.PathLike[str], cap: int, name: str | None = None
         except OSError as e:
             raise InputError(f"{shown}: cannot read ({e.strerror})") from None
     if len(data) > cap:
-        raise InputError(f"{shown}: file is larger than {cap // 1000} kB")
+        raise InputError(f"{shown}: file is larger than {size_text(cap)}")
     return data
+
+
+def size_text(n: int) -> str:
+    """A byte count as a user reads it: ``4 MB``, ``64 kB``."""
+    return f"{n // 1_000_000} MB" if n >= 1_000_000 else f"{n // 1000} kB"
 
 
 def _a_number(value: Any) -> Any:

@@ -150,14 +150,14 @@ def test_movingai_that_is_not_ascii(tmp_path: Path) -> None:
 def test_not_regular_files(tmp_path: Path) -> None:
     fifo = tmp_path / "pipe.map"
     os.mkfifo(fifo)  # opening it for reading would block: the reader must not
-    assert "pipe.map: not a regular file" in _error(maps.read_movingai, fifo)
-    assert "null: not a regular file" in _error(maps.read_movingai, "/dev/null")
+    assert "pipe.map: a FIFO (named pipe), not a regular file" in _error(maps.read_movingai, fifo)
+    assert "null: a device, not a regular file" in _error(maps.read_movingai, "/dev/null")
     (tmp_path / "d.yaml").mkdir()
     assert "d.yaml: a folder" in _error(maps.read_ros_map, tmp_path / "d.yaml")
     assert "nothing.map: no such .map file" in _error(maps.read_movingai, tmp_path / "nothing.map")
     (tmp_path / "m.pgm").symlink_to(fifo)  # a map.yaml naming a FIFO through a link
     (tmp_path / "m.yaml").write_text(GOOD_YAML)
-    assert "m.pgm: not a regular file" in _error(maps.read_ros_map, tmp_path / "m.yaml")
+    assert "m.pgm: a FIFO (named pipe), not a regular file" in _error(maps.read_ros_map, tmp_path / "m.yaml")
 
 
 def test_size_caps(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

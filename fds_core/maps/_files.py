@@ -1,11 +1,13 @@
-"""Reading a map's files: regular files only, never more than a cap (+ 1 byte, to tell it was over)."""
+"""Reading a map's files: :func:`fds_core.inputs.read_bounded` (regular files only, never more than a cap + 1
+byte), its errors as :class:`MapError`, and the caps of each kind of map file."""
 
 from __future__ import annotations
 
 import os
-import stat
 from pathlib import Path
 
+from ..inputs import InputError
+from ..inputs import read_bounded as _read_bounded
 from .grid import MapError
 
 #: A map.yaml is a few lines; this is generous.
@@ -17,47 +19,15 @@ MAX_MOVINGAI_BYTES = 4_300_000
 
 
 def read_bounded(path: str | os.PathLike[str], cap: int, what: str = "map") -> bytes:
-    """The bytes of ``path``, a regular file of at most ``cap`` bytes, or a MapError naming it."""
+    """The bytes of ``path``, a non-empty regular file of at most ``cap`` bytes, or a MapError naming it."""
     p = Path(path)
     name = p.name or str(p)
+    if not os.path.lexists(p):
+        raise MapError(f"{name}: no such {what} file")
     try:
-        st = os.stat(p)
-    except FileNotFoundError:
-        raise MapError(f"{name}: no such {what} file") from None
-    except OSError as e:
-        raise MapError(f"{name}: cannot read ({e.strerror})") from None
-    if not stat.S_ISREG(st.st_mode):
-        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file"
-        raise MapError(f"{name}: {kind}, not a {what} file")
-    if st.st_size > cap:
-        raise MapError(f"{name}: file is larger than {_kb(cap)}")
-    try:
-        # O_NONBLOCK: were the path swapped for a FIFO after the check, opening it does not hang.
-        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-    except OSError as e:
-        raise MapError(f"{name}: cannot read ({e.strerror})") from None
-    try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise MapError(f"{name}: not a regular file, not a {what} file")
-        chunks: list[bytes] = []
-        left = cap + 1
-        while left > 0:
-            chunk = os.read(fd, min(left, 1 << 20))
-            if not chunk:
-                break
-            chunks.append(chunk)
-            left -= len(chunk)
-    except OSError as e:
-        raise MapError(f"{name}: cannot read ({e.strerror})") from None
-    finally:
-        os.close(fd)
-    data = b"".join(chunks)
-    if len(data) > cap:
-        raise MapError(f"{name}: file is larger than {_kb(cap)}")
+        data = _read_bounded(p, cap, name=name)
+    except InputError as e:
+        raise MapError(str(e)) from None
     if not data:
         raise MapError(f"{name}: empty file")
     return data
-
-
-def _kb(n: int) -> str:
-    return f"{n // 1_000_000} MB" if n >= 1_000_000 else f"{n // 1000} kB"
