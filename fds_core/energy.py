@@ -32,10 +32,13 @@ scenario (``T`` and steps included) scales the field and the path with it.
 Path energy, eq. (7): ``L = Σ |p_{i+1} - p_i|²``.  Raw, it weighs a 100 x 100
 map's length ten thousand times more than a 1 x 1 map's, so on a large map
 the cheapest path runs straight through the obstacle.  The default
-(``path_energy="normalized"``) divides by the map's diagonal squared and
-multiplies by the number of segments: ``L̃ = n_seg·Σ|Δp|² / D²``, which for an
-evenly spaced path is ``(length / D)²`` — 1 for the paper's diagonal,
-whatever the map's size or the number of nodes.
+(``path_energy="map"``) measures it in the energy's units, tenths of the map's
+longer side: ``L = Σ|Δp|² / U²`` with ``U = S/10``, so the paper's 10 x 10 map
+is left as printed and any map weighs its path as that one does.
+``"normalized"`` divides by the map's diagonal squared and multiplies by the
+number of segments: ``L̃ = n_seg·Σ|Δp|² / D²``, which for an evenly spaced
+path is ``(length / D)²`` — 1 for the paper's diagonal, whatever the map's
+size or the number of nodes.
 
 Interior slope (not in the paper): inside an obstacle the energy above
 saturates — deep inside a large obstacle it is flat to the last digit — so
@@ -51,13 +54,15 @@ margin of about ``T`` and leaves the paper's field untouched farther than
 Collision energy of a path: the paper sums ``g_i`` over the nodes
 (``collision_energy="sum"``), which grows with the number of nodes and cannot
 see a segment that cuts a corner or jumps a thin wall between two nodes
-standing outside.  The default (``"line"``) is the mean of the density over
+standing outside.  The default (``"segments"``) samples the density along
 the whole polyline, ``segment_samples`` points evenly spaced in each segment
 (midpoints of equal parts; automatic: spaced at most half of ``T`` and half
-of the thinnest obstacle on an evenly split straight path).  This is the
-paper's node sum refined onto the segments — ``Σ g(p_i)`` is a Riemann sum of
-``∫ g(p(t)) dt`` over the path's parameter — normalised so it does not grow
-with the number of nodes.  It is deliberately not weighted by arc length:
+of the thinnest obstacle on an evenly split straight path), and sums the
+segments' means: the paper's node sum refined onto the segments, each
+segment counting as a node does.  ``"line"`` divides that sum by the number
+of segments — ``Σ g(p_i)`` is a Riemann sum of ``∫ g(p(t)) dt`` over the
+path's parameter, and this its mean — so it does not grow with the number
+of nodes.  Neither is weighted by arc length:
 that would charge a node's sideways move inside an obstacle for the length
 it adds there, and trap it; the path energy's springs keep the spacing even
 instead.
@@ -71,15 +76,14 @@ Total energy: ``E = L + collision_weight · C``.
 from __future__ import annotations
 
 import copy
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import backend
-from .backend import Engine
-from .geometry import Array, Shapes, compile_shapes, edge_values, min_width, path_clearance
+from . import engines
+from .engines import Engine
+from .geometry import Array, Shapes, compile_shapes, edge_values, min_width
 from .scenario import Bounds, PlannerSettings, Scenario
 
 #: The automatic number of samples per segment stops here; refinement may go further.
@@ -118,7 +122,7 @@ class EnergyField:
     pure function of the points or the path.  ``engine`` says who evaluates and
     searches it for a planner: ``"numba"`` (the compiled kernel, the same values
     to rounding) or ``"numpy"``; ``None``: the process's default, chosen at first
-    use (:func:`fds_core.backend.default`).
+    use (:func:`fds_core.engines.default`).
     """
 
     def __init__(
@@ -142,12 +146,15 @@ class EnergyField:
         self.floor, self.peak = support_levels(s.support, self.tau)
         self.scale = 1.0 / (self.peak - self.floor)
         self.samples = s.segment_samples if s.segment_samples is not None else self._auto_samples()
+        #: The field this one copies for another node count (:meth:`for_nodes`), else ``None``: the same
+        #: obstacles and settings but the nodes and the samples per segment.
+        self.base: EnergyField | None = None
 
     @property
     def engine(self) -> Engine:
         """``numba`` or ``numpy``: the engine a planner runs this field on (see the class)."""
         if not self._engine_ready:
-            self._engine = backend.resolve(self._engine)
+            self._engine = engines.resolve(self._engine)
             self._engine_ready = True
         assert self._engine is not None
         return self._engine
@@ -171,17 +178,9 @@ class EnergyField:
         return int(np.clip(np.ceil(seg / spacing), 1, MAX_AUTO_SAMPLES))
 
     def clearance(self, path: Array) -> float:
-        """The path's exact clearance (:func:`~fds_core.geometry.path_clearance`), by the field's engine: the
-        kernel's compiled geometry (the same formulas, numpy's values to the bit, ~60× faster) or numpy's."""
-        path = np.asarray(path, dtype=np.float64)
-        if self.engine != "numba" or len(path) < 2:
-            return path_clearance(self.shapes, path)
-        from . import kernel
-
-        exact = self.__dict__.get("_exact")
-        if exact is None:
-            exact = self._exact = kernel.exact_shapes(self.shapes)
-        return float(kernel.polyline_clearance(exact, np.ascontiguousarray(path), -np.inf))
+        """The path's exact clearance (:func:`~fds_core.geometry.path_clearance`), by the field's engine
+        (:func:`fds_core.engines.path_clearance`: the same value to the bit)."""
+        return engines.path_clearance(self.engine, self.shapes, np.asarray(path, dtype=np.float64))
 
     def for_nodes(self, nodes: int, samples: int | None) -> EnergyField:
         """The same energy for a path of ``nodes`` nodes (a multilevel search's coarser copy), each segment
@@ -189,9 +188,7 @@ class EnergyField:
         other = copy.copy(self)
         other.settings = self.settings.model_copy(update={"nodes": nodes, "segment_samples": samples})
         other.samples = samples if samples is not None else other._auto_samples()
-        kf = other.__dict__.pop("_kernel_field", None)
-        if kf is not None:  # the kernel's arrays carry over; only the samples per segment differ
-            other._kernel_field = dataclasses.replace(kf, par=kf.par._replace(samples=int(other.samples)))  # type: ignore[attr-defined]
+        other.base = self.base if self.base is not None else self
         return other
 
     # -- per point -------------------------------------------------------------
@@ -421,3 +418,41 @@ class EnergyField:
         X, Y = np.meshgrid(np.linspace(b.xmin, b.xmax, nx), np.linspace(b.ymin, b.ymax, ny))
         G = self.node_energy(np.stack([X.ravel(), Y.ravel()], axis=1)).reshape(X.shape)
         return X, Y, G
+
+
+def energy_gradient(f: EnergyField, path: Array) -> tuple[float, Array]:
+    """The total energy of ``path`` and its gradient with respect to every node: (float, (n, 2)).
+
+    Analytic: eq. (7)'s springs, and the collision energy's samples (line: each sample's density gradient
+    shared between its segment's two ends by its position ``t``; mean and sum: at the counted nodes).
+    """
+    s = f.settings
+    n = len(path)
+    coef = f.path_coefficient(n)
+    dp = np.diff(path, axis=0)
+    L = coef * float((dp**2).sum())
+    grad = np.zeros_like(path)
+    grad[:-1] -= 2 * coef * dp
+    grad[1:] += 2 * coef * dp
+    C = 0.0
+    if f.shapes.count and n >= 2:
+        w = s.collision_weight
+        if f.sampled:
+            m = f.samples
+            t = (np.arange(m) + 0.5) / m
+            A, B = path[:-1], path[1:]
+            pts = (A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]).reshape(-1, 2)
+            dens, g = f.density_gradient(pts)
+            scale = 1.0 / m if s.collision_energy == "segments" else 1.0 / (m * (n - 1))
+            C = float(dens.sum() * scale)
+            g = g.reshape(n - 1, m, 2) * scale
+            grad[:-1] += w * ((1 - t)[None, :, None] * g).sum(1)
+            grad[1:] += w * (t[None, :, None] * g).sum(1)
+        else:
+            lo, hi = (0, n) if s.endpoints_in_G else (1, n - 1)
+            if hi > lo:
+                dens, g = f.density_gradient(path[lo:hi])
+                cc = f.collision_coefficient(n)
+                C = cc * float(dens.sum())
+                grad[lo:hi] += w * cc * g
+    return L + s.collision_weight * C, grad

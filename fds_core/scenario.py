@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -552,6 +553,11 @@ class Simulation(_Model):
     robot_speed: Float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="units per step; null: S/20")
     max_steps: Int = Field(default=200, ge=1, le=10_000)
     substeps: Int = Field(default=20, ge=1, le=1000, description="samples per step of the swept safety check")
+    predict: Bool = Field(
+        default=True,
+        description="plan against where each moving obstacle will be when the robot reaches it;"
+        " false: where it is now (the paper's reading)",
+    )
 
 
 class Scenario(_Model):
@@ -577,6 +583,11 @@ class Scenario(_Model):
                     f"obstacles[{i}] is {ob.width():.3g} across: an obstacle must be at least {least:.3g} across"
                     " (a millionth of the map's longer side)"
                 )
+        v = self.simulation.robot_speed
+        if v is not None and v > self.bounds.size:
+            raise ValueError(
+                f"simulation.robot_speed {v:g} is more than the map's size ({self.bounds.size:g}) per step"
+            )
         return self
 
     def with_planner(self, **update: Any) -> Scenario:
@@ -640,8 +651,9 @@ def parse_scenario_text(text: str | bytes, source: str = "scenario") -> Scenario
         raise ScenarioError(f"{source}: not valid JSON ({e.msg}, line {e.lineno} column {e.colno})") from None
     except RecursionError:
         raise ScenarioError(f"{source}: JSON nested too deeply") from None
-    except ValueError as e:  # an integer of more digits than Python converts (4,300)
-        raise ScenarioError(f"{source}: not a usable number ({_one_line(str(e)).split(';')[0]})") from None
+    except ValueError:  # an integer of more digits than Python converts
+        limit = sys.get_int_max_str_digits()
+        raise ScenarioError(f"{source}: not a usable number (an integer of more than {limit} digits)") from None
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: a scenario is a JSON object, not {type(data).__name__}")
     return revalidate(data)
