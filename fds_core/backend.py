@@ -43,6 +43,7 @@ def numpy_ms_per_iteration(scenario: Scenario) -> float:
     neurons = 0
     for ob in scenario.obstacles:
         neurons += len(ob.polygon() or [ob])  # a neuron per edge; a circle is one
+    neurons += 4 * len(scenario.map_boxes()[0])  # a map's rectangles
     n = scenario.planner.nodes
     return NUMPY_MS_PER_ITERATION + NUMPY_MS_PER_NEURON_SAMPLE * n * field.samples * max(neurons, 1)
 

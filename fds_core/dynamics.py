@@ -134,6 +134,9 @@ def swept_clearance(sc: Scenario, t0: float, walked: Array) -> float:
         if len(rel) == 1:
             rel = np.vstack([rel, rel])
         best = min(best, float(segment_clearance(shapes, rel[:-1], rel[1:]).min()))
+    if sc.map is not None:  # the map's cells stand still: the walked polyline against them
+        pts = walked if len(walked) > 1 else np.vstack([walked, walked])
+        best = min(best, float(segment_clearance(compile_shapes([], sc.map_boxes()), pts[:-1], pts[1:]).min()))
     return best
 
 

@@ -83,7 +83,7 @@ from numpy.typing import NDArray
 
 from . import engines
 from .engines import Engine
-from .geometry import Array, Shapes, compile_shapes, edge_values, min_width
+from .geometry import Array, Shapes, edge_values, min_width, scenario_shapes
 from .scenario import Bounds, PlannerSettings, Scenario
 
 #: The automatic number of samples per segment stops here; refinement may go further.
@@ -133,7 +133,7 @@ class EnergyField:
         self.scenario = scenario
         self.settings = settings if settings is not None else scenario.planner
         self.bounds: Bounds = scenario.bounds
-        self.shapes: Shapes = compile_shapes(scenario.obstacles)
+        self.shapes: Shapes = scenario_shapes(scenario)
         s = self.settings
         resolved = s.resolved(self.bounds)
         self.T = resolved.T

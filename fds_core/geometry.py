@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .scenario import Circle, Obstacle
+from .scenario import Circle, Obstacle, Scenario
 
 Array = NDArray[np.float64]
 
@@ -76,19 +76,33 @@ def min_width(shapes: Shapes) -> Array:
     return shapes.to_scenario_order(2 * shapes.radii, widths)
 
 
-def compile_shapes(obstacles: Sequence[Obstacle]) -> Shapes:
-    """Circles as circles; every other shape as the convex polygon it gives (:meth:`Shape.polygon`)."""
+def box_vertices(centres: Array, sizes: Array) -> Array:
+    """Axis-aligned rectangles as (R, 4, 2) vertices, counter-clockwise from the bottom-left corner."""
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    h = np.asarray(sizes, dtype=np.float64).reshape(-1, 2) / 2
+    signs = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
+    return c[:, None, :] + signs[None] * h[:, None, :]  # type: ignore[no-any-return]
+
+
+def compile_shapes(obstacles: Sequence[Obstacle], boxes: tuple[Array, Array] | None = None) -> Shapes:
+    """Circles as circles; every other shape as the convex polygon it gives (:meth:`Shape.polygon`);
+    ``boxes`` (centres, sizes: a map's rectangles) as polygons after them, in that order."""
     circles = [(i, ob) for i, ob in enumerate(obstacles) if isinstance(ob, Circle)]
     polys = [(i, v) for i, ob in enumerate(obstacles) if (v := ob.polygon()) is not None]
     if len(circles) + len(polys) != len(obstacles):
         raise TypeError("an obstacle is neither a circle nor a convex polygon: compile_shapes has no arrays for it")
-    k_max = max((len(v) for _, v in polys), default=3)
-    P = len(polys)
+    box_v = box_vertices(*boxes) if boxes is not None else np.zeros((0, 4, 2))
+    R = len(box_v)
+    k_max = max(max((len(v) for _, v in polys), default=3), 4 if R else 3)
+    P = len(polys) + R
     verts = np.zeros((P, k_max, 2))
-    counts = np.array([len(v) for _, v in polys], dtype=np.int64)
+    counts = np.array([len(v) for _, v in polys] + [4] * R, dtype=np.int64)
     for j, (_, v) in enumerate(polys):
         verts[j, : counts[j]] = v
         verts[j, counts[j] :] = v[-1]
+    if R:
+        verts[len(polys) :, :4] = box_v
+        verts[len(polys) :, 4:] = box_v[:, 3:4]
     normals = np.zeros((P, k_max, 2))
     offsets = np.full((P, k_max), _PAD_OFFSET)
     if P:  # every polygon's edges at once: edge k runs from vertex k to vertex k + 1 (mod its count)
@@ -99,6 +113,7 @@ def compile_shapes(obstacles: Sequence[Obstacle]) -> Shapes:
         length = np.sqrt(n[..., 0] * n[..., 0] + n[..., 1] * n[..., 1])
         normals = np.where(real[..., None], n / np.where(real, length, 1.0)[..., None], 0.0)
         offsets = np.where(real, -(normals[..., 0] * verts[..., 0] + normals[..., 1] * verts[..., 1]), _PAD_OFFSET)
+    M = len(obstacles)
     return Shapes(
         centers=np.array([ob.center for _, ob in circles], dtype=np.float64).reshape(-1, 2),
         radii=np.array([ob.radius for _, ob in circles], dtype=np.float64),
@@ -107,8 +122,14 @@ def compile_shapes(obstacles: Sequence[Obstacle]) -> Shapes:
         vertices=verts,
         edge_counts=counts,
         circle_index=np.array([i for i, _ in circles], dtype=np.int64),
-        polygon_index=np.array([i for i, _ in polys], dtype=np.int64),
+        polygon_index=np.array([i for i, _ in polys] + list(range(M, M + R)), dtype=np.int64),
     )
+
+
+def scenario_shapes(scenario: Scenario) -> Shapes:
+    """Everything ``scenario`` asks the robot to avoid, compiled: its own obstacles (in their order), then
+    its map's rectangles (:meth:`Scenario.map_boxes`)."""
+    return compile_shapes(scenario.obstacles, scenario.map_boxes() if scenario.map is not None else None)
 
 
 def edge_values(shapes: Shapes, points: Array) -> Array:

@@ -24,6 +24,10 @@ class InputError(ValueError):
     """An input that cannot be read: ``str()`` is one line naming it."""
 
 
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; ``str()`` is one line naming the field (also :mod:`fds_core.scenario`'s)."""
+
+
 def one_line(text: str) -> str:
     """Control characters (a newline in a key, a terminal escape) shown escaped: the text stays one line."""
     return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)

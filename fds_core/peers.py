@@ -38,7 +38,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .energy import EnergyField
-from .geometry import Array, compile_shapes, path_clearance, path_length, segment_clearance, signed_distance
+from .geometry import (
+    Array,
+    compile_shapes,
+    path_clearance,
+    path_length,
+    scenario_shapes,
+    segment_clearance,
+    signed_distance,
+)
 from .records import IterationRecord
 from .result import PlanResult, PlanState
 from .scenario import Scenario
@@ -143,8 +151,10 @@ class _Checks:
     """
 
     def __init__(self, scenario: Scenario) -> None:
-        self.shapes = compile_shapes(scenario.obstacles)
+        self.shapes = scenario_shapes(scenario)
+        centres, sizes = scenario.map_boxes()
         self.each = [compile_shapes([ob]) for ob in scenario.obstacles]
+        self.each += [compile_shapes([], (centres[i : i + 1], sizes[i : i + 1])) for i in range(len(centres))]
         self.centers = np.array(
             [sh.polygon_centroids()[0] if len(sh.edge_counts) else sh.centers[0] for sh in self.each]
         )

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..scenario import ScenarioError
+from ..inputs import ScenarioError
 
 #: The largest map read, in cells along either side.
 MAX_CELLS_PER_SIDE = 2048

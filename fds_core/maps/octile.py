@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import heapq
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
-from .. import backend
 from .grid import MapError, OccupancyGrid
 from .rects import clearance_blocked
 
@@ -138,7 +138,8 @@ def _compiled():  # type: ignore[no-untyped-def]
     """numba's compiled A* (:mod:`fds_core.maps._octile_nb`), or None without numba (or with
     ``FDS_KERNEL=numpy``, which keeps numba out of the process)."""
     if not _KERNEL:
-        if backend.policy() == "numpy":
+        # FDS_KERNEL as fds_core.engines reads it (not imported: the engines read scenarios, which read maps)
+        if os.environ.get("FDS_KERNEL", "").strip().lower() == "numpy":
             return None
         try:
             from . import _octile_nb
