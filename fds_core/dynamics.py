@@ -109,7 +109,8 @@ def advance(path: Array, distance: float) -> tuple[Array, Array]:
 
 
 def swept_clearance(sc: Scenario, t0: float, walked: Array) -> float:
-    """Exact minimum clearance between the robot walking ``walked`` during [t0, t0 + 1] and every obstacle.
+    """Exact minimum clearance between the robot walking ``walked`` during [t0, t0 + 1] and every obstacle
+    (the map's cells included), less the robot's radius: > 0 when its disc keeps clear.
 
     The robot moves at constant speed along ``walked`` (a single point: it waits).
     """
@@ -137,7 +138,7 @@ def swept_clearance(sc: Scenario, t0: float, walked: Array) -> float:
     if sc.map is not None:  # the map's cells stand still: the walked polyline against them
         pts = walked if len(walked) > 1 else np.vstack([walked, walked])
         best = min(best, float(segment_clearance(compile_shapes([], sc.map_boxes()), pts[:-1], pts[1:]).min()))
-    return best
+    return best - sc.planner.robot_radius  # the robot's disc's clearance
 
 
 @dataclass

@@ -83,7 +83,7 @@ from numpy.typing import NDArray
 
 from . import engines
 from .engines import Engine
-from .geometry import Array, Shapes, edge_values, min_width, scenario_shapes
+from .geometry import Array, Shapes, edge_values, grown, min_width, scenario_shapes
 from .scenario import Bounds, PlannerSettings, Scenario
 
 #: The automatic number of samples per segment stops here; refinement may go further.
@@ -133,8 +133,12 @@ class EnergyField:
         self.scenario = scenario
         self.settings = settings if settings is not None else scenario.planner
         self.bounds: Bounds = scenario.bounds
-        self.shapes: Shapes = scenario_shapes(scenario)
         s = self.settings
+        #: The robot's radius; :attr:`exact_shapes` the obstacles themselves (what the clearance is measured
+        #: on), :attr:`shapes` the same grown by the radius (what the energy and the kernel see).
+        self.radius = float(s.robot_radius)
+        self.exact_shapes: Shapes = scenario_shapes(scenario)
+        self.shapes: Shapes = grown(self.exact_shapes, self.radius)
         resolved = s.resolved(self.bounds)
         self.T = resolved.T
         self.step = resolved.step
@@ -178,9 +182,11 @@ class EnergyField:
         return int(np.clip(np.ceil(seg / spacing), 1, MAX_AUTO_SAMPLES))
 
     def clearance(self, path: Array) -> float:
-        """The path's exact clearance (:func:`~fds_core.geometry.path_clearance`), by the field's engine
+        """The robot's exact clearance along the path: :func:`~fds_core.geometry.path_clearance` on the
+        obstacles themselves, less the robot's radius (> 0: the disc keeps clear), by the field's engine
         (:func:`fds_core.engines.path_clearance`: the same value to the bit)."""
-        return engines.path_clearance(self.engine, self.shapes, np.asarray(path, dtype=np.float64))
+        d = engines.path_clearance(self.engine, self.exact_shapes, np.asarray(path, dtype=np.float64))
+        return d - self.radius
 
     def for_nodes(self, nodes: int, samples: int | None) -> EnergyField:
         """The same energy for a path of ``nodes`` nodes (a multilevel search's coarser copy), each segment

@@ -132,6 +132,40 @@ def scenario_shapes(scenario: Scenario) -> Shapes:
     return compile_shapes(scenario.obstacles, scenario.map_boxes() if scenario.map is not None else None)
 
 
+def grown(shapes: Shapes, r: float) -> Shapes:
+    """Every obstacle grown by ``r``, as the energy sees them for a robot of radius ``r``: a circle's radius
+    plus ``r``; a polygon's edges moved out by ``r``, its vertices where the moved edges meet (the mitred
+    outline, which holds the rounded Minkowski sum: conservative at the corners, exact along the edges).
+    The exact clearance is measured on the obstacles themselves, less ``r`` (docs/maps.md)."""
+    if r == 0:
+        return shapes
+    P, K = shapes.normals.shape[:2]
+    offsets = shapes.offsets.copy()
+    verts = shapes.vertices.copy()
+    if P:
+        counts = shapes.edge_counts
+        real = np.arange(K)[None, :] < counts[:, None]
+        offsets = np.where(real, shapes.offsets + r, _PAD_OFFSET)
+        prev = (np.arange(K)[None, :] - 1) % counts[:, None]  # vertex k joins edges k - 1 and k
+        n_k = shapes.normals
+        n_p = shapes.normals[np.arange(P)[:, None], prev]
+        dot = n_k[..., 0] * n_p[..., 0] + n_k[..., 1] * n_p[..., 1]
+        move = -(n_k + n_p) / np.where(real, 1.0 + dot, 1.0)[..., None]
+        verts = np.where(real[..., None], shapes.vertices + r * move, 0.0)
+        last = verts[np.arange(P), counts - 1]
+        verts = np.where(real[..., None], verts, last[:, None, :])
+    return Shapes(
+        centers=shapes.centers,
+        radii=shapes.radii + r,
+        normals=shapes.normals,
+        offsets=offsets,
+        vertices=verts,
+        edge_counts=shapes.edge_counts,
+        circle_index=shapes.circle_index,
+        polygon_index=shapes.polygon_index,
+    )
+
+
 def edge_values(shapes: Shapes, points: Array) -> Array:
     """``n·p + b`` for every point, polygon and edge: (n, P, K); the signed distance to each edge line."""
     return np.einsum("nd,pkd->npk", points, shapes.normals) + shapes.offsets[None]

@@ -42,6 +42,6 @@ def optimum(sc: Scenario) -> dict[str, Any] | None:
         "energy": float(f.total(path)),
         "ms": ms,
         "iterations": int(res.nit),
-        "collision_free": bool(path_clearance(f.shapes, path) > 0),
+        "collision_free": bool(path_clearance(f.exact_shapes, path) > f.radius),
         "message": str(res.message),
     }

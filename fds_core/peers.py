@@ -2,8 +2,9 @@
 
 The Open Motion Planning Library (the optional ``peers`` extra: ``pip install '.[peers]'``) plans in a
 2-D real-vector state space over the scenario's bounds.  A state is valid when its exact signed
-distance to every obstacle is positive, and a motion (a straight segment between two states) when the
-segment's exact clearance (:func:`fds_core.geometry.segment_clearance`) is positive: OMPL's own motion
+distance to every obstacle exceeds the robot's radius (``planner.robot_radius``, 0 by default), and a
+motion (a straight segment between two states) when the segment's exact clearance
+(:func:`fds_core.geometry.segment_clearance`) exceeds it: OMPL's own motion
 validator samples a segment at a resolution and can clip a corner between samples, this one cannot, so
 "collision-free" means the same for every planner here.
 
@@ -158,6 +159,7 @@ class _Checks:
         self.centers = np.array(
             [sh.polygon_centroids()[0] if len(sh.edge_counts) else sh.centers[0] for sh in self.each]
         )
+        self.radius = float(scenario.planner.robot_radius)  # valid: the robot's disc keeps clear
         self.radii = np.array([float(sh.bounding_radius()[0]) for sh in self.each])
         self.states = 0
         self.motions = 0
@@ -171,13 +173,13 @@ class _Checks:
         rel = self.centers - a
         t = np.clip(rel @ ab / denom, 0.0, 1.0) if denom > 0 else np.zeros(len(rel))
         d = np.linalg.norm(rel - t[:, None] * ab, axis=1)
-        return np.nonzero(d <= self.radii)[0].astype(np.int64)
+        return np.nonzero(d <= self.radii + self.radius)[0].astype(np.int64)
 
     def state(self, s: Any) -> bool:
         self.states += 1
         p = np.array([s[0], s[1]], dtype=np.float64)
         for i in self._near(p, p):
-            if signed_distance(self.each[i], p[None]).min() <= 0:
+            if signed_distance(self.each[i], p[None]).min() <= self.radius:
                 return False
         return True
 
@@ -186,7 +188,7 @@ class _Checks:
         A = np.array([a[0], a[1]], dtype=np.float64)
         B = np.array([b[0], b[1]], dtype=np.float64)
         for i in self._near(A, B):
-            if segment_clearance(self.each[i], A[None], B[None]).min() <= 0:
+            if segment_clearance(self.each[i], A[None], B[None]).min() <= self.radius:
                 return False
         return True
 
@@ -195,7 +197,7 @@ def _motion_validator(si: Any, checks: _Checks) -> Any:
     assert _ob is not None
 
     class ExactMotionValidator(_ob.MotionValidator):  # type: ignore[misc, name-defined]
-        """A segment is valid iff its exact clearance to every obstacle is positive."""
+        """A segment is valid iff its exact clearance to every obstacle exceeds the robot's radius."""
 
         def checkMotion(self, a: Any, b: Any) -> bool:
             return checks.motion(a, b)
@@ -377,7 +379,7 @@ def _result(
     OMPL's planners have no ``T``, step or ``l0``: the result's :attr:`~PlanResult.settings` are empty,
     not the energy field's."""
     energy = EnergyField(scenario)
-    clearance = path_clearance(energy.shapes, path)
+    clearance = path_clearance(energy.exact_shapes, path) - energy.radius  # the robot's disc's
     e = energy.energies(path)
     return PeerResult(
         path=path,

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .energy import EnergyField
-from .geometry import Array, path_length
+from .geometry import Array, path_length, signed_distance
 
 
 @dataclass(frozen=True)
@@ -159,8 +159,13 @@ def finish(field: EnergyField, states: list[PlanState], initial: Array, elapsed_
     last = states[-1]
     clearance = last.clearance if last.clearance is not None else field.clearance(last.path)
     reason = last.stop_reason
+    note = last.note
     if clearance <= 0 and reason == "converged":
         reason = "in_collision"  # a plan that ends in collision has failed, whatever stopped it
+    if clearance <= 0 and reason in ("in_collision", "max_iterations") and not note:
+        blocked = _no_way(field, last.path)
+        if blocked:  # no path can exist: say so, whichever planner ran
+            reason, note = "no_path", blocked
     return PlanResult(
         path=last.path,
         initial_path=initial,
@@ -171,9 +176,35 @@ def finish(field: EnergyField, states: list[PlanState], initial: Array, elapsed_
         min_clearance=clearance,
         collision_free=bool(clearance > 0),
         planner=planner,
-        note=last.note,
+        note=note,
         settings=energy_settings(field),
     )
+
+
+def _blocked_end(field: EnergyField, path: Array) -> str:
+    """Why no path can exist when the start or the goal itself is inside an obstacle or nearer to one than
+    the robot's radius; "" when both ends are clear."""
+    ends = signed_distance(field.exact_shapes, np.asarray(path, dtype=np.float64)[[0, -1]])
+    r = field.radius
+    for name, d in zip(("start", "goal"), ends.min(axis=1, initial=math.inf), strict=True):
+        if d <= 0:
+            return f"the {name} lies inside an obstacle"
+        if d <= r:
+            return f"the {name} lies within the robot radius {r:g} of an obstacle"
+    return ""
+
+
+def _no_way(field: EnergyField, path: Array) -> str:
+    """Why no path exists (an end blocked, or no way through at the robot's radius: the global stage's
+    roadmap finds none), or "" when one may.  Asked only of a path that ends in collision."""
+    blocked = _blocked_end(field, path)
+    if blocked or field.shapes.count == 0:
+        return blocked
+    from .roadmap import seed_paths
+
+    ends = np.asarray(path, dtype=np.float64)[[0, -1]]
+    seeds = seed_paths(field.exact_shapes, field.bounds, ends[0], ends[1], field.T, field.engine, field.radius)
+    return seeds[0].reason if seeds[0].path is None else ""
 
 
 def collect(

@@ -53,7 +53,13 @@ class Seed:
 
 
 def seed_paths(
-    shapes: Shapes, bounds: Bounds, start: Array, goal: Array, T: float, engine: Engine = "numpy"
+    shapes: Shapes,
+    bounds: Bounds,
+    start: Array,
+    goal: Array,
+    T: float,
+    engine: Engine = "numpy",
+    radius: float = 0.0,
 ) -> list[Seed]:
     """Collision-free polylines from ``start`` to ``goal``, one per margin that finds a distinct one, widest
     margin first (see the module's doc); or a single :class:`Seed` without a path that says why none.
@@ -65,17 +71,19 @@ def seed_paths(
     left out: FDS would shape both into the same path.
 
     ``engine``: the field's; on the kernel, the exact tests and the search are its compiled ones (the same
-    values to the bit, the same steps).
+    values to the bit, the same steps).  ``radius``: the robot's; every clearance here is then the disc's
+    (the exact distance to ``shapes``, the obstacles themselves, less ``radius``), every margin beyond it.
     """
     start = np.asarray(start, dtype=np.float64)
     goal = np.asarray(goal, dtype=np.float64)
     if shapes.count == 0:
         return [Seed(np.stack([start, goal]), "", math.inf)]
-    ends = signed_distance(shapes, np.stack([start, goal])).min(axis=1)
-    if ends[0] <= 0:
-        return [Seed(None, "the start lies inside an obstacle")]
-    if ends[1] <= 0:
-        return [Seed(None, "the goal lies inside an obstacle")]
+    ends = signed_distance(shapes, np.stack([start, goal])).min(axis=1) - radius
+    for end, name in zip(ends, ("start", "goal"), strict=True):
+        if end <= 0 and radius > 0:
+            return [Seed(None, f"the {name} lies within the robot radius {radius:g} of an obstacle")]
+        if end <= 0:
+            return [Seed(None, f"the {name} lies inside an obstacle")]
     # Exact tests by the compiled kernel on its engine (microseconds a segment, numpy's values to the bit),
     # else by numpy (the grid's bound first, exact geometry where it cannot vouch).
     compiled = _compiled() if engine == "numba" else None
@@ -83,13 +91,13 @@ def seed_paths(
         direct = float(compiled.segment_clearance_min(compiled.of(shapes), *start, *goal, -math.inf))
     else:
         direct = float(segment_clearance(shapes, start[None], goal[None]).min())
-    if direct > 0:
-        return [Seed(np.stack([start, goal]), "", direct)]
+    if direct > radius:
+        return [Seed(np.stack([start, goal]), "", direct - radius)]
     for res in RESOLUTIONS:
         cell = bounds.size / res
         floor = 0.75 * cell  # > half the diagonal (0.707 cell): neighbouring free centres see each other
         margins = sorted({max(T, floor), max(T / 2, floor), floor}, reverse=True)
-        grid = _Grid(shapes, bounds, res, margins[0], compiled)
+        grid = _Grid(shapes, bounds, res, margins[0] + radius, compiled, radius)
         found: list[Seed] = []
         for margin in margins:
             cells = grid.search(start, goal, margin)
@@ -99,6 +107,9 @@ def seed_paths(
                     found.append(Seed(poly, "", margin))
         if found:
             return found
+    if radius > 0:
+        why = f"no path keeps a robot of radius {radius:g} clear: every way from the start to the goal is narrower"
+        return [Seed(None, why)]
     return [Seed(None, "no collision-free path: the start or the goal is enclosed by obstacles")]
 
 
@@ -128,8 +139,11 @@ def same_route(shapes: Shapes, a: Array, b: Array) -> bool:
 class _Grid:
     """Cell centres over the bounds and their exact clearance (computed once per grid)."""
 
-    def __init__(self, shapes: Shapes, bounds: Bounds, res: int, reach: float, compiled: ModuleType | None) -> None:
+    def __init__(
+        self, shapes: Shapes, bounds: Bounds, res: int, reach: float, compiled: ModuleType | None, radius: float = 0.0
+    ) -> None:
         self.shapes = shapes
+        self.radius = radius  # the robot's: a margin is kept beyond it
         self.cell = bounds.size / res
         self.nx = max(math.ceil(bounds.width / self.cell), 1)
         self.ny = max(math.ceil(bounds.height / self.cell), 1)
@@ -189,7 +203,7 @@ class _Grid:
         near = near[np.isfinite(d[near])]
         if not len(near):
             return []
-        ok = self.clears(p, self.pts.reshape(-1, 2)[near], 0.0)
+        ok = self.clears(p, self.pts.reshape(-1, 2)[near], self.radius)
         return [(int(c) // self.ny, int(c) % self.ny) for c in near[ok]]
 
     def _distances(self, p: Array) -> Array:
@@ -201,7 +215,7 @@ class _Grid:
 
     def search(self, start: Array, goal: Array, margin: float) -> list[Array] | None:
         """The shortest 8-connected path of free cells (start and goal at its ends), or ``None``."""
-        free = self.clear > margin
+        free = self.clear > margin + self.radius
         sources = self._attach(start, free, margin)
         targets = set(self._attach(goal, free, margin))
         if not sources or not targets:
@@ -281,7 +295,7 @@ def _pull(grid: _Grid, points: list[Array], margin: float) -> Array:
 def _clear(grid: _Grid, a: Array, b: Array, margin: float) -> bool:
     """Whether segment ``a``–``b`` keeps half the margin (the grid's own hops keep at least that, less a
     cell)."""
-    return bool(grid.clears(a, b, 0.5 * margin)[0])
+    return bool(grid.clears(a, b, 0.5 * margin + grid.radius)[0])
 
 
 def resample(poly: Array, nodes: int) -> Array:

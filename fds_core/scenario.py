@@ -120,6 +120,13 @@ class PlannerSettings(_Model):
         default=1e-3, ge=0, lt=1, description="stop when 10 iterations gain less than this fraction"
     )
     collision_weight: Float = Field(default=1.0, ge=0, le=1e6)
+    robot_radius: Float = Field(
+        default=0.0,
+        ge=0,
+        le=MAX_COORDINATE,
+        description="the robot's radius (map units): every planner keeps this disc clear of the obstacles, and"
+        " min_clearance is the disc's (the distance to the nearest obstacle less the radius)",
+    )
 
     # Readings of the paper, and what the default planner adds to it.
     circle_form: Literal["boundary", "literal", "squared"] = "boundary"
@@ -415,6 +422,7 @@ def scenario_from_map(
         "map": spec,
         "start": [float(start[0]), float(start[1])],
         "goal": [float(goal[0]), float(goal[1])],
+        "planner": {"robot_radius": float(radius)},
     }
     return revalidate(data)
 

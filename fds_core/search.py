@@ -168,7 +168,8 @@ def iterate(
     if reason == "blocked":
         reason = "converged"
     if reason == "converged" and best[2] <= 0 and s.global_stage:
-        seeds = seed_paths(field.shapes, field.bounds, current[0], current[-1], field.T, field.engine)
+        ends = (current[0], current[-1])
+        seeds = seed_paths(field.exact_shapes, field.bounds, *ends, field.T, field.engine, radius=field.radius)
         if seeds[0].path is None:
             reason, note = "no_path", seeds[0].reason
         else:
