@@ -7,6 +7,7 @@ naming the field, no traceback); 1 for an internal error.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -29,8 +30,42 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+def _point(text: str) -> tuple[float, float]:
+    """``X,Y``: two finite numbers."""
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y (two numbers), not {one_line(text)!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise argparse.ArgumentTypeError(f"expected X,Y (two finite numbers), not {one_line(text)!r}")
+    return x, y
+
+
+def _radius(text: str) -> float:
+    """A finite length ≥ 0."""
+    try:
+        r = float(text)
+    except ValueError:
+        r = math.nan
+    if not (math.isfinite(r) and r >= 0):
+        raise argparse.ArgumentTypeError(f"expected a length >= 0 (map units), not {one_line(text)!r}")
+    return r
+
+
 def _add_plan_flags(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scenario", help="a preset name (see `fds presets`) or a scenario JSON file")
+    p.add_argument(
+        "scenario",
+        help="a preset name (see `fds presets`), a scenario JSON file, or a map file (.yaml, .map, .pgm, .png)",
+    )
+    p.add_argument("--start", type=_point, metavar="X,Y", help="the start (overrides the scenario's)")
+    p.add_argument("--goal", type=_point, metavar="X,Y", help="the goal (overrides the scenario's)")
+    p.add_argument(
+        "--radius",
+        type=_radius,
+        dest="robot_radius",
+        metavar="R",
+        help="the robot's radius, map units (planner.robot_radius; default the scenario's, 0)",
+    )
     p.add_argument("--nodes", type=int, help="path nodes, start and goal included")
     p.add_argument("--T", type=float, dest="T", help="temperature T of eqs. (2) and (4), map units")
     p.add_argument("--step", type=float, help="fixed step λ, map units")
@@ -56,17 +91,41 @@ def _add_plan_flags(p: argparse.ArgumentParser) -> None:
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
-    keys = ("nodes", "T", "step", "step_mode", "l0", "max_iterations", "collision_weight")
+    keys = ("nodes", "T", "step", "step_mode", "l0", "max_iterations", "collision_weight", "robot_radius")
     return {k: getattr(args, k) for k in keys if getattr(args, k) is not None}
 
 
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
-    """The scenario named on the command line, with the flags' overrides applied (validated)."""
-    sc = load_scenario(args.scenario)
+    """The scenario named on the command line, with the flags' overrides applied (validated): a map file
+    becomes a scenario on that map; ``--start``/``--goal`` are checked against its cells (UsageError)."""
+    start, goal = getattr(args, "start", None), getattr(args, "goal", None)
+    radius = getattr(args, "robot_radius", None)
+    sc = load_scenario(args.scenario, radius=radius or 0.0)
     over = _overrides(args)
     if getattr(args, "literal", False):
         over = {**PAPER_READING, **over}
-    return sc.with_planner(**over) if over else sc
+    sc = sc.with_planner(**over) if over else sc
+    _check_ends(sc, start, goal)
+    return sc.with_endpoints(start, goal) if start is not None or goal is not None else sc
+
+
+def _check_ends(sc: Scenario, start: tuple[float, float] | None, goal: tuple[float, float] | None) -> None:
+    """On a map, a start or goal outside it, in a blocked cell or nearer to one than the robot's radius is
+    a UsageError naming it (the flag, when it came from one)."""
+    from .mapscene import endpoint_problem
+
+    r = sc.planner.robot_radius
+    for name, flag in (("start", start), ("goal", goal)):
+        p = flag if flag is not None else getattr(sc, name)
+        label = f"--{name}" if flag is not None else name
+        if sc.map is not None:
+            problem = endpoint_problem(sc.map, label, p, r)
+            if problem:
+                raise UsageError(problem)
+        elif not sc.bounds.contains(p):
+            b = sc.bounds
+            where = f"x {b.xmin:g} to {b.xmax:g}, y {b.ymin:g} to {b.ymax:g}"
+            raise UsageError(f"{label} ({p[0]:g}, {p[1]:g}) lies outside the scenario's bounds ({where})")
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
@@ -92,7 +151,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     result, engine, load_ms = backend.plan_once(sc, spec.plan)
     _write_out(args, sc, result, engine)
     if args.json:
-        _print_json(plan_document(sc.name, result.summary(), engine, load_ms=load_ms))
+        _print_json(plan_document(sc.name, result.summary(), engine, load_ms=load_ms, **_map_facts(sc)))
         return 0
     p = sc.planner
     used = result.settings
@@ -106,9 +165,24 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"  (path {last.path:.4f}, collision {last.collision:.4f})"
     )
     print(f"  path length    {result.path_length:.4f}")
-    print(f"  min clearance  {result.min_clearance:.4f} ({clear})")
+    print(f"  min clearance  {result.min_clearance:.4f} ({clear}{_radius_note(sc)})")
+    if result.note:
+        print(f"  note           {one_line(result.note)}")
     print(f"  planning time  {result.elapsed_ms:.1f} ms ({engine}), after {load_ms:.0f} ms of start-up")
     return 0
+
+
+def _map_facts(sc: Scenario) -> dict[str, Any]:
+    """``fds plan --json``'s extra keys: the robot's radius; on a map, its file and its rectangles' count."""
+    facts: dict[str, Any] = {"robot_radius": sc.planner.robot_radius}
+    if sc.map is not None:
+        facts.update(map=sc.map.name, map_rectangles=len(sc.map_boxes()[0]))
+    return facts
+
+
+def _radius_note(sc: Scenario) -> str:
+    r = sc.planner.robot_radius
+    return f", the disc of radius {r:g}" if r else ""
 
 
 def _write_out(args: argparse.Namespace, sc: Scenario, result: PlanResult, engine: str) -> None:
@@ -143,7 +217,7 @@ def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
     _write_out(args, sc, result, "ompl")
     if args.json:
         # backend "ompl": OMPL's own compiled planners; load_ms the start-up before the plan, as for FDS
-        _print_json(plan_document(sc.name, result.summary(), "ompl", load_ms=load_ms))
+        _print_json(plan_document(sc.name, result.summary(), "ompl", load_ms=load_ms, **_map_facts(sc)))
         return 0
     clear = "collision-free" if result.collision_free else "IN COLLISION"
     its = result.planner_iterations
@@ -321,7 +395,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("serve", help="the interactive visualiser in the browser")
     p.add_argument("--host", help="address to bind (default 127.0.0.1, env FDS_HOST)")
     p.add_argument("--port", type=int, help="port (default 8080, env FDS_PORT)")
-    p.add_argument("--scenario", default="paper-static", help="a preset name or a scenario file")
+    p.add_argument(
+        "--scenario",
+        default="paper-static",
+        help="a preset name, a scenario file, or a map file (.yaml, .map, .pgm, .png)",
+    )
     p.add_argument(
         "--token",
         help="the token the browser must present (default: a random one when listening beyond loopback; env"
@@ -360,7 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="also write the path to this file: .csv (i,x,y) or .json (with the figures)")
     p.set_defaults(func=cmd_plan)
     p = sub.add_parser("simulate", help="the dynamic run: obstacles move, the robot advances and replans")
-    p.add_argument("scenario", help="a preset name (e.g. paper-dynamic) or a scenario JSON file")
+    p.add_argument("scenario", help="a preset name (e.g. paper-dynamic), a scenario JSON file or a map file")
     p.add_argument("--speed", type=float, help="robot speed, map units per step")
     p.add_argument("--max-steps", type=int, dest="max_steps", help="give up after this many steps")
     p.add_argument("--json", action="store_true", help="print one JSON object")

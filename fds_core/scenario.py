@@ -371,16 +371,19 @@ def preset_names() -> list[str]:
     return sorted(p.stem for p in PRESET_DIR.glob("*.json"))
 
 
-def load_scenario(name_or_path: str, radius: float = 0.0) -> Scenario:
+def load_scenario(
+    name_or_path: str, radius: float = 0.0, start: Point | None = None, goal: Point | None = None
+) -> Scenario:
     """A preset by name (see ``fds presets``), a map preset by name (``office``, ``warehouse``), a scenario
     file by path, or a map file by path (``.yaml``, ``.map``, ``.pgm``, ``.png``: a scenario on that map,
-    :func:`scenario_from_map`; ``radius``: the robot's, for the default start and goal)."""
+    :func:`scenario_from_map`; ``radius``: the robot's, for its default start and goal).  ``start`` and
+    ``goal``, given, replace the scenario's."""
     from .maps import map_presets
 
     if name_or_path in preset_names():
         path = PRESET_DIR / f"{name_or_path}.json"
     elif name_or_path in map_presets():
-        return scenario_from_map(map_presets()[name_or_path], radius=radius)
+        return scenario_from_map(map_presets()[name_or_path], start, goal, radius=radius)
     else:
         path = Path(name_or_path)
         if not path.exists():
@@ -389,12 +392,13 @@ def load_scenario(name_or_path: str, radius: float = 0.0) -> Scenario:
         if path.is_dir():
             raise ScenarioError(f"scenario: {name_or_path!r} is a folder, not a file")
         if is_map_file(path):
-            return scenario_from_map(path, radius=radius)
+            return scenario_from_map(path, start, goal, radius=radius)
     try:  # at most the cap and one byte, of a regular file only: never /dev/zero's endless bytes or a FIFO's wait
         raw = read_bounded(path, MAX_FILE_BYTES, name=name_or_path)
     except InputError as e:
         raise ScenarioError(str(e)) from None
-    return parse_scenario_text(raw, source=one_line(path.name), base_dir=path.resolve().parent)
+    sc = parse_scenario_text(raw, source=one_line(path.name), base_dir=path.resolve().parent)
+    return sc.with_endpoints(start, goal) if start is not None or goal is not None else sc
 
 
 def scenario_from_map(
