@@ -74,6 +74,8 @@ def choose(scenario: Scenario) -> Choice:
         return Choice("numpy", reason="numba not installed" if policy() != "numpy" else "FDS_KERNEL=numpy")
     if policy() == "numba":
         return Choice("numba", reason="FDS_KERNEL=numba")
+    if scenario.map is not None:  # a map's many rectangles, and often its global stage, cost numpy seconds
+        return Choice("numba", reason="a map")
     load_s = LOAD_SECONDS if cache_present() else COMPILE_SECONDS
     per_ms = numpy_ms_per_iteration(scenario)
     if per_ms * MIN_ITERATIONS > load_s * 1000.0:

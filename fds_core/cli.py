@@ -471,10 +471,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _join_points(argv: Sequence[str]) -> list[str]:
+    """``--start -2,0`` as ``--start=-2,0``: argparse would take a negative X for a flag of its own."""
+    out: list[str] = []
+    it = iter(argv)
+    for tok in it:
+        if tok in ("--start", "--goal"):
+            nxt = next(it, None)
+            if nxt is None:
+                out.append(tok)
+                break
+            out.append(f"{tok}={nxt}" if nxt.startswith("-") and nxt[1:2] in "0123456789." else tok)
+            if not out[-1].startswith(f"{tok}="):
+                out.append(nxt)
+        else:
+            out.append(tok)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args = parser.parse_args(_join_points(sys.argv[1:] if argv is None else argv))
         func: Callable[[argparse.Namespace], int] = args.func
         return func(args)
     except (UsageError, ScenarioError, MissingPart) as e:

@@ -445,3 +445,16 @@ def test_a_grid_given_directly(gap_map: Path) -> None:
     sc = revalidate({"map": spec, "start": list(START), "goal": list(GOAL)})
     assert sc.map is not None and sc.map.grid is grid and sc.obstacle_count == 2
     assert revalidate(sc.model_dump()).map.grid is grid  # type: ignore[union-attr]
+
+
+def test_the_worked_example_on_the_tb3_sandbox_map() -> None:
+    """docs/maps.md's worked example: a TurtleBot3 Burger (radius 0.105 m) across nav2's sandbox arena,
+    negative coordinates given as they are (``--start -2,0``)."""
+    out = _plan("data/maps/tb3_sandbox.yaml", "--start", "-2,0", "--goal", "2,0", "--radius", "0.105", "--T", "0.1")
+    assert out["collision_free"] and out["stop_reason"] == "converged" and out["map_rectangles"] == 172
+    grid = maps.load_map(Path(__file__).parent / "data/maps/tb3_sandbox.yaml")
+    path = np.array(out["path"])
+    # Every node's disc is clear of the map's blocked cells (the library's point-to-square distance).
+    assert min(maps.distance_to_blocked(grid, x, y) for x, y in path) > 0.105
+    optimum = maps.octile_path(grid, (-2.0, 0.0), (2.0, 0.0), radius=0.105).length
+    assert out["path_length"] <= 1.01 * optimum
