@@ -244,7 +244,9 @@ class Scenario(_Model):
             try:
                 spec = MapSpec.model_validate(spec, context=info.context)
             except ValidationError:
-                return data
+                # The map's own error is reported (under "map", when the field is validated), not as well a
+                # missing "bounds" that only the map could have given: stand-in bounds, never used.
+                return {**data, "bounds": {"xmin": 0.0, "xmax": 1.0, "ymin": 0.0, "ymax": 1.0}}
         x0, y0, x1, y1 = spec.grid.extent
         return {**data, "map": spec, "bounds": {"xmin": x0, "xmax": x1, "ymin": y0, "ymax": y1}}
 
