@@ -209,6 +209,11 @@ class Simulation(_Model):
     robot_speed: Float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="units per step; null: S/20")
     max_steps: Int = Field(default=200, ge=1, le=10_000)
     substeps: Int = Field(default=20, ge=1, le=1000, description="samples per step of the swept safety check")
+    predict: Bool = Field(
+        default=True,
+        description="plan against where each moving obstacle will be when the robot reaches it;"
+        " false: where it is now (the paper's reading)",
+    )
 
 
 class Scenario(_Model):
@@ -263,6 +268,11 @@ class Scenario(_Model):
                     f"obstacles[{i}] is {ob.width():.3g} across: an obstacle must be at least {least:.3g} across"
                     " (a millionth of the map's longer side)"
                 )
+        v = self.simulation.robot_speed
+        if v is not None and v > self.bounds.size:
+            raise ValueError(
+                f"simulation.robot_speed {v:g} is more than the map's size ({self.bounds.size:g}) per step"
+            )
         return self
 
     def map_boxes(self) -> tuple[Array, Array]:
