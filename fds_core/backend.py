@@ -43,6 +43,7 @@ def numpy_ms_per_iteration(scenario: Scenario) -> float:
     neurons = 0
     for ob in scenario.obstacles:
         neurons += len(ob.polygon() or [ob])  # a neuron per edge; a circle is one
+    neurons += 4 * len(scenario.map_boxes()[0])  # a map's rectangles
     n = scenario.planner.nodes
     return NUMPY_MS_PER_ITERATION + NUMPY_MS_PER_NEURON_SAMPLE * n * field.samples * max(neurons, 1)
 
@@ -73,6 +74,8 @@ def choose(scenario: Scenario) -> Choice:
         return Choice("numpy", reason="numba not installed" if policy() != "numpy" else "FDS_KERNEL=numpy")
     if policy() == "numba":
         return Choice("numba", reason="FDS_KERNEL=numba")
+    if scenario.map is not None:  # a map's many rectangles, and often its global stage, cost numpy seconds
+        return Choice("numba", reason="a map")
     load_s = LOAD_SECONDS if cache_present() else COMPILE_SECONDS
     per_ms = numpy_ms_per_iteration(scenario)
     if per_ms * MIN_ITERATIONS > load_s * 1000.0:
