@@ -17,7 +17,9 @@ the middle of a long iteration or a tab's session is still being built.
 
 from __future__ import annotations
 
+import contextlib
 import errno
+import io
 import os
 import signal
 import socket
@@ -25,21 +27,24 @@ import sys
 import threading
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
-from fds_core import backend
 from fds_core.inputs import one_line
 from fds_core.scenario import MAX_FILE_BYTES, Scenario
 
-from . import viser_adapter
-from .access import AccessPolicy, Gate, _shown, is_loopback, is_wildcard
+from . import classroom, viser_adapter
+from .access import AccessPolicy, Gate, _shown, is_wildcard
+from .classroom import SettingError, TrustedProxies, address, startup_messages
 from .serverlog import ServerLog
 from .session import Session, _safe_name
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
-DEFAULT_MAX_SESSIONS = 16
+#: Sessions one server lets in unless told otherwise (``--max-sessions``, ``FDS_MAX_SESSIONS``): what a
+#: 2-core machine served at a class's pace with the p95 of an edit's re-plan within 1 s (docs/deployment.md,
+#: "Sizing"; scripts/classroom.py measures it).
+DEFAULT_MAX_SESSIONS = 40
 #: Seconds from SIGTERM (or Ctrl-C) to the end of the process, at most.
 STOP_BUDGET = 1.0
 
@@ -119,10 +124,12 @@ class App:
         max_sessions: int = DEFAULT_MAX_SESSIONS,
         access: AccessPolicy | None = None,
         log: Callable[[str], None] | None = None,
+        proxies: TrustedProxies | None = None,
     ) -> None:
         """``access``: who may connect (by default: loopback names and origins only, and a random token when
         ``host`` is beyond loopback); ``log``: where the server's log lines go (default stderr), bounded by
-        :class:`app.serverlog.ServerLog` (refusals and client faults counted by kind)."""
+        :class:`app.serverlog.ServerLog` (refusals and client faults counted by kind, sessions opened and
+        closed one line each); ``proxies``: whose ``X-Forwarded-For`` names the client in those lines."""
         check_port_free(host, port)
         # Compile the planner's kernel (or load it from numba's cache) while the first page loads,
         # not in the first tab's first plan.
@@ -132,9 +139,17 @@ class App:
         self.access = access or AccessPolicy.build(host, port)
         self.gate = Gate(self.access, log=log)
         self.limits = viser_adapter.Limits(log=self._note, bad_message=self._bad_message)
-        self.server = viser_adapter.start_server(
-            host, port, self.gate, limits=self.limits, label="FDS Planner", verbose=False
-        )
+        self.classroom = classroom.Classroom(self, scenario, log, proxies)
+        with _quiet_stdout():  # viser's own banner names localhost:PORT without the token: ours says it right
+            self.server = viser_adapter.start_server(
+                host,
+                port,
+                self.classroom.guard,
+                limits=self.limits,
+                rewrite=self.classroom.page,
+                label="FDS Planner",
+                verbose=False,
+            )
         if self.server.get_port() != port:  # lost a race for the port after our check
             self.server.stop()
             raise PortInUse(f"port {port} on {host} is in use; pick another with --port")
@@ -154,6 +169,7 @@ class App:
         self.server.on_client_disconnect(self._disconnect)
         self._cap_uploads()
         threading.Thread(target=self._housekeeping, name="server-housekeeping", daemon=True).start()
+        self.classroom.start()
 
     @property
     def log(self) -> ServerLog:
@@ -203,6 +219,8 @@ class App:
         if gone:  # the tab closed (or the server stopped) while its session was being built
             _close_in_background(session, cid)
             self._admit_waiting()
+        else:
+            self.classroom.opened(cid, session)
 
     def _turn_away(self, client: Any) -> None:
         """A tab over the session cap: told so, its messages no longer decoded, and in line for a freed slot
@@ -211,7 +229,9 @@ class App:
         with self._lock:
             room = len(self.waiting) < max(self.max_sessions, 16)
         self._note(
-            KIND_FULL, f"fds: server full ({self.max_sessions} sessions): a tab is {'in line' if room else 'closed'}"
+            KIND_FULL,
+            f"fds: server full ({self.max_sessions} sessions): refused a session for"
+            f" {self.classroom.client_address(cid)}; the tab is {'in line' if room else 'closed'}",
         )
         if not room:
             viser_adapter.close_client(self.server, cid, "this server is full: try again later")
@@ -262,6 +282,7 @@ class App:
             for key in [k for k in self._upload_seen if k[0] == cid]:
                 del self._upload_seen[key]
         if session is not None:
+            self.classroom.closed(cid)
             # Not on viser's callback pool: a planner in a long iteration would hold a worker for seconds.
             _close_in_background(session, cid)
             self._admit_waiting()
@@ -365,6 +386,7 @@ class App:
         does (its threads are daemons and publish nothing once closed).
         """
         self._quit.set()
+        self.classroom.stop()
         with self._lock:
             self._stopped = True
             sessions = list(self.sessions.items())
@@ -377,6 +399,12 @@ class App:
         self.server.stop()
         self.gate.log.flush()
         return not any(t.is_alive() for t in closers)
+
+
+@contextlib.contextmanager
+def _quiet_stdout() -> Iterator[None]:
+    with contextlib.redirect_stdout(io.StringIO()):
+        yield
 
 
 def _close_in_background(session: Session, cid: int) -> threading.Thread:
@@ -453,29 +481,22 @@ def session_cap(value: str | None, field: str = "FDS_MAX_SESSIONS") -> int:
     return int(text)
 
 
-def address(host: str, port: int, token: str | None = None) -> str:
-    """The URL to open for a server bound to ``host``: with its token, when it asks for one."""
-    name = "localhost" if host in ("127.0.0.1", "::1") else host.strip("[]")
-    if ":" in name:
-        name = f"[{name}]"
-    return f"http://{name}:{port}" + (f"/?token={token}" if token else "")
-
-
-def startup_messages(name: str, host: str, port: int, token: str | None) -> tuple[list[str], list[str]]:
-    """What ``fds serve`` says when it starts: (warnings for stderr, the address lines for stdout)."""
-    notes = []
-    if is_wildcard(host):
-        who = "anyone who can reach this machine" + (" and has the token" if token else "")
-        notes.append(f"fds: warning: listening on all interfaces ({host}); {who} can use it")
-    if token is None and not is_loopback(host):
-        notes.append(
-            f"fds: warning: no token (--no-token) while listening beyond loopback ({host}): anyone who can"
-            " reach this machine can drive the visualiser"
-        )
-    lines = [f"FDS Planner: {name} at {address(host, port, token)}  (planner: {backend.name()}; Ctrl-C to stop)"]
-    if is_wildcard(host):
-        lines.append(f"FDS Planner: on this machine, open {address('127.0.0.1', port, token)}")
-    return notes, lines
+def classroom_settings(
+    max_sessions: int | None, token: str | None, token_file: str | None, no_token: bool, environ: Mapping[str, str]
+) -> tuple[int, dict[str, str], str | None, TrustedProxies]:
+    """The cap (``--max-sessions``, else ``FDS_MAX_SESSIONS``), the environment the access settings are read
+    from (:func:`app.classroom.access_environment`: the token file made once), the address students open
+    (``FDS_PUBLIC_URL``) and the trusted proxies (``FDS_TRUSTED_PROXIES``); a bad one raises
+    :class:`SettingError` naming it."""
+    try:
+        if max_sessions is not None:
+            cap = session_cap(str(max_sessions), "--max-sessions")
+        else:
+            cap = session_cap(environ.get("FDS_MAX_SESSIONS"))
+    except ValueError as e:
+        raise SettingError(str(e)) from None
+    env = classroom.access_environment(token, token_file, no_token, environ)
+    return cap, env, classroom.public_url(env), TrustedProxies(env.get("FDS_TRUSTED_PROXIES", ""))
 
 
 def serve(
@@ -488,17 +509,19 @@ def serve(
     allow_origins: Sequence[str] = (),
     allow_hosts: Sequence[str] = (),
     token_file: str | None = None,
+    max_sessions: int | None = None,
 ) -> int:
     """Run until interrupted (Ctrl-C or SIGTERM). Returns the exit status.
 
     ``token``, ``token_file``, ``no_token``, ``allow_origins`` and ``allow_hosts`` are the access flags; each
     falls back on its environment variable (``FDS_TOKEN``, ``FDS_TOKEN_FILE``, ``FDS_NO_TOKEN``,
-    ``FDS_ALLOW_ORIGINS``, ``FDS_ALLOW_HOSTS``).
+    ``FDS_ALLOW_ORIGINS``, ``FDS_ALLOW_HOSTS``).  ``max_sessions`` falls back on ``FDS_MAX_SESSIONS``; the
+    classroom's variables are read by :func:`classroom_settings`.
     """
     host = host or os.environ.get("FDS_HOST") or DEFAULT_HOST
     try:  # every setting checked before anything starts: one line naming the one that is wrong
         port = port_setting(port)
-        max_sessions = session_cap(os.environ.get("FDS_MAX_SESSIONS"))
+        cap, access_env, public, proxies = classroom_settings(max_sessions, token, token_file, no_token, os.environ)
         policy = AccessPolicy.from_settings(
             host,
             port,
@@ -507,19 +530,23 @@ def serve(
             allow_origins=allow_origins,
             allow_hosts=allow_hosts,
             token_file=token_file,
+            environ=access_env,
         )
-    except ValueError as e:  # AccessError among them
+    except ValueError as e:  # AccessError and SettingError among them
         print(f"fds: error: {e}", file=sys.stderr)
         return 2
     try:
-        app = App(scenario, host, port, max_sessions=max_sessions, access=policy)
+        app = App(scenario, host, port, max_sessions=cap, access=policy, proxies=proxies)
     except PortInUse as e:
         print(f"fds: error: {e}", file=sys.stderr)
         return 2
     except viser_adapter.AdapterError as e:
         print(f"fds: internal error: the visualiser cannot start safely: {e}", file=sys.stderr)
         return 1
-    notes, lines = startup_messages(one_line(scenario.name), host, port, policy.token)
+    lan = classroom.lan_address() if is_wildcard(host) and public is None else None
+    notes, lines = startup_messages(
+        one_line(scenario.name), host, port, policy.token, public=public, lan=lan, container=classroom.in_container()
+    )
     for note in notes:
         print(note, file=sys.stderr, flush=True)
     for line in lines:

@@ -24,7 +24,8 @@ What this module relies on, in viser 1.1:
   that a handler failing on a client's bad value (an unknown property, ``"abc"`` for a number) is one log
   line and a message to that client's session, not a traceback.
 * ``WebsockServer._live_connections``: each client's websocket connection, whose ``protocol.max_message_size``
-  is the size limit of its next message (lowered for a muted connection, raised while a render is awaited).
+  is the size limit of its next message (lowered for a muted connection, raised while a render is awaited),
+  and whose address (and handshake's ``X-Forwarded-For``) names the client in the log.
 * ``concurrent.futures.thread._threads_queues``: the thread-pool workers the interpreter joins at exit.
 """
 
@@ -33,6 +34,7 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures.thread
 import contextlib
+import dataclasses
 import http
 import importlib
 import inspect
@@ -58,6 +60,8 @@ SUPPORTED = (">=1.1", "<1.2")
 _LOWEST, _BEYOND = (tuple(int(x) for x in spec.lstrip("<>=").split(".")) for spec in SUPPORTED)
 
 Guard = Callable[[access.Request], access.Verdict]
+#: ``(path, status, headers, body) -> new body or None``: may rewrite a page viser serves (the start page).
+Rewrite = Callable[[str, int, Any, bytes], "bytes | None"]
 
 
 class AdapterError(RuntimeError):
@@ -91,14 +95,14 @@ class _Module:
 
 
 _lock = threading.Lock()  # one server starts at a time: the guard it gets is in _pending meanwhile
-_pending: dict[str, Any] = {"guard": None, "calls": 0, "limits": None}
+_pending: dict[str, Any] = {"guard": None, "calls": 0, "limits": None, "rewrite": None}
 
 
 def _guarded_serve(handler: Any, *args: Any, process_request: Any = None, **kwargs: Any) -> Any:
     guard, limits = _pending["guard"], _pending["limits"]
     if guard is not None:
         _pending["calls"] += 1
-        process_request = _chain(guard, process_request)
+        process_request = _chain(guard, process_request, _pending["rewrite"])
     if limits is not None:  # instead of viser's 50 MB for every connection
         kwargs["max_size"], kwargs["max_queue"] = limits.max_message_bytes, limits.max_queue
         _limits_by_loop[asyncio.get_running_loop()] = limits
@@ -124,12 +128,19 @@ def _install() -> None:
     handler_class._handle_incoming_message = _handled(handler_class._handle_incoming_message)
 
 
-def _chain(guard: Guard, inner: Any) -> Callable[[Any, WsRequest], Any]:
+def _chain(guard: Guard, inner: Any, rewrite: Rewrite | None = None) -> Callable[[Any, WsRequest], Any]:
     def process_request(connection: Any, request: WsRequest) -> Any:
         verdict = guard(_request(connection, request))
         if not verdict.allowed:
             return _response(verdict)
         response = inner(connection, request) if inner is not None else None
+        if rewrite is not None and isinstance(response, WsResponse) and response.body:
+            body = rewrite(request.path, response.status_code, response.headers, bytes(response.body))
+            if body is not None:
+                if "Content-Length" in response.headers:  # (a multi-dict: setting it would add a second)
+                    del response.headers["Content-Length"]
+                response.headers["Content-Length"] = str(len(body))
+                response = dataclasses.replace(response, body=body)
         if verdict.headers and isinstance(response, WsResponse):
             for name, value in verdict.headers.items():
                 response.headers[name] = value
@@ -139,7 +150,7 @@ def _chain(guard: Guard, inner: Any) -> Callable[[Any, WsRequest], Any]:
 
 
 def _request(connection: Any, request: WsRequest) -> access.Request:
-    names = ("host", "origin", "upgrade", "cookie")
+    names = ("host", "origin", "upgrade", "cookie", "x-forwarded-for")
     headers = {n: tuple(request.headers.get_all(n)) for n in names}
     peer = getattr(connection, "remote_address", None)
     shown = f"{peer[0]}:{peer[1]}" if isinstance(peer, tuple) and len(peer) >= 2 else "?"
@@ -163,9 +174,12 @@ def _response(verdict: access.Verdict) -> WsResponse:
     return WsResponse(verdict.status, http.HTTPStatus(verdict.status).phrase, headers, body)
 
 
-def start_server(host: str, port: int, guard: Guard, limits: Limits | None = None, **kwargs: Any) -> viser.ViserServer:
+def start_server(
+    host: str, port: int, guard: Guard, limits: Limits | None = None, rewrite: Rewrite | None = None, **kwargs: Any
+) -> viser.ViserServer:
     """A started :class:`viser.ViserServer` whose every HTTP request and websocket handshake passes ``guard``,
-    and whose connections keep to ``limits`` (message sizes, what a bad message does; default :class:`Limits`).
+    whose connections keep to ``limits`` (message sizes, what a bad message does; default :class:`Limits`),
+    and whose pages pass ``rewrite``, when given.
 
     Raises :class:`AdapterError` (the server stopped again) when the guard could not be put in front of it,
     or when any other internal this module relies on is missing.
@@ -176,11 +190,12 @@ def start_server(host: str, port: int, guard: Guard, limits: Limits | None = Non
     with _lock:
         _install()
         _pending["guard"], _pending["calls"], _pending["limits"] = guard, 0, limits or Limits()
+        _pending["rewrite"] = rewrite
         try:
             server = viser.ViserServer(host=host, port=port, **kwargs)
         finally:
             calls = _pending["calls"]
-            _pending["guard"] = _pending["limits"] = None
+            _pending["guard"] = _pending["limits"] = _pending["rewrite"] = None
     problems = [] if calls else [f"viser {viser.__version__} started its server without the request guard"]
     problems += server_problems(server)
     if problems:
@@ -424,6 +439,23 @@ def _uploads(gui: Any) -> dict[str, Any]:
     return states if isinstance(states, dict) else {}
 
 
+# -- a client's connection ----------------------------------------------------------------------------------
+
+
+def client_peer(server: viser.ViserServer, client_id: int) -> tuple[str | None, tuple[str, ...]]:
+    """The address a client connected from, and the ``X-Forwarded-For`` values its handshake carried."""
+    ws = getattr(server, "_websock_server", None)
+    conn = getattr(ws, "_live_connections", {}).get(client_id)
+    if conn is None:
+        return None, ()
+    peer = getattr(conn, "remote_address", None)
+    addr = str(peer[0]) if isinstance(peer, tuple) and peer else None
+    request = getattr(conn, "request", None)
+    headers = getattr(request, "headers", None)
+    forwarded = tuple(headers.get_all("x-forwarded-for")) if headers is not None else ()
+    return addr, forwarded
+
+
 # -- the interpreter's thread pools ------------------------------------------------------------------------
 
 
@@ -504,7 +536,7 @@ def server_problems(server: viser.ViserServer) -> list[str]:
     if not isinstance(getattr(server.gui, "_current_file_upload_states", None), dict):
         problems.append(f"viser {v}: GuiApi._current_file_upload_states is gone")
     if not isinstance(getattr(ws, "_live_connections", None), dict):
-        problems.append(f"viser {v}: WebsockServer._live_connections is gone (each client's message limit)")
+        problems.append(f"viser {v}: WebsockServer._live_connections is gone (each client's message limit and address)")
     if not isinstance(getattr(ws, "_background_event_loop", None), asyncio.AbstractEventLoop):
         problems.append(f"viser {v}: WebsockServer._background_event_loop is gone")
     return problems
