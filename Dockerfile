@@ -50,6 +50,8 @@ USER 10001:10001
 # The token is kept in /data/token, created on the first start: mount a volume on
 # /data (owned by the user above; a new named volume takes that from the image) and
 # every later container serves the same link.  FDS_TOKEN, --token or --no-token win.
+# (DL3064 flags the word TOKEN in a name; this is the file's path, not a secret.)
+# hadolint ignore=DL3064
 ENV FDS_HOST=0.0.0.0 \
     FDS_PORT=8080 \
     FDS_TOKEN_FILE=/data/token

@@ -402,6 +402,47 @@ def _progress(message: str) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="fds", description="Mobile-robot path planning by four-direction search (FDS).")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _add_serve(sub)
+    p = sub.add_parser("plan", help="plan once, headless")
+    _add_plan_flags(p)
+    p.add_argument("--out", help="also write the path to this file: .csv (i,x,y) or .json (with the figures)")
+    p.set_defaults(func=cmd_plan)
+    _add_simulate(sub)
+    p = sub.add_parser("reproduce", help="the paper's experiments: figures, report.md, results.json")
+    p.add_argument("--out", default="reproduction", help="output folder (default: ./reproduction)")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.set_defaults(func=cmd_reproduce)
+    p = sub.add_parser("bench", help="the performance benchmark (figures, never pass/fail)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--no-app", action="store_true", help="planners only, not the visualiser")
+    p.add_argument("--out", help="also write bench.md, bench.json and bench_scaling.png into this folder")
+    p.add_argument("--quick", action="store_true", help="a small subset (seconds, for a smoke test)")
+    p.add_argument(
+        "--success",
+        action="store_true",
+        help="only the success table: FDS on generated solvable scenes against N and M (bench_success.png)",
+    )
+    p.add_argument(
+        "--peers",
+        action="store_true",
+        help="only the peers' table: FDS against OMPL's planners on the same scenes (needs the peers extra)",
+    )
+    p.add_argument(
+        "--crowds",
+        action="store_true",
+        help="only the crowds' table: the dynamic run among 10, 30 and 50 moving obstacles, FDS against ORCA",
+    )
+    p.set_defaults(func=cmd_bench)
+    p = sub.add_parser("presets", help="list the built-in scenarios")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_presets)
+    p = sub.add_parser("schema", help="print the JSON Schema of a scenario file")
+    p.set_defaults(func=cmd_schema)
+    return parser
+
+
+def _add_serve(sub: Any) -> None:
+    """``fds serve``'s arguments."""
     p = sub.add_parser("serve", help="the interactive visualiser in the browser")
     p.add_argument("--host", help="address to bind (default 127.0.0.1, env FDS_HOST)")
     p.add_argument("--port", type=int, help="port (default 8080, env FDS_PORT)")
@@ -451,42 +492,6 @@ def build_parser() -> argparse.ArgumentParser:
         " 2 cores serve with an edit re-planned within 1 s, see docs/deployment.md; env FDS_MAX_SESSIONS)",
     )
     p.set_defaults(func=cmd_serve)
-    p = sub.add_parser("plan", help="plan once, headless")
-    _add_plan_flags(p)
-    p.add_argument("--out", help="also write the path to this file: .csv (i,x,y) or .json (with the figures)")
-    p.set_defaults(func=cmd_plan)
-    _add_simulate(sub)
-    p = sub.add_parser("reproduce", help="the paper's experiments: figures, report.md, results.json")
-    p.add_argument("--out", default="reproduction", help="output folder (default: ./reproduction)")
-    p.add_argument("--quiet", action="store_true", help="no progress messages")
-    p.set_defaults(func=cmd_reproduce)
-    p = sub.add_parser("bench", help="the performance benchmark (figures, never pass/fail)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--no-app", action="store_true", help="planners only, not the visualiser")
-    p.add_argument("--out", help="also write bench.md, bench.json and bench_scaling.png into this folder")
-    p.add_argument("--quick", action="store_true", help="a small subset (seconds, for a smoke test)")
-    p.add_argument(
-        "--success",
-        action="store_true",
-        help="only the success table: FDS on generated solvable scenes against N and M (bench_success.png)",
-    )
-    p.add_argument(
-        "--peers",
-        action="store_true",
-        help="only the peers' table: FDS against OMPL's planners on the same scenes (needs the peers extra)",
-    )
-    p.add_argument(
-        "--crowds",
-        action="store_true",
-        help="only the crowds' table: the dynamic run among 10, 30 and 50 moving obstacles, FDS against ORCA",
-    )
-    p.set_defaults(func=cmd_bench)
-    p = sub.add_parser("presets", help="list the built-in scenarios")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_presets)
-    p = sub.add_parser("schema", help="print the JSON Schema of a scenario file")
-    p.set_defaults(func=cmd_schema)
-    return parser
 
 
 def _add_simulate(sub: Any) -> None:
