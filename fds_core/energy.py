@@ -85,6 +85,7 @@ from . import engines
 from .engines import Engine
 from .geometry import Array, Shapes, compile_shapes, edge_values, min_width
 from .scenario import Bounds, PlannerSettings, Scenario
+from .spatial import Index, build_index, no_index, sparse_density, support_boxes
 
 #: The automatic number of samples per segment stops here; refinement may go further.
 MAX_AUTO_SAMPLES = 32
@@ -158,6 +159,30 @@ class EnergyField:
             self._engine_ready = True
         assert self._engine is not None
         return self._engine
+
+    def _boxes(self, mitred: bool) -> Array | None:
+        s = self.settings
+        if s.support is None:
+            return None
+        args = (self.shapes, self.T, self.unit, s.support, s.interior_slope, s.circle_form, self.bounds.size)
+        return support_boxes(*args, mitred=mitred)
+
+    @property
+    def support_boxes(self) -> Array | None:
+        """Each obstacle's support box (circles first, then polygons), outside which its density is 0 and
+        the kernel skips it (:func:`fds_core.spatial.support_boxes`); ``None`` without a support."""
+        if "_support_boxes" not in self.__dict__:  # made once (copies for other N share it)
+            self._support_boxes = self._boxes(mitred=False)
+        return self._support_boxes
+
+    @property
+    def support_index(self) -> Index:
+        """The index of the support boxes, polygons' with mitred corners (:func:`fds_core.spatial.build_index`),
+        made once: which obstacles can reach a point."""
+        if "_support_index" not in self.__dict__:
+            boxes = self._boxes(mitred=True)
+            self._support_index = no_index() if boxes is None else build_index(boxes)
+        return self._support_index
 
     @property
     def sampled(self) -> bool:
@@ -237,7 +262,8 @@ class EnergyField:
 
     def node_energy(self, points: Array) -> Array:
         """``g`` of eq. (5): the sum over obstacles, at each point: (n,)."""
-        return self.obstacle_energy(points).sum(axis=-1)
+        g = sparse_density(self, points, 0.0)  # many obstacles: only those whose support reaches each point
+        return g if g is not None else self.obstacle_energy(points).sum(axis=-1)
 
     def density(self, points: Array, keep: Array | None = None, edge_state: Array | None = None) -> Array:
         """What the planner integrates: ``g`` plus the interior slope: (n,).
@@ -248,6 +274,10 @@ class EnergyField:
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if self.shapes.count == 0:
             return np.zeros(len(pts))
+        if keep is None and edge_state is None:  # many obstacles: only those whose support reaches each point
+            sparse = sparse_density(self, pts, self.settings.interior_slope)
+            if sparse is not None:
+                return sparse
         o, depth = self._layers(pts, edge_state)
         if keep is not None:
             o = np.where(keep, o, 0.0)

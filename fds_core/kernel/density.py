@@ -164,8 +164,64 @@ def _circle(ob: Obstacles, c: int) -> tuple[float, float, float]:
 
 
 @jit(inline="always")
-def _acc_block(p: Points, b0: int, b1: int, ob: Obstacles, par: Params, slope: float, es: Any) -> None:
-    """``p.dens[b0:b1] +=`` every obstacle whose support box meets the points' box (``es``: edge states)."""
+def _acc_one(p: Points, b0: int, b1: int, ob: Obstacles, par: Params, slope: float, es: Any, j: int, box: Any) -> None:
+    """``p.dens[b0:b1] +=`` obstacle ``j``'s density, if its support box meets ``box`` (the points')."""
+    x0, y0, x1, y1 = box
+    reach = ob.reach
+    if reach[j, 1] > x1 or reach[j, 3] < x0 or reach[j, 2] > y1 or reach[j, 4] < y0:
+        return
+    nc = ob.circ.shape[0]
+    if j < nc:
+        _acc_circle(p, b0, b1, _circle(ob, j), par, slope)
+    else:
+        _acc_poly(p, b0, b1, ob, j - nc, par, slope, es)
+
+
+@jit(inline="always")
+def _listed(ob: Obstacles, box: Any, cand: Any) -> int:
+    """The obstacles the index lists in the buckets ``box`` meets, ascending and each once, into ``cand``;
+    how many, or -1 when a scan of every obstacle is cheaper (no index, or the buckets list as many)."""
+    g = ob.geo
+    nx = int(g[3])
+    M = ob.reach.shape[0]
+    if nx == 0:
+        return -1
+    ny = int(g[4])
+    x0, y0, x1, y1 = box
+    ix0 = int(min(max(math.floor((x0 - g[0]) * g[2]), 0.0), nx - 1.0))
+    ix1 = int(min(max(math.floor((x1 - g[0]) * g[2]), 0.0), nx - 1.0))
+    iy0 = int(min(max(math.floor((y0 - g[1]) * g[2]), 0.0), ny - 1.0))
+    iy1 = int(min(max(math.floor((y1 - g[1]) * g[2]), 0.0), ny - 1.0))
+    st = ob.bstart
+    total = 0
+    for iy in range(iy0, iy1 + 1):
+        total += st[iy * nx + ix1 + 1] - st[iy * nx + ix0]
+        if total >= M:
+            return -1
+    n = 0
+    for iy in range(iy0, iy1 + 1):
+        for e in range(st[iy * nx + ix0], st[iy * nx + ix1 + 1]):
+            cand[n] = ob.bidx[e]
+            n += 1
+    if ix1 > ix0 or iy1 > iy0:  # several buckets: ascending, each once
+        cand[:n].sort()
+        k = 0
+        for e in range(n):
+            if e == 0 or cand[e] != cand[e - 1]:
+                cand[k] = cand[e]
+                k += 1
+        n = k
+    return n
+
+
+@jit(inline="always")
+def _acc_block(p: Points, b0: int, b1: int, ob: Obstacles, par: Params, slope: float, es: Any, cand: Any) -> None:
+    """``p.dens[b0:b1] +=`` every obstacle whose support box meets the points' box (``es``: edge states).
+
+    The obstacles come from the index (:func:`_listed`: those whose box may meet the points') or, without one,
+    from a scan of all; either way each is tested against the points' box and they are summed in ascending
+    ``j``, so the index changes no value.  ``cand``: scratch for the listed obstacles (one slot per obstacle).
+    """
     x0 = y0 = np.inf
     x1 = y1 = -np.inf
     for i in range(b0, b1):
@@ -173,15 +229,14 @@ def _acc_block(p: Points, b0: int, b1: int, ob: Obstacles, par: Params, slope: f
         x1 = max(x1, p.x[i])
         y0 = min(y0, p.y[i])
         y1 = max(y1, p.y[i])
-    reach = ob.reach
-    nc = ob.circ.shape[0]
-    for j in range(reach.shape[0]):
-        if reach[j, 1] > x1 or reach[j, 3] < x0 or reach[j, 2] > y1 or reach[j, 4] < y0:
-            continue
-        if j < nc:
-            _acc_circle(p, b0, b1, _circle(ob, j), par, slope)
-        else:
-            _acc_poly(p, b0, b1, ob, j - nc, par, slope, es)
+    box = (x0, y0, x1, y1)
+    n = _listed(ob, box, cand)
+    if n < 0:
+        for j in range(ob.reach.shape[0]):
+            _acc_one(p, b0, b1, ob, par, slope, es, j, box)
+    else:
+        for e in range(n):
+            _acc_one(p, b0, b1, ob, par, slope, es, cand[e], box)
 
 
 @jit()
@@ -190,13 +245,14 @@ def _density(p: Points, npts: int, block: int, ob: Obstacles, par: Params, slope
 
     Points go in blocks of ``block`` (a segment's samples, or single nodes); an obstacle whose support box
     (``reach``) misses a block's box adds exactly nothing there and is skipped (each point still sums its
-    obstacles in scenario order).
+    obstacles in ascending ``j``; the index, :mod:`fds_core.spatial`, finds them).
     """
     for i in range(npts):
         p.dens[i] = 0.0
     every = np.full(ob.pn.shape[1], 2, dtype=np.int8)
+    cand = np.empty(ob.reach.shape[0], dtype=np.int64)
     for b0 in range(0, npts, block):
-        _acc_block(p, b0, min(b0 + block, npts), ob, par, slope, every)
+        _acc_block(p, b0, min(b0 + block, npts), ob, par, slope, every, cand)
 
 
 @jit(inline="always")

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..energy import EnergyField
 from ..geometry import Array
+from ..spatial import no_index
 from .layout import FORMS, MODES, PATH_FORMS, Obstacles, Params, obstacles
 
 
@@ -61,6 +62,11 @@ class KernelField:
     @property
     def has_obstacles(self) -> bool:
         return len(self.ob.reach) > 0
+
+    def without_index(self) -> KernelField:
+        """The same arrays with no index: each evaluation scans every obstacle's box (the same values)."""
+        none = no_index()
+        return KernelField(self.ob._replace(geo=none.geo, bstart=none.start, bidx=none.idx), self.par)
 
     @classmethod
     def of(cls, field: EnergyField) -> KernelField:
@@ -113,39 +119,20 @@ class KernelField:
             segsum=s.collision_energy == "segments",
             diag2=float(field.diagonal**2),
         )
-        return cls(obstacles(sh, _reach_table(field, cut_r2)), par)
+        return cls(obstacles(sh, _reach_table(field, cut_r2), field.support_index), par)
 
 
 def _reach_table(field: EnergyField, cut_r2: Array) -> Array:
-    """The kernel's ``reach`` (M, 5): circles' cutoff radius squared, then every obstacle's support box.
-
-    Outside its support box an obstacle's density is exactly 0 (the support's rescaled second layer, and the
-    interior ramp beyond ``T``); the box is grown by a hair more than the support so that rounding never
-    leaves a skipped point with a positive value.  Without a support every box is the whole plane.
-    """
-    s = field.settings
+    """The kernel's ``reach`` (M, 5): circles' cutoff radius squared, then every obstacle's support box
+    (:func:`fds_core.spatial.support_boxes`; without a support every box is the whole plane)."""
     sh = field.shapes
     nc, npoly = len(sh.radii), len(sh.edge_counts)
     table = np.full((nc + npoly, 5), np.inf)
     table[:nc, 0] = cut_r2
     table[:, 1:3] = -np.inf
-    if s.support is not None:
-        pad = (1.0 + 1e-6) * max(s.support, 1.0 if s.interior_slope > 0 else 0.0) * field.T + 1e-9 * field.bounds.size
-        r = sh.radii
-        if s.circle_form == "boundary":
-            radius = r + pad
-        else:  # u = a − d²·b falls below σ(−support) beyond this distance
-            U = field.unit
-            a = U * r if s.circle_form == "literal" else r * r
-            radius = np.sqrt(np.maximum(a - U * U * (1.0 / (1.0 + math.exp(s.support))), 0.0)) * (1 + 1e-6)
-            if s.interior_slope > 0:
-                radius = np.maximum(radius, r + (1.0 + 1e-6) * field.T)
-            radius = radius + 1e-9 * field.bounds.size
-        table[:nc, 1:3] = sh.centers - radius[:, None]
-        table[:nc, 3:5] = sh.centers + radius[:, None]
-        if npoly:  # (padding repeats a polygon's last vertex: it changes neither bound)
-            table[nc:, 1:3] = sh.vertices.min(axis=1) - pad
-            table[nc:, 3:5] = sh.vertices.max(axis=1) + pad
+    boxes = field.support_boxes
+    if boxes is not None:
+        table[:, 1:5] = boxes
     return np.ascontiguousarray(table)
 
 

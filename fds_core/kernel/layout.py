@@ -12,6 +12,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..geometry import Array, Shapes
+from ..spatial import Index, no_index
 
 FORMS = {"boundary": 0, "literal": 1, "squared": 2}
 MODES = {"segments": 0, "line": 0, "mean": 1, "sum": 2}  # 0: sampled along the segments
@@ -31,6 +32,9 @@ class Obstacles(NamedTuple):
     pn: Array  # (P, K, 2): each polygon edge's unit inward normal (zero for padding)
     pb: Array  # (P, K): its offset, ``pn·p + pb >= 0`` inside (+huge for padding)
     pk: Array  # (P,) int64: each polygon's edge count
+    geo: Array  # (5,): the support boxes' bucket grid, x0, y0, 1/side, nx, ny (nx = 0: none; fds_core.spatial)
+    bstart: Array  # int64 (nx·ny + 1,): where each bucket's obstacles start in ``bidx``
+    bidx: Array  # int64: each bucket's obstacles (``j``), ascending
 
 
 class Params(NamedTuple):
@@ -170,14 +174,20 @@ def order_of(n: int, order: str) -> tuple[np.ndarray, np.ndarray]:
     return free, np.arange(len(free) + 1, dtype=np.int64)
 
 
-def obstacles(shapes: Shapes, reach: Array) -> Obstacles:
-    """``shapes`` as the kernel's :class:`Obstacles`, with their ``reach`` table (see :mod:`.field`)."""
+def obstacles(shapes: Shapes, reach: Array, index: Index | None = None) -> Obstacles:
+    """``shapes`` as the kernel's :class:`Obstacles`, with their ``reach`` table (see :mod:`.field`) and the
+    index of their support boxes (:func:`fds_core.spatial.build_index`; ``None``: none)."""
+    if index is None:
+        index = no_index()
     return Obstacles(
         circ=np.ascontiguousarray(np.column_stack([shapes.centers, shapes.radii]).reshape(-1, 3)),
         reach=np.ascontiguousarray(reach),
         pn=np.ascontiguousarray(shapes.normals),
         pb=np.ascontiguousarray(shapes.offsets),
         pk=np.ascontiguousarray(shapes.edge_counts, dtype=np.int64),
+        geo=index.geo,
+        bstart=index.start,
+        bidx=index.idx,
     )
 
 

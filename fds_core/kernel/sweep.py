@@ -102,8 +102,9 @@ def _eval_slots(scr: Scratch, ns: int, per: int, ob: Obstacles, par: Params) -> 
         p.dens[t] = 0.0
     if par.cut == np.inf:  # no cutoff: every obstacle whose support box meets the slot (edges all computed)
         every = np.full(ob.pn.shape[1], 2, dtype=np.int8)
+        cand = np.empty(ob.reach.shape[0], dtype=np.int64)
         for sl in range(ns):
-            _acc_block(p, sl * per, (sl + 1) * per, ob, par, par.slope, every)
+            _acc_block(p, sl * per, (sl + 1) * per, ob, par, par.slope, every, cand)
         return
     for j in range(ob.reach.shape[0]):
         s = 0
