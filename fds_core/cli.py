@@ -221,7 +221,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
     progress = None if args.json else _progress
-    if args.success or args.peers:
+    if args.success or args.peers or args.maps:
         parts = _bench_tables(args, progress)
     else:
         parts = _bench_full(args, progress)
@@ -249,7 +249,7 @@ def _bench_full(args: argparse.Namespace, progress: Callable[[str], None] | None
 
 
 def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | None) -> list[Any]:
-    """``fds bench --success`` and/or ``--peers``: those tables only (each takes minutes in full)."""
+    """``fds bench --success``, ``--peers`` and/or ``--maps``: those tables only (each takes minutes in full)."""
     from . import bench, peers
 
     if args.peers and not peers.available():
@@ -265,6 +265,11 @@ def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | No
         kw = {"repeats": 1, "budget": 0.05, "scenes": 2, "presets": ["paper-static"], "reach_budget": 0.5}
         data = bench.peers_bench(progress, **(kw if args.quick else {}))
         parts.append(bench.Part("peers", "FDS and OMPL's planners", data, bench.plot_peers, "bench_peers.png"))
+    if args.maps:
+        from .bench import maps
+
+        data = maps.maps_bench(progress, quick=args.quick)
+        parts.append(bench.Part("maps", "Occupancy maps", data, maps.plot_maps, "bench_maps.png"))
     return parts
 
 
@@ -383,6 +388,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--peers",
         action="store_true",
         help="only the peers' table: FDS against OMPL's planners on the same scenes (needs the peers extra)",
+    )
+    p.add_argument(
+        "--maps",
+        action="store_true",
+        help="only the maps' table: FDS and RRTConnect on generated occupancy maps against the octile optimum",
     )
     p.set_defaults(func=cmd_bench)
     p = sub.add_parser("presets", help="list the built-in scenarios")
