@@ -23,7 +23,6 @@ unsafe.
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -33,40 +32,13 @@ import numpy as np
 
 from .engines import Engine
 from .geometry import Array, compile_shapes, segment_clearance
+from .motion import Motion, obstacle_at
+from .motion import displacement as displacement  # re-exported: where callers look
+from .motion import displacements as displacements
+from .result import PlanResult
 from .scenario import Obstacle, Scenario, revalidate
 from .search import plan
 from .text import Progress
-
-
-def displacement(ob: Obstacle, t: float) -> np.ndarray:
-    """How far the obstacle has moved at time ``t`` (steps): (2,)."""
-    if ob.waypoints is None:
-        return np.array(ob.velocity, dtype=np.float64) * t
-    assert ob.speed is not None
-    pts = np.vstack([np.array(ob.reference_point()), np.array(ob.waypoints, dtype=np.float64)])
-    for a, b in itertools.pairwise(pts):
-        leg = float(np.linalg.norm(b - a))
-        duration = leg / ob.speed if leg > 0 else 1.0  # a repeated waypoint: wait there one step
-        if t <= duration:
-            return (a + (b - a) * (t / duration)) - pts[0]
-        t -= duration
-    return pts[-1] - pts[0]
-
-
-def _breaks(ob: Obstacle, t0: float, t1: float) -> list[float]:
-    """Times in (t0, t1) where the obstacle's motion turns a waypoint."""
-    if ob.waypoints is None:
-        return []
-    assert ob.speed is not None
-    pts = np.vstack([np.array(ob.reference_point()), np.array(ob.waypoints, dtype=np.float64)])
-    legs = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    times = np.cumsum(np.where(legs > 0, legs / ob.speed, 1.0))
-    return [float(t) for t in times if t0 < t < t1]
-
-
-def obstacle_at(ob: Obstacle, t: float) -> Obstacle:
-    d = displacement(ob, t)
-    return ob.translated(float(d[0]), float(d[1]))
 
 
 def scenario_at(sc: Scenario, t: float, start: Array | None = None) -> Scenario:
@@ -76,6 +48,15 @@ def scenario_at(sc: Scenario, t: float, start: Array | None = None) -> Scenario:
     if start is not None:
         data["start"] = [float(start[0]), float(start[1])]
     return revalidate(data)
+
+
+def _planning_scene(sc: Scenario, still: list[Obstacle], shift: Array, start: Array) -> Scenario:
+    """``sc`` with each obstacle (``still``: its copy without motion) moved by ``shift``, planning from
+    ``start``: what the planner sees (built without validating again: every value comes from ``sc``'s)."""
+    obstacles = [
+        ob if not d.any() else ob.translated(float(d[0]), float(d[1])) for ob, d in zip(still, shift, strict=True)
+    ]
+    return sc.model_copy(update={"obstacles": obstacles, "start": (float(start[0]), float(start[1]))})
 
 
 def respace(path: Array, nodes: int) -> Array:
@@ -110,33 +91,12 @@ def advance(path: Array, distance: float) -> tuple[Array, Array]:
 
 def swept_clearance(sc: Scenario, t0: float, walked: Array) -> float:
     """Exact minimum clearance between the robot walking ``walked`` during [t0, t0 + 1] and every obstacle
-    (the map's cells included), less the robot's radius: > 0 when its disc keeps clear.
-
-    The robot moves at constant speed along ``walked`` (a single point: it waits).
-    """
-    walked = np.asarray(walked, dtype=np.float64)
-    seg = np.linalg.norm(np.diff(walked, axis=0), axis=1)
-    total = float(seg.sum())
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    robot_breaks = (cum[1:-1] / total).tolist() if total > 0 else []
-    best = math.inf
-    for ob in sc.obstacles:
-        taus = sorted({0.0, 1.0, *robot_breaks, *[t - t0 for t in _breaks(ob, t0, t0 + 1.0)]})
-        taus_arr = np.array(taus)
-        if total > 0:
-            rx = np.interp(taus_arr * total, cum, walked[:, 0])
-            ry = np.interp(taus_arr * total, cum, walked[:, 1])
-        else:
-            rx = np.full(len(taus), walked[0, 0])
-            ry = np.full(len(taus), walked[0, 1])
-        d0 = displacement(ob, t0)
-        rel = np.stack([rx, ry], axis=1) - np.array([displacement(ob, t0 + t) - d0 for t in taus])
-        shapes = compile_shapes([obstacle_at(ob, t0)])
-        if len(rel) == 1:
-            rel = np.vstack([rel, rel])
-        best = min(best, float(segment_clearance(shapes, rel[:-1], rel[1:]).min()))
+    (the map's cells included, :meth:`fds_core.motion.Motion.swept` for the moving ones), less the robot's
+    radius: > 0 when its disc keeps clear."""
+    best = Motion(sc.obstacles).swept(t0, walked)
     if sc.map is not None:  # the map's cells stand still: the walked polyline against them
-        pts = walked if len(walked) > 1 else np.vstack([walked, walked])
+        pts = np.asarray(walked, dtype=np.float64).reshape(-1, 2)
+        pts = pts if len(pts) > 1 else np.vstack([pts, pts])
         best = min(best, float(segment_clearance(compile_shapes([], sc.map_boxes()), pts[:-1], pts[1:]).min()))
     return best - sc.planner.robot_radius  # the robot's disc's clearance
 
@@ -155,6 +115,7 @@ class StepRecord:
     clearance: float  # swept, during this step
     safe: bool
     planning_ms: float
+    predicted: list[list[float]] = field(default_factory=list)  # the centres planned against (prediction)
 
 
 @dataclass
@@ -187,6 +148,10 @@ class SimulationResult:
         }
 
 
+#: How many times a step's plan may be made against the obstacles predicted from its own timing.
+PREDICTION_PASSES = 2
+
+
 def _clamp(sc: Scenario, p: Array) -> Array:
     b = sc.bounds
     return np.array([min(max(p[0], b.xmin), b.xmax), min(max(p[1], b.ymin), b.ymax)])
@@ -207,6 +172,10 @@ class Simulator:
         self.robot = np.array(sc.start, dtype=np.float64)
         self.ahead: Array | None = None  # the rest of the previous plan, from the robot on
         self.result = SimulationResult(sc.name, self.speed)
+        self.motion = Motion(sc.obstacles)
+        self._still = [
+            ob.model_copy(update={"velocity": (0.0, 0.0), "waypoints": None, "speed": None}) for ob in sc.obstacles
+        ]
 
     @property
     def time(self) -> int:
@@ -217,27 +186,52 @@ class Simulator:
     def done(self) -> bool:
         return self.result.reached_goal or self.time >= self.scenario.simulation.max_steps
 
+    def _plan(self, k: float, robot: Array, warm: Array | None) -> tuple[PlanResult, int, float, list[list[float]]]:
+        """The step's plan from ``robot`` at time ``k``: (the plan, its iterations, its initial energy, the
+        predicted centres it planned against — empty when it planned against the obstacles now).
+
+        With prediction, each moving obstacle stands where it will be when the robot, walking the warm
+        start (or the straight line) at its speed, comes nearest it (:meth:`Motion.predicted`); if the
+        plan's own timing moves any of them by more than ``T``, the plan is made again from itself.
+        """
+        sc, motion = self.scenario, self.motion
+        if not (sc.simulation.predict and any(motion.moving)):
+            now = motion.shifts(np.array([k]))[:, 0]
+            result = plan(_planning_scene(sc, self._still, now, robot), path=warm, engine=self.engine)
+            return result, result.iterations, result.initial_energy, []
+        guide = warm if warm is not None else np.array([robot, self.goal])
+        shift, _ = motion.predicted(k, guide, self.speed)
+        result = plan(_planning_scene(sc, self._still, shift, robot), path=warm, engine=self.engine)
+        iterations, initial = result.iterations, result.initial_energy
+        for _ in range(PREDICTION_PASSES - 1):
+            again, _ = motion.predicted(k, result.path, self.speed)
+            if float(np.linalg.norm(again - shift, axis=1).max()) <= result.settings["T"]:
+                break
+            shift = again
+            result = plan(_planning_scene(sc, self._still, shift, robot), path=result.path, engine=self.engine)
+            iterations += result.iterations
+        return result, iterations, initial, (motion.ref + shift).tolist()
+
     def step(self) -> StepRecord | None:
         """Plan, move, record; ``None`` once the goal is reached or the steps run out."""
         if self.done:
             return None
         t0 = time.perf_counter()
         sc, speed, goal, robot, k = self.scenario, self.speed, self.goal, self.robot, self.time
-        now = scenario_at(sc, float(k), start=robot)
         warm = respace(self.ahead, sc.planner.nodes) if self.ahead is not None and len(self.ahead) >= 2 else None
-        result = plan(now, path=warm, engine=self.engine)
+        result, iterations, initial_energy, ghosts = self._plan(float(k), robot, warm)
         # The full step along the plan; if it would touch an obstacle, a shorter one; else wait.  Never
         # follow a plan that has no way through (an obstacle parked on the goal): wait if that is safe.
         options = [1.0, 0.5, 0.25] if result.collision_free else []
         best: tuple[float, float, Array, Array] | None = None
         for fraction in options:
             w, r_ = advance(result.path, fraction * speed)
-            c = swept_clearance(sc, float(k), w)
+            c = self.motion.swept(float(k), w)
             if best is None or c > best[1]:
                 best = (fraction, c, w, r_)
             if c > 0:
                 break
-        staying = swept_clearance(sc, float(k), robot[None, :])
+        staying = self.motion.swept(float(k), robot[None, :])
         if best is None or (best[1] <= 0 and staying > best[1]):
             waited, clearance, walked, rest = True, staying, robot[None, :], result.path.copy()
         else:
@@ -246,7 +240,7 @@ class Simulator:
             for angle in np.arange(8) * np.pi / 4:
                 to = _clamp(sc, robot + speed * np.array([np.cos(angle), np.sin(angle)]))
                 w = np.array([robot, to])
-                c = swept_clearance(sc, float(k), w)
+                c = self.motion.swept(float(k), w)
                 if c > clearance:
                     waited, clearance, walked, rest = False, c, w, np.vstack([to, result.path[1:]])
         if not waited:
@@ -255,11 +249,11 @@ class Simulator:
                 robot = goal.copy()
         self.robot = robot
         self.ahead = np.vstack([robot, rest[1:]]) if len(rest) > 1 else np.array([robot, goal])
-        centres = [(np.array(ob.reference_point()) + displacement(ob, k + 1.0)).tolist() for ob in sc.obstacles]
+        centres = self.motion.centres(k + 1.0).tolist()
         record = StepRecord(
             step=k + 1,
-            iterations=result.iterations,
-            initial_energy=result.initial_energy,
+            iterations=iterations,
+            initial_energy=initial_energy,
             final_energy=result.final_energy,
             robot=robot.tolist(),
             obstacle_centers=centres,
@@ -268,7 +262,8 @@ class Simulator:
             waited=waited,
             clearance=clearance,
             safe=clearance > 0,
-            planning_ms=result.elapsed_ms,
+            planning_ms=(time.perf_counter() - t0) * 1000.0,
+            predicted=ghosts,
         )
         self.result.steps.append(record)
         self.result.reached_goal = bool(np.linalg.norm(goal - robot) == 0)
@@ -278,7 +273,7 @@ class Simulator:
 
 def simulate(sc: Scenario, progress: Progress = None, engine: Engine | None = None) -> SimulationResult:
     """Run the robot from start to goal among the moving obstacles (see the module's docstring); each step
-    plans on ``engine`` (``None``: the process's default)."""
+    plans on ``engine`` (``None``: the process's default).  ORCA steering instead: :func:`fds_core.crowds.run`."""
     sim = Simulator(sc, engine)
     if np.linalg.norm(sim.goal - sim.robot) == 0:
         sim.result.reached_goal = True
