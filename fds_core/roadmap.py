@@ -34,7 +34,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .engines import Engine
-from .geometry import Array, Shapes, polygon_distance, segment_clearance, segments_clear, signed_distance
+from .geometry import (
+    Array,
+    Shapes,
+    _point_segment_distance,
+    segment_clearance,
+    segments_clear,
+    signed_distance,
+)
 from .kernel.grid import Grid, astar
 from .kernel.layout import Exact
 from .scenario import Bounds
@@ -242,24 +249,61 @@ class _Grid:
 
 def _clearance(shapes: Shapes, xs: Array, ys: Array, pts: Array, reach: float) -> Array:
     """Each cell centre's exact clearance (min over obstacles), where it is at most ``reach``; ``inf`` where
-    every obstacle lies farther.  Each obstacle is measured only on the cells of its box grown by ``reach``."""
+    every obstacle lies farther.  Each obstacle is measured only on the cells of its box grown by ``reach``:
+    circles one by one, polygons in batches of (cell, polygon) pairs (:func:`_polygon_pairs`; a map brings
+    thousands of rectangles, each a few cells)."""
     clear = np.full(pts.shape[:2], np.inf)
     lo = np.concatenate([shapes.centers - shapes.radii[:, None], shapes.vertices.min(axis=1)]) - reach
     hi = np.concatenate([shapes.centers + shapes.radii[:, None], shapes.vertices.max(axis=1)]) + reach
+    i0, i1 = np.searchsorted(xs, lo[:, 0]), np.searchsorted(xs, hi[:, 0], side="right")
+    j0, j1 = np.searchsorted(ys, lo[:, 1]), np.searchsorted(ys, hi[:, 1], side="right")
     n_c = len(shapes.radii)
-    for j in range(len(lo)):
-        i0, i1 = np.searchsorted(xs, lo[j, 0]), np.searchsorted(xs, hi[j, 0], side="right")
-        j0, j1 = np.searchsorted(ys, lo[j, 1]), np.searchsorted(ys, hi[j, 1], side="right")
-        if i0 >= i1 or j0 >= j1:
+    for j in range(n_c):
+        if i0[j] >= i1[j] or j0[j] >= j1[j]:
             continue
-        p = pts[i0:i1, j0:j1].reshape(-1, 2)
-        if j < n_c:
-            d = np.hypot(p[:, 0] - shapes.centers[j, 0], p[:, 1] - shapes.centers[j, 1]) - shapes.radii[j]
-        else:
-            d = polygon_distance(shapes, j - n_c, p)
-        block = clear[i0:i1, j0:j1]
+        block = clear[i0[j] : i1[j], j0[j] : j1[j]]
+        p = pts[i0[j] : i1[j], j0[j] : j1[j]].reshape(-1, 2)
+        d = np.hypot(p[:, 0] - shapes.centers[j, 0], p[:, 1] - shapes.centers[j, 1]) - shapes.radii[j]
         np.minimum(block, d.reshape(block.shape), out=block)
+    if len(shapes.edge_counts):
+        nx = np.maximum(i1[n_c:] - i0[n_c:], 0)
+        ny = np.maximum(j1[n_c:] - j0[n_c:], 0)
+        _polygon_pairs(shapes, pts, clear, i0[n_c:], j0[n_c:], nx, ny)
     return clear
+
+
+def _polygon_pairs(
+    shapes: Shapes, pts: Array, clear: Array, i0: np.ndarray, j0: np.ndarray, nx: np.ndarray, ny: np.ndarray
+) -> None:
+    """``clear`` lowered to each polygon's exact signed distance on its block of cells (``nx × ny`` from
+    ``(i0, j0)``), as :func:`~fds_core.geometry.polygon_distance` computes it, in batches of pairs."""
+    a = shapes.vertices
+    b = np.roll(a, -1, axis=1)
+    last = shapes.edge_counts - 1
+    rows = np.arange(len(a))
+    b[rows, last] = a[rows, 0]  # each polygon's closing edge; padding edges (beyond it) have zero length
+    pad = np.arange(a.shape[1])[None, :] > last[:, None]
+    b[pad] = a[pad]
+    per = nx * ny
+    flat = clear.reshape(-1)
+    ncol = clear.shape[1]
+    q_all = np.nonzero(per)[0]
+    start = 0
+    while start < len(q_all):  # about 200,000 pairs a batch
+        cum = np.cumsum(per[q_all[start:]])
+        stop = start + max(int(np.searchsorted(cum, 200_000, side="right")), 1)
+        q = np.repeat(q_all[start:stop], per[q_all[start:stop]])
+        k = np.arange(len(q)) - np.repeat(
+            np.cumsum(per[q_all[start:stop]]) - per[q_all[start:stop]], per[q_all[start:stop]]
+        )
+        ci = i0[q] + k // ny[q]
+        cj = j0[q] + k % ny[q]
+        p = pts[ci, cj]
+        e = np.einsum("nd,nkd->nk", p, shapes.normals[q]) + shapes.offsets[q]
+        depth = e.min(axis=-1)
+        out = _point_segment_distance(p[:, None, :], a[q], b[q]).min(axis=-1)
+        np.minimum.at(flat, ci * ncol + cj, np.where(depth >= 0, -depth, out))
+        start = stop
 
 
 def _pull(grid: _Grid, points: list[Array], margin: float) -> Array:

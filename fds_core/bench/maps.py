@@ -55,6 +55,7 @@ class MapRun:
     success: bool  # collision-free (exact) from start to goal
     stop_reason: str
     ms: float
+    cpu_ms: float  # the process's CPU time over the plan (the machine is shared: wall time waits on others)
     length: float | None
     octile: float | None
     ratio: float | None  # length / octile
@@ -121,8 +122,9 @@ def _judge(sc: Scenario, path: np.ndarray) -> tuple[bool, float | None]:
 
 
 def _run(name: str, side: int, planner: str, k: int, sc: Scenario, octile: float, fn: Callable[[], Any]) -> MapRun:
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     r = fn()
+    cpu = (time.process_time() - c0) * 1e3
     ms = getattr(r, "elapsed_ms", None) or (time.perf_counter() - t0) * 1e3
     ok, c = _judge(sc, r.path)
     length = path_length(r.path) if ok else None
@@ -137,6 +139,7 @@ def _run(name: str, side: int, planner: str, k: int, sc: Scenario, octile: float
         success=ok,
         stop_reason=r.stop_reason,
         ms=float(ms),
+        cpu_ms=float(cpu),
         length=length,
         octile=octile if connected else None,
         ratio=length / octile if (length is not None and connected and octile > 0) else None,
@@ -210,6 +213,7 @@ def summarise(runs: Sequence[MapRun]) -> list[dict[str, Any]]:
                 "max_ratio": max(ratios) if ratios else None,
                 "median_clearance": median([r.clearance for r in rs if r.success]),
                 "median_ms": median([r.ms for r in rs]),
+                "median_cpu_ms": median([r.cpu_ms for r in rs]),
             }
         )
     return rows
@@ -246,6 +250,8 @@ def maps_targets(runs: Sequence[MapRun]) -> list[dict[str, Any]]:
         ms = [r.ms for r in fds if r.side == side]
         if ms:
             out.append(target(f"median ms, {side}² maps", median(ms), goal, unit=" ms"))
+            cpu = median([r.cpu_ms for r in fds if r.side == side])
+            out.append(target(f"median CPU ms, {side}² maps", cpu, goal, unit=" ms"))
     rrt = {(r.map, r.pair): r.ms for r in runs if r.planner == "rrtconnect"}
     over = [r.ms / rrt[(r.map, r.pair)] for r in fds if (r.map, r.pair) in rrt and rrt[(r.map, r.pair)] > 0]
     if over:
@@ -277,6 +283,7 @@ def maps_sections(out: dict[str, Any]) -> list[Section]:
             f(r["max_ratio"], ".3f"),
             f(r["median_clearance"], ".3f"),
             f(r["median_ms"], ".0f"),
+            f(r["median_cpu_ms"], ".0f"),
         ]
         for r in out["rows"]
     ]
@@ -289,7 +296,7 @@ def maps_sections(out: dict[str, Any]) -> list[Section]:
     )
     sec = Section(
         title=title,
-        columns=["map", "planner", "solved", "no_path", "length / octile", "worst", "clearance", "median ms"],
+        columns=["map", "planner", "solved", "no_path", "length / octile", "worst", "clearance", "median ms", "CPU ms"],
         rows=rows,
         targets=out["targets"],
         targets_title="target (FDS, kernel)",
