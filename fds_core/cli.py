@@ -243,6 +243,11 @@ def _bench_full(args: argparse.Namespace, progress: Callable[[str], None] | None
         kw = {"sweep_n": (50, 100, 200), "sweep_m": (1, 10), "main_cases": bench.cases()[:1]}
     caption = "cost per iteration against N and M"
     parts = [bench.Part("planner", "Planners", bench.run(progress, **kw), bench.plot, "bench_scaling.png", caption)]
+    from .bench.scale import far_bench
+
+    if progress is not None:
+        progress("obstacles far from the path: 100, 1,024 and 10,000 in all")
+    parts.append(bench.Part("far", "Obstacles far from the path", far_bench(args.quick)))
     if not args.no_app:
         app_bench = app_part("bench", "fds bench (the visualiser's figures; --no-app leaves them out)")
         parts.append(bench.Part("app", "Visualiser", app_bench(progress)))

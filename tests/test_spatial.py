@@ -86,3 +86,21 @@ def test_the_index_gives_the_brute_sums(seed: int, count: int, size: float) -> N
     np.testing.assert_allclose(field.density(pts), dense, rtol=1e-13, atol=1e-15)
     np.testing.assert_allclose(field.node_energy(pts), o.sum(axis=-1), rtol=1e-13, atol=1e-15)
     assert np.count_nonzero(dense) > 0
+
+
+def test_the_far_scenes_share_the_obstacles_near_the_path() -> None:
+    from fds_core.bench.scale import far_scene, far_section
+
+    small, large = far_scene(10), far_scene(32)
+    assert len(small.obstacles) == 100 and len(large.obstacles) == 1024
+    near = [ob for ob in large.obstacles if max(ob.center) < 40]
+    assert sorted(o.center for o in near) == sorted(o.center for o in small.obstacles)
+    row = {
+        "obstacles": 100,
+        "kernel_indexed_ms": 1.0,
+        "kernel_scan_ms": 2.0,
+        "numpy_indexed_ms": 3.0,
+        "numpy_dense_ms": 4.0,
+    }
+    out = {"nodes": 40, "samples": 8, "rounds": 1, "rows": [row, {**row, "obstacles": 1024, "numpy_dense_ms": None}]}
+    assert far_section(out).rows[1][0] == "1,024"

@@ -20,7 +20,7 @@ import numpy as np
 from ..energy import EnergyField
 from ..scenario import Rectangle, Scenario, revalidate
 from ..search import initial_path
-from .report import Section
+from .report import Section, render
 
 #: Lattice sides: 100, 1,024 and 10,000 obstacles; the numpy engine's dense sum up to this many.
 FAR_SIDES = (10, 32, 100)
@@ -59,30 +59,25 @@ def far_scene(k: int, nodes: int = FAR_NODES) -> Scenario:
     return base.model_copy(update={"obstacles": obs})
 
 
-def _kernel_ms(field: EnergyField, indexed: bool, rounds: int) -> float:
+def _kernel_ms(field: EnergyField, indexed: bool) -> float:
+    """ms per iteration of :data:`FAR_ITERATIONS` kernel iterations from the initial path, with the field's
+    index or with every obstacle's box scanned instead (the same values)."""
     from ..kernel import field as kfield
     from ..kernel import runner
-    from ..spatial import no_index
 
     kf = kfield.KernelField.of(field)
     if not indexed:
-        none = no_index()
-        kfield._FIELDS[field] = kfield.KernelField(
-            kf.ob._replace(geo=none.geo, bstart=none.start, bidx=none.idx), kf.par
-        )
+        kfield._FIELDS[field] = kf.without_index()
     b = field.bounds
     bounds = np.array([b.xmin, b.ymin, b.xmax, b.ymax])
-    times = []
     try:
-        for _ in range(rounds):
-            path = initial_path(field, field.settings.nodes)
-            st = runner.State(field, path, bounds, 1e-12, 0.0)
-            t0 = time.perf_counter()
-            snaps, _, _ = st.run(path, FAR_ITERATIONS)
-            times.append((time.perf_counter() - t0) * 1e3 / max(len(snaps), 1))
+        path = initial_path(field, field.settings.nodes)
+        st = runner.State(field, path, bounds, 1e-12, 0.0)
+        t0 = time.perf_counter()
+        snaps, _, _ = st.run(path, FAR_ITERATIONS)
+        return (time.perf_counter() - t0) * 1e3 / max(len(snaps), 1)
     finally:
         kfield._FIELDS[field] = kf
-    return statistics.median(times)
 
 
 def _numpy_ms(field: EnergyField, dense: bool, rounds: int) -> float:
@@ -104,21 +99,28 @@ def _numpy_ms(field: EnergyField, dense: bool, rounds: int) -> float:
 
 
 def far_scaling(sides: tuple[int, ...] = FAR_SIDES, rounds: int = 7) -> dict[str, Any]:
-    """ms per iteration at each lattice side (medians of ``rounds``; kernel with and without the index,
-    numpy's sweep with its index and, up to :data:`DENSE_MAX` obstacles, dense)."""
+    """ms per iteration at each lattice side (medians of ``rounds``, the scenes and the two ways taking turns
+    round by round; kernel with and without the index, numpy's sweep with its index and, up to
+    :data:`DENSE_MAX` obstacles, dense)."""
+    scenes = [far_scene(k) for k in sides]
+    kern = [EnergyField(sc, engine="numba") for sc in scenes]
+    for f in kern:  # warm: the kernel's scratch at this size
+        _kernel_ms(f, True)
+    times: dict[tuple[int, bool], list[float]] = {(i, ix): [] for i in range(len(scenes)) for ix in (True, False)}
+    for _ in range(rounds):
+        for i, f in enumerate(kern):
+            for ix in (True, False):
+                times[(i, ix)].append(_kernel_ms(f, ix))
     rows = []
-    for k in sides:
-        sc = far_scene(k)
-        kern = EnergyField(sc, engine="numba")
-        nump = EnergyField(sc, engine="numpy")
-        _kernel_ms(kern, True, 1)  # warm: the kernel's scratch at this size
+    for i, sc in enumerate(scenes):
         m = len(sc.obstacles)
+        nump = EnergyField(sc, engine="numpy")
         rows.append(
             {
                 "obstacles": m,
                 "near": 100,
-                "kernel_indexed_ms": _kernel_ms(kern, True, rounds),
-                "kernel_scan_ms": _kernel_ms(kern, False, rounds),
+                "kernel_indexed_ms": statistics.median(times[(i, True)]),
+                "kernel_scan_ms": statistics.median(times[(i, False)]),
                 "numpy_indexed_ms": _numpy_ms(nump, False, max(3, rounds // 2)),
                 "numpy_dense_ms": _numpy_ms(nump, True, 3) if m <= DENSE_MAX else None,
             }
@@ -161,3 +163,10 @@ def far_section(out: dict[str, Any]) -> Section:
         rows=rows,
         notes=[f"Against 100 obstacles, kernel: {note}."],
     )
+
+
+def far_bench(quick: bool = False) -> dict[str, Any]:
+    """:func:`far_scaling` with its table rendered (``fds bench``'s part; ``quick``: 100 and 1,024, 3 rounds)."""
+    out = far_scaling(FAR_SIDES[:2], 3) if quick else far_scaling()
+    out["markdown"] = render([far_section(out)])
+    return out
