@@ -383,7 +383,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="reproduction", help="output folder (default: ./reproduction)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=cmd_reproduce)
-    p = sub.add_parser("bench", help="the performance benchmark (figures, never pass/fail)")
+    _bench_arguments(sub.add_parser("bench", help="the performance benchmark (figures, never pass/fail)"))
+    p = sub.add_parser("presets", help="list the built-in scenarios")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_presets)
+    p = sub.add_parser("schema", help="print the JSON Schema of a scenario file")
+    p.set_defaults(func=cmd_schema)
+    return parser
+
+
+def _bench_arguments(p: argparse.ArgumentParser) -> None:
+    """``fds bench``'s arguments."""
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--no-app", action="store_true", help="planners only, not the visualiser")
     p.add_argument("--out", help="also write bench.md, bench.json and bench_scaling.png into this folder")
@@ -409,12 +419,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="only the maps' table: FDS and RRTConnect on generated occupancy maps against the octile optimum",
     )
     p.set_defaults(func=cmd_bench)
-    p = sub.add_parser("presets", help="list the built-in scenarios")
-    p.add_argument("--json", action="store_true")
-    p.set_defaults(func=cmd_presets)
-    p = sub.add_parser("schema", help="print the JSON Schema of a scenario file")
-    p.set_defaults(func=cmd_schema)
-    return parser
 
 
 def _add_simulate(sub: Any) -> None:
