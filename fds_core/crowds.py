@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from .dynamics import SimulationResult, StepRecord, robot_speed
+from .dynamics import SimulationResult, StepRecord, disc_clearance, robot_speed
+from .geometry import box_vertices, compile_shapes
 from .motion import Motion
 from .scenario import Obstacle, Scenario, ScenarioError, revalidate
 
@@ -126,6 +127,8 @@ class OrcaSimulator:
         # time step 1 (the scene's step), neighbours within 10 steps of travel, horizons of 5 steps.
         self._sim = rvo.RVOSimulator(1.0, 10 * v, 20, 5.0, 2.0, ORCA_RADIUS * v, v)
         self._robot = self._sim.add_agent(self.robot.tolist())
+        if sc.planner.robot_radius:  # a robot with a size: its disc and the same margin beyond it
+            self._sim.set_agent_radius(self._robot, ORCA_RADIUS * v + sc.planner.robot_radius)
         self._moving: list[tuple[int, int]] = []  # (ORCA agent, obstacle index)
         for j, ob in enumerate(sc.obstacles):
             if ob.moving or ob.polygon() is None:
@@ -135,8 +138,11 @@ class OrcaSimulator:
                 self._moving.append((aid, j))
             else:
                 self._sim.add_obstacle([list(p) for p in ob.polygon() or ()])
+        for corners in box_vertices(*sc.map_boxes()):  # a map's cells: still obstacles, counter-clockwise
+            self._sim.add_obstacle(corners.tolist())
         self._sim.process_obstacles()
         self.motion = Motion(sc.obstacles)
+        self._cells = compile_shapes([], sc.map_boxes()) if sc.map is not None else None
 
     @property
     def time(self) -> int:
@@ -176,7 +182,8 @@ class OrcaSimulator:
         if float(np.linalg.norm(new - self.goal)) <= 1e-9 * max(b.size, 1.0):
             new = self.goal.copy()
         walked = np.array([self.robot, new])
-        clearance = self.motion.swept(float(k), walked if np.any(new != self.robot) else self.robot[None, :])
+        walk = walked if np.any(new != self.robot) else self.robot[None, :]
+        clearance = disc_clearance(sc, self.motion.swept(float(k), walk), self._cells, walk)
         centres = self.motion.centres(k + 1.0).tolist()
         record = StepRecord(
             step=k + 1,
