@@ -299,7 +299,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
     progress = None if args.json else _progress
-    if args.success or args.peers or args.crowds:
+    if args.success or args.peers or args.crowds or args.maps:
         parts = _bench_tables(args, progress)
     else:
         parts = _bench_full(args, progress)
@@ -317,6 +317,11 @@ def _bench_full(args: argparse.Namespace, progress: Callable[[str], None] | None
         kw = {"sweep_n": (50, 100, 200), "sweep_m": (1, 10), "main_cases": bench.cases()[:1]}
     caption = "cost per iteration against N and M"
     parts = [bench.Part("planner", "Planners", bench.run(progress, **kw), bench.plot, "bench_scaling.png", caption)]
+    from .bench.scale import far_bench
+
+    if progress is not None:
+        progress("obstacles far from the path: 100, 1,024 and 10,000 in all")
+    parts.append(bench.Part("far", "Obstacles far from the path", far_bench(args.quick)))
     if not args.no_app:
         app_bench = app_part("bench", "fds bench (the visualiser's figures; --no-app leaves them out)")
         parts.append(bench.Part("app", "Visualiser", app_bench(progress)))
@@ -327,7 +332,7 @@ def _bench_full(args: argparse.Namespace, progress: Callable[[str], None] | None
 
 
 def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | None) -> list[Any]:
-    """``fds bench --success`` and/or ``--peers``: those tables only (each takes minutes in full)."""
+    """``fds bench --success``, ``--peers`` and/or ``--maps``: those tables only (each takes minutes in full)."""
     from . import bench, peers
 
     if args.peers and not peers.available():
@@ -348,6 +353,11 @@ def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | No
 
         data = crowds(progress, counts=(10,), seeds=2) if args.quick else crowds(progress)
         parts.append(bench.Part("crowds", "Crowds: FDS against ORCA", data))
+    if args.maps:
+        from .bench import maps
+
+        data = maps.maps_bench(progress, quick=args.quick)
+        parts.append(bench.Part("maps", "Occupancy maps", data, maps.plot_maps, "bench_maps.png"))
     return parts
 
 
@@ -412,27 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="reproduction", help="output folder (default: ./reproduction)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
     p.set_defaults(func=cmd_reproduce)
-    p = sub.add_parser("bench", help="the performance benchmark (figures, never pass/fail)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--no-app", action="store_true", help="planners only, not the visualiser")
-    p.add_argument("--out", help="also write bench.md, bench.json and bench_scaling.png into this folder")
-    p.add_argument("--quick", action="store_true", help="a small subset (seconds, for a smoke test)")
-    p.add_argument(
-        "--success",
-        action="store_true",
-        help="only the success table: FDS on generated solvable scenes against N and M (bench_success.png)",
-    )
-    p.add_argument(
-        "--peers",
-        action="store_true",
-        help="only the peers' table: FDS against OMPL's planners on the same scenes (needs the peers extra)",
-    )
-    p.add_argument(
-        "--crowds",
-        action="store_true",
-        help="only the crowds' table: the dynamic run among 10, 30 and 50 moving obstacles, FDS against ORCA",
-    )
-    p.set_defaults(func=cmd_bench)
+    _bench_arguments(sub.add_parser("bench", help="the performance benchmark (figures, never pass/fail)"))
     p = sub.add_parser("presets", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_presets)
@@ -492,6 +482,35 @@ def _add_serve(sub: Any) -> None:
         " 2 cores serve with an edit re-planned within 1 s, see docs/deployment.md; env FDS_MAX_SESSIONS)",
     )
     p.set_defaults(func=cmd_serve)
+
+
+def _bench_arguments(p: argparse.ArgumentParser) -> None:
+    """``fds bench``'s arguments."""
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--no-app", action="store_true", help="planners only, not the visualiser")
+    p.add_argument("--out", help="also write bench.md, bench.json and bench_scaling.png into this folder")
+    p.add_argument("--quick", action="store_true", help="a small subset (seconds, for a smoke test)")
+    p.add_argument(
+        "--success",
+        action="store_true",
+        help="only the success table: FDS on generated solvable scenes against N and M (bench_success.png)",
+    )
+    p.add_argument(
+        "--peers",
+        action="store_true",
+        help="only the peers' table: FDS against OMPL's planners on the same scenes (needs the peers extra)",
+    )
+    p.add_argument(
+        "--crowds",
+        action="store_true",
+        help="only the crowds' table: the dynamic run among 10, 30 and 50 moving obstacles, FDS against ORCA",
+    )
+    p.add_argument(
+        "--maps",
+        action="store_true",
+        help="only the maps' table: FDS and RRTConnect on generated occupancy maps against the octile optimum",
+    )
+    p.set_defaults(func=cmd_bench)
 
 
 def _add_simulate(sub: Any) -> None:
