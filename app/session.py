@@ -35,6 +35,8 @@ from fds_core.energy import EnergyField
 from fds_core.export import path_csv, path_json
 from fds_core.scenario import Scenario, ScenarioError, load_scenario, parse_scenario_text, preset_names
 
+from .camera import frame_camera
+from .colours import COMPARE_RGB
 from .dynamic import DynamicPlayer
 from .panels import (
     ComparePanel,
@@ -47,7 +49,7 @@ from .panels import (
 )
 from .panels._common import Edit
 from .replanner import Failure, Planner, Replanner, Snapshot
-from .scene import COMPARE_RGB, SceneView, frame_camera
+from .scene import SceneView
 
 #: What the Compare folder can overlay: every planner of fds_core.planners but FDS itself: the literal
 #: loop of the paper, gradient descent (refs. [6, 7]) and, with the peers extra, OMPL's four.

@@ -10,7 +10,7 @@ import pytest
 from support import free_port, wait_for
 
 from app import edits
-from app.scene import COMPARE_RGB as COMPARE_COLORS
+from app.colours import COMPARE_RGB as COMPARE_COLORS
 from app.server import App
 from app.session import COMPARE
 from app.wsclient import RawClient

@@ -15,7 +15,7 @@ import pytest
 from support import free_port, wait_for
 from viser import UploadedFile
 
-from app import edits, scene
+from app import camera, colours, edits, landscape
 from app.server import App
 from app.session import COMPARE, HISTORY_LIMIT, compare_colour, help_text
 from app.wsclient import RawClient
@@ -51,10 +51,10 @@ def test_velocity_arrows_stand_above_the_landscape_and_follow_the_dynamic_run(se
     pts = s.view.velocity_points
     assert pts is not None and pts.shape == (1, 2, 3)
     field = EnergyField(dyn)
-    hs = scene.height_scale(field)
+    hs = landscape.height_scale(field)
     # Above the true energy and the drawn mesh everywhere along the arrow, not buried in the dome.
     along = np.linspace(pts[0, 0, :2], pts[0, 1, :2], 50)
-    surface = np.maximum(field.node_energy(along) * hs, scene.surface_height(field, along))
+    surface = np.maximum(field.node_energy(along) * hs, landscape.surface_height(field, along))
     assert (pts[0, :, 2].min() > surface).all()
     # From the obstacle's centre, along its velocity.
     np.testing.assert_allclose(pts[0, 0, :2], dyn.obstacles[0].center)
@@ -93,24 +93,24 @@ def test_the_colour_scale_is_fixed_in_units_of_g() -> None:
     # The same energy gets the same colour in any scene and at any T: colours are viridis(g / 1), clipped.
     for name, T in (("paper-static", 0.2), ("paper-static", 1.5), ("polygon", 0.6)):
         field = EnergyField(load_scenario(name).with_planner(T=T))
-        mesh = scene.surface_mesh(field)
-        nx, ny = scene.surface_resolution(field)
+        mesh = landscape.surface_mesh(field)
+        nx, ny = landscape.surface_resolution(field)
         _, _, G = field.field_grid(nx + 1, ny + 1)
         rgb = np.asarray(mesh.visual.vertex_colors)[: G.size, :3]
-        np.testing.assert_array_equal(rgb, scene.viridis(np.clip(G.ravel(), 0.0, 1.0)))
-    assert scene.ENERGY_TOP == 1.0
-    bar = scene.colour_bar_html()
+        np.testing.assert_array_equal(rgb, colours.viridis(np.clip(G.ravel(), 0.0, 1.0)))
+    assert colours.ENERGY_TOP == 1.0
+    bar = colours.colour_bar_html()
     for tick in ("0", "0.25", "0.5", "0.75", "1+"):
         assert f">{tick}</span>" in bar
     assert "saturates" in bar and "<i>g</i>" in bar
-    legend = scene.legend_html()
+    legend = colours.legend_html()
     for item in ("path", "start", "goal", "obstacle outline", "overlay", "robot", "trail", "velocity"):
         assert f"</span>{item}</span>" in legend
 
 
 def test_the_surface_is_closed_down_to_the_floor_at_the_map_edges() -> None:
     field = EnergyField(load_scenario("paper-dynamic"))  # the obstacle starts on the map's corner
-    mesh = scene.surface_mesh(field)
+    mesh = landscape.surface_mesh(field)
     v = np.asarray(mesh.vertices)
     b = field.bounds
     on_edge = np.isclose(v[:, 0], b.xmin) | np.isclose(v[:, 0], b.xmax)
@@ -142,16 +142,16 @@ def test_start_and_goal_sit_on_the_surface_as_the_path_ends_do(session) -> None:
 def test_top_down_looks_straight_down_and_reset_view_comes_back() -> None:
     sc = load_scenario("paper-static")
     fov = np.radians(75)
-    pos, look = scene.camera_pose(sc, 1280, 800, fov, scene.TOP_DOWN)
+    pos, look = camera.camera_pose(sc, 1280, 800, fov, camera.TOP_DOWN)
     d = np.subtract(look, pos)
     assert d[2] < 0 and np.hypot(d[0], d[1]) < 1e-2 * abs(d[2]), "straight down"
     corners = np.array([[x, y, 0.0] for x in (0, 10) for y in (0, 10)])
-    px = scene.project(pos, look, (0, 0, 1), fov, 1280, 800, corners)
-    assert (px[:, 0] > 0).all() and (px[:, 0] < 1280 - scene.PANEL_PX).all()
-    assert (px[:, 1] > 0).all() and (px[:, 1] < 800 - scene.VIEW_PANEL_PX[1]).all(), "clear of the View panel"
-    pos2, _ = scene.camera_pose(sc, 1280, 800, fov)
+    px = camera.project(pos, look, (0, 0, 1), fov, 1280, 800, corners)
+    assert (px[:, 0] > 0).all() and (px[:, 0] < 1280 - camera.PANEL_PX).all()
+    assert (px[:, 1] > 0).all() and (px[:, 1] < 800 - camera.VIEW_PANEL_PX[1]).all(), "clear of the View panel"
+    pos2, _ = camera.camera_pose(sc, 1280, 800, fov)
     e = np.subtract(pos2, look)
-    assert np.degrees(np.arctan2(e[2], np.hypot(e[0], e[1]))) == pytest.approx(np.degrees(scene.ELEVATION), abs=1)
+    assert np.degrees(np.arctan2(e[2], np.hypot(e[0], e[1]))) == pytest.approx(np.degrees(camera.ELEVATION), abs=1)
 
 
 # -- 8: outlines ----------------------------------------------------------------------------------
@@ -160,12 +160,12 @@ def test_every_outline_rides_above_the_drawn_surface_at_any_T(T: float) -> None:
     for name in ("thin-wall", "polygon", "narrow-passage"):
         field = EnergyField(load_scenario(name).with_planner(T=T))
         for ob in field.scenario.obstacles:
-            pts = scene.outline_points(field, ob)
-            below = scene.surface_height(field, pts[:, :2])
+            pts = landscape.outline_points(field, ob)
+            below = landscape.surface_height(field, pts[:, :2])
             assert (pts[:, 2] > below).all(), f"{name}: the outline is above the mesh everywhere"
-            assert (pts[:, 2] > field.node_energy(pts[:, :2]) * scene.height_scale(field)).all()
+            assert (pts[:, 2] > field.node_energy(pts[:, :2]) * landscape.height_scale(field)).all()
             # Dense enough to follow the mesh: no piece longer than half a cell.
-            nx, _ = scene.surface_resolution(field)
+            nx, _ = landscape.surface_resolution(field)
             steps = np.linalg.norm(np.diff(pts[:, :2], axis=0), axis=1)
             assert steps.max() <= field.bounds.width / nx / 2 + 1e-9
 
@@ -233,19 +233,19 @@ def test_the_energy_chart_keeps_earlier_runs(session) -> None:
 
 # -- 13: colours ----------------------------------------------------------------------------------
 def test_overlays_trail_and_path_have_their_own_colours_and_the_overlay_sits_above(session) -> None:
-    colours = {name: compare_colour(name) for name in COMPARE}
-    assert len(set(colours.values())) == len(COMPARE), "each planner its own colour"
-    others = {scene.PATH_RGB, scene.PATH_LINE_RGB, scene.TRAIL_RGB, scene.ROBOT_RGB, scene.OBSTACLE_RGB}
-    assert not set(colours.values()) & others
+    overlay = {name: compare_colour(name) for name in COMPARE}
+    assert len(set(overlay.values())) == len(COMPARE), "each planner its own colour"
+    others = {colours.PATH_RGB, colours.PATH_LINE_RGB, colours.TRAIL_RGB, colours.ROBOT_RGB, colours.OBSTACLE_RGB}
+    assert not set(overlay.values()) & others
     s = session
     s.set_compare("gradient descent")
     assert wait_for(lambda: s.compare_latest is not None and s.compare_latest.done)
     line = s.client.scene._handle_from_node_name["/compare/line"]
-    assert tuple(np.asarray(line.colors).reshape(-1, 3)[0]) == colours["gradient descent"]
+    assert tuple(np.asarray(line.colors).reshape(-1, 3)[0]) == overlay["gradient descent"]
     nodes = np.asarray(s.view._nodes_handle.batched_positions)
     field = s.compare_latest.field
     # Above the orange nodes wherever it runs (their tops: centre + radius).
-    over = line.points[:, 0, 2] - (field.node_energy(line.points[:, 0, :2]) * scene.height_scale(field))
+    over = line.points[:, 0, 2] - (field.node_energy(line.points[:, 0, :2]) * landscape.height_scale(field))
     assert over.min() > 2 * s.view._node_radius
     assert nodes.shape[0] == s.scenario.planner.nodes
     # Dynamic mode hides the overlay; resetting the run brings it back.
@@ -321,7 +321,7 @@ def test_the_help_names_every_control_and_colour(session) -> None:
     labels += ["Save PNG", "Velocities", "Reset run", "Compare", "path"]
     for label in labels:
         assert label.split(" (")[0] in text, label
-    for name, _ in scene.legend_items():
+    for name, _ in colours.legend_items():
         word = name.split()[0]
         assert re.search(rf"\b{word}", text, flags=re.IGNORECASE), name
     assert s.help_md.content == text

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from support import VIEWPORT, expect, need_chromium, open_tab, serving, session, settle, shot
 
-from app.scene import project
+from app.camera import project
 from app.server import App
 from fds_core.scenario import load_scenario
 from fds_core.search import plan

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from support import VIEWPORT, expect, need_chromium, open_tab, serving, shot
 
-from app.scene import COMPARE_RGB as COMPARE_COLORS
+from app.colours import COMPARE_RGB as COMPARE_COLORS
 from app.server import App
 from fds_core import peers, planners
 from fds_core.geometry import compile_shapes, segment_clearance

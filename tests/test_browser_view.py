@@ -19,7 +19,8 @@ import pytest
 from support import expect, need_chromium, open_tab, serving, session, settle, shot
 from test_browser import open_folder, readout, set_number
 
-from app.scene import OBSTACLE_RGB, VELOCITY_RGB, project
+from app.camera import project
+from app.colours import OBSTACLE_RGB, VELOCITY_RGB
 from app.server import App
 from fds_core.scenario import load_scenario
 from fds_core.search import plan

@@ -40,7 +40,7 @@ def test_fds_plan_offers_every_registered_planner(capsys: pytest.CaptureFixture[
 
 
 def test_the_compare_menu_lists_every_available_planner_but_fds() -> None:
-    from app.scene import COMPARE_RGB
+    from app.colours import COMPARE_RGB
     from app.session import COMPARE
 
     others = [p for p in planners.available() if p.name != "fds"]

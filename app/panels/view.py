@@ -7,7 +7,8 @@ from collections.abc import Callable
 
 import viser
 
-from ..scene import VIEW_PANEL_PX, colour_bar_html, legend_html
+from ..camera import VIEW_PANEL_PX
+from ..colours import colour_bar_html, legend_html
 
 CAMERA = ("Reset view", "Top-down", "Save PNG")
 SAVE = ("scenario", "path CSV", "path JSON")
