@@ -195,6 +195,30 @@ def test_controls_have_units_and_only_the_relevant_ones_are_enabled(session) -> 
     assert "step size" in s.run_panel.readout_md.content and "| step |" not in s.run_panel.readout_md.content
 
 
+def test_the_lambda_slider_is_the_step_in_force_and_a_capped_step_says_so(session) -> None:
+    s = session
+    lam = s.planner_panel.controls["step"]
+    assert lam.label == "λ" and "step" in (lam.hint or "")
+    # Fixed λ = 0.2 on paper-static's 40 nodes: a quarter of a segment (|goal - start| / 39 / 4) is less.
+    s.edit(lambda sc: edits.set_planner(sc, step_mode="fixed", step=0.2))
+    assert wait_for(lambda: converged(s))
+    assert lam.value == pytest.approx(0.2) and s.latest.field.step == pytest.approx(0.2)
+    cap = 0.25 * np.hypot(10.0, 10.0) / 39
+    assert s.latest.record.step == pytest.approx(cap)
+    text = s.run_panel.readout_md.content
+    assert f"| step size | {cap:.4g} (capped) |" in text
+    assert f"Step size capped at a quarter segment ({cap:.4g}): λ = 0.2 is longer." in text
+    # A λ under the cap is the step, and nothing says capped.
+    s.edit(lambda sc: edits.set_planner(sc, step=0.05))
+    assert wait_for(lambda: converged(s))
+    text = s.run_panel.readout_md.content
+    assert "| step size | 0.05 |" in text and "capped" not in text
+    # A value beyond the slider's range (a loaded file's) widens the slider: it shows the value in force.
+    s.edit(lambda sc: edits.set_planner(sc, T=7.5))
+    t = s.planner_panel.controls["T"]
+    assert t.value == pytest.approx(7.5) and t.max >= 7.5
+
+
 # -- 10: re-plan from the straight line -----------------------------------------------------------
 def test_replan_from_the_straight_line_keeps_the_settings_and_starts_over(session) -> None:
     s = session

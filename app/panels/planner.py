@@ -38,7 +38,15 @@ _T = _Slider(
     "Edge width T of the collision energy, in map units: larger is softer and reaches farther",
 )
 _AFTER_MODE = (
-    _Slider("step", "λ", 1 / 2000, 1 / 20, 1 / 2000, "Fixed step λ, in map units (used in fixed step mode)"),
+    _Slider(
+        "step",
+        "λ",
+        1 / 2000,
+        1 / 20,
+        1 / 2000,
+        "Fixed step λ (the scenario's step), in map units, in fixed step mode; a node moves at most a quarter"
+        " of its segment, and the readouts say when that cap cuts λ",
+    ),
     _Slider(
         "l0",
         "l0",
@@ -103,12 +111,19 @@ class PlannerPanel:
             self._edit(lambda s: edits.set_planner(s, step_mode=mode), ("planner", "step_mode"))
 
     def sync(self, sc: Scenario) -> None:
-        """Show ``sc``'s settings (automatic lengths as the values they resolve to on this map)."""
+        """Show ``sc``'s settings (automatic lengths as the values they resolve to on this map), each slider's
+        range that of this map, widened to hold a value in force beyond it (a loaded file's), so a slider
+        never shows another value than the one planned with."""
         p = sc.planner
         r = p.resolved(sc.bounds)
         values = {"T": r.T, "step": r.step, "l0": r.l0, "nodes": p.nodes, "collision_weight": p.collision_weight}
-        for key, v in values.items():
-            handle = self.sliders[key]
+        for spec in (_T, *_AFTER_MODE):
+            handle = self.sliders[spec.key]
+            v = values[spec.key]
+            lo, hi, _ = spec.limits(sc.bounds.size)
+            lo, hi = min(lo, v), max(hi, v)
+            if (handle.min, handle.max) != (lo, hi):
+                handle.min, handle.max = lo, hi
             set_value(handle, fit(v, handle.min, handle.max))
         set_value(self.step_mode, p.step_mode)
         # Each step size matters in its own mode only.

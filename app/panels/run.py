@@ -3,12 +3,13 @@ the session's runs."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
 import viser
 
-from fds_core.search import IterationRecord
+from fds_core.search import STEP_PER_SEGMENT, IterationRecord, level_counts
 
 from ..replanner import Snapshot
 from ._common import escape
@@ -60,7 +61,7 @@ class RunPanel:
 
     def show(self, snap: Snapshot, paused: bool, previous: Snapshot | None) -> None:
         """Readouts and chart for ``snap``; ``previous``: the snapshot before it (it closes its run)."""
-        self.readout_md.content = readout_table(snap, "FDS", paused=paused)
+        self.readout_md.content = readout_table(snap, "FDS", paused=paused, cap=step_cap(snap))
         self.chart.data = self.chart_series(snap, previous)
 
     def chart_series(self, snap: Snapshot, last: Snapshot | None) -> tuple[np.ndarray, ...]:
@@ -88,9 +89,29 @@ def _history_rows(history: Sequence[IterationRecord], x0: float) -> np.ndarray:
     return np.stack([x, [r.total for r in history], [r.path for r in history], [r.collision for r in history]], 1)
 
 
-def readout_table(snap: Snapshot, planner: str, paused: bool, iterative: bool = True) -> str:
+def step_cap(snap: Snapshot) -> float | None:
+    """The quarter-segment cap when it set the step of ``snap``'s iteration (``None`` when it did not).
+
+    FDS's multilevel search moves a node at most a quarter of its level's segment (the straight line's length
+    over the level's segments), so a finely split path never jumps past its neighbours: a fixed ``λ`` (the
+    scenario's ``step``) or a variable step larger than that is cut to it.
+    """
+    step = snap.record.step
+    if step <= 0 or not snap.field.settings.multilevel or len(snap.path) < 2:
+        return None
+    span = float(np.linalg.norm(snap.path[-1] - snap.path[0]))
+    for m in level_counts(len(snap.path)):
+        cap = STEP_PER_SEGMENT * span / max(m - 1, 1)
+        if math.isclose(step, cap, rel_tol=1e-9):
+            wanted = snap.field.step if snap.scenario.planner.step_mode == "fixed" else math.inf
+            return cap if wanted > cap else None
+    return None
+
+
+def readout_table(snap: Snapshot, planner: str, paused: bool, iterative: bool = True, cap: float | None = None) -> str:
     """The readouts as a two-pair table (``planner`` heads it).  A planner that is not ``iterative`` (OMPL's:
-    one answer, no iterations of ours, no step) shows no iteration or step size rows."""
+    one answer, no iterations of ours, no step) shows no iteration or step size rows; ``cap``: the step was
+    the quarter-segment cap (:func:`step_cap`), said under the table."""
     rec = snap.record
     state = snap.stop_reason or "planning"
     if paused and not snap.done:
@@ -102,7 +123,7 @@ def readout_table(snap: Snapshot, planner: str, paused: bool, iterative: bool = 
         ("energy", f"{rec.total:.4f}"),
         ("path energy", f"{rec.path:.4f}"),
         ("collision energy", f"{rec.collision:.4f}"),
-        *([("step size", f"{rec.step:.4g}")] if iterative else []),
+        *([("step size", f"{rec.step:.4g}" + (" (capped)" if cap is not None else ""))] if iterative else []),
         ("path length", f"{snap.path_length:.4f}"),
         ("clearance", f"{snap.min_clearance:.4f}"),
         ("collision-free", safe),
@@ -113,4 +134,8 @@ def readout_table(snap: Snapshot, planner: str, paused: bool, iterative: bool = 
         cells.append(("", ""))
     half = len(cells) // 2  # two pairs of columns: the readouts fit beside the chart at 1280 x 800
     lines = [f"| {a} | {b} | {c} | {d} |" for (a, b), (c, d) in zip(cells[:half], cells[half:], strict=True)]
-    return f"| {escape(planner)} | | | |\n|---|---|---|---|\n" + "\n".join(lines)
+    table = f"| {escape(planner)} | | | |\n|---|---|---|---|\n" + "\n".join(lines)
+    if cap is None:
+        return table
+    asked = f"λ = {snap.field.step:.4g}" if snap.scenario.planner.step_mode == "fixed" else "the variable step"
+    return f"{table}\n\nStep size capped at a quarter segment ({cap:.4g}): {asked} is longer."
