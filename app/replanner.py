@@ -79,6 +79,7 @@ class Replanner:
         self._paused = False
         self._steps = 0  # iterations allowed while paused
         self._busy = False
+        self._held = False  # the worker waits at the pause gate
         self._last_sent = 0.0
         self._pending_warm = True
         self._last_path: np.ndarray | None = None
@@ -141,6 +142,12 @@ class Replanner:
                 self._cond.wait(left)
         return True
 
+    def wait_held(self, timeout: float = 10.0) -> bool:
+        """Block until the run waits at the pause gate: paused, its steps used, every iteration it made
+        published, and none more until Step or Play (for tests)."""
+        with self._cond:
+            return self._cond.wait_for(lambda: self._held, timeout)
+
     # -- the worker -------------------------------------------------------------------
     def _loop(self) -> None:
         while True:
@@ -171,7 +178,10 @@ class Replanner:
         """Wait while paused; return False if the run should stop."""
         with self._cond:
             while self._paused and self._steps == 0 and not self._stale(run):
+                self._held = True
+                self._cond.notify_all()
                 self._cond.wait()
+            self._held = False
             if self._stale(run):
                 return False
             if self._paused:

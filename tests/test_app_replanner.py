@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import threading
-import time
 
 import numpy as np
 from support import wait_for
@@ -101,12 +100,12 @@ def test_pause_holds_and_step_advances_one_iteration() -> None:
         r.pause()
         run = r.submit(sc)
         assert wait_for(lambda: any(s.run == run for s in rec.snaps))
-        time.sleep(0.3)
+        assert r.wait_held(), "the run waits at the pause gate"
         assert max(s.iteration for s in rec.snaps) == 0, "paused: no iteration runs"
         for k in (1, 2, 3):
             r.step()
             assert wait_for(lambda k=k: max(s.iteration for s in rec.snaps) == k)
-        time.sleep(0.2)
+        assert r.wait_held(), "three steps used, the run waits again"
         assert max(s.iteration for s in rec.snaps) == 3
         r.resume()
         assert wait_for(lambda: rec.done())

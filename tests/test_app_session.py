@@ -5,12 +5,12 @@ from __future__ import annotations
 import subprocess
 import sys
 import threading
-import time
 
 import numpy as np
 import pytest
 from support import free_port, wait_for
 from viser import UploadedFile
+from wire import WireClient
 
 from app import edits
 from app.server import App, PortInUse
@@ -53,11 +53,18 @@ def test_each_client_gets_a_session_that_plans_and_is_torn_down_on_disconnect(ap
 
 
 def test_beyond_the_cap_a_client_gets_no_session(app) -> None:
-    clients = [RawClient(app.port).connect() for _ in range(4)]
+    clients = [WireClient(app.port) for _ in range(4)]
+
+    def told_full(c: WireClient) -> bool:
+        return any(
+            m.get("type") == "GuiMarkdownMessage" and "This server is full" in m["props"]["_markdown"] for m in c.all()
+        )
+
     try:
-        assert wait_for(lambda: len(app.sessions) == 3)
-        time.sleep(0.5)
-        assert len(app.sessions) == 3
+        # One client is told the server is full and three have sessions: every connection is accounted for,
+        # so no fourth session can come later.
+        assert wait_for(lambda: sum(map(told_full, clients)) == 1 and len(app.sessions) == 3)
+        assert len(app.sessions) == 3 and sum(map(told_full, clients)) == 1
     finally:
         for c in clients:
             c.close()

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import http.server
 import threading
-import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -57,11 +56,15 @@ def test_the_page_without_the_token_asks_for_it_and_opens_no_session(browser: An
     ctx = browser.new_context()
     try:
         page = ctx.new_page()
+        sockets: list[str] = []
+        page.on("websocket", lambda ws: sockets.append(ws.url))
         refused = len(tokened.logs)
         page.goto(f"http://127.0.0.1:{tokened.port}/")
         page.wait_for_selector("text=asks for its token", timeout=30_000)
         assert page.locator("canvas").count() == 0  # not viser's client
-        time.sleep(2.0)  # a client that connected would have a session by now
+        # A page with no script, loaded whole, can never open viser's websocket: no session can come later.
+        page.wait_for_load_state("load")
+        assert page.evaluate("document.scripts.length") == 0 and sockets == []
         assert len(tokened.app.sessions) == 0 and ctx.cookies() == []
         assert len(tokened.logs) == refused  # a page load is not a refusal worth a log line
         # a wrong token: still no
@@ -162,9 +165,14 @@ def test_another_site_cannot_frame_the_visualiser(browser: Any, local: Served) -
         page.goto(f"http://localhost:{site.server_address[1]}/")
         expect(lambda: len(page.frames) == 2, what="the frame")
         frame = page.frames[1]
-        expect(lambda: frame.url != "about:blank", what="the frame's navigation")
-        time.sleep(3.0)  # a visualiser that loaded would have opened its websocket and its session by now
-        assert len(local.app.sessions) == 0  # (without frame-ancestors, this very page opens one)
+        sockets: list[str] = []
+        page.on("websocket", lambda ws: sockets.append(ws.url))
+        # Refused by frame-ancestors, the frame holds the browser's own error page, with none of viser's
+        # script: no websocket, no session, now or later (without frame-ancestors, this very page opens one).
+        expect(lambda: frame.url.startswith("chrome-error://"), what="the frame refused")
+        frame.wait_for_load_state("load")
+        assert frame.evaluate("document.querySelectorAll('script[src]').length") == 0 and sockets == []
+        assert len(local.app.sessions) == 0
     finally:
         ctx.close()
         site.shutdown()

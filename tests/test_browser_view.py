@@ -9,7 +9,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -19,7 +18,7 @@ import pytest
 from support import expect, need_chromium, open_tab, serving, session, settle, shot
 from test_browser import open_folder, readout, set_number
 
-from app.camera import project
+from app.camera import camera_pose, project
 from app.colours import OBSTACLE_RGB, VELOCITY_RGB
 from app.server import App
 from fds_core.scenario import load_scenario
@@ -59,6 +58,13 @@ def show(s: Any, page: Page, name: str) -> None:
     settle(page)
 
 
+def framed(s: Any) -> None:
+    """Wait until the browser reports its camera where Reset view puts it."""
+    cam = s.client.camera
+    want, _ = camera_pose(s.scenario, int(cam.image_width), int(cam.image_height), float(cam.fov))
+    expect(lambda: np.allclose(cam.position, want, atol=1e-3 * s.scenario.bounds.size), what="the framed view")
+
+
 def drag(page: Page, a: np.ndarray, b: np.ndarray, steps: int = 8) -> None:
     page.mouse.move(*a)
     page.mouse.down()
@@ -96,7 +102,8 @@ def test_the_page_at_1280x800_shows_the_scale_the_legend_the_readouts_and_the_ch
     show(s, tab, "paper-static")
     tab.get_by_role("button", name="Reset view", exact=True).click()
     tab.mouse.move(W // 2, 40)  # no tooltip in the picture
-    time.sleep(1.0)
+    framed(s)
+    expect(lambda: not tab.locator(".mantine-Tooltip-tooltip").count(), what="the tooltip to close")
     settle(tab)
     bar = tab.locator(".fds-colour-bar")
     legend = tab.locator(".fds-legend")
@@ -141,9 +148,11 @@ def test_after_a_preset_switch_the_start_gizmo_is_at_the_new_start(tab: Page, se
     assert s.scenario.start[1] == pytest.approx(0.0, abs=0.05)
     # Nothing answers at narrow-passage's old start (1, 5): no stray gizmo there.
     before = s.scenario
+    turned = tuple(s.client.camera.position)
     a, b = to_screen(s, [(1.0 + arm, 5.0, 0.0), (1.0 + arm + 1.0, 5.0, 0.0)])
     drag(tab, a, b)
-    time.sleep(1.0)
+    # The drag turned the camera instead; the browser's report of that follows any gizmo move it sent.
+    expect(lambda: tuple(s.client.camera.position) != turned, what="the camera report")
     assert s.scenario.goal == before.goal and s.scenario.start == before.start
     assert s.scenario.obstacles == before.obstacles
     shot(tab, "gizmo-after-switch.png")
@@ -163,10 +172,15 @@ def test_velocity_arrows_show_in_paper_dynamic(tab: Page, served: App) -> None:
     # ... and it is the arrow: hidden, those pixels change.
     handle = s.client.scene._handle_from_node_name["/velocities/arrows"]
     handle.visible = False
-    time.sleep(1.0)
-    hidden = shot(tab, "velocity-arrows-hidden.png")
-    handle.visible = True
-    assert sum(colour_near(hidden, p, VELOCITY_RGB, r=1, tol=25) for p in shaft) < seen
+    try:
+
+        def white() -> int:
+            img = shot(tab, "velocity-arrows-hidden.png")
+            return sum(colour_near(img, p, VELOCITY_RGB, r=1, tol=25) for p in shaft)
+
+        expect(lambda: white() < seen, what="the arrow's pixels to change")
+    finally:
+        handle.visible = True
 
 
 # -- 3 ------------------------------------------------------------------------------------------
@@ -195,8 +209,6 @@ def test_a_released_gizmo_is_not_left_highlighted(tab: Page, served: App) -> Non
     drag(tab, a, b)
     expect(lambda: s.scenario.start[0] > 0.5, what="the drag")
     tab.mouse.move(W // 2, 40)
-    time.sleep(1.5)
-    img = shot(tab, "gizmo-released.png")
     x0 = float(s.scenario.start[0])
     arrow = to_screen(s, [(x0 + f * 0.12 * S, 0.0, 0.0) for f in (0.45, 0.6, 0.75)])
 
@@ -208,11 +220,17 @@ def test_a_released_gizmo_is_not_left_highlighted(tab: Page, served: App) -> Non
             return "red"
         return "other"
 
-    seen = []
-    for p in arrow:
-        x, y = int(np.rint(p[0])), int(np.rint(p[1]))
-        patch = img[y - 2 : y + 3, x - 2 : x + 3].reshape(-1, 3)
-        seen += [looks(px) for px in patch]
+    def colours_on_the_arrow() -> list[str]:
+        img = shot(tab, "gizmo-released.png")
+        seen = []
+        for p in arrow:
+            x, y = int(np.rint(p[0])), int(np.rint(p[1]))
+            seen += [looks(px) for px in img[y - 2 : y + 3, x - 2 : x + 3].reshape(-1, 3)]
+        return seen
+
+    # The highlight fades as the pointer leaves: wait for the arrow to show red, then no yellow may remain.
+    expect(lambda: "red" in colours_on_the_arrow(), what="the arrow in red")
+    seen = colours_on_the_arrow()
     assert "red" in seen and "yellow" not in seen, seen
 
 

@@ -29,11 +29,12 @@ import numpy as np
 import pytest
 from support import free_port, wait_for
 from websockets.exceptions import ConnectionClosed
+from wire import WireClient
 
 from app import edits
 from app.server import App
 from app.session import Session
-from app.wsclient import RawClient
+from app.wsclient import RawClient, camera_message
 from fds_core.scenario import Scenario, load_scenario
 from fds_core.search import plan
 
@@ -392,6 +393,13 @@ def _upload(client: RawClient, s: Session, name: str, body: bytes, parts: int, d
     return transfer
 
 
+def handled(c: RawClient, s: Session, x: float) -> None:
+    """Send a camera report placed at ``x`` and wait until the session has it: viser handles a connection's
+    messages in order, so everything the client sent before has been handled too."""
+    c.send_raw(camera_message(x))
+    assert wait_for(lambda: s.client.camera.position[0] == x, 20), "the camera report never arrived"
+
+
 def test_uploads_over_the_wire_are_size_capped_while_they_stream_and_validated(app: App) -> None:
     from fds_core.scenario import MAX_FILE_BYTES
 
@@ -418,13 +426,13 @@ def test_uploads_over_the_wire_are_size_capped_while_they_stream_and_validated(a
         t = _upload(c, s, "big.json", big, parts=16)
         assert wait_for(lambda: "larger than" in s.error, 20), s.error
         assert "big.json" in s.error
-        time.sleep(0.5)
+        handled(c, s, 6.0)  # the upload's last part has been handled too
         assert t not in transfers, "the oversized upload is still buffered"
         # A client that announces a small file and sends a big one is caught as the bytes arrive.
         t = _upload(c, s, "liar.json", b" " * (2 * MAX_FILE_BYTES), parts=8, declared=1000)
         assert wait_for(lambda: "liar.json" in s.error and "larger than" in s.error, 20), s.error
-        time.sleep(0.5)
-        assert t not in transfers
+        handled(c, s, 7.0)
+        assert t not in transfers, "the lying upload is still buffered"
         assert s.scenario == loaded != before
         assert s.replanner.alive
     finally:
@@ -576,7 +584,7 @@ def test_sigterm_stops_the_server_cleanly_within_two_seconds(tmp_path: Path, sce
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
-    conns: list[RawClient] = []
+    conns: list[WireClient] = []
     try:
         deadline = time.monotonic() + 60
         out: list[str] = []
@@ -586,10 +594,11 @@ def test_sigterm_stops_the_server_cleanly_within_two_seconds(tmp_path: Path, sce
                 out.append(lines.get(timeout=0.5))
             except queue.Empty:
                 pass
-        conns = [RawClient(port).connect() for _ in range(clients)]
-        assert wait_for(lambda: all(c.received > 0 for c in conns), 30), "no session started"
-        if scenario == "paper-static":
-            time.sleep(1.0)  # idle sessions, their plans done
+        conns = [WireClient(port) for _ in range(clients)]
+        assert wait_for(lambda: all(c.all() for c in conns), 30), "no session started"
+        if scenario == "paper-static":  # idle sessions: each tab's readouts show its plan converged
+            for c in conns:
+                c.wait_for(lambda m: m.get("type") == "GuiUpdateMessage" and "converged" in str(m["updates"]), 60)
         t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         try:

@@ -15,19 +15,12 @@ import re
 import shutil
 import subprocess
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
-import msgspec
-import viser
-import zstandard
 from conftest import TESTS
-from support import free_port
-from websockets.sync.client import connect
-from websockets.typing import Subprotocol
-
-from app.wsclient import camera_message
+from support import expect, free_port, wait_for
+from wire import WireClient
 
 ROOT = TESTS.parent
 SERVE = " && .venv/bin/fds serve"
@@ -55,55 +48,6 @@ def snapshot(venv: Path) -> dict[str, tuple[int, int]]:
     return out
 
 
-class WireClient:
-    """A browser tab's websocket, decoding what viser sends (zstd-compressed msgpack, then raw buffers)."""
-
-    def __init__(self, port: int) -> None:
-        self.ws = connect(
-            f"ws://127.0.0.1:{port}", subprotocols=[Subprotocol(f"viser-v{viser.__version__}")], max_size=None
-        )
-        self.messages: list[dict[str, Any]] = []
-        self.lock = threading.Lock()
-        self.reader = threading.Thread(target=self._read, daemon=True)
-        self.reader.start()
-        self.ws.send(camera_message())
-
-    def _read(self) -> None:
-        dec = zstandard.ZstdDecompressor()
-        try:
-            for frame in self.ws:
-                assert isinstance(frame, bytes)
-                n_inner = int.from_bytes(frame[:8], "little")
-                n_comp = int.from_bytes(frame[8:16], "little")
-                inner = dec.decompress(frame[16 : 16 + n_comp], max_output_size=n_inner)
-                batch = msgspec.msgpack.decode(inner)
-                with self.lock:
-                    self.messages.extend(batch["messages"])
-        except Exception:
-            pass
-
-    def wait_for(self, pred: Any, timeout: float = 60.0) -> dict[str, Any]:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            with self.lock:
-                for m in self.messages:
-                    if pred(m):
-                        return m
-            time.sleep(0.05)
-        raise AssertionError("no such message from the server")
-
-    def send(self, message: dict[str, Any]) -> None:
-        self.ws.send(msgspec.msgpack.encode(message))
-
-    def all(self) -> list[dict[str, Any]]:
-        with self.lock:
-            return list(self.messages)
-
-    def close(self) -> None:
-        self.ws.close()
-        self.reader.join(timeout=5)
-
-
 def saved_scenario(client: WireClient) -> dict[str, Any]:
     """Click *Save: scenario* (the View panel's button group) and read back the file the server sends."""
     save = client.wait_for(
@@ -117,18 +61,17 @@ def saved_scenario(client: WireClient) -> dict[str, Any]:
     client.send({"type": "GuiUpdateMessage", "uuid": save["uuid"], "updates": {"value": "scenario"}})
     start = client.wait_for(lambda m: m.get("type") == "FileTransferStartDownload" and m["transfer_uuid"] not in before)
     tid = start["transfer_uuid"]
-    deadline = time.monotonic() + 30
-    while True:
-        parts = {
+
+    def parts() -> dict[int, bytes]:
+        return {
             m["part_index"]: m["content"]
             for m in client.all()
             if m.get("type") == "FileTransferPart" and m["transfer_uuid"] == tid
         }
-        if len(parts) == start["part_count"]:
-            break
-        assert time.monotonic() < deadline, "the saved file did not arrive"
-        time.sleep(0.05)
-    body = b"".join(parts[i] for i in range(start["part_count"]))
+
+    expect(lambda: len(parts()) == start["part_count"], 30, "the saved file")
+    got = parts()
+    body = b"".join(got[i] for i in range(start["part_count"]))
     out: dict[str, Any] = json.loads(body)
     return out
 
@@ -159,10 +102,8 @@ def test_the_test_command_leaves_the_running_servers_environment_alone(tmp_path:
         assert server.stdout is not None
         lines: list[str] = []
         threading.Thread(target=lambda: lines.extend(server.stdout or ()), daemon=True).start()
-        deadline = time.monotonic() + 120
-        while not any(ln.startswith("FDS Planner:") for ln in lines):
-            assert server.poll() is None and time.monotonic() < deadline, f"the server did not start: {lines}"
-            time.sleep(0.1)
+        started = wait_for(lambda: server.poll() is not None or any(ln.startswith("FDS Planner:") for ln in lines), 120)
+        assert started and server.poll() is None, f"the server did not start: {lines}"
         banner = next(ln for ln in lines if ln.startswith("FDS Planner:"))
         assert banner.startswith("FDS Planner: paper-static at http://") and f":{port}" in banner, banner
         assert "(planner: numba;" in banner, banner  # the main command installs the fast extra
@@ -192,12 +133,10 @@ def test_the_test_command_leaves_the_running_servers_environment_alone(tmp_path:
             )
             client.send({"type": "GuiUpdateMessage", "uuid": dropdown["uuid"], "updates": {"value": "rectangle"}})
             # viser runs callbacks in a thread pool: the save may overtake the switch, so ask until it has landed
-            deadline = time.monotonic() + 60
-            while True:
-                sc = saved_scenario(client)
-                if sc["name"] == "rectangle" or time.monotonic() > deadline:
-                    break
-                time.sleep(0.5)
+            # viser runs callbacks in a thread pool: the save may overtake the switch, so ask until it has landed
+            saved: list[dict[str, Any]] = []
+            wait_for(lambda: saved.append(saved_scenario(client)) or saved[-1]["name"] == "rectangle", 60, 0.5)
+            sc = saved[-1]
             assert sc["name"] == "rectangle", sc["name"]
             preset = json.loads((ROOT / "static" / "presets" / "rectangle.json").read_text(encoding="utf-8"))
             assert [o["type"] for o in sc["obstacles"]] == [o["type"] for o in preset["obstacles"]]
