@@ -39,9 +39,11 @@ from .camera import frame_camera
 from .colours import COMPARE_RGB
 from .dynamic import DynamicPlayer
 from .panels import (
+    EXTRA,
     ComparePanel,
     DynamicPanel,
     ObstaclesPanel,
+    PanelContext,
     PlannerPanel,
     RunPanel,
     ScenarioPanel,
@@ -118,6 +120,9 @@ class Session:
             on_download=self._download_table,
         )
         self.compare_panel = ComparePanel(gui, tuple(COMPARE), self.set_compare)
+        self.extra_panels = [make(PanelContext(gui, self.edit, self._show_error)) for make in EXTRA]
+        for panel in self.extra_panels:
+            panel.show_scenario(scenario)
         with gui.add_folder("Help", expand_by_default=False):
             self.help_md: viser.GuiMarkdownHandle = gui.add_markdown(help_text())
         self.scenario_panel.show_name(scenario, self.source, self.initial)
@@ -240,6 +245,8 @@ class Session:
         self.obstacles_panel.show(new, moving=any(ob.moving for ob in new.obstacles) if force else None)
         self.planner_panel.sync(new)
         self.scenario_panel.show_name(new, self.source, self.initial)
+        for panel in self.extra_panels:
+            panel.show_scenario(new)
         self._stop_dynamic(new)
         self.replanner.submit(new, warm=not force)
         if self.compare is not None:
@@ -256,6 +263,8 @@ class Session:
         self.view.show_scenario(snap.scenario, snap.field, force_surface=snap.done)
         self.view.show_path(snap.field, snap.path, snap.initial_path)
         self.run_panel.show(snap, paused=self.replanner.paused, previous=self.latest)
+        for panel in self.extra_panels:
+            panel.show_plan(snap)
         self.latest = snap  # last: whoever sees it finds the view and readouts already showing it
 
     def _on_failure(self, failure: Failure) -> None:

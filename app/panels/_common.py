@@ -1,13 +1,18 @@
-"""What every panel shares: the edit callable's type, and telling a person's events from the server's."""
+"""What every panel shares: the edit callable's type, telling a person's events from the server's, and the
+protocol of a panel added through :data:`app.panels.EXTRA`."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Hashable
-from typing import Protocol, TypeVar
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol, TypeVar
 
 import viser
 
 from fds_core.scenario import Scenario
+
+if TYPE_CHECKING:
+    from ..replanner import Snapshot
 
 T = TypeVar("T")
 
@@ -15,6 +20,25 @@ T = TypeVar("T")
 Edit = Callable[[Scenario], Scenario]
 #: The session's ``edit(change, key)``: ``key`` names the control, so a drag undoes as one step.
 EditFn = Callable[[Edit, Hashable], bool]
+
+
+@dataclass(frozen=True)
+class PanelContext:
+    """What the session hands a panel of :data:`app.panels.EXTRA` when it builds it."""
+
+    gui: viser.GuiApi  #: build the panel's folder and widgets here
+    edit: EditFn  #: change the scenario: ``edit(lambda sc: new_scenario, key)``; undo, validation, re-planning follow
+    show_error: Callable[[str], None]  #: a one-line message under the Scenario folder
+
+
+class ExtraPanel(Protocol):
+    """A panel of :data:`app.panels.EXTRA`: built with a :class:`PanelContext`, shown every scenario and plan."""
+
+    def show_scenario(self, sc: Scenario) -> None:
+        """The scenario changed (an edit, undo, a preset, an upload)."""
+
+    def show_plan(self, snap: Snapshot) -> None:
+        """A plan streamed in: every published iteration, then the converged one (``snap.done``)."""
 
 
 class _Event(Protocol):
