@@ -35,6 +35,7 @@ from fds_core.energy import EnergyField
 from fds_core.export import path_csv, path_json
 from fds_core.scenario import Scenario, ScenarioError, load_scenario, parse_scenario_text, preset_names
 
+from . import gui_guard
 from .camera import frame_camera
 from .colours import COMPARE_RGB
 from .dynamic import DynamicPlayer
@@ -50,6 +51,7 @@ from .panels import (
     ViewPanel,
 )
 from .panels._common import Edit
+from .panels.boxes import Boxes
 from .replanner import Failure, Planner, Replanner, Snapshot
 from .scene import SceneView
 
@@ -108,9 +110,12 @@ class Session:
         self.scenario_panel = ScenarioPanel(
             gui, scenario, load_preset=self.load_preset, history=self._on_history, load_file=self.load_file
         )
-        self.planner_panel = PlannerPanel(gui, scenario, self.edit)
+        self.boxes = Boxes(self._show_error)
+        self.planner_panel = PlannerPanel(gui, scenario, self.edit, self.boxes)
         self.run_panel = RunPanel(gui, on_run=self._on_run)
-        self.obstacles_panel = ObstaclesPanel(client, scenario, self.edit, on_drag_end=self._on_drag_end)
+        self.obstacles_panel = ObstaclesPanel(
+            client, scenario, self.edit, on_drag_end=self._on_drag_end, boxes=self.boxes
+        )
         self.dynamic_panel = DynamicPanel(
             gui,
             on_play=self._on_dynamic_play,
@@ -126,6 +131,7 @@ class Session:
         with gui.add_folder("Help", expand_by_default=False):
             self.help_md: viser.GuiMarkdownHandle = gui.add_markdown(help_text())
         self.scenario_panel.show_name(scenario, self.source, self.initial)
+        gui_guard.watch(client, self._show_error)
         frame_camera(client.camera, scenario)
         self.player.reset(scenario)
         self.view.show_velocities(scenario)
@@ -272,6 +278,8 @@ class Session:
 
     def close(self) -> None:
         self._closed = True
+        gui_guard.forget(self.client.client_id)
+        self.boxes.close()
         self.replanner.close()
         self.player.close()
         if self.compare is not None:

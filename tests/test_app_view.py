@@ -206,8 +206,8 @@ def test_the_lambda_slider_is_the_step_in_force_and_a_capped_step_says_so(sessio
     cap = 0.25 * np.hypot(10.0, 10.0) / 39
     assert s.latest.record.step == pytest.approx(cap)
     text = s.run_panel.readout_md.content
-    assert f"| step size | {cap:.4g} (capped) |" in text
-    assert f"Step size capped at a quarter segment ({cap:.4g}): λ = 0.2 is longer." in text
+    assert f"| step size | {cap:.4g}* |" in text
+    assert f"\\* Step size capped at a quarter segment ({cap:.4g}): λ = 0.2 is longer." in text
     # A λ under the cap is the step, and nothing says capped.
     s.edit(lambda sc: edits.set_planner(sc, step=0.05))
     assert wait_for(lambda: converged(s))

@@ -12,6 +12,7 @@ from fds_core.scenario import OBSTACLE_TYPES, Bounds, Scenario
 
 from .. import edits
 from ._common import Edit, EditFn, fit, is_user, set_value
+from .boxes import Boxes
 
 _Limits = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
 #: A gizmo's arrows are this fraction of the map's longer side.
@@ -19,8 +20,12 @@ GIZMO_SCALE = 0.12
 
 
 class ObstaclesPanel:
-    def __init__(self, client: viser.ClientHandle, sc: Scenario, edit: EditFn, on_drag_end: Callable[[], None]) -> None:
+    def __init__(
+        self, client: viser.ClientHandle, sc: Scenario, edit: EditFn, on_drag_end: Callable[[], None], boxes: Boxes
+    ) -> None:
         self._gui = client.gui
+        self._boxes = boxes
+        self._sc = sc
         self._scene = client.scene
         self._edit = edit
         self._on_drag_end = on_drag_end
@@ -47,6 +52,7 @@ class ObstaclesPanel:
     def show(self, sc: Scenario, moving: bool | None = None) -> None:
         """Make every slider and gizmo show ``sc`` (rebuilt when obstacles come or go or the map changes);
         ``moving``: tick or untick the Velocities box (a whole new scenario)."""
+        self._sc = sc
         if moving is not None:
             set_value(self.velocity_toggle, moving)
         structure = (tuple(ob.type for ob in sc.obstacles), sc.bounds)
@@ -124,11 +130,18 @@ class ObstaclesPanel:
     def _on_slider(
         self, i: int, key: str
     ) -> Callable[[viser.GuiEvent[viser.GuiSliderHandle[float]]], Coroutine[None, None, None]]:
+        def in_force() -> float:
+            ob = self._sc.obstacles[i] if i < len(self._sc.obstacles) else None
+            control = next((c for c in ob.controls() if c.key == key), None) if ob is not None else None
+            return control.value(ob) if control is not None else 0.0
+
+        def apply(v: float) -> None:
+            self._edit_index(i, lambda s: edits.set_control(s, i, key, v), (i, key))
+
         # async: run in order on the event loop, so a dragged slider's last value is the one kept
         async def on_update(event: viser.GuiEvent[viser.GuiSliderHandle[float]]) -> None:
             if is_user(event):
-                v = float(event.target.value)
-                self._edit_index(i, lambda s: edits.set_control(s, i, key, v), (i, key))
+                self._boxes.take(event.target, in_force, apply, f"obstacles[{i}].{key}")
 
         return on_update
 

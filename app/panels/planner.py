@@ -11,6 +11,7 @@ from fds_core.scenario import Scenario
 
 from .. import edits
 from ._common import EditFn, fit, is_user, set_value
+from .boxes import Boxes
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,7 @@ _AFTER_MODE = (
         1 / 200,
         "Variable step l̂ = max(G)·l0, l0 in map units (used in variable step mode)",
     ),
-    _Slider("nodes", "Nodes", 3, 400, 1, "Path nodes, start and goal included", per_S=False),
+    _Slider("nodes", "Nodes", 2, 400, 1, "Path nodes, start and goal included", per_S=False),
     _Slider(
         "collision_weight",
         "Collision weight",
@@ -68,9 +69,18 @@ _AFTER_MODE = (
 )
 
 
+#: Why a step size's control is disabled, by the mode it is not used in.
+_UNUSED = {
+    "step": "λ is the fixed step: Step mode is variable",
+    "l0": "l0 sets the variable step: Step mode is fixed",
+}
+
+
 class PlannerPanel:
-    def __init__(self, gui: viser.GuiApi, sc: Scenario, edit: EditFn) -> None:
+    def __init__(self, gui: viser.GuiApi, sc: Scenario, edit: EditFn, boxes: Boxes) -> None:
         self._edit = edit
+        self._boxes = boxes
+        self._in_force: dict[str, float] = {}
         S = sc.bounds.size
         with gui.add_folder("Planner"):
             self.sliders: dict[str, viser.GuiSliderHandle[float]] = {}
@@ -96,11 +106,16 @@ class PlannerPanel:
         lo, hi, step = spec.limits(S)
         handle = gui.add_slider(spec.label, min=lo, max=hi, step=step, initial_value=lo, hint=spec.hint)
 
+        def apply(v: float) -> None:
+            value = int(v) if spec.key == "nodes" else float(v)
+            self._edit(lambda s: edits.set_planner(s, **{spec.key: value}), ("planner", spec.key))
+
         async def on_update(event: viser.GuiEvent[viser.GuiSliderHandle[float]]) -> None:  # in order
             if is_user(event):
-                v = event.target.value
-                value = int(v) if spec.key == "nodes" else float(v)
-                self._edit(lambda s: edits.set_planner(s, **{spec.key: value}), ("planner", spec.key))
+                in_force = self._in_force.__getitem__
+                self._boxes.take(
+                    handle, lambda: in_force(spec.key), apply, f"planner.{spec.key}", _UNUSED.get(spec.key, "")
+                )
 
         handle.on_update(on_update)
         self.sliders[spec.key] = handle
@@ -117,6 +132,7 @@ class PlannerPanel:
         p = sc.planner
         r = p.resolved(sc.bounds)
         values = {"T": r.T, "step": r.step, "l0": r.l0, "nodes": p.nodes, "collision_weight": p.collision_weight}
+        self._in_force = values
         for spec in (_T, *_AFTER_MODE):
             handle = self.sliders[spec.key]
             v = values[spec.key]

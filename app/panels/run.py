@@ -123,7 +123,7 @@ def readout_table(snap: Snapshot, planner: str, paused: bool, iterative: bool = 
         ("energy", f"{rec.total:.4f}"),
         ("path energy", f"{rec.path:.4f}"),
         ("collision energy", f"{rec.collision:.4f}"),
-        *([("step size", f"{rec.step:.4g}" + (" (capped)" if cap is not None else ""))] if iterative else []),
+        *([("step size", f"{rec.step:.4g}" + ("*" if cap is not None else ""))] if iterative else []),
         ("path length", f"{snap.path_length:.4f}"),
         ("clearance", f"{snap.min_clearance:.4f}"),
         ("collision-free", safe),
@@ -138,4 +138,4 @@ def readout_table(snap: Snapshot, planner: str, paused: bool, iterative: bool = 
     if cap is None:
         return table
     asked = f"λ = {snap.field.step:.4g}" if snap.scenario.planner.step_mode == "fixed" else "the variable step"
-    return f"{table}\n\nStep size capped at a quarter segment ({cap:.4g}): {asked} is longer."
+    return f"{table}\n\n\\* Step size capped at a quarter segment ({cap:.4g}): {asked} is longer."
