@@ -30,11 +30,15 @@ ENERGY_TOP = 1.0
 ENERGY_TICKS = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 # One colour per thing drawn, shared by the scene, the legend and the help text.
+#: The gizmos' arrows (drei's PivotControls, which viser draws and does not let us colour): x, y, and the
+#: x-y plane's square; no marker takes these.
+GIZMO_RGB = ((255, 32, 96), (32, 223, 128), (32, 128, 255))
 PATH_RGB = (255, 120, 20)
 PATH_LINE_RGB = (255, 150, 40)
 INITIAL_RGB = (180, 180, 200)
-START_RGB = (40, 200, 80)
-GOAL_RGB = (220, 50, 50)
+#: Start and goal: white and gold, apart from the gizmos' red, green and blue arrows drawn over them.
+START_RGB = (255, 255, 255)
+GOAL_RGB = (255, 200, 0)
 OBSTACLE_RGB = (230, 60, 40)
 ROBOT_RGB = (30, 90, 230)
 TRAIL_RGB = (110, 170, 255)

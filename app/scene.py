@@ -23,7 +23,7 @@ import trimesh
 import viser
 
 from fds_core.energy import EnergyField
-from fds_core.scenario import Bounds, Scenario
+from fds_core.scenario import Bounds, Obstacle, Scenario
 
 from .colours import (
     COMPARE_RGB,
@@ -54,8 +54,28 @@ from .landscape import (
 if TYPE_CHECKING:
     from .replanner import Snapshot
 
+#: The start and goal markers' radius, as a fraction of the map's longer side.
+MARKER_FRACTION = 0.02
+
 
 _SPHERE = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+
+
+def obstacle_name(i: int, ob: Obstacle) -> str:
+    """Obstacle ``i`` as the Obstacles list and its label in the scene both name it."""
+    return f"{i + 1}: {ob.type}"
+
+
+def far_corner(sc: Scenario) -> tuple[float, float]:
+    """The far corner (seen from the default camera, south of the map) farther from the start and the goal:
+    where the height scale stands, clear of both markers."""
+    b = sc.bounds
+    ends = np.array([sc.start, sc.goal], dtype=np.float64)
+
+    def room(c: tuple[float, float]) -> float:
+        return float(np.linalg.norm(ends - np.array(c), axis=1).min())
+
+    return max(((b.xmin, b.ymax), (b.xmax, b.ymax)), key=room)
 
 
 class SceneView:
@@ -68,6 +88,7 @@ class SceneView:
         self._surface_sent = 0.0
         self._surface_pending: EnergyField | None = None
         self._bounds_key: Bounds | None = None
+        self._axis_key: Hashable = None
         self._obstacles_key: Hashable = None
         self._nodes_handle: viser.BatchedMeshHandle | None = None
         self._node_count = -1
@@ -78,6 +99,7 @@ class SceneView:
         self.velocity_points: np.ndarray | None = None
         self._grid: Grid | None = None  # the drawn surface's grid (for _surface_key)
         self._outline_handles: dict[int, tuple[viser.LineSegmentsHandle, np.ndarray]] = {}
+        self.obstacle_labels: dict[int, viser.LabelHandle] = {}
         self._markers_key: Hashable = None
         self.frames_sent = 0
 
@@ -105,7 +127,10 @@ class SceneView:
                 )
                 self.scene.add_label("/axes/xmax", f"x = {b.xmax:g}", position=(b.xmax, b.ymin - off, 0.0))
                 self.scene.add_label("/axes/ymax", f"y = {b.ymax:g}", position=(b.xmin - off, b.ymax, 0.0))
-                self._height_axis(field)
+            corner = far_corner(sc)
+            if self._axis_key != (b, corner):
+                self._axis_key = (b, corner)
+                self._height_axis(field, corner)
             self._update_surface(field, force_surface)
             # On the drawn surface's own grid once it shows this field; until then (a drag between surface
             # updates) on the true energy, and again when the surface catches up.
@@ -114,16 +139,28 @@ class SceneView:
             if self._obstacles_key != okey:
                 self._obstacles_key = okey
                 self._draw_outlines(sc, field, grid)
-            r = 0.015 * b.size
-            ends = np.array([sc.start, sc.goal], dtype=np.float64)
-            z = np.maximum(field.node_energy(ends) * height_scale(field), 0.0) + r  # on the surface, as the path
-            mkey = (tuple(sc.start), tuple(sc.goal), r, float(z[0]), float(z[1]))
-            if self._markers_key != mkey:  # only when they move: re-adding costs as much as the path
-                self._markers_key = mkey
-                start = (*sc.start, float(z[0]))
-                goal = (*sc.goal, float(z[1]))
-                self.scene.add_icosphere("/markers/start", radius=r, color=START_RGB, position=start)
-                self.scene.add_icosphere("/markers/goal", radius=r, color=GOAL_RGB, position=goal)
+            self._draw_markers(sc, field)
+
+    def _draw_markers(self, sc: Scenario, field: EnergyField) -> None:
+        """Start and goal as spheres on the surface where the path meets them, each named by a label above
+        it, so neither hides under its gizmo."""
+        b = sc.bounds
+        r = MARKER_FRACTION * b.size
+        ends = np.array([sc.start, sc.goal], dtype=np.float64)
+        z = np.maximum(field.node_energy(ends) * height_scale(field), 0.0) + r  # on the surface, as the path
+        mkey = (tuple(sc.start), tuple(sc.goal), r, float(z[0]), float(z[1]))
+        if self._markers_key == mkey:  # only when they move: re-adding costs as much as the path
+            return
+        self._markers_key = mkey
+        for name, xy, zz, rgb in (("start", sc.start, z[0], START_RGB), ("goal", sc.goal, z[1], GOAL_RGB)):
+            position = (float(xy[0]), float(xy[1]), float(zz))
+            self.scene.add_icosphere(f"/markers/{name}", radius=r, color=rgb, position=position)
+            self.scene.add_label(
+                f"/markers/{name}-label",
+                name,
+                position=(position[0], position[1], position[2] + 1.5 * r),
+                anchor="bottom-center",
+            )
 
     def _draw_outlines(self, sc: Scenario, field: EnergyField, grid: Grid | None) -> None:
         """Send only the outlines that moved (by more than a thousandth of the map) since last drawn."""
@@ -142,13 +179,32 @@ class SceneView:
             self._outline_handles[i] = (handle, pts)
         for i in [k for k in self._outline_handles if k >= len(sc.obstacles)]:
             self._outline_handles.pop(i)[0].remove()
+        self._label_obstacles(sc)
 
-    def _height_axis(self, field: EnergyField) -> None:
-        """A vertical scale at the map's far corner: the landscape's height in units of g."""
+    def _label_obstacles(self, sc: Scenario) -> None:
+        """Each obstacle named as the Obstacles list names it ("1: circle"), above its reference point and
+        its outline's highest point."""
+        for i, ob in enumerate(sc.obstacles):
+            x, y = ob.reference_point()
+            z = float(self._outline_handles[i][1][:, 2].max()) + 0.03 * sc.bounds.size
+            text = obstacle_name(i, ob)
+            old = self.obstacle_labels.get(i)
+            if old is not None and old.text == text:
+                if not np.allclose(old.position, (x, y, z)):
+                    old.position = (x, y, z)
+                continue
+            self.obstacle_labels[i] = self.scene.add_label(
+                f"/obstacle-labels/{i}", text, position=(x, y, z), anchor="bottom-center"
+            )
+        for i in [k for k in self.obstacle_labels if k >= len(sc.obstacles)]:
+            self.obstacle_labels.pop(i).remove()
+
+    def _height_axis(self, field: EnergyField, corner: tuple[float, float]) -> None:
+        """A vertical scale at the map's far ``corner``: the landscape's height in units of g."""
         b = field.bounds
         hs = height_scale(field)
-        x, y = b.xmax, b.ymax
-        tick = 0.015 * b.size
+        x, y = corner
+        tick = (0.015 if x == b.xmax else -0.015) * b.size  # outward
         segs = [[(x, y, 0.0), (x, y, ENERGY_TOP * hs)]]
         for t in ENERGY_TICKS:
             segs.append([(x, y, t * hs), (x + tick, y, t * hs)])

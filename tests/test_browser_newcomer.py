@@ -10,12 +10,17 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Any
 
+import numpy as np
 import pytest
-from support import expect, need_chromium, open_tab, serving, session, shot
+from support import expect, need_chromium, open_tab, serving, session, settle, shot
 from test_browser import number_input, set_number
-from test_browser_view import choose, show
+from test_browser_view import choose, colour_near, framed, show, to_screen
 
 from app import edits
+from app.colours import GIZMO_RGB, GOAL_RGB, START_RGB
+from app.landscape import height_scale
+from app.scene import MARKER_FRACTION
+from fds_core.scenario import preset_names
 
 W, H = 1280, 800
 
@@ -81,3 +86,54 @@ def test_a_capped_step_says_so_in_the_readouts(tab: Page, served: Any) -> None:
     s.edit(lambda sc: edits.set_planner(sc, step=0.05))
     expect(lambda: s.latest.done and s.latest.scenario.planner.step == 0.05, what="the plan at λ = 0.05")
     expect(lambda: "capped" not in tab.inner_text("body"), what="no cap")
+
+
+# -- 3: start and goal visible, gizmos in colours of their own -----------------------------------------------
+def label_above(img: np.ndarray, xy: np.ndarray) -> bool:
+    """A scene label (a light box with dark text, drawn in WebGL) just above the screen point ``xy``."""
+    x, y = int(np.rint(xy[0])), int(np.rint(xy[1]))
+    patch = img[max(0, y - 34) : max(0, y - 6), max(0, x - 30) : x + 31].reshape(-1, 3)
+    light = (patch.min(axis=1) > 180).sum()
+    dark = (patch.max(axis=1) < 110).sum()
+    return bool(light > 40 and dark > 5)
+
+
+def on_screen(s: Any, name: str) -> np.ndarray:
+    """Where the scene node ``name`` is on the page."""
+    return to_screen(s, [tuple(s.client.scene._handle_from_node_name[name].position)])[0]
+
+
+@pytest.mark.parametrize("preset", preset_names())
+def test_start_and_goal_show_from_the_default_camera_at_every_preset(tab: Page, served: Any, preset: str) -> None:
+    s = session(served)
+    show(s, tab, preset)
+    tab.get_by_role("button", name="Reset view", exact=True).click()
+    framed(s)
+    tab.mouse.move(W // 2, 30)
+    settle(tab)
+    img = shot(tab, f"markers-{preset}.png")
+    r = MARKER_FRACTION * s.scenario.bounds.size
+    field = s.latest.field
+    for name, xy, rgb in (("start", s.scenario.start, START_RGB), ("goal", s.scenario.goal, GOAL_RGB)):
+        z = max(float(field.node_energy(np.array([xy]))[0]) * height_scale(field), 0.0) + r
+        centre = to_screen(s, [(xy[0], xy[1], z)])[0]
+        assert colour_near(img, centre, rgb, r=5, tol=70), f"{preset}: the {name} marker's colour shows"
+        assert label_above(img, centre), f"{preset}: the {name} label stands above its marker"
+        assert s.client.scene._handle_from_node_name[f"/markers/{name}-label"].text == name
+    # The height scale's labels stand clear of both markers.
+    for label in ("/axes/g/1", "/axes/g/0.5"):
+        for name in ("/markers/start", "/markers/goal"):
+            gap = np.hypot(*(on_screen(s, label) - on_screen(s, name)))
+            assert gap > 60, f"{preset}: {label} is {gap:.0f} px from {name}"
+    # Each obstacle is labelled as the Obstacles list names it, above it.
+    for i, ob in enumerate(s.scenario.obstacles):
+        handle = s.client.scene._handle_from_node_name[f"/obstacle-labels/{i}"]
+        assert handle.text == f"{i + 1}: {ob.type}"
+        assert tab.get_by_text(handle.text, exact=True).count(), "the list names it the same"
+        assert label_above(img, on_screen(s, f"/obstacle-labels/{i}") + np.array([0, 10])), f"{preset}: {handle.text}"
+
+
+def test_no_marker_takes_a_gizmo_colour() -> None:
+    for marker in (START_RGB, GOAL_RGB):
+        for arrow in GIZMO_RGB:
+            assert np.abs(np.array(marker) - np.array(arrow)).max() > 100, (marker, arrow)

@@ -11,6 +11,7 @@ import viser
 from fds_core.scenario import OBSTACLE_TYPES, Bounds, Scenario
 
 from .. import edits
+from ..scene import obstacle_name
 from ._common import Edit, EditFn, fit, is_user, set_value
 from .boxes import Boxes
 
@@ -88,7 +89,7 @@ class ObstaclesPanel:
         show_v = bool(self.velocity_toggle.value)
         for i, ob in enumerate(sc.obstacles):
             with self.folder:
-                folder = self._gui.add_folder(f"{i + 1}: {ob.type}")
+                folder = self._gui.add_folder(obstacle_name(i, ob))
             sliders: dict[str, viser.GuiSliderHandle[float]] = {}
             with folder:
                 for control in ob.controls():
