@@ -16,6 +16,7 @@ from support import free_port, wait_for
 from viser import UploadedFile
 
 from app import camera, colours, edits, landscape
+from app.scene import MARKER_FRACTION
 from app.server import App
 from app.session import COMPARE, HISTORY_LIMIT, compare_colour, help_text
 from app.wsclient import RawClient
@@ -133,7 +134,7 @@ def test_start_and_goal_sit_on_the_surface_as_the_path_ends_do(session) -> None:
     assert wait_for(lambda: converged(s))
     start = s.client.scene._handle_from_node_name["/markers/start"]
     nodes = s.view._nodes_handle.batched_positions
-    marker_r = 0.015 * s.scenario.bounds.size
+    marker_r = MARKER_FRACTION * s.scenario.bounds.size
     # Both touch the surface at the start: the marker's bottom is the first node's bottom.
     assert start.position[2] - marker_r > 0.05
     assert start.position[2] - marker_r == pytest.approx(nodes[0][2] - s.view._node_radius, abs=1e-5)
