@@ -78,19 +78,24 @@ def colour_bar_html() -> str:
     )
 
 
+#: The Compare overlay's legend entry while no overlay shows.
+OVERLAY_OFF_RGB = (150, 150, 150)
+
+
 def legend_items(compare: str | None = None) -> list[tuple[str, tuple[int, int, int]]]:
-    items = [
-        ("path", PATH_RGB),
+    """What each colour in the view is, in words: ``compare`` names the overlay shown (``None``: none)."""
+    overlay = (f"overlay: {compare}", COMPARE_RGB.get(compare, OVERLAY_OFF_RGB)) if compare else None
+    return [
+        ("path: FDS's nodes", PATH_RGB),
         ("start", START_RGB),
         ("goal", GOAL_RGB),
         ("obstacle outline", OBSTACLE_RGB),
-        ("straight line", INITIAL_RGB),
-        ("overlay", COMPARE_RGB.get(compare or "", next(iter(COMPARE_RGB.values())))),
-        ("robot", ROBOT_RGB),
-        ("trail", TRAIL_RGB),
+        ("straight start–goal line", INITIAL_RGB),
+        overlay or ("overlay: Compare is off", OVERLAY_OFF_RGB),
+        ("robot (Dynamic)", ROBOT_RGB),
+        ("robot's trail", TRAIL_RGB),
         ("velocity", VELOCITY_RGB),
     ]
-    return items
 
 
 def legend_html(compare: str | None = None) -> str:

@@ -3,8 +3,8 @@
 Z is up.  The collision energy ``g`` (eq. 5) over the bounds is a height
 surface coloured per vertex by a perceptual colormap (viridis); obstacles are
 drawn at the floor as their true outlines; the path's nodes are spheres in
-one batched mesh, sitting on the surface and joined by a line; the initial
-straight path is a faint line on the floor.
+one batched mesh, sitting on the surface and joined by a line; the straight
+start-goal line is a faint line on the floor.
 
 Everything here turns data (a scenario, a snapshot) into handle updates on a
 viser scene API (``client.scene``); nothing flows back.  The geometry is
@@ -94,7 +94,7 @@ class SceneView:
         self._node_count = -1
         self._node_radius = 1.0
         self._line_handle: viser.LineSegmentsHandle | None = None
-        self._initial_key: np.ndarray | None = None
+        self._straight_key: np.ndarray | None = None
         self._field: EnergyField | None = None
         self.velocity_points: np.ndarray | None = None
         self._grid: Grid | None = None  # the drawn surface's grid (for _surface_key)
@@ -242,7 +242,7 @@ class SceneView:
         self._surface_pending = None
 
     # -- the path -----------------------------------------------------------------
-    def show_path(self, field: EnergyField, path: np.ndarray, initial: np.ndarray) -> None:
+    def show_path(self, field: EnergyField, path: np.ndarray) -> None:
         with self._lock:
             b = field.bounds
             hs = height_scale(field)
@@ -273,11 +273,13 @@ class SceneView:
                 self._line_handle = self.scene.add_line_segments(
                     "/path/line", segs, colors=PATH_LINE_RGB, thickness=0.003 * b.size
                 )
-            if self._initial_key is None or not np.array_equal(self._initial_key, initial):
-                self._initial_key = initial.copy()
-                floor = np.concatenate([initial, np.full((len(initial), 1), 0.002 * b.size)], axis=1)
+            # The straight start-goal line, whatever the run started from (a warm start begins at the last path).
+            straight = np.stack([path[0], path[-1]])
+            if self._straight_key is None or not np.array_equal(self._straight_key, straight):
+                self._straight_key = straight
+                floor = np.concatenate([straight, np.full((2, 1), 0.002 * b.size)], axis=1)
                 self.scene.add_line_segments(
-                    "/path/initial", polyline_segments(floor), colors=INITIAL_RGB, thickness=0.002 * b.size
+                    "/path/straight", polyline_segments(floor), colors=INITIAL_RGB, thickness=0.002 * b.size
                 )
             self.frames_sent += 1
 

@@ -267,8 +267,11 @@ class Session:
             self.latest = snap
             return
         self.view.show_scenario(snap.scenario, snap.field, force_surface=snap.done)
-        self.view.show_path(snap.field, snap.path, snap.initial_path)
+        self.view.show_path(snap.field, snap.path)
         self.run_panel.show(snap, paused=self.replanner.paused, previous=self.latest)
+        other = self.compare_latest
+        if snap.done and other is not None and other.scenario == snap.scenario:
+            self.compare_panel.show(other, self.compare_name, snap)
         for panel in self.extra_panels:
             panel.show_plan(snap)
         self.latest = snap  # last: whoever sees it finds the view and readouts already showing it
@@ -336,8 +339,7 @@ class Session:
         field = EnergyField(now)
         self.view.show_scenario(now, field, force_surface=True)
         self.view.show_velocities(base, field, t=float(sim.time))
-        first = np.array(sim.result.steps[0].path)
-        self.view.show_path(field, np.array(rec.path), first)
+        self.view.show_path(field, np.array(rec.path))
         trail = np.array([base.start] + [st.robot for st in sim.result.steps], dtype=np.float64)
         self.view.show_robot(field, trail)
         self.dynamic_panel.show_step(sim.result, rec)
@@ -361,6 +363,7 @@ class Session:
             self.view.show_compare(None)
             if choice not in COMPARE:
                 self.compare_panel.show_planning(None)
+                self.view_panel.show_legend(None)
                 return
             self.compare_name = choice
             self.view_panel.show_legend(choice)
@@ -379,8 +382,13 @@ class Session:
             return
         if not self.dynamic_active:
             self.view.show_compare(snap, compare_colour(self.compare_name))
-        self.compare_panel.show(snap, self.compare_name)
         self.compare_latest = snap
+        self.compare_panel.show(snap, self.compare_name, self._fds_for(snap))
+
+    def _fds_for(self, other: Snapshot) -> Snapshot | None:
+        """FDS's plan of the scenario ``other`` planned (``None`` while FDS is still at it)."""
+        fds = self.latest
+        return fds if fds is not None and fds.scenario == other.scenario else None
 
     # -- files and the view ------------------------------------------------------------
     def _on_save(self, what: str) -> None:

@@ -105,8 +105,10 @@ def test_the_colour_scale_is_fixed_in_units_of_g() -> None:
         assert f">{tick}</span>" in bar
     assert "saturates" in bar and "<i>g</i>" in bar
     legend = colours.legend_html()
-    for item in ("path", "start", "goal", "obstacle outline", "overlay", "robot", "trail", "velocity"):
+    items = ("path: FDS's nodes", "start", "goal", "obstacle outline", "straight start–goal line")
+    for item in (*items, "overlay: Compare is off", "robot (Dynamic)", "robot's trail", "velocity"):
         assert f"</span>{item}</span>" in legend
+    assert "</span>overlay: gradient descent</span>" in colours.legend_html("gradient descent")
 
 
 def test_the_surface_is_closed_down_to_the_floor_at_the_map_edges() -> None:
@@ -280,6 +282,30 @@ def test_overlays_trail_and_path_have_their_own_colours_and_the_overlay_sits_abo
     assert wait_for(lambda: "/compare/line" in s.client.scene._handle_from_node_name)
 
 
+def test_compare_sets_both_plans_side_by_side_every_energy_on_fds_field(session) -> None:
+    from app.panels.compare import energy_on
+
+    s = session
+    s.set_compare("gradient descent")
+    assert wait_for(lambda: s.compare_latest is not None and s.compare_latest.done and converged(s))
+    assert wait_for(
+        lambda: (
+            "| energy † |" in s.compare_panel.readout_md.content
+            and "planning…" not in s.compare_panel.readout_md.content
+        )
+    )
+    text = s.compare_panel.readout_md.content
+    other, fds = s.compare_latest, s.latest
+    field = EnergyField(s.scenario)  # the field FDS plans on
+    assert f"| energy † | {fds.record.total:.4f} | {energy_on(field, other.path, 40):.4f} |" in text
+    assert text.startswith("| | FDS | gradient descent |")
+    assert "† each path as 40 nodes on FDS's field (T = 0.2, collision weight 1)" in text
+    # A path of a few long segments is weighed as 40 nodes along it: the same line, the same energy.
+    line = np.array([[0.0, 0.0], [10.0, 10.0]])
+    assert energy_on(field, line, 40) == pytest.approx(field.total(np.linspace(line[0], line[1], 40)))
+    s.set_compare("off")
+
+
 # -- 15: export -----------------------------------------------------------------------------------
 def test_the_path_downloads_as_csv_and_json(session) -> None:
     s = session
@@ -347,7 +373,7 @@ def test_the_help_names_every_control_and_colour(session) -> None:
     for label in labels:
         assert label.split(" (")[0] in text, label
     for name, _ in colours.legend_items():
-        word = name.split()[0]
+        word = re.sub(r"\W+$", "", name.split()[0]).removesuffix("'s")
         assert re.search(rf"\b{word}", text, flags=re.IGNORECASE), name
     assert s.help_md.content == text
 

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 from support import expect, need_chromium, open_tab, serving, session, settle, shot
-from test_browser import number_input, set_number
+from test_browser import number_input, open_folder, set_number
 from test_browser_view import choose, colour_near, framed, show, to_screen
 
 from app import edits
@@ -137,3 +137,40 @@ def test_no_marker_takes_a_gizmo_colour() -> None:
     for marker in (START_RGB, GOAL_RGB):
         for arrow in GIZMO_RGB:
             assert np.abs(np.array(marker) - np.array(arrow)).max() > 100, (marker, arrow)
+
+
+# -- 6: the legend says what each line is; Compare's table fits -------------------------------------------
+def test_the_legend_names_each_line_and_the_grey_line_is_the_straight_one(tab: Page, served: Any) -> None:
+    s = session(served)
+    show(s, tab, "paper-static")
+    s.edit(lambda sc: edits.move_obstacle(sc, 0, 4.0, 6.0))  # a warm start: the run begins at the old path
+    expect(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the warm plan")
+    straight = s.client.scene._handle_from_node_name["/path/straight"].points
+    np.testing.assert_allclose(straight[:, :, :2].reshape(-1, 2)[[0, -1]], [s.scenario.start, s.scenario.goal])
+    legend = tab.locator(".fds-legend").inner_text()
+    for item in ("path: FDS's nodes", "straight start–goal line", "overlay: Compare is off", "robot (Dynamic)"):
+        assert item in legend, item
+
+
+def test_compare_sets_the_plans_side_by_side_and_fits_the_panel(tab: Page, served: Any) -> None:
+    s = session(served)
+    show(s, tab, "paper-static")
+    open_folder(tab, "Compare", "Overlay")
+    choose(tab, "Overlay", "gradient descent")
+    expect(lambda: s.compare_latest is not None and s.compare_latest.done, what="the overlay's plan")
+    expect(lambda: "overlay: gradient descent" in tab.locator(".fds-legend").inner_text(), what="the legend")
+    table = tab.locator("table", has_text="energy †").first
+    table.scroll_into_view_if_needed()
+    expect(lambda: "planning…" not in table.inner_text(), what="both columns")
+    box = table.bounding_box()
+    assert box is not None and box["y"] >= 0 and box["y"] + box["height"] <= H, "the table is in view whole"
+    panel = tab.locator(".fds-legend").bounding_box()
+    assert panel is not None
+    heights = [r.bounding_box()["height"] for r in table.locator("tr").all()]  # type: ignore[index]
+    assert max(heights) < 1.5 * min(heights), f"no cell wraps: row heights {heights}"
+    assert box["x"] + box["width"] <= W, "inside the panel"
+    text = tab.inner_text("body")
+    assert "† each path as 40 nodes on FDS's field (T = 0.2, collision weight 1)" in text
+    shot(tab, "compare-table.png")
+    choose(tab, "Overlay", "off")
+    expect(lambda: s.compare is None, what="the overlay off")

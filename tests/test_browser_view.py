@@ -112,7 +112,15 @@ def test_the_page_at_1280x800_shows_the_scale_the_legend_the_readouts_and_the_ch
     for tick in ("0", "0.25", "0.5", "0.75", "1+"):
         assert tick in text.split()
     assert "collision energy g" in text and "saturates" in text
-    for item in ("path", "start", "goal", "obstacle outline", "overlay", "robot", "trail"):
+    for item in (
+        "path: FDS's nodes",
+        "start",
+        "goal",
+        "obstacle outline",
+        "straight start–goal line",
+        "overlay",
+        "robot",
+    ):
         assert item in legend.inner_text()
     # Readouts and the chart in view without scrolling.
     for name in ("status", "planning ms", "collision-free", "clearance"):

@@ -1,16 +1,18 @@
-"""The Compare folder: another planner's path overlaid on FDS's, planned on every change too."""
+"""The Compare folder: another planner's path overlaid on FDS's, planned on every change too, and a table of
+the two side by side, every energy evaluated on the same field."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
+import numpy as np
 import viser
 
 from fds_core import peers, planners
+from fds_core.energy import EnergyField
 
 from ..replanner import Snapshot
-from ._common import is_user
-from .run import readout_table
+from ._common import escape, is_user
 
 
 class ComparePanel:
@@ -31,8 +33,49 @@ class ComparePanel:
 
     def show_planning(self, name: str | None) -> None:
         """``name`` is planning (``None``: no overlay)."""
-        self.readout_md.content = f"{name}: planning…" if name else ""
+        self.readout_md.content = f"{escape(name)}: planning…" if name else ""
 
-    def show(self, snap: Snapshot, name: str) -> None:
-        ompl = {p.label for p in planners.REGISTRY.values() if p.ompl}
-        self.readout_md.content = readout_table(snap, name, paused=False, iterative=name not in ompl)
+    def show(self, snap: Snapshot, name: str, fds: Snapshot | None) -> None:
+        """``name``'s plan ``snap`` beside FDS's plan ``fds`` (the one on screen)."""
+        self.readout_md.content = compare_table(snap, name, fds)
+
+
+def energy_on(field: EnergyField, path: np.ndarray, nodes: int) -> float:
+    """``path``'s total energy on ``field`` as ``nodes`` nodes evenly spaced along it (FDS's own count), so
+    a planner's few long segments (OMPL's) and FDS's many short ones are weighed alike."""
+    path = np.asarray(path, dtype=np.float64)
+    if len(path) != nodes and len(path) > 1:
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        t = np.linspace(0.0, s[-1], nodes)
+        path = np.stack([np.interp(t, s, path[:, 0]), np.interp(t, s, path[:, 1])], axis=1)
+    return float(field.total(path))
+
+
+def compare_table(other: Snapshot, name: str, fds: Snapshot | None) -> str:
+    """FDS and ``name`` side by side: one column each, one row per figure, the energies on one field."""
+    ompl = {p.label for p in planners.REGISTRY.values() if p.ompl}
+    field = other.field  # the field FDS plans on for this scenario (the session's, same settings)
+    nodes = other.scenario.planner.nodes
+    s = field.settings
+
+    def column(snap: Snapshot | None, iterative: bool) -> list[str]:
+        if snap is None:
+            return ["planning…"] + [""] * 6
+        return [
+            (snap.stop_reason or "planning").replace("_", " "),
+            f"{energy_on(field, snap.path, nodes):.4f}",
+            f"{snap.path_length:.4f}",
+            f"{snap.min_clearance:.4f}",
+            "yes" if snap.collision_free else "**no**",
+            str(snap.iteration) if iterative else "—",
+            f"{snap.elapsed_ms:.0f}",
+        ]
+
+    names = ("status", "energy †", "path length", "clearance", "collision-free", "iterations", "planning ms")
+    ours, theirs = column(fds, True), column(other, name not in ompl)
+    rows = "\n".join(f"| {a} | {b} | {c} |" for a, b, c in zip(names, ours, theirs, strict=True))
+    note = (
+        f"† each path as {nodes} nodes on FDS's field (T = {field.T:.4g}, collision weight"
+        f" {s.collision_weight:g}), whatever the planner minimised"
+    )
+    return f"| | FDS | {escape(name)} |\n|---|---:|---:|\n{rows}\n\n{note}"
