@@ -306,6 +306,7 @@ class Session:
         self.player.reset(sc)
         self.dynamic_panel.show_idle()
         self.view.show_velocities(sc)
+        self.obstacles_panel.place_gizmos(sc)  # back where the scenario has them
         if self.dynamic_active:
             self.dynamic_active = False
             self.view.show_robot(EnergyField(sc), None)
@@ -340,6 +341,7 @@ class Session:
         self.view.show_scenario(now, field, force_surface=True)
         self.view.show_velocities(base, field, t=float(sim.time))
         self.view.show_path(field, np.array(rec.path))
+        self.obstacles_panel.place_gizmos(now)  # each gizmo rides on its moving obstacle
         trail = np.array([base.start] + [st.robot for st in sim.result.steps], dtype=np.float64)
         self.view.show_robot(field, trail)
         self.dynamic_panel.show_step(sim.result, rec)

@@ -20,6 +20,7 @@ from app import edits
 from app.colours import GIZMO_RGB, GOAL_RGB, START_RGB
 from app.landscape import height_scale
 from app.scene import MARKER_FRACTION
+from fds_core.dynamics import obstacle_at
 from fds_core.scenario import preset_names
 
 W, H = 1280, 800
@@ -174,3 +175,36 @@ def test_compare_sets_the_plans_side_by_side_and_fits_the_panel(tab: Page, serve
     shot(tab, "compare-table.png")
     choose(tab, "Overlay", "off")
     expect(lambda: s.compare is None, what="the overlay off")
+
+
+# -- 8: the Dynamic run's gizmos ride on their obstacles, and come back with Reset --------------------------
+def gizmo_arrow_shows(img: np.ndarray, s: Any, xy: tuple[float, float]) -> bool:
+    """The gizmo's red x arrow on screen to the right of ``xy`` (its centre)."""
+    arm = 0.12 * s.scenario.bounds.size
+    pts = to_screen(s, [(xy[0] + f * arm, xy[1], 0.0) for f in (0.4, 0.55, 0.7)])
+    return sum(colour_near(img, p, GIZMO_RGB[0], r=3, tol=70) for p in pts) >= 2
+
+
+def test_in_dynamic_mode_the_gizmo_follows_its_obstacle_and_returns_with_reset(tab: Page, served: Any) -> None:
+    s = session(served)
+    show(s, tab, "paper-dynamic")
+    home = s.scenario.obstacles[0].reference_point()
+    gizmo = s.obstacles_panel.gizmos["obstacle-0"]
+    open_folder(tab, "Dynamic", "Reset run")
+    for _ in range(6):
+        tab.get_by_role("button", name="Step", exact=True).last.click()
+    expect(lambda: s.player.simulator is not None and s.player.simulator.time >= 6, what="six time steps")
+    expect(lambda: s.dynamic_panel.status_md.content.count("| time step | 6 |") == 1, what="step 6 shown")
+    now = obstacle_at(s.scenario.obstacles[0], float(s.player.simulator.time)).reference_point()
+    assert np.hypot(now[0] - home[0], now[1] - home[1]) > 0.1, "the obstacle moved"
+    expect(lambda: np.allclose(gizmo.position[:2], now), what="the gizmo on the moved obstacle")
+    settle(tab)
+    img = shot(tab, "dynamic-gizmo.png")
+    assert gizmo_arrow_shows(img, s, now), "the gizmo shows where the obstacle is now"
+    assert "waits: time steps the robot stood still" in tab.inner_text("body"), "waits explained"
+    tab.get_by_role("button", name="Reset run", exact=True).click()
+    expect(lambda: np.allclose(gizmo.position[:2], home), what="the gizmo back home")
+    assert s.scenario.obstacles[0].reference_point() == home, "the scenario never moved"
+    settle(tab)
+    img = shot(tab, "dynamic-gizmo-reset.png")
+    assert gizmo_arrow_shows(img, s, home), "the gizmo shows at the obstacle's start again"

@@ -80,7 +80,8 @@ class DynamicPanel:
             f"| | |\n|---|---|\n| time step | {rec.step} |\n| status | {status} |\n"
             f"| robot | ({rec.robot[0]:.3f}, {rec.robot[1]:.3f}) |\n| iterations | {rec.iterations} |\n"
             f"| energy | {rec.initial_energy:.4f} → {rec.final_energy:.4f} |\n| clearance | {rec.clearance:.4f} |\n"
-            f"| waits | {res.waits} |"
+            f"| waits | {res.waits} |\n\n*waits*: time steps the robot stood still, because every step along"
+            " its plan (the full one, half, a quarter) would have touched an obstacle"
         )
         rows = res.steps[-12:]
         self.table_md.content = "| time step | iterations | initial E | final E |\n|---:|---:|---:|---:|\n" + "\n".join(

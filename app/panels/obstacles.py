@@ -64,10 +64,15 @@ class ObstaclesPanel:
             for control in ob.controls():
                 handle = sliders[control.key]
                 set_value(handle, fit(control.value(ob), handle.min, handle.max))
-        for i, ob in enumerate(sc.obstacles):
-            _place(self.gizmos[f"obstacle-{i}"], *ob.reference_point())
+        self.place_gizmos(sc)
         _place(self.gizmos["start"], *sc.start)
         _place(self.gizmos["goal"], *sc.goal)
+
+    def place_gizmos(self, sc: Scenario) -> None:
+        """Put each obstacle's gizmo on its obstacle in ``sc`` (the Dynamic run's scenario at its time, or the
+        scenario itself when the run is reset), the scenario unchanged."""
+        for i, ob in enumerate(sc.obstacles[: len(self.controls)]):
+            _place(self.gizmos[f"obstacle-{i}"], *ob.reference_point())
 
     def show_velocity_controls(self) -> None:
         """vx / vy sliders show when the Velocities box is ticked (ticked for a scenario that moves)."""
