@@ -7,6 +7,7 @@ Screenshots go to ``test-artifacts/``.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator
 from typing import Any
 
@@ -208,3 +209,20 @@ def test_in_dynamic_mode_the_gizmo_follows_its_obstacle_and_returns_with_reset(t
     settle(tab)
     img = shot(tab, "dynamic-gizmo-reset.png")
     assert gizmo_arrow_shows(img, s, home), "the gizmo shows at the obstacle's start again"
+
+
+# -- 9: Help says what FDS does and what its words mean --------------------------------------------------
+def test_help_says_what_fds_does_and_what_its_terms_mean(tab: Page, served: Any) -> None:
+    open_folder(tab, "Help", "Terms.")
+    body = tab.inner_text("body")
+    what = body.split("What FDS does.", 1)[1].split("Terms.", 1)[0]
+    sentences = [x for x in re.split(r"(?<=[.])\s+", what.strip()) if x]
+    assert len(sentences) == 3, sentences
+    assert "four-direction search" in what and "+x, +y, −x and −y" in what and "total" in what
+    terms = body.split("Terms.", 1)[1].split("The landscape.", 1)[0]
+    for term in ("Step size:", "Warm start:", "Waits (Dynamic):"):
+        assert term in terms, term
+    assert "quarter of a segment" in terms and "from the path on screen" in terms and "stood still" in terms
+    help_box = tab.get_by_text("What FDS does.", exact=True).first.bounding_box()
+    assert help_box is not None and help_box["x"] > W - 420, "in the control panel"
+    shot(tab, "help.png")
