@@ -37,8 +37,9 @@ from fds_core.scenario import Scenario, ScenarioError, load_scenario, parse_scen
 
 from . import gui_guard
 from .camera import frame_camera
-from .colours import COMPARE_RGB
+from .colours import COMPARE_RGB, legend_items
 from .dynamic import DynamicPlayer
+from .figure import figure_png, map_box
 from .panels import (
     EXTRA,
     ComparePanel,
@@ -450,26 +451,30 @@ class Session:
             frame_camera(self.client.camera, self.scenario, top_down=choice == "Top-down")
 
     def _save_png(self) -> None:
-        """The 3-D view as the browser renders it, at the canvas's size, as a PNG download."""
-        import imageio.v3 as iio
-
+        """The map as the 3-D view shows it, gizmos hidden, cropped to the map, with the colour bar and the
+        legend under it, as a PNG download."""
         cam = self.client.camera
         w, h = int(cam.image_width or 0), int(cam.image_height or 0)
         if w <= 0 or h <= 0:
             self._show_error("the view has no size yet: try again once the page has drawn")
             return
+        shown = self.obstacles_panel.hide_gizmos()
         try:
             img = self.client.get_render(height=h, width=w, transport_format="png", timeout=20.0)
         except Exception as e:  # the tab went away or never answered
             self._show_error(f"the view could not be rendered ({type(e).__name__})")
             return
+        finally:
+            self.obstacles_panel.show_gizmos(shown)
         img = np.asarray(img)
         if img.shape[:2] != (h, w):  # the browser renders below its canvas's size while frames are slow
             rows = np.minimum((np.arange(h) * img.shape[0]) // h, img.shape[0] - 1)
             cols = np.minimum((np.arange(w) * img.shape[1]) // w, img.shape[1] - 1)
             img = img[rows][:, cols]
-        body = iio.imwrite("<bytes>", img, extension=".png")
-        self.client.send_file_download(f"{self._file_stem()}-view.png", bytes(body), save_immediately=True)
+        box = map_box(self.scenario, cam.position, cam.look_at, float(cam.fov), w, h)
+        legend = legend_items(self.compare_name if self.compare is not None else None)
+        body = figure_png(img, box, legend)
+        self.client.send_file_download(f"{self._file_stem()}-view.png", body, save_immediately=True)
 
     # -- messages --------------------------------------------------------------------
     def _show_error(self, message: str) -> None:

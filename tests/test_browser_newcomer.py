@@ -13,12 +13,12 @@ from typing import Any
 
 import numpy as np
 import pytest
-from support import expect, need_chromium, open_tab, serving, session, settle, shot
+from support import ARTIFACTS, expect, need_chromium, open_tab, serving, session, settle, shot
 from test_browser import number_input, open_folder, set_number
 from test_browser_view import choose, colour_near, framed, show, to_screen
 
 from app import edits
-from app.colours import GIZMO_RGB, GOAL_RGB, START_RGB
+from app.colours import GIZMO_RGB, GOAL_RGB, OBSTACLE_RGB, PATH_RGB, START_RGB
 from app.landscape import height_scale
 from app.scene import MARKER_FRACTION
 from fds_core.dynamics import obstacle_at
@@ -226,3 +226,47 @@ def test_help_says_what_fds_does_and_what_its_terms_mean(tab: Page, served: Any)
     help_box = tab.get_by_text("What FDS does.", exact=True).first.bounding_box()
     assert help_box is not None and help_box["x"] > W - 420, "in the control panel"
     shot(tab, "help.png")
+
+
+# -- 5: Save PNG: the map as the view shows it, with its keys, no gizmos ---------------------------------
+def test_save_png_frames_the_map_with_colour_bar_and_legend_and_no_gizmos(tab: Page, served: Any) -> None:
+    from PIL import Image
+
+    s = session(served)
+    show(s, tab, "paper-static")
+    tab.get_by_role("button", name="Reset view", exact=True).click()
+    framed(s)
+    settle(tab)
+    view = shot(tab, "save-png-page.png")
+    with tab.expect_download(timeout=60_000) as d:
+        tab.get_by_role("button", name="Save PNG", exact=True).click()
+    img = np.asarray(Image.open(d.value.path()).convert("RGB"), dtype=np.int16)
+    Image.fromarray(img.astype(np.uint8)).save(ARTIFACTS / "save-png.png")
+    assert all(g.visible for name, g in s.obstacles_panel.gizmos.items() if not name.startswith("obstacle-1"))
+    h, w = img.shape[:2]
+    # The map: cropped to it and centred, about as large as on the page (it is the same view).
+    b = s.scenario.bounds
+    corners = to_screen(s, [(x, y, 0.0) for x in (b.xmin, b.xmax) for y in (b.ymin, b.ymax)])
+    map_w = corners[:, 0].max() - corners[:, 0].min()
+    assert map_w < w < 1.5 * map_w, f"cropped to the map: {w} px wide, the map {map_w:.0f}"
+    purple = (img[..., 2] > img[..., 0] + 20) & (img[..., 0] > img[..., 1] + 20)
+    cols = np.nonzero(purple.any(axis=0))[0]
+    assert abs((cols.min() + cols.max()) / 2 - w / 2) < 0.08 * w, "the map is centred"
+
+    # No gizmo: none of their arrows' colours anywhere (the page itself shows them).
+    def arrows(a: np.ndarray) -> int:
+        return sum(int((np.abs(a - np.array(rgb)).max(axis=-1) < 40).sum()) for rgb in GIZMO_RGB)
+
+    # Under the map: the colour bar (viridis from purple to yellow across one row) and the legend's swatches.
+    ramp_rows = [
+        y
+        for y in range(h)
+        if colour_near(img, np.array([12, y]), (68, 1, 84), r=1, tol=30)
+        and colour_near(img, np.array([w - 12, y]), (253, 231, 37), r=1, tol=30)
+    ]
+    assert ramp_rows, "the colour bar"
+    assert arrows(view[:, : W - 400]) > 100, "the page shows the gizmos"
+    assert arrows(img[: ramp_rows[0]]) < 20, "the picture of the map has none"
+    below = img[ramp_rows[-1] + 1 :]
+    for rgb in (PATH_RGB, GOAL_RGB, OBSTACLE_RGB):
+        assert (np.abs(below - np.array(rgb)).max(axis=-1) < 12).sum() > 20, f"the legend's {rgb} swatch"

@@ -373,7 +373,7 @@ def test_download_the_path_and_the_view(tab: Page, served: App, tmp_path: Path) 
     png = Path(d.value.path())
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     img = np.asarray(Image.open(png).convert("RGB"))
-    assert img.shape[:2] == (H, W), "the canvas at its size"
+    assert img.shape[0] < H + 200 and img.shape[1] <= W, "the map cropped out of the view, keys under it"
     assert len(np.unique(img.reshape(-1, 3) // 16, axis=0)) > 50, "not blank"
 
 

@@ -68,6 +68,18 @@ class ObstaclesPanel:
         _place(self.gizmos["start"], *sc.start)
         _place(self.gizmos["goal"], *sc.goal)
 
+    def hide_gizmos(self) -> list[str]:
+        """Hide every gizmo (for a picture of the view); the names of those that showed."""
+        shown = [name for name, g in self.gizmos.items() if g.visible]
+        for name in shown:
+            self.gizmos[name].visible = False
+        return shown
+
+    def show_gizmos(self, names: list[str]) -> None:
+        for name in names:
+            if name in self.gizmos:
+                self.gizmos[name].visible = True
+
     def place_gizmos(self, sc: Scenario) -> None:
         """Put each obstacle's gizmo on its obstacle in ``sc`` (the Dynamic run's scenario at its time, or the
         scenario itself when the run is reset), the scenario unchanged."""
