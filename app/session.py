@@ -387,8 +387,8 @@ class Session:
             return
         if not self.dynamic_active:
             self.view.show_compare(snap, compare_colour(self.compare_name))
-        self.compare_latest = snap
         self.compare_panel.show(snap, self.compare_name, self._fds_for(snap))
+        self.compare_latest = snap  # last: whoever sees it finds the readouts already showing it
 
     def _fds_for(self, other: Snapshot) -> Snapshot | None:
         """FDS's plan of the scenario ``other`` planned (``None`` while FDS is still at it)."""
