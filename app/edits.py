@@ -64,8 +64,13 @@ def new_obstacle(sc: Scenario, kind: str) -> Shape:
 
 
 def add_obstacle(sc: Scenario, kind: str) -> Scenario:
+    return add_shape(sc, new_obstacle(sc, kind))
+
+
+def add_shape(sc: Scenario, shape: Shape) -> Scenario:
+    """``sc`` with ``shape`` (a drawn obstacle, say) added last."""
     data = sc.model_dump()
-    data["obstacles"].append(new_obstacle(sc, kind).model_dump())
+    data["obstacles"].append(shape.model_dump())
     return revalidate(data)
 
 

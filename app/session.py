@@ -55,6 +55,7 @@ from .panels import (
 )
 from .panels._common import Edit
 from .panels.boxes import Boxes
+from .panels.draw import DrawPanel
 from .replanner import Failure, Planner, Replanner, Snapshot
 from .scene import SceneView
 
@@ -110,6 +111,7 @@ class Session:
         # The panels, in the order they show.
         gui = self.gui
         self.view_panel = ViewPanel(gui, on_camera=self._on_camera, on_save=self._on_save)
+        self.draw_panel = DrawPanel(client, self.view_panel.panel, scenario, self.edit, self._show_error)
         self.scenario_panel = ScenarioPanel(
             gui, scenario, load_preset=self.load_preset, history=self._on_history, load_file=self.load_file
         )
@@ -253,6 +255,7 @@ class Session:
         self._clear_error()
         self.obstacles_panel.show(new, moving=any(ob.moving for ob in new.obstacles) if force else None)
         self.planner_panel.sync(new)
+        self.draw_panel.show(new)
         self.scenario_panel.show_name(new, self.source, self.initial)
         for panel in self.extra_panels:
             panel.show_scenario(new)

@@ -145,8 +145,8 @@ def open_tab(browser: Browser, app: App, **context: Any) -> Iterator[Page]:
         page.wait_for_selector("text=collision-free", timeout=60_000)
         expect(lambda: len(app.sessions) == 1, what="a session")
         close = page.locator(".mantine-Notification-closeButton")
-        if close.count():
-            close.first.click()
+        if close.count():  # a click event, not a pointer at it: the notice may be sliding in under the panel
+            close.first.dispatch_event("click")
         yield page
     finally:
         ctx.close()

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from support import ARTIFACTS, expect, need_chromium, open_tab, serving, session, settle, shot
 from test_browser import number_input, open_folder, set_number
-from test_browser_view import choose, colour_near, framed, show, to_screen
+from test_browser_view import choose, colour_near, drag, framed, show, to_screen
 
 from app import edits
 from app.colours import GIZMO_RGB, GOAL_RGB, OBSTACLE_RGB, PATH_RGB, START_RGB
@@ -270,3 +270,74 @@ def test_save_png_frames_the_map_with_colour_bar_and_legend_and_no_gizmos(tab: P
     below = img[ramp_rows[-1] + 1 :]
     for rgb in (PATH_RGB, GOAL_RGB, OBSTACLE_RGB):
         assert (np.abs(below - np.array(rgb)).max(axis=-1) < 12).sum() > 20, f"the legend's {rgb} swatch"
+
+
+# -- 7: draw mode -------------------------------------------------------------------------------------
+def ground(s: Any, x: float, y: float) -> np.ndarray:
+    """The page pixel of the ground point (x, y)."""
+    return to_screen(s, [(x, y, s.draw_panel.ground_z())])[0]
+
+
+def test_draw_a_rectangle_a_circle_and_a_polygon_then_delete_one(tab: Page, served: Any) -> None:
+    s = session(served)
+    show(s, tab, "paper-static")
+    tab.get_by_role("button", name="Top-down", exact=True).click()
+    cam = s.client.camera
+    expect(lambda: abs(cam.position[1] - cam.look_at[1]) < 0.05, what="top-down")
+    settle(tab)
+    tab.get_by_role("tab", name="Draw", exact=True).click()
+    # A rectangle: drag corner to corner.
+    choose(tab, "Draw", "rectangle")
+    expect(lambda: "Drag on the ground from one corner" in tab.inner_text("body"), what="the rectangle hint")
+    drag(tab, ground(s, 1.0, 6.0), ground(s, 3.0, 8.5))
+    expect(lambda: len(s.scenario.obstacles) == 2, what="the rectangle")
+    rect = s.scenario.obstacles[1]
+    assert rect.type == "rectangle" and rect.angle == 0.0
+    np.testing.assert_allclose(rect.center, (2.0, 7.25), atol=0.1)
+    np.testing.assert_allclose(rect.size, (2.0, 2.5), atol=0.15)
+    expect(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the re-plan")
+    assert s.latest.collision_free
+    expect(lambda: s.draw_panel.selected.value == "2: rectangle", what="the new one selected")
+    # A circle: drag from the centre outwards.
+    choose(tab, "Draw", "circle")
+    expect(lambda: "Drag on the ground from the centre" in tab.inner_text("body"), what="the circle hint")
+    drag(tab, ground(s, 7.5, 2.5), ground(s, 8.7, 2.5))
+    expect(lambda: len(s.scenario.obstacles) == 3, what="the circle")
+    circ = s.scenario.obstacles[2]
+    assert circ.type == "circle"
+    np.testing.assert_allclose(circ.center, (7.5, 2.5), atol=0.1)
+    assert circ.radius == pytest.approx(1.2, abs=0.1)
+    expect(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the re-plan")
+    # A polygon: click its corners (each arriving before the next: the page sends one click per 20 ms), then
+    # the first again to close it (a double-click closes it too: see tests/test_app_draw.py).
+    choose(tab, "Draw", "polygon")
+    expect(lambda: "Click each corner on the ground" in tab.inner_text("body"), what="the polygon hint")
+    corners = ((6.0, 7.0), (8.5, 7.0), (7.2, 9.2))
+    for k, (x, y) in enumerate(corners, start=1):
+        tab.mouse.click(*ground(s, x, y))
+        expect(lambda k=k: len(s.draw_panel.drawing_vertices()) == k, what=f"corner {k}")
+    tab.mouse.click(*ground(s, *corners[0]))
+    expect(lambda: len(s.scenario.obstacles) == 4, what="the polygon")
+    poly = s.scenario.obstacles[3]
+    assert poly.type == "polygon" and len(poly.vertices) == 3
+    np.testing.assert_allclose(sorted(poly.vertices), sorted([(6.0, 7.0), (8.5, 7.0), (7.2, 9.2)]), atol=0.1)
+    expect(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the re-plan")
+    settle(tab)
+    img = shot(tab, "drawn.png")
+    # Each drawn outline shows in red, and each is labelled as the list names it.
+    for i, ob in enumerate(s.scenario.obstacles[1:], start=1):
+        edge = to_screen(s, [(x, y, 0.05) for x, y in ob.outline(16)[::4]])
+        seen = sum(colour_near(img, p, OBSTACLE_RGB, r=4, tol=70) for p in edge)
+        assert seen >= len(edge) - 1, f"{ob.type}'s outline shows ({seen} of {len(edge)})"
+        assert s.client.scene._handle_from_node_name[f"/obstacle-labels/{i}"].text == f"{i + 1}: {ob.type}"
+    # Delete the selected one (the polygon, drawn last), with the button.
+    assert s.draw_panel.selected.value == "4: polygon"
+    tab.get_by_role("button", name="Delete selected", exact=True).click()
+    expect(lambda: len(s.scenario.obstacles) == 3, what="the polygon deleted")
+    assert [ob.type for ob in s.scenario.obstacles] == ["circle", "rectangle", "circle"]
+    s.undo()
+    expect(lambda: len(s.scenario.obstacles) == 4, what="undo brings it back")
+    choose(tab, "Draw", "off")
+    expect(lambda: "/draw/ground" not in s.client.scene._handle_from_node_name, what="no drawing plane")
+    tab.get_by_role("tab", name="View", exact=True).click()
+    tab.get_by_role("button", name="Reset view", exact=True).click()
