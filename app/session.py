@@ -30,17 +30,17 @@ import numpy as np
 import viser
 
 from fds_core import planners as planner_registry
-from fds_core.dynamics import Simulator, StepRecord, scenario_at, table1_csv
+from fds_core.dynamics import StepRecord, scenario_at, table1_csv
 from fds_core.energy import EnergyField
 from fds_core.export import path_csv, path_json
 from fds_core.result import energy_settings, plan_document
 from fds_core.result import summary as plan_summary
 from fds_core.scenario import Scenario, ScenarioError, load_scenario, parse_scenario_text, preset_names
 
-from . import gui_guard
+from . import gui_guard, viser_adapter
 from .camera import frame_camera
 from .colours import COMPARE_RGB, legend_items
-from .dynamic import DynamicPlayer
+from .dynamic import DynamicPlayer, Runner
 from .figure import figure_png, map_box
 from .panels import (
     EXTRA,
@@ -56,6 +56,7 @@ from .panels import (
 from .panels._common import Edit
 from .panels.boxes import Boxes
 from .panels.draw import DrawPanel
+from .panels.dynamic import show_ghosts
 from .replanner import Failure, Planner, Replanner, Snapshot
 from .scene import SceneView
 
@@ -128,7 +129,10 @@ class Session:
             on_reset=self.reset_dynamic,
             on_rate=self.player.set_rate,
             on_download=self._download_table,
+            on_options=self._on_dynamic_options,
+            load_preset=self.load_preset,
         )
+        self.dynamic_panel.show_scenario(scenario)
         self.compare_panel = ComparePanel(gui, tuple(COMPARE), self.set_compare)
         self.extra_panels = [make(PanelContext(gui, self.edit, self._show_error)) for make in EXTRA]
         for panel in self.extra_panels:
@@ -259,6 +263,9 @@ class Session:
         self.scenario_panel.show_name(new, self.source, self.initial)
         for panel in self.extra_panels:
             panel.show_scenario(new)
+        if force:  # a whole new scenario: the Dynamic folder shows its own reading of the obstacles
+            self.player.configure(self.player.controller, None)
+            self.dynamic_panel.show_scenario(new)
         self._stop_dynamic(new)
         self.replanner.submit(new, warm=not force)
         if self.compare is not None:
@@ -275,9 +282,10 @@ class Session:
         self.view.show_scenario(snap.scenario, snap.field, force_surface=snap.done)
         self.view.show_path(snap.field, snap.path)
         self.run_panel.show(snap, paused=self.replanner.paused, previous=self.latest)
-        other = self.compare_latest
-        if snap.done and other is not None and other.scenario == snap.scenario:
-            self.compare_panel.show(other, self.compare_name, snap)
+        with self._lock:  # not while the overlay is being switched
+            other = self.compare_latest
+            if snap.done and self.compare is not None and other is not None and other.scenario == snap.scenario:
+                self.compare_panel.show(other, self.compare_name, snap)
         for panel in self.extra_panels:
             panel.show_plan(snap)
         self.latest = snap  # last: whoever sees it finds the view and readouts already showing it
@@ -327,6 +335,15 @@ class Session:
             self.player.play()
         self.dynamic_panel.show_playing(self.player.playing)
 
+    def _on_dynamic_options(self, controller: str, predict: bool) -> None:
+        """The Dynamic folder's controller or prediction changed: the run starts over with them."""
+        self.player.configure(controller, predict)
+        try:
+            self.reset_dynamic()
+        except RuntimeError as e:  # ORCA without its package: say so, and steer with FDS
+            self.player.configure("fds", predict)
+            self._show_error(str(e))
+
     def reset_dynamic(self) -> None:
         """Start the dynamic run over and show the static plan again."""
         with self._lock:
@@ -335,7 +352,7 @@ class Session:
         if self.latest is not None:
             self._on_snapshot(self.latest)
 
-    def _on_dynamic_step(self, sim: Simulator, rec: StepRecord) -> None:
+    def _on_dynamic_step(self, sim: Runner, rec: StepRecord) -> None:
         if self._closed:
             return
         if not self.dynamic_active:
@@ -350,6 +367,7 @@ class Session:
         self.obstacles_panel.place_gizmos(now)  # each gizmo rides on its moving obstacle
         trail = np.array([base.start] + [st.robot for st in sim.result.steps], dtype=np.float64)
         self.view.show_robot(field, trail)
+        show_ghosts(self.client.scene, field, base, rec)
         self.dynamic_panel.show_step(sim.result, rec)
 
     def _download_table(self) -> None:
@@ -453,13 +471,14 @@ class Session:
         """The map as the 3-D view shows it, gizmos hidden, cropped to the map, with the colour bar and the
         legend under it, as a PNG download."""
         cam = self.client.camera
-        w, h = int(cam.image_width or 0), int(cam.image_height or 0)
+        w, h = viser_adapter.render_size(int(cam.image_width or 0), int(cam.image_height or 0))  # <= 4096 a side
         if w <= 0 or h <= 0:
             self._show_error("the view has no size yet: try again once the page has drawn")
             return
         shown = self.obstacles_panel.hide_gizmos()
         try:
-            img = self.client.get_render(height=h, width=w, transport_format="png", timeout=20.0)
+            with viser_adapter.larger_messages(self.client, viser_adapter.RENDER_MESSAGE_BYTES):
+                img = self.client.get_render(height=h, width=w, transport_format="png", timeout=20.0)
         except Exception as e:  # the tab went away or never answered
             self._show_error(f"the view could not be rendered ({type(e).__name__})")
             return

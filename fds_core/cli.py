@@ -12,6 +12,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, NoReturn
 
+from .inputs import one_line
 from .scenario import PAPER_READING, Scenario, ScenarioError, load_scenario, preset_names, revalidate, scenario_schema
 from .text import MissingPart, NotFinite, dumps
 
@@ -98,7 +99,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     mode = f"fixed step λ = {used['step']:g}" if p.step_mode == "fixed" else f"variable step l̂ = max(G)·{used['l0']:g}"
     last = result.history[-1]
     clear = "collision-free" if result.collision_free else "IN COLLISION"
-    print(f"{sc.name}: {result.planner}, {mode}, T = {used['T']:g}, {p.nodes} nodes")
+    print(f"{one_line(sc.name)}: {result.planner}, {mode}, T = {used['T']:g}, {p.nodes} nodes")
     print(f"  iterations     {result.iterations} ({result.stop_reason.replace('_', ' ')})")
     print(
         f"  energy         {result.initial_energy:.4f} -> {result.final_energy:.4f}"
@@ -146,7 +147,7 @@ def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
         return 0
     clear = "collision-free" if result.collision_free else "IN COLLISION"
     its = result.planner_iterations
-    print(f"{sc.name}: OMPL {peers.OMPL_PLANNERS[args.planner]}, budget {budget:g} s, seed {seed}")
+    print(f"{one_line(sc.name)}: OMPL {peers.OMPL_PLANNERS[args.planner]}, budget {budget:g} s, seed {seed}")
     print(f"  status         {result.stop_reason.replace('_', ' ')}" + (f" ({its} iterations)" if its else ""))
     print(f"  path           {len(result.path)} waypoints, energy {result.final_energy:.4f}")
     print(f"  path length    {result.path_length:.4f}")
@@ -156,19 +157,23 @@ def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from .crowds import orca_available, run
     from .dynamics import simulate
 
+    if args.controller == "orca" and not orca_available():
+        raise UsageError("--controller orca: ORCA needs the 'peers' extra (pip install 'fds-planner[peers]': pyrvo)")
     sc = load_scenario(args.scenario)
-    sim = {k: v for k, v in (("robot_speed", args.speed), ("max_steps", args.max_steps)) if v is not None}
+    given = (("robot_speed", args.speed), ("max_steps", args.max_steps), ("predict", args.predict))
+    sim = {k: v for k, v in given if v is not None}
     if sim:
         data = sc.model_dump()
         data["simulation"] = {**data["simulation"], **sim}
         sc = revalidate(data)
-    result = simulate(sc)
+    result = simulate(sc) if args.controller == "fds" else run(sc, args.controller)
     if args.json:
         _print_json(result.summary())
         return 0
-    print(f"{sc.name}: robot speed {result.robot_speed:g} per step, {len(sc.obstacles)} obstacle(s)")
+    print(f"{one_line(sc.name)}: robot speed {result.robot_speed:g} per step, {len(sc.obstacles)} obstacle(s)")
     print(
         f"{'step':>4}  {'iterations':>10}  {'initial E':>9}  {'final E':>9}  {'robot x':>8}  {'robot y':>8}"
         f"  {'clearance':>9}  note"
@@ -220,7 +225,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
     progress = None if args.json else _progress
-    if args.success or args.peers:
+    if args.success or args.peers or args.crowds:
         parts = _bench_tables(args, progress)
     else:
         parts = _bench_full(args, progress)
@@ -264,6 +269,11 @@ def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | No
         kw = {"repeats": 1, "budget": 0.05, "scenes": 2, "presets": ["paper-static"], "reach_budget": 0.5}
         data = bench.peers_bench(progress, **(kw if args.quick else {}))
         parts.append(bench.Part("peers", "FDS and OMPL's planners", data, bench.plot_peers, "bench_peers.png"))
+    if args.crowds:
+        from .bench.crowds import crowds
+
+        data = crowds(progress, counts=(10,), seeds=2) if args.quick else crowds(progress)
+        parts.append(bench.Part("crowds", "Crowds: FDS against ORCA", data))
     return parts
 
 
@@ -298,6 +308,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         host=args.host,
         port=args.port,
         token=args.token,
+        token_file=args.token_file,
         no_token=args.no_token,
         allow_origins=args.allow_origins,
         allow_hosts=args.allow_hosts,
@@ -322,7 +333,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="paper-static", help="a preset name or a scenario file")
     p.add_argument(
         "--token",
-        help="the token the browser must present (default: a random one when listening beyond loopback; env FDS_TOKEN)",
+        help="the token the browser must present (default: a random one when listening beyond loopback; env"
+        " FDS_TOKEN); other users of this machine see it in ps: prefer --token-file or FDS_TOKEN",
+    )
+    p.add_argument(
+        "--token-file",
+        dest="token_file",
+        metavar="FILE",
+        help="read the token from FILE's first line (not shown in ps; env FDS_TOKEN_FILE)",
     )
     p.add_argument(
         "--no-token", action="store_true", dest="no_token", help="no token even beyond loopback (with a warning)"
@@ -350,12 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_plan_flags(p)
     p.add_argument("--out", help="also write the path to this file: .csv (i,x,y) or .json (with the figures)")
     p.set_defaults(func=cmd_plan)
-    p = sub.add_parser("simulate", help="the dynamic run: obstacles move, the robot advances and replans")
-    p.add_argument("scenario", help="a preset name (e.g. paper-dynamic) or a scenario JSON file")
-    p.add_argument("--speed", type=float, help="robot speed, map units per step")
-    p.add_argument("--max-steps", type=int, dest="max_steps", help="give up after this many steps")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.set_defaults(func=cmd_simulate)
+    _add_simulate(sub)
     p = sub.add_parser("reproduce", help="the paper's experiments: figures, report.md, results.json")
     p.add_argument("--out", default="reproduction", help="output folder (default: ./reproduction)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
@@ -375,6 +388,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="only the peers' table: FDS against OMPL's planners on the same scenes (needs the peers extra)",
     )
+    p.add_argument(
+        "--crowds",
+        action="store_true",
+        help="only the crowds' table: the dynamic run among 10, 30 and 50 moving obstacles, FDS against ORCA",
+    )
     p.set_defaults(func=cmd_bench)
     p = sub.add_parser("presets", help="list the built-in scenarios")
     p.add_argument("--json", action="store_true")
@@ -382,6 +400,26 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("schema", help="print the JSON Schema of a scenario file")
     p.set_defaults(func=cmd_schema)
     return parser
+
+
+def _add_simulate(sub: Any) -> None:
+    """``fds simulate``'s arguments."""
+    p = sub.add_parser("simulate", help="the dynamic run: obstacles move, the robot advances and replans")
+    p.add_argument("scenario", help="a preset name (e.g. paper-dynamic) or a scenario JSON file")
+    p.add_argument("--speed", type=float, help="robot speed, map units per step")
+    p.add_argument("--max-steps", type=int, dest="max_steps", help="give up after this many steps")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--controller", choices=("fds", "orca"), default="fds", help="who steers the robot: FDS, or ORCA (peers extra)"
+    )
+    p.add_argument(
+        "--predict",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="plan against where each obstacle will be when the robot reaches it; --no-predict: where it is now"
+        " (the paper's reading); default: the scenario's simulation.predict",
+    )
+    p.set_defaults(func=cmd_simulate)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
