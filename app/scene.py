@@ -56,6 +56,8 @@ if TYPE_CHECKING:
 
 #: The start and goal markers' radius, as a fraction of the map's longer side.
 MARKER_FRACTION = 0.02
+#: Obstacles are labelled in the scene up to this many.
+LABELLED_MAX = 12
 
 
 _SPHERE = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
@@ -183,7 +185,12 @@ class SceneView:
 
     def _label_obstacles(self, sc: Scenario) -> None:
         """Each obstacle named as the Obstacles list names it ("1: circle"), above its reference point and
-        its outline's highest point."""
+        its outline's highest point; a crowd (more than :data:`LABELLED_MAX`) goes unlabelled, its labels
+        would hide the map."""
+        if len(sc.obstacles) > LABELLED_MAX:
+            for i in list(self.obstacle_labels):
+                self.obstacle_labels.pop(i).remove()
+            return
         for i, ob in enumerate(sc.obstacles):
             x, y = ob.reference_point()
             z = float(self._outline_handles[i][1][:, 2].max()) + 0.03 * sc.bounds.size

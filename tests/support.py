@@ -146,7 +146,12 @@ def open_tab(browser: Browser, app: App, **context: Any) -> Iterator[Page]:
         expect(lambda: len(app.sessions) == 1, what="a session")
         close = page.locator(".mantine-Notification-closeButton")
         if close.count():  # a click event, not a pointer at it: the notice may be sliding in under the panel
-            close.first.dispatch_event("click")
+            from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+            try:
+                close.first.dispatch_event("click", timeout=5_000)
+            except PlaywrightTimeout:
+                pass  # it closed on its own meanwhile
         yield page
     finally:
         ctx.close()

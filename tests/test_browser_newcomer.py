@@ -19,8 +19,8 @@ from test_browser_view import choose, colour_near, drag, framed, show, to_screen
 
 from app import edits
 from app.colours import GIZMO_RGB, GOAL_RGB, OBSTACLE_RGB, PATH_RGB, START_RGB
-from app.landscape import height_scale
-from app.scene import MARKER_FRACTION
+from app.landscape import height_scale, surface_height
+from app.scene import LABELLED_MAX, MARKER_FRACTION
 from fds_core.dynamics import obstacle_at
 from fds_core.scenario import preset_names
 
@@ -100,6 +100,19 @@ def label_above(img: np.ndarray, xy: np.ndarray) -> bool:
     return bool(light > 40 and dark > 5)
 
 
+def hidden_by_the_landscape(s: Any, field: Any, top: tuple[float, float, float]) -> bool:
+    """Whether the drawn surface stands between the camera and the point ``top`` somewhere along the sight line."""
+    cam = np.asarray(s.client.camera.position, dtype=np.float64)
+    t = np.linspace(0.02, 0.98, 200)[:, None]
+    line = cam + t * (np.asarray(top) - cam)
+    inside = (line[:, 0] >= field.bounds.xmin) & (line[:, 0] <= field.bounds.xmax)
+    inside &= (line[:, 1] >= field.bounds.ymin) & (line[:, 1] <= field.bounds.ymax)
+    if not inside.any():
+        return False
+    under = surface_height(field, line[inside, :2])
+    return bool((line[inside, 2] < under).any())
+
+
 def on_screen(s: Any, name: str) -> np.ndarray:
     """Where the scene node ``name`` is on the page."""
     return to_screen(s, [tuple(s.client.scene._handle_from_node_name[name].position)])[0]
@@ -119,7 +132,8 @@ def test_start_and_goal_show_from_the_default_camera_at_every_preset(tab: Page, 
     for name, xy, rgb in (("start", s.scenario.start, START_RGB), ("goal", s.scenario.goal, GOAL_RGB)):
         z = max(float(field.node_energy(np.array([xy]))[0]) * height_scale(field), 0.0) + r
         centre = to_screen(s, [(xy[0], xy[1], z)])[0]
-        assert colour_near(img, centre, rgb, r=5, tol=70), f"{preset}: the {name} marker's colour shows"
+        if not hidden_by_the_landscape(s, field, (xy[0], xy[1], z + r)):  # a crowd's hill may stand in front
+            assert colour_near(img, centre, rgb, r=5, tol=70), f"{preset}: the {name} marker's colour shows"
         assert label_above(img, centre), f"{preset}: the {name} label stands above its marker"
         assert s.client.scene._handle_from_node_name[f"/markers/{name}-label"].text == name
     # The height scale's labels stand clear of both markers.
@@ -127,8 +141,10 @@ def test_start_and_goal_show_from_the_default_camera_at_every_preset(tab: Page, 
         for name in ("/markers/start", "/markers/goal"):
             gap = np.hypot(*(on_screen(s, label) - on_screen(s, name)))
             assert gap > 60, f"{preset}: {label} is {gap:.0f} px from {name}"
-    # Each obstacle is labelled as the Obstacles list names it, above it.
-    for i, ob in enumerate(s.scenario.obstacles):
+    # Each obstacle is labelled as the Obstacles list names it, above it (a crowd goes unlabelled).
+    labelled = s.scenario.obstacles if len(s.scenario.obstacles) <= LABELLED_MAX else []
+    assert len(s.view.obstacle_labels) == len(labelled)
+    for i, ob in enumerate(labelled):
         handle = s.client.scene._handle_from_node_name[f"/obstacle-labels/{i}"]
         assert handle.text == f"{i + 1}: {ob.type}"
         assert tab.get_by_text(handle.text, exact=True).count(), "the list names it the same"
@@ -238,11 +254,12 @@ def test_save_png_frames_the_map_with_colour_bar_and_legend_and_no_gizmos(tab: P
     framed(s)
     settle(tab)
     view = shot(tab, "save-png-page.png")
+    showing = sorted(name for name, g in s.obstacles_panel.gizmos.items() if g.visible)
     with tab.expect_download(timeout=60_000) as d:
         tab.get_by_role("button", name="Save PNG", exact=True).click()
     img = np.asarray(Image.open(d.value.path()).convert("RGB"), dtype=np.int16)
     Image.fromarray(img.astype(np.uint8)).save(ARTIFACTS / "save-png.png")
-    assert all(g.visible for name, g in s.obstacles_panel.gizmos.items() if not name.startswith("obstacle-1"))
+    assert sorted(name for name, g in s.obstacles_panel.gizmos.items() if g.visible) == showing, "shown again"
     h, w = img.shape[:2]
     # The map: cropped to it and centred, about as large as on the page (it is the same view).
     b = s.scenario.bounds
