@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from .engines import Engine
-from .geometry import Array
+from .geometry import Array, Shapes, compile_shapes, segment_clearance
 from .motion import Motion, obstacle_at
 from .motion import displacement as displacement  # re-exported: where callers look
 from .motion import displacements as displacements
@@ -91,8 +91,21 @@ def advance(path: Array, distance: float) -> tuple[Array, Array]:
 
 def swept_clearance(sc: Scenario, t0: float, walked: Array) -> float:
     """Exact minimum clearance between the robot walking ``walked`` during [t0, t0 + 1] and every obstacle
-    (:meth:`fds_core.motion.Motion.swept`)."""
-    return Motion(sc.obstacles).swept(t0, walked)
+    (:meth:`fds_core.motion.Motion.swept`) and the map's cells, less the robot's radius: > 0 when its disc
+    keeps clear."""
+    cells = compile_shapes([], sc.map_boxes()) if sc.map is not None else None
+    return disc_clearance(sc, Motion(sc.obstacles).swept(t0, walked), cells, walked)
+
+
+def disc_clearance(sc: Scenario, moving: float, cells: Shapes | None, walked: Array) -> float:
+    """The robot's clearance over a step: ``moving`` (the moving obstacles' swept clearance) and the map's
+    ``cells``, which stand still (the walked polyline against them), less the robot's radius."""
+    best = moving
+    if cells is not None:
+        w = np.asarray(walked, dtype=np.float64).reshape(-1, 2)
+        pts = w if len(w) > 1 else np.vstack([w, w])
+        best = min(best, float(segment_clearance(cells, pts[:-1], pts[1:]).min()))
+    return best - sc.planner.robot_radius
 
 
 @dataclass
@@ -167,9 +180,15 @@ class Simulator:
         self.ahead: Array | None = None  # the rest of the previous plan, from the robot on
         self.result = SimulationResult(sc.name, self.speed)
         self.motion = Motion(sc.obstacles)
+        self._cells = compile_shapes([], sc.map_boxes()) if sc.map is not None else None  # the map's, still
         self._still = [
             ob.model_copy(update={"velocity": (0.0, 0.0), "waypoints": None, "speed": None}) for ob in sc.obstacles
         ]
+
+    def _swept(self, t0: float, walked: Array) -> float:
+        """The robot's exact clearance walking ``walked`` during [t0, t0 + 1]: the moving obstacles' swept
+        clearance and the map's cells, less its radius (:func:`swept_clearance`)."""
+        return disc_clearance(self.scenario, self.motion.swept(t0, walked), self._cells, walked)
 
     @property
     def time(self) -> int:
@@ -220,12 +239,12 @@ class Simulator:
         best: tuple[float, float, Array, Array] | None = None
         for fraction in options:
             w, r_ = advance(result.path, fraction * speed)
-            c = self.motion.swept(float(k), w)
+            c = self._swept(float(k), w)
             if best is None or c > best[1]:
                 best = (fraction, c, w, r_)
             if c > 0:
                 break
-        staying = self.motion.swept(float(k), robot[None, :])
+        staying = self._swept(float(k), robot[None, :])
         if best is None or (best[1] <= 0 and staying > best[1]):
             waited, clearance, walked, rest = True, staying, robot[None, :], result.path.copy()
         else:
@@ -234,7 +253,7 @@ class Simulator:
             for angle in np.arange(8) * np.pi / 4:
                 to = _clamp(sc, robot + speed * np.array([np.cos(angle), np.sin(angle)]))
                 w = np.array([robot, to])
-                c = self.motion.swept(float(k), w)
+                c = self._swept(float(k), w)
                 if c > clearance:
                     waited, clearance, walked, rest = False, c, w, np.vstack([to, result.path[1:]])
         if not waited:
