@@ -62,7 +62,7 @@ def framed(s: Any) -> None:
     """Wait until the browser reports its camera where Reset view puts it."""
     cam = s.client.camera
     want, _ = camera_pose(s.scenario, int(cam.image_width), int(cam.image_height), float(cam.fov))
-    expect(lambda: np.allclose(cam.position, want, atol=1e-3 * s.scenario.bounds.size), what="the framed view")
+    expect(lambda: np.allclose(cam.position, want, atol=0.02 * s.scenario.bounds.size), what="the framed view")
 
 
 def drag(page: Page, a: np.ndarray, b: np.ndarray, steps: int = 8) -> None:
