@@ -37,21 +37,28 @@ from fds_core.result import energy_settings, plan_document
 from fds_core.result import summary as plan_summary
 from fds_core.scenario import Scenario, ScenarioError, load_scenario, parse_scenario_text, preset_names
 
-from . import viser_adapter
+from . import gui_guard, viser_adapter
+from .camera import frame_camera
+from .colours import COMPARE_RGB, legend_items
 from .dynamic import DynamicPlayer, Runner
+from .figure import figure_png, map_box
 from .panels import (
+    EXTRA,
     ComparePanel,
     DynamicPanel,
     ObstaclesPanel,
+    PanelContext,
     PlannerPanel,
     RunPanel,
     ScenarioPanel,
     ViewPanel,
 )
 from .panels._common import Edit
+from .panels.boxes import Boxes
+from .panels.draw import DrawPanel
 from .panels.dynamic import show_ghosts
 from .replanner import Failure, Planner, Replanner, Snapshot
-from .scene import COMPARE_RGB, SceneView, frame_camera
+from .scene import SceneView
 
 #: What the Compare folder can overlay: every planner of fds_core.planners but FDS itself: the literal
 #: loop of the paper, gradient descent (refs. [6, 7]) and, with the peers extra, OMPL's four.
@@ -105,12 +112,16 @@ class Session:
         # The panels, in the order they show.
         gui = self.gui
         self.view_panel = ViewPanel(gui, on_camera=self._on_camera, on_save=self._on_save)
+        self.draw_panel = DrawPanel(client, self.view_panel.panel, scenario, self.edit, self._show_error)
         self.scenario_panel = ScenarioPanel(
             gui, scenario, load_preset=self.load_preset, history=self._on_history, load_file=self.load_file
         )
-        self.planner_panel = PlannerPanel(gui, scenario, self.edit)
+        self.boxes = Boxes(self._show_error)
+        self.planner_panel = PlannerPanel(gui, scenario, self.edit, self.boxes)
         self.run_panel = RunPanel(gui, on_run=self._on_run)
-        self.obstacles_panel = ObstaclesPanel(client, scenario, self.edit, on_drag_end=self._on_drag_end)
+        self.obstacles_panel = ObstaclesPanel(
+            client, scenario, self.edit, on_drag_end=self._on_drag_end, boxes=self.boxes
+        )
         self.dynamic_panel = DynamicPanel(
             gui,
             on_play=self._on_dynamic_play,
@@ -123,9 +134,13 @@ class Session:
         )
         self.dynamic_panel.show_scenario(scenario)
         self.compare_panel = ComparePanel(gui, tuple(COMPARE), self.set_compare)
+        self.extra_panels = [make(PanelContext(gui, self.edit, self._show_error)) for make in EXTRA]
+        for panel in self.extra_panels:
+            panel.show_scenario(scenario)
         with gui.add_folder("Help", expand_by_default=False):
             self.help_md: viser.GuiMarkdownHandle = gui.add_markdown(help_text())
         self.scenario_panel.show_name(scenario, self.source, self.initial)
+        gui_guard.watch(client, self._show_error)
         frame_camera(client.camera, scenario)
         self.player.reset(scenario)
         self.view.show_velocities(scenario)
@@ -244,7 +259,10 @@ class Session:
         self._clear_error()
         self.obstacles_panel.show(new, moving=any(ob.moving for ob in new.obstacles) if force else None)
         self.planner_panel.sync(new)
+        self.draw_panel.show(new)
         self.scenario_panel.show_name(new, self.source, self.initial)
+        for panel in self.extra_panels:
+            panel.show_scenario(new)
         if force:  # a whole new scenario: the Dynamic folder shows its own reading of the obstacles
             self.player.configure(self.player.controller, None)
             self.dynamic_panel.show_scenario(new)
@@ -262,8 +280,14 @@ class Session:
             self.latest = snap
             return
         self.view.show_scenario(snap.scenario, snap.field, force_surface=snap.done)
-        self.view.show_path(snap.field, snap.path, snap.initial_path)
+        self.view.show_path(snap.field, snap.path)
         self.run_panel.show(snap, paused=self.replanner.paused, previous=self.latest)
+        with self._lock:  # not while the overlay is being switched
+            other = self.compare_latest
+            if snap.done and self.compare is not None and other is not None and other.scenario == snap.scenario:
+                self.compare_panel.show(other, self.compare_name, snap)
+        for panel in self.extra_panels:
+            panel.show_plan(snap)
         self.latest = snap  # last: whoever sees it finds the view and readouts already showing it
 
     def _on_failure(self, failure: Failure) -> None:
@@ -271,6 +295,8 @@ class Session:
 
     def close(self) -> None:
         self._closed = True
+        gui_guard.forget(self.client.client_id)
+        self.boxes.close()
         self.replanner.close()
         self.player.close()
         if self.compare is not None:
@@ -294,6 +320,7 @@ class Session:
         self.player.reset(sc)
         self.dynamic_panel.show_idle()
         self.view.show_velocities(sc)
+        self.obstacles_panel.place_gizmos(sc)  # back where the scenario has them
         if self.dynamic_active:
             self.dynamic_active = False
             self.view.show_robot(EnergyField(sc), None)
@@ -336,8 +363,8 @@ class Session:
         field = EnergyField(now)
         self.view.show_scenario(now, field, force_surface=True)
         self.view.show_velocities(base, field, t=float(sim.time))
-        first = np.array(sim.result.steps[0].path)
-        self.view.show_path(field, np.array(rec.path), first)
+        self.view.show_path(field, np.array(rec.path))
+        self.obstacles_panel.place_gizmos(now)  # each gizmo rides on its moving obstacle
         trail = np.array([base.start] + [st.robot for st in sim.result.steps], dtype=np.float64)
         self.view.show_robot(field, trail)
         show_ghosts(self.client.scene, field, base, rec)
@@ -362,6 +389,7 @@ class Session:
             self.view.show_compare(None)
             if choice not in COMPARE:
                 self.compare_panel.show_planning(None)
+                self.view_panel.show_legend(None)
                 return
             self.compare_name = choice
             self.view_panel.show_legend(choice)
@@ -380,8 +408,13 @@ class Session:
             return
         if not self.dynamic_active:
             self.view.show_compare(snap, compare_colour(self.compare_name))
-        self.compare_panel.show(snap, self.compare_name)
-        self.compare_latest = snap
+        self.compare_panel.show(snap, self.compare_name, self._fds_for(snap))
+        self.compare_latest = snap  # last: whoever sees it finds the readouts already showing it
+
+    def _fds_for(self, other: Snapshot) -> Snapshot | None:
+        """FDS's plan of the scenario ``other`` planned (``None`` while FDS is still at it)."""
+        fds = self.latest
+        return fds if fds is not None and fds.scenario == other.scenario else None
 
     # -- files and the view ------------------------------------------------------------
     def _on_save(self, what: str) -> None:
@@ -435,27 +468,31 @@ class Session:
             frame_camera(self.client.camera, self.scenario, top_down=choice == "Top-down")
 
     def _save_png(self) -> None:
-        """The 3-D view as the browser renders it, at the canvas's size, as a PNG download."""
-        import imageio.v3 as iio
-
+        """The map as the 3-D view shows it, gizmos hidden, cropped to the map, with the colour bar and the
+        legend under it, as a PNG download."""
         cam = self.client.camera
         w, h = viser_adapter.render_size(int(cam.image_width or 0), int(cam.image_height or 0))  # <= 4096 a side
         if w <= 0 or h <= 0:
             self._show_error("the view has no size yet: try again once the page has drawn")
             return
+        shown = self.obstacles_panel.hide_gizmos()
         try:
             with viser_adapter.larger_messages(self.client, viser_adapter.RENDER_MESSAGE_BYTES):
                 img = self.client.get_render(height=h, width=w, transport_format="png", timeout=20.0)
         except Exception as e:  # the tab went away or never answered
             self._show_error(f"the view could not be rendered ({type(e).__name__})")
             return
+        finally:
+            self.obstacles_panel.show_gizmos(shown)
         img = np.asarray(img)
         if img.shape[:2] != (h, w):  # the browser renders below its canvas's size while frames are slow
             rows = np.minimum((np.arange(h) * img.shape[0]) // h, img.shape[0] - 1)
             cols = np.minimum((np.arange(w) * img.shape[1]) // w, img.shape[1] - 1)
             img = img[rows][:, cols]
-        body = iio.imwrite("<bytes>", img, extension=".png")
-        self.client.send_file_download(f"{self._file_stem()}-view.png", bytes(body), save_immediately=True)
+        box = map_box(self.scenario, cam.position, cam.look_at, float(cam.fov), w, h)
+        legend = legend_items(self.compare_name if self.compare is not None else None)
+        body = figure_png(img, box, legend)
+        self.client.send_file_download(f"{self._file_stem()}-view.png", body, save_immediately=True)
 
     # -- messages --------------------------------------------------------------------
     def _show_error(self, message: str) -> None:

@@ -15,7 +15,7 @@ from fds_core.energy import EnergyField
 from fds_core.reproduce.common import PAPER_TABLE1
 from fds_core.scenario import Scenario
 
-from ..scene import outlines_3d, polyline_segments
+from ..landscape import outlines_3d, polyline_segments
 from ._common import set_value
 
 #: The crowd presets the folder offers (static/presets), label -> preset name.
@@ -126,7 +126,8 @@ class DynamicPanel:
             f"| | |\n|---|---|\n| time step | {rec.step} |\n| status | {status} |\n"
             f"| robot | ({rec.robot[0]:.3f}, {rec.robot[1]:.3f}) |\n| iterations | {rec.iterations} |\n"
             f"| energy | {rec.initial_energy:.4f} → {rec.final_energy:.4f} |\n| clearance | {rec.clearance:.4f} |\n"
-            f"| waits | {res.waits} |"
+            f"| waits | {res.waits} |\n\n*waits*: time steps the robot stood still, because every step along"
+            " its plan (the full one, half, a quarter) would have touched an obstacle"
         )
         self.table_md.content = table_markdown(res)
         x = np.array([st.step for st in res.steps], dtype=np.float64)

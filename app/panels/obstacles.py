@@ -11,7 +11,9 @@ import viser
 from fds_core.scenario import OBSTACLE_TYPES, Bounds, Scenario
 
 from .. import edits
+from ..scene import obstacle_name
 from ._common import Edit, EditFn, fit, is_user, set_value
+from .boxes import Boxes
 
 _Limits = tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
 #: A gizmo's arrows are this fraction of the map's longer side.
@@ -19,8 +21,12 @@ GIZMO_SCALE = 0.12
 
 
 class ObstaclesPanel:
-    def __init__(self, client: viser.ClientHandle, sc: Scenario, edit: EditFn, on_drag_end: Callable[[], None]) -> None:
+    def __init__(
+        self, client: viser.ClientHandle, sc: Scenario, edit: EditFn, on_drag_end: Callable[[], None], boxes: Boxes
+    ) -> None:
         self._gui = client.gui
+        self._boxes = boxes
+        self._sc = sc
         self._scene = client.scene
         self._edit = edit
         self._on_drag_end = on_drag_end
@@ -47,6 +53,7 @@ class ObstaclesPanel:
     def show(self, sc: Scenario, moving: bool | None = None) -> None:
         """Make every slider and gizmo show ``sc`` (rebuilt when obstacles come or go or the map changes);
         ``moving``: tick or untick the Velocities box (a whole new scenario)."""
+        self._sc = sc
         if moving is not None:
             set_value(self.velocity_toggle, moving)
         structure = (tuple(ob.type for ob in sc.obstacles), sc.bounds)
@@ -57,10 +64,27 @@ class ObstaclesPanel:
             for control in ob.controls():
                 handle = sliders[control.key]
                 set_value(handle, fit(control.value(ob), handle.min, handle.max))
-        for i, ob in enumerate(sc.obstacles):
-            _place(self.gizmos[f"obstacle-{i}"], *ob.reference_point())
+        self.place_gizmos(sc)
         _place(self.gizmos["start"], *sc.start)
         _place(self.gizmos["goal"], *sc.goal)
+
+    def hide_gizmos(self) -> list[str]:
+        """Hide every gizmo (for a picture of the view); the names of those that showed."""
+        shown = [name for name, g in self.gizmos.items() if g.visible]
+        for name in shown:
+            self.gizmos[name].visible = False
+        return shown
+
+    def show_gizmos(self, names: list[str]) -> None:
+        for name in names:
+            if name in self.gizmos:
+                self.gizmos[name].visible = True
+
+    def place_gizmos(self, sc: Scenario) -> None:
+        """Put each obstacle's gizmo on its obstacle in ``sc`` (the Dynamic run's scenario at its time, or the
+        scenario itself when the run is reset), the scenario unchanged."""
+        for i, ob in enumerate(sc.obstacles[: len(self.controls)]):
+            _place(self.gizmos[f"obstacle-{i}"], *ob.reference_point())
 
     def show_velocity_controls(self) -> None:
         """vx / vy sliders show when the Velocities box is ticked (ticked for a scenario that moves)."""
@@ -82,7 +106,7 @@ class ObstaclesPanel:
         show_v = bool(self.velocity_toggle.value)
         for i, ob in enumerate(sc.obstacles):
             with self.folder:
-                folder = self._gui.add_folder(f"{i + 1}: {ob.type}")
+                folder = self._gui.add_folder(obstacle_name(i, ob))
             sliders: dict[str, viser.GuiSliderHandle[float]] = {}
             with folder:
                 for control in ob.controls():
@@ -124,11 +148,18 @@ class ObstaclesPanel:
     def _on_slider(
         self, i: int, key: str
     ) -> Callable[[viser.GuiEvent[viser.GuiSliderHandle[float]]], Coroutine[None, None, None]]:
+        def in_force() -> float:
+            ob = self._sc.obstacles[i] if i < len(self._sc.obstacles) else None
+            control = next((c for c in ob.controls() if c.key == key), None) if ob is not None else None
+            return control.value(ob) if control is not None else 0.0
+
+        def apply(v: float) -> None:
+            self._edit_index(i, lambda s: edits.set_control(s, i, key, v), (i, key))
+
         # async: run in order on the event loop, so a dragged slider's last value is the one kept
         async def on_update(event: viser.GuiEvent[viser.GuiSliderHandle[float]]) -> None:
             if is_user(event):
-                v = float(event.target.value)
-                self._edit_index(i, lambda s: edits.set_control(s, i, key, v), (i, key))
+                self._boxes.take(event.target, in_force, apply, f"obstacles[{i}].{key}")
 
         return on_update
 

@@ -11,6 +11,7 @@ from fds_core.scenario import Scenario
 
 from .. import edits
 from ._common import EditFn, fit, is_user, set_value
+from .boxes import Boxes
 
 
 @dataclass(frozen=True)
@@ -38,7 +39,15 @@ _T = _Slider(
     "Edge width T of the collision energy, in map units: larger is softer and reaches farther",
 )
 _AFTER_MODE = (
-    _Slider("step", "λ", 1 / 2000, 1 / 20, 1 / 2000, "Fixed step λ, in map units (used in fixed step mode)"),
+    _Slider(
+        "step",
+        "λ",
+        1 / 2000,
+        1 / 20,
+        1 / 2000,
+        "Fixed step λ (the scenario's step), in map units, in fixed step mode; a node moves at most a quarter"
+        " of its segment, and the readouts say when that cap cuts λ",
+    ),
     _Slider(
         "l0",
         "l0",
@@ -47,7 +56,7 @@ _AFTER_MODE = (
         1 / 200,
         "Variable step l̂ = max(G)·l0, l0 in map units (used in variable step mode)",
     ),
-    _Slider("nodes", "Nodes", 3, 400, 1, "Path nodes, start and goal included", per_S=False),
+    _Slider("nodes", "Nodes", 2, 400, 1, "Path nodes, start and goal included", per_S=False),
     _Slider(
         "collision_weight",
         "Collision weight",
@@ -60,9 +69,18 @@ _AFTER_MODE = (
 )
 
 
+#: Why a step size's control is disabled, by the mode it is not used in.
+_UNUSED = {
+    "step": "λ is the fixed step: Step mode is variable",
+    "l0": "l0 sets the variable step: Step mode is fixed",
+}
+
+
 class PlannerPanel:
-    def __init__(self, gui: viser.GuiApi, sc: Scenario, edit: EditFn) -> None:
+    def __init__(self, gui: viser.GuiApi, sc: Scenario, edit: EditFn, boxes: Boxes) -> None:
         self._edit = edit
+        self._boxes = boxes
+        self._in_force: dict[str, float] = {}
         S = sc.bounds.size
         with gui.add_folder("Planner"):
             self.sliders: dict[str, viser.GuiSliderHandle[float]] = {}
@@ -88,11 +106,16 @@ class PlannerPanel:
         lo, hi, step = spec.limits(S)
         handle = gui.add_slider(spec.label, min=lo, max=hi, step=step, initial_value=lo, hint=spec.hint)
 
+        def apply(v: float) -> None:
+            value = int(v) if spec.key == "nodes" else float(v)
+            self._edit(lambda s: edits.set_planner(s, **{spec.key: value}), ("planner", spec.key))
+
         async def on_update(event: viser.GuiEvent[viser.GuiSliderHandle[float]]) -> None:  # in order
             if is_user(event):
-                v = event.target.value
-                value = int(v) if spec.key == "nodes" else float(v)
-                self._edit(lambda s: edits.set_planner(s, **{spec.key: value}), ("planner", spec.key))
+                in_force = self._in_force.__getitem__
+                self._boxes.take(
+                    handle, lambda: in_force(spec.key), apply, f"planner.{spec.key}", _UNUSED.get(spec.key, "")
+                )
 
         handle.on_update(on_update)
         self.sliders[spec.key] = handle
@@ -103,12 +126,20 @@ class PlannerPanel:
             self._edit(lambda s: edits.set_planner(s, step_mode=mode), ("planner", "step_mode"))
 
     def sync(self, sc: Scenario) -> None:
-        """Show ``sc``'s settings (automatic lengths as the values they resolve to on this map)."""
+        """Show ``sc``'s settings (automatic lengths as the values they resolve to on this map), each slider's
+        range that of this map, widened to hold a value in force beyond it (a loaded file's), so a slider
+        never shows another value than the one planned with."""
         p = sc.planner
         r = p.resolved(sc.bounds)
         values = {"T": r.T, "step": r.step, "l0": r.l0, "nodes": p.nodes, "collision_weight": p.collision_weight}
-        for key, v in values.items():
-            handle = self.sliders[key]
+        self._in_force = values
+        for spec in (_T, *_AFTER_MODE):
+            handle = self.sliders[spec.key]
+            v = values[spec.key]
+            lo, hi, _ = spec.limits(sc.bounds.size)
+            lo, hi = min(lo, v), max(hi, v)
+            if (handle.min, handle.max) != (lo, hi):
+                handle.min, handle.max = lo, hi
             set_value(handle, fit(v, handle.min, handle.max))
         set_value(self.step_mode, p.step_mode)
         # Each step size matters in its own mode only.
