@@ -33,7 +33,7 @@ from fds_core import planners as planner_registry
 from fds_core.dynamics import StepRecord, scenario_at, table1_csv
 from fds_core.energy import EnergyField
 from fds_core.export import path_csv, path_json
-from fds_core.result import energy_settings, plan_document
+from fds_core.result import energy_settings, plan_document, scenario_facts
 from fds_core.result import summary as plan_summary
 from fds_core.scenario import Scenario, ScenarioError, load_scenario, parse_scenario_text, preset_names
 
@@ -458,7 +458,7 @@ class Session:
             elapsed_ms=snap.elapsed_ms,
             settings=energy_settings(snap.field),
         )
-        doc = plan_document(snap.scenario.name, figures, snap.field.engine)
+        doc = plan_document(snap.scenario.name, figures, snap.field.engine, **scenario_facts(snap.scenario))
         return {**doc, "step_mode": snap.scenario.planner.step_mode}
 
     def _on_camera(self, choice: str) -> None:

@@ -131,7 +131,7 @@ def _check_ends(sc: Scenario, start: tuple[float, float] | None, goal: tuple[flo
 def cmd_plan(args: argparse.Namespace) -> int:
     from . import backend
     from .planners import REGISTRY
-    from .result import plan_document
+    from .result import plan_document, scenario_facts
 
     spec = REGISTRY[args.planner]
     sc = scenario_from_args(args)
@@ -151,7 +151,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     result, engine, load_ms = backend.plan_once(sc, spec.plan)
     _write_out(args, sc, result, engine)
     if args.json:
-        _print_json(plan_document(sc.name, result.summary(), engine, load_ms=load_ms, **_map_facts(sc)))
+        _print_json(plan_document(sc.name, result.summary(), engine, load_ms=load_ms, **scenario_facts(sc)))
         return 0
     p = sc.planner
     used = result.settings
@@ -172,14 +172,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
     return 0
 
 
-def _map_facts(sc: Scenario) -> dict[str, Any]:
-    """``fds plan --json``'s extra keys: the robot's radius; on a map, its file and its rectangles' count."""
-    facts: dict[str, Any] = {"robot_radius": sc.planner.robot_radius}
-    if sc.map is not None:
-        facts.update(map=sc.map.name, map_rectangles=len(sc.map_boxes()[0]))
-    return facts
-
-
 def _radius_note(sc: Scenario) -> str:
     r = sc.planner.robot_radius
     return f", the disc of radius {r:g}" if r else ""
@@ -190,17 +182,17 @@ def _write_out(args: argparse.Namespace, sc: Scenario, result: PlanResult, engin
     if args.out is None:
         return
     from .export import write_path
-    from .result import plan_document
+    from .result import plan_document, scenario_facts
 
     try:
-        write_path(args.out, plan_document(sc.name, result.summary(), engine))
+        write_path(args.out, plan_document(sc.name, result.summary(), engine, **scenario_facts(sc)))
     except ValueError as e:
         raise UsageError(str(e)) from None
 
 
 def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
     from . import peers
-    from .result import plan_document
+    from .result import plan_document, scenario_facts
 
     budget = peers.DEFAULT_BUDGET_S if args.budget is None else args.budget
     seed = peers.DEFAULT_SEED if args.seed is None else args.seed
@@ -217,7 +209,7 @@ def _plan_peer(args: argparse.Namespace, sc: Scenario) -> int:
     _write_out(args, sc, result, "ompl")
     if args.json:
         # backend "ompl": OMPL's own compiled planners; load_ms the start-up before the plan, as for FDS
-        _print_json(plan_document(sc.name, result.summary(), "ompl", load_ms=load_ms, **_map_facts(sc)))
+        _print_json(plan_document(sc.name, result.summary(), "ompl", load_ms=load_ms, **scenario_facts(sc)))
         return 0
     clear = "collision-free" if result.collision_free else "IN COLLISION"
     its = result.planner_iterations

@@ -20,6 +20,7 @@ import numpy as np
 
 from .energy import EnergyField
 from .geometry import Array, path_length, signed_distance
+from .scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -145,6 +146,15 @@ def summary(
         "elapsed_ms": elapsed_ms,
         **settings,
     }
+
+
+def scenario_facts(sc: Scenario) -> dict[str, object]:
+    """What a plan's document says of its scene beyond the planner's figures: the robot's radius; on a map,
+    the map's file and its rectangles' count (``fds plan --json`` and the visualiser's path download alike)."""
+    facts: dict[str, object] = {"robot_radius": sc.planner.robot_radius}
+    if sc.map is not None:
+        facts.update(map=sc.map.name, map_rectangles=len(sc.map_boxes()[0]))
+    return facts
 
 
 def plan_document(scenario: str, figures: dict[str, object], backend: str, **more: object) -> dict[str, object]:
