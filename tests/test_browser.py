@@ -201,7 +201,10 @@ def test_dynamic_mode_plays_the_robot_and_fills_the_table(page: Page, served: Ap
     first = s.player.simulator.result.steps[0].robot
     assert first != list(load_scenario("paper-dynamic").start), "the robot left the start"
     body = page.inner_text("body")
-    assert re.search(r"^1\s+\d+\s+[\d.]+\s+[\d.]+\s*$", body, flags=re.MULTILINE), "step 1's row is in the table"
+    # On the paper's own scene each cell is "paper / ours" (Table 1 beside our run).
+    row = r"^1\s+\d+\s*/\s*\d+\s+[\d.]+\s*/\s*[\d.]+\s+[\d.]+\s*/\s*[\d.]+\s*$"
+    assert re.search(row, body, flags=re.MULTILINE), "step 1's row, the paper's figures beside ours, is in the table"
+    assert "In all: the paper's 19 steps and 720 iterations" in body
     shot(page, "dynamic.png")
     expect(lambda: s.player.simulator.result.reached_goal, timeout=60, what="the goal")
     assert all(st.safe for st in s.player.simulator.result.steps)
