@@ -23,6 +23,7 @@ import trimesh
 import viser
 from numpy.typing import ArrayLike
 
+from fds_core import surface
 from fds_core.energy import EnergyField
 from fds_core.planners import REGISTRY
 from fds_core.scenario import Bounds, Obstacle, Scenario
@@ -98,7 +99,7 @@ def height_scale(field: EnergyField) -> float:
 def surface_grid(field: EnergyField) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The energy at the surface mesh's vertices: (X, Y, G), each (ny + 1, nx + 1)."""
     nx, ny = surface_resolution(field)
-    return field.field_grid(nx + 1, ny + 1)
+    return surface.grid(field, nx + 1, ny + 1)  # on the kernel where it is loaded; in bounded memory
 
 
 def surface_mesh(field: EnergyField, grid: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> trimesh.Trimesh:

@@ -81,7 +81,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from . import engines
+from . import budget, engines
 from .engines import Engine
 from .geometry import Array, Shapes, compile_shapes, edge_values, min_width
 from .scenario import Bounds, PlannerSettings, Scenario
@@ -146,6 +146,10 @@ class EnergyField:
         self.floor, self.peak = support_levels(s.support, self.tau)
         self.scale = 1.0 / (self.peak - self.floor)
         self.samples = s.segment_samples if s.segment_samples is not None else self._auto_samples()
+        sh = self.shapes
+        #: Bytes of the widest temporary one point's evaluation makes (its polygons' edges, its obstacles):
+        #: evaluations take as many points at once as keep each temporary within :mod:`fds_core.budget`'s.
+        self.point_bytes = 8.0 * (sh.normals.shape[0] * sh.normals.shape[1] + 2 * len(sh.radii) + 2 * sh.count + 4)
         #: The field this one copies for another node count (:meth:`for_nodes`), else ``None``: the same
         #: obstacles and settings but the nodes and the samples per segment.
         self.base: EnergyField | None = None
@@ -231,13 +235,27 @@ class EnergyField:
             return o
         return np.maximum(o - self.floor, 0.0) * self.scale
 
+    def point_chunk(self, per_row: int = 1) -> int:
+        """How many points (or rows of ``per_row`` points) one chunk of an evaluation takes."""
+        return budget.rows(self.point_bytes * per_row)
+
     def obstacle_energy(self, points: Array) -> Array:
         """Each obstacle's energy ``o_j`` (eqs. 2–4) at each point: (n, M), in scenario order."""
-        return self._layers(points)[0]
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        out = np.empty((len(pts), self.shapes.count))
+        for part in budget.chunks(len(pts), self.point_chunk()):
+            out[part] = self._layers(pts[part])[0]
+        return out
 
     def node_energy(self, points: Array) -> Array:
-        """``g`` of eq. (5): the sum over obstacles, at each point: (n,)."""
-        return self.obstacle_energy(points).sum(axis=-1)
+        """``g`` of eq. (5): the sum over obstacles, at each point: (n,); in chunks of points."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        out = np.zeros(len(pts))
+        if self.shapes.count == 0:
+            return out
+        for part in budget.chunks(len(pts), self.point_chunk()):
+            out[part] = self._layers(pts[part])[0].sum(axis=-1)
+        return out
 
     def density(self, points: Array, keep: Array | None = None, edge_state: Array | None = None) -> Array:
         """What the planner integrates: ``g`` plus the interior slope: (n,).
@@ -248,6 +266,15 @@ class EnergyField:
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if self.shapes.count == 0:
             return np.zeros(len(pts))
+        out = np.empty(len(pts))
+        for part in budget.chunks(len(pts), self.point_chunk()):
+            k = None if keep is None else keep[part]
+            es = None if edge_state is None else edge_state[part]
+            out[part] = self._density(pts[part], k, es)
+        return out
+
+    def _density(self, pts: Array, keep: Array | None, edge_state: Array | None) -> Array:
+        """:meth:`density` of one chunk of points."""
         o, depth = self._layers(pts, edge_state)
         if keep is not None:
             o = np.where(keep, o, 0.0)
@@ -261,9 +288,17 @@ class EnergyField:
 
     def density_gradient(self, points: Array) -> tuple[Array, Array]:
         """:meth:`density` at each point and its gradient, analytic: (n,), (n, 2) (for the L-BFGS optimum)."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        dens = np.zeros(len(pts))
+        grad = np.zeros((len(pts), 2))
+        for part in budget.chunks(len(pts), self.point_chunk(2)):
+            dens[part], grad[part] = self._density_gradient(pts[part])
+        return dens, grad
+
+    def _density_gradient(self, pts: Array) -> tuple[Array, Array]:
+        """:meth:`density_gradient` of one chunk of points."""
         s = self.settings
         sh = self.shapes
-        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         dens = np.zeros(len(pts))
         grad = np.zeros((len(pts), 2))
         slope = s.interior_slope
@@ -335,13 +370,13 @@ class EnergyField:
         """
         m = self.samples
         t = (np.arange(m) + 0.5) / m
-        pts = A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]  # (s, m, 2)
-        if keep is not None:
-            keep = np.repeat(keep, m, axis=0)
-        if edge_state is not None:
-            edge_state = np.repeat(edge_state, m, axis=0)
-        dens = self.density(pts.reshape(-1, 2), keep, edge_state)
-        mean = dens.reshape(len(A), m).mean(axis=1)
+        mean = np.empty(len(A))
+        for part in budget.chunks(len(A), self.point_chunk(m)):  # whole segments, their samples together
+            a, b = A[part], B[part]
+            pts = (a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2)  # (s·m, 2)
+            k = None if keep is None else np.repeat(keep[part], m, axis=0)
+            es = None if edge_state is None else np.repeat(edge_state[part], m, axis=0)
+            mean[part] = self._density(pts, k, es).reshape(len(a), m).mean(axis=1) if len(pts) else 0.0
         return mean if self.settings.collision_energy == "segments" else mean / max(n_nodes - 1, 1)
 
     def energies(self, path: Array) -> Energies:
@@ -413,11 +448,12 @@ class EnergyField:
         return e.reshape(shape)
 
     def field_grid(self, nx: int, ny: int) -> tuple[Array, Array, Array]:
-        """The collision energy ``g`` on a grid over the bounds: (X, Y, G), each (ny, nx)."""
+        """The collision energy ``g`` on a grid over the bounds: (X, Y, G), each (ny, nx), by numpy in chunks
+        (:func:`fds_core.surface.grid` evaluates it on the kernel where that is loaded)."""
         b = self.bounds
         X, Y = np.meshgrid(np.linspace(b.xmin, b.xmax, nx), np.linspace(b.ymin, b.ymax, ny))
-        G = self.node_energy(np.stack([X.ravel(), Y.ravel()], axis=1)).reshape(X.shape)
-        return X, Y, G
+        pts = np.stack([X.ravel(), Y.ravel()], axis=1)
+        return X, Y, self.node_energy(pts).reshape(X.shape)
 
 
 def energy_gradient(f: EnergyField, path: Array) -> tuple[float, Array]:

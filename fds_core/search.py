@@ -42,7 +42,7 @@ from collections.abc import Callable, Generator, Iterator
 
 import numpy as np
 
-from . import engines
+from . import budget, engines
 from .energy import EnergyField
 from .engines import Engine
 from .geometry import Array
@@ -523,7 +523,19 @@ def _groups(n: int, order: str) -> list[np.ndarray]:
 
 
 def _move_group(field: EnergyField, path: Array, idx: np.ndarray, step: float, lo: Array, hi: Array, tol: float) -> int:
-    """Try the four moves on nodes ``idx`` (no two adjacent) at once; apply those that lower the energy."""
+    """Try the four moves on nodes ``idx`` (no two adjacent) at once; apply those that lower the energy.
+
+    In chunks of nodes whose per-node arrays (the cutoff's edge states) stay within :mod:`fds_core.budget`'s
+    bound: each node's move depends on its neighbours alone, none of them in ``idx``, so chunks change nothing.
+    """
+    size = budget.rows(2 * field.point_bytes)
+    if len(idx) <= size:
+        return _move_chunk(field, path, idx, step, lo, hi, tol)
+    return sum(_move_chunk(field, path, idx[part], step, lo, hi, tol) for part in budget.chunks(len(idx), size))
+
+
+def _move_chunk(field: EnergyField, path: Array, idx: np.ndarray, step: float, lo: Array, hi: Array, tol: float) -> int:
+    """:func:`_move_group` on one chunk of its nodes."""
     cur = path[idx]  # (g, 2)
     cand = cur[:, None, :] + step * DIRECTIONS[None]  # (g, 4, 2)
     allq = np.concatenate([cur[:, None, :], cand], axis=1)  # (g, 5, 2)

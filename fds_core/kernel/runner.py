@@ -8,12 +8,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import budget
 from ..energy import EnergyField
 from ..geometry import Array
-from .density import _energies, _records, _work_numpy
+from .density import _density, _energies, _records, _work_numpy
 from .field import KernelField
-from .layout import StepRule, Work, caches, new_stage
+from .layout import Points, StepRule, Work, caches, new_stage
 from .sweep import _run
+
+#: :func:`point_energy` takes this many points at a time (between two, a stale surface may be dropped), in
+#: blocks of this many neighbours (an obstacle whose support misses a block's box is skipped there).
+GRID_CHUNK = 2048
+GRID_BLOCK = 16
 
 
 def work(kf: KernelField, n: int) -> Work:
@@ -84,3 +90,21 @@ def energies(field: EnergyField, path: Array) -> tuple[float, float, float, floa
     _energies(np.ascontiguousarray(path, dtype=np.float64), kf.ob, kf.par, ca, work(kf, n))
     L, C, E, G = ca.totals.tolist()
     return L, C, E, G
+
+
+def point_energy(field: EnergyField, pts: Array) -> Array:
+    """``g`` at each of ``pts`` (n, 2) by the kernel (``EnergyField.node_energy``'s values, to rounding), in
+    chunks of :data:`GRID_CHUNK` points, asking :func:`fds_core.budget.checkpoint` between them."""
+    kf = KernelField.of(field)
+    out = np.zeros(len(pts))
+    if not kf.has_obstacles or not len(pts):
+        return out
+    size = min(GRID_CHUNK, len(pts))
+    p = Points(np.empty(size), np.empty(size), np.empty(size), np.empty(size), np.empty(size))
+    for part in budget.chunks(len(pts), size):
+        n = part.stop - part.start
+        p.x[:n] = pts[part, 0]
+        p.y[:n] = pts[part, 1]
+        _density(p, n, GRID_BLOCK, kf.ob, kf.par, 0.0)
+        out[part] = p.dens[:n]
+    return out

@@ -49,6 +49,7 @@ def _plan_once(ob: Obstacles, par: Params, path: np.ndarray) -> None:
     ca: Caches = caches(n)
     density._refresh(path, ob, par, ca, wk)
     density._totals(path, ca, par, True)
+    density._density(wk.pts, n, 1, ob, par, 0.0)  # a grid's energy (fds_core.surface)
     sweep._run(path.copy(), stage, ob, par, ca, np.empty((2, n, 2)), np.empty((2, 5)))
     density._energies(path, ob, par, caches(n), wk)
     density._records((path + 0.01)[None], path.copy(), ob, par, caches(n), wk, np.empty((1, 4)))

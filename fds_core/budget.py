@@ -1,0 +1,108 @@
+"""What one evaluation may take: memory (temporaries of at most :data:`CHUNK_BYTES`), and a way to stop it.
+
+Memory.  The energy of ``n`` points over ``P`` polygons of ``K`` edges is an ``(n, P, K)`` array at some
+step; on 500 polygons of 64 edges over the visualiser's 101 × 101 grid that is 2.4 GiB for each temporary.
+Every evaluation in :mod:`fds_core.energy` (the surface, a plan's iterations, a figure) therefore runs in
+chunks of points (:func:`rows`): no temporary exceeds :data:`CHUNK_BYTES`, whatever the scenario.
+
+Stopping.  A long evaluation asks :func:`checkpoint` between its chunks; inside :func:`interruptible`
+(per thread), that raises :class:`Interrupted` as soon as the predicate given says so.  The numpy planner
+turns it into the end of the run (``cancelled``, ``time_budget``) or a retried iteration (Pause), and the
+visualiser drops a surface a newer edit has made stale.  The compiled kernel cannot call Python; it reads a
+flag between its chunks instead, which :class:`Watcher`'s thread sets from the same predicate.
+
+Time.  :func:`cpu_clock` measures a thread's CPU seconds, which the planner's ``time_budget`` counts.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+
+#: The largest temporary array an evaluation makes, in bytes (a few live at once: see :func:`rows`).
+CHUNK_BYTES = 64 * 2**20
+#: What each chunk's temporaries may hold together: a chunk's rows are sized so that one array of them is
+#: a quarter of :data:`CHUNK_BYTES` (an evaluation keeps at most about four of them alive).
+_PER_ARRAY = CHUNK_BYTES // 4
+
+
+def rows(bytes_per_row: float, cap: int | None = None) -> int:
+    """How many rows (points, segments, nodes) an evaluation takes at once when each row's widest temporary
+    is ``bytes_per_row``: at least one, at most ``cap``."""
+    n = max(1, int(_PER_ARRAY // max(bytes_per_row, 1.0)))
+    return n if cap is None else min(n, max(cap, 1))
+
+
+def chunks(total: int, size: int) -> Iterator[slice]:
+    """``slice``s of ``size`` over ``range(total)``, asking :func:`checkpoint` before each but the first."""
+    for start in range(0, total, size):
+        if start:
+            checkpoint()
+        yield slice(start, min(start + size, total))
+
+
+class Interrupted(Exception):
+    """An evaluation was stopped between two chunks (see :func:`interruptible`)."""
+
+
+_local = threading.local()
+
+
+def checkpoint() -> None:
+    """Raise :class:`Interrupted` if this thread's innermost :func:`interruptible` predicate says stop."""
+    stop = getattr(_local, "stop", None)
+    if stop is not None and stop():
+        raise Interrupted
+
+
+@contextlib.contextmanager
+def interruptible(stop: Callable[[], bool] | None) -> Iterator[None]:
+    """Within the block, this thread's evaluations stop at their next chunk once ``stop()`` is true
+    (``None``: they run to the end)."""
+    before = getattr(_local, "stop", None)
+    _local.stop = stop
+    try:
+        yield
+    finally:
+        _local.stop = before
+
+
+def cpu_clock() -> Callable[[], float]:
+    """The calling thread's CPU seconds, as a function any thread may call (a watcher reads the planner's)."""
+    try:
+        clock = time.pthread_getcpuclockid(threading.get_ident())
+    except (AttributeError, OSError):  # pragma: no cover - not POSIX: this thread's own clock
+        return time.thread_time
+    return lambda: time.clock_gettime(clock)
+
+
+class Watcher:
+    """A thread that sets ``flag[0] = 1`` (a numpy array the compiled kernel reads between its chunks) once
+    ``stop()`` is true, polling every :data:`POLL_SECONDS`; :meth:`close` ends it."""
+
+    POLL_SECONDS = 0.02
+
+    def __init__(self, stop: Callable[[], bool], flag: np.ndarray) -> None:
+        self.stop, self.flag = stop, flag
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="fds-stop-watcher", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while not self._done.wait(self.POLL_SECONDS):
+            if self.flag[0] == 0 and self.stop():
+                self.flag[0] = 1
+
+    def close(self) -> None:
+        self._done.set()
+        self._thread.join()
+
+    def __enter__(self) -> Watcher:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
