@@ -23,11 +23,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fds_core import budget
 from fds_core.energy import EnergyField
 from fds_core.geometry import path_length
 from fds_core.planners import Planner
-from fds_core.scenario import Scenario
+from fds_core.scenario import DEFAULT_TIME_BUDGET, Scenario
 from fds_core.search import IterationRecord, iterate
+
+
+def session_settings(scenario: Scenario) -> Scenario:
+    """``scenario`` with its plan's CPU time budget at most the visualiser's, ``DEFAULT_TIME_BUDGET`` (a
+    scenario file may ask for less, not more: one session never holds a core longer than that per plan)."""
+    asked = scenario.planner.time_budget
+    if asked is not None and asked <= DEFAULT_TIME_BUDGET:
+        return scenario
+    return scenario.with_planner(time_budget=DEFAULT_TIME_BUDGET)
 
 
 @dataclass(frozen=True)
@@ -189,25 +199,43 @@ class Replanner:
         return p.copy() if bool(inside.all()) else None
 
     def _plan(self, scenario: Scenario, run: int, warm: np.ndarray | None = None) -> None:
+        try:  # a newer scenario stops any evaluation between two chunks (fds_core.budget)
+            with budget.interruptible(lambda: self._stale(run)):
+                self._run_plan(scenario, run, warm)
+        except budget.Interrupted:
+            return  # superseded: a newer run will publish
+
+    def _run_plan(self, scenario: Scenario, run: int, warm: np.ndarray | None) -> None:
         t0 = time.perf_counter()
-        field = EnergyField(scenario)
+        field = EnergyField(session_settings(scenario))
         paused_time = 0.0
         publish_time = 0.0  # the view's time, not the planner's
         history: list[IterationRecord] = []
         initial: np.ndarray | None = None
 
+        granted = [False]  # the iteration under way was let through while paused (Step)
+
         def cancel() -> bool:
             nonlocal paused_time
+            granted[0] = False
             if self._stale(run):
                 return True
             if self._paused:
                 t = time.perf_counter()
                 ok = self._gate(run)
                 paused_time += time.perf_counter() - t
+                granted[0] = ok and self._paused
                 return not ok
             return False
 
-        for state in self._planner(field, warm, cancel):
+        def interrupt() -> bool:  # asked from any thread, never blocks: Pause, a newer scenario, Close
+            return self._stale(run) or (self._paused and not granted[0])
+
+        if self._planner is iterate:
+            states = iterate(field, warm, cancel, interrupt)
+        else:
+            states = self._planner(field, warm, cancel)
+        for state in states:
             if initial is None:
                 initial = state.path
             if state.done and history and history[-1].iteration == state.iteration:

@@ -9,7 +9,7 @@ Stopping.  A long evaluation asks :func:`checkpoint` between its chunks; inside 
 (per thread), that raises :class:`Interrupted` as soon as the predicate given says so.  The numpy planner
 turns it into the end of the run (``cancelled``, ``time_budget``) or a retried iteration (Pause), and the
 visualiser drops a surface a newer edit has made stale.  The compiled kernel cannot call Python; it reads a
-flag between its chunks instead, which :class:`Watcher`'s thread sets from the same predicate.
+flag between its chunks instead, which :func:`watch`'s thread sets from the same predicate.
 
 Time.  :func:`cpu_clock` measures a thread's CPU seconds, which the planner's ``time_budget`` counts.
 """
@@ -20,6 +20,7 @@ import contextlib
 import threading
 import time
 from collections.abc import Callable, Iterator
+from typing import ClassVar
 
 import numpy as np
 
@@ -38,10 +39,9 @@ def rows(bytes_per_row: float, cap: int | None = None) -> int:
 
 
 def chunks(total: int, size: int) -> Iterator[slice]:
-    """``slice``s of ``size`` over ``range(total)``, asking :func:`checkpoint` before each but the first."""
+    """``slice``s of ``size`` over ``range(total)``, asking :func:`checkpoint` before each."""
     for start in range(0, total, size):
-        if start:
-            checkpoint()
+        checkpoint()
         yield slice(start, min(start + size, total))
 
 
@@ -62,9 +62,9 @@ def checkpoint() -> None:
 @contextlib.contextmanager
 def interruptible(stop: Callable[[], bool] | None) -> Iterator[None]:
     """Within the block, this thread's evaluations stop at their next chunk once ``stop()`` is true
-    (``None``: they run to the end)."""
+    (``None``: as outside the block)."""
     before = getattr(_local, "stop", None)
-    _local.stop = stop
+    _local.stop = stop if stop is not None else before
     try:
         yield
     finally:
@@ -80,29 +80,48 @@ def cpu_clock() -> Callable[[], float]:
     return lambda: time.clock_gettime(clock)
 
 
-class Watcher:
-    """A thread that sets ``flag[0] = 1`` (a numpy array the compiled kernel reads between its chunks) once
-    ``stop()`` is true, polling every :data:`POLL_SECONDS`; :meth:`close` ends it."""
+#: How often the watcher thread asks each watched predicate.
+POLL_SECONDS = 0.02
 
-    POLL_SECONDS = 0.02
 
-    def __init__(self, stop: Callable[[], bool], flag: np.ndarray) -> None:
-        self.stop, self.flag = stop, flag
-        self._done = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name="fds-stop-watcher", daemon=True)
-        self._thread.start()
+class _Watched:
+    cond = threading.Condition()
+    entries: ClassVar[dict[int, tuple[Callable[[], bool], np.ndarray]]] = {}
+    thread: threading.Thread | None = None
 
-    def _loop(self) -> None:
-        while not self._done.wait(self.POLL_SECONDS):
-            if self.flag[0] == 0 and self.stop():
-                self.flag[0] = 1
 
-    def close(self) -> None:
-        self._done.set()
-        self._thread.join()
+def _poll() -> None:
+    w = _Watched
+    while True:
+        with w.cond:
+            while not w.entries:
+                w.cond.wait()
+            entries = list(w.entries.values())
+        for stop, flag in entries:
+            if flag[0] == 0 and stop():
+                flag[0] = 1
+        with w.cond:
+            w.cond.wait(POLL_SECONDS)
 
-    def __enter__(self) -> Watcher:
-        return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+@contextlib.contextmanager
+def watch(stop: Callable[[], bool] | None, flag: np.ndarray) -> Iterator[None]:
+    """Within the block, one thread of the process sets ``flag[0] = 1`` (a numpy array the compiled kernel
+    reads between its chunks) whenever it is 0 and ``stop()`` is true, asking every :data:`POLL_SECONDS`
+    (``stop`` must not block).  ``None``: nothing is watched."""
+    if stop is None:
+        yield
+        return
+    w = _Watched
+    key = id(flag)
+    with w.cond:
+        if w.thread is None:
+            w.thread = threading.Thread(target=_poll, name="fds-stop-watcher", daemon=True)
+            w.thread.start()
+        w.entries[key] = (stop, flag)
+        w.cond.notify_all()
+    try:
+        yield
+    finally:
+        with w.cond:
+            w.entries.pop(key, None)

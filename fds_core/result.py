@@ -62,7 +62,9 @@ class PlanResult:
     path: Array
     initial_path: Array
     history: list[IterationRecord]
-    stop_reason: str  # "converged", "max_iterations", "cancelled", "in_collision", "no_path", or OMPL's status
+    stop_reason: (
+        str  # "converged", "max_iterations", "time_budget", "cancelled", "in_collision", "no_path", or OMPL's status
+    )
     elapsed_ms: float
     path_length: float
     min_clearance: float
@@ -183,13 +185,32 @@ def collect(
     planner: str,
     on_iteration: Callable[[PlanState], None] | None = None,
 ) -> PlanResult:
-    """Run a planner's states to the end and package them; ``elapsed_ms`` from ``t0``, planning only."""
+    """Run a planner's states to the end and package them; ``elapsed_ms`` from ``t0``, planning only.
+
+    Every state's record is kept, but only the first and the last path: 100,000 iterations of 5,000 nodes
+    would otherwise hold 8 GB of paths."""
     kept: list[PlanState] = []
+    initial: Array | None = None
     for st in states:
+        if initial is None:
+            initial = st.path
         if st.done and kept and kept[-1].iteration == st.iteration:
             kept.pop()  # the final state restates the last iteration, with the best path found
+        if kept:
+            kept[-1] = _without_path(kept[-1])
         kept.append(st)
         if on_iteration is not None:
             on_iteration(st)
     elapsed = (time.perf_counter() - t0) * 1000.0
-    return finish(field, kept, kept[0].path, elapsed, planner)
+    assert initial is not None
+    return finish(field, kept, initial, elapsed, planner)
+
+
+_NO_PATH = np.empty((0, 2))
+
+
+def _without_path(st: PlanState) -> PlanState:
+    """``st`` with its path let go (its record kept: the run's history)."""
+    if st.path is _NO_PATH:
+        return st
+    return PlanState(st.iteration, _NO_PATH, st.record, st.done, st.stop_reason, st.clearance, st.note)

@@ -39,6 +39,9 @@ MAX_NODES = 5000
 MAX_OBSTACLES = 500
 MAX_POLYGON_VERTICES = 64
 MAX_ITERATIONS = 100_000
+#: CPU seconds a plan may take by default (``PlannerSettings.time_budget``), and at most.
+DEFAULT_TIME_BUDGET = 60.0
+MAX_TIME_BUDGET = 86_400.0
 MAX_COORDINATE = 1.0e6
 MAX_FILE_BYTES = 1_000_000
 #: The least side of a map, and of a map against its coordinates (below: sizes vanish in rounding).
@@ -471,6 +474,12 @@ class PlannerSettings(_Model):
         default=1e-3, ge=0, lt=1, description="stop when 10 iterations gain less than this fraction"
     )
     collision_weight: Float = Field(default=1.0, ge=0, le=1e6)
+    time_budget: Float | None = Field(
+        default=DEFAULT_TIME_BUDGET,
+        gt=0,
+        le=MAX_TIME_BUDGET,
+        description="CPU seconds one plan may take (then stop_reason time_budget); null: no limit",
+    )
 
     # Readings of the paper, and what the default planner adds to it.
     circle_form: Literal["boundary", "literal", "squared"] = "boundary"

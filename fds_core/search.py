@@ -42,7 +42,7 @@ from collections.abc import Callable, Generator, Iterator
 
 import numpy as np
 
-from . import budget, engines
+from . import batches, budget, engines
 from .energy import EnergyField
 from .engines import Engine
 from .geometry import Array
@@ -65,10 +65,6 @@ COARSEST = 9
 LEVEL_RATIO = 2
 #: At most this fraction of a level's segment length is its step.
 STEP_PER_SEGMENT = 0.25
-#: The kernel runs iterations in batches that take about this long (doubling from one), at most MAX_BATCH.
-BATCH_SECONDS = 0.004
-FIRST_BATCH = 1
-MAX_BATCH = 256
 
 
 def straight_path(start: Array, goal: Array, nodes: int) -> Array:
@@ -132,6 +128,7 @@ def iterate(
     field: EnergyField,
     path: Array | None = None,
     cancel: Callable[[], bool] | None = None,
+    interrupt: Callable[[], bool] | None = None,
 ) -> Iterator[PlanState]:
     """Run FDS, yielding the state after the initial path and after every iteration.
 
@@ -140,6 +137,15 @@ def iterate(
     iteration; when it answers true the run ends with ``stop_reason ==
     "cancelled"``.  The last state yielded has ``done`` set and holds the
     best path found.
+
+    An iteration under way stops within a chunk of its work (tens of ms,
+    on either engine) once ``interrupt`` (asked from any thread, often;
+    it must not block) answers true or the run has spent
+    ``PlannerSettings.time_budget`` CPU seconds: it is undone, then
+    ``cancel`` is asked (it may block, as a paused visualiser's does, and
+    the iteration runs again after it) and the budget checked
+    (``stop_reason == "time_budget"``, with the last whole iteration's
+    path).
 
     With ``multilevel`` the search runs on coarser copies of the path first
     (:func:`level_counts`; each level's moves carried to the full path by
@@ -160,7 +166,7 @@ def iterate(
         yield PlanState(0, start_path, first, done=True, stop_reason="converged")
         return
     yield PlanState(0, start_path.copy(), first)
-    run = _Descent(field, cancel, tol=TIE_TOLERANCE * max(1.0, abs(first.total)))
+    run = _Descent(field, cancel, TIE_TOLERANCE * max(1.0, abs(first.total)), interrupt)
     current = start_path.copy()
     reason = yield from run.levels(current)
     best = (current, run.last_record or first, field.clearance(current))
@@ -292,12 +298,21 @@ def _shape_seeds(run: _Descent, seeds: list[Seed], n: int) -> Generator[PlanStat
 class _Descent:
     """The FDS iterations proper, over the levels of one pass; counts iterations across passes."""
 
-    #: The kernel's last measured seconds per iteration and node (any run, any thread: a hint for batches).
-    pace: float | None = None
-
-    def __init__(self, field: EnergyField, cancel: Callable[[], bool] | None, tol: float) -> None:
+    def __init__(
+        self,
+        field: EnergyField,
+        cancel: Callable[[], bool] | None,
+        tol: float,
+        interrupt: Callable[[], bool] | None = None,
+    ) -> None:
         self.field = field
         self.cancel = cancel
+        self.interrupt = interrupt
+        self.time_budget = field.settings.time_budget
+        self.cpu = budget.cpu_clock()  # the planning thread's CPU seconds (the budget's clock)
+        self.cpu_start = self.cpu()
+        #: Whether anything can stop an iteration under way (a budget, a cancel or an interrupt).
+        self.watched = self.time_budget is not None or self.interrupt is not None
         self.tol = tol
         self.iteration = 0
         b = field.bounds
@@ -400,10 +415,36 @@ class _Descent:
             return math.inf
         return STEP_PER_SEGMENT * float(np.linalg.norm(path[-1] - path[0])) / max(len(path) - 1, 1) or math.inf
 
-    def _fine_record(self, view: _Prolongation | None, c: Array, step: float, moved: int) -> PlanState:
-        path = c.copy() if view is None else view(c)
-        rec = self.last_record = _record(self.field, path, self.iteration, step, moved)
-        return PlanState(self.iteration, path, rec)
+    def _iteration(
+        self,
+        level: EnergyField,
+        path: Array,
+        view: _Prolongation | None,
+        groups: list[np.ndarray],
+        halvings: int,
+        max_step: float,
+    ) -> tuple[PlanState, float, int, float]:
+        """One numpy iteration on ``path`` in place: its state (the full path's record), the level's total,
+        the nodes moved and the step."""
+        s = self.field.settings
+        step = variable_step(level, path, halvings) if s.step_mode == "variable" else level.step
+        step = min(step, max_step)
+        moved = 0
+        if step > 0:
+            for idx in groups:
+                moved += _move_group(level, path, idx, step, self.lo, self.hi, self.tol)
+        full = path.copy() if view is None else view(path)
+        rec = _record(self.field, full, self.iteration + 1, step, moved)
+        total = rec.total if view is None else level.total(path)
+        return PlanState(self.iteration + 1, full, rec), total, moved, step
+
+    def over_budget(self) -> bool:
+        """Whether the run has spent its CPU time budget (``PlannerSettings.time_budget``)."""
+        return self.time_budget is not None and self.cpu() - self.cpu_start > self.time_budget
+
+    def stop_now(self) -> bool:
+        """Whether an iteration under way should stop (never blocks): over budget, or ``interrupt`` says so."""
+        return self.over_budget() or (self.interrupt is not None and bool(self.interrupt()))
 
     def descend(self, level: EnergyField, path: Array, view: _Prolongation | None) -> Generator[PlanState, None, str]:
         """Move ``path`` in place, yielding after every iteration; return why it stopped.
@@ -412,7 +453,7 @@ class _Descent:
         the full path), whose energies the records hold.
         """
         if self.field.engine == "numba":
-            return (yield from self._descend_kernel(level, path, view))
+            return (yield from batches.descend(self, level, path, view))
         s = self.field.settings
         groups = _groups(len(path), s.order)
         max_step = self.max_step(path)
@@ -421,22 +462,20 @@ class _Descent:
         while True:
             if self.cancel is not None and self.cancel():
                 return "cancelled"
+            if self.over_budget():
+                return "time_budget"
             if self.iteration >= s.max_iterations:
                 return "max_iterations"
-            self.iteration += 1
-            step = variable_step(level, path, halvings) if s.step_mode == "variable" else level.step
-            step = min(step, max_step)
-            moved = 0
-            if step > 0:
-                for idx in groups:
-                    moved += _move_group(level, path, idx, step, self.lo, self.hi, self.tol)
-            if view is None:
-                rec = self.last_record = _record(self.field, path, self.iteration, step, moved)
-                yield PlanState(self.iteration, path.copy(), rec)
-                totals.append(rec.total)
-            else:
-                yield self._fine_record(view, path, step, moved)
-                totals.append(level.total(path))
+            before = path.copy()
+            try:  # stopped between two chunks (cancel, Pause, the time budget): undone, then asked above
+                with budget.interruptible(self.stop_now if self.watched else None):
+                    state, total, moved, step = self._iteration(level, path, view, groups, halvings, max_step)
+            except budget.Interrupted:
+                path[:] = before
+                continue
+            self.iteration, self.last_record = state.iteration, state.record
+            yield state
+            totals.append(total)
             if moved == 0:
                 if s.step_mode == "variable" and s.adaptive_step and step >= self.min_step:
                     halvings += 1
@@ -445,68 +484,6 @@ class _Descent:
             if s.tolerance > 0 and len(totals) > STALL_WINDOW:
                 if totals[-STALL_WINDOW - 1] - totals[-1] < s.tolerance * abs(totals[-1]):
                     return "converged"
-
-    def _descend_kernel(
-        self, level: EnergyField, path: Array, view: _Prolongation | None
-    ) -> Generator[PlanState, None, str]:
-        """:meth:`descend` by the compiled kernel: the same iterations, computed a batch at a time.
-
-        A batch runs ahead of what has been yielded; ``cancel`` is still asked before every iteration is
-        yielded, and a cancelled run puts ``path`` back to the last iteration it yielded.  Each batch is
-        sized to take about :data:`BATCH_SECONDS` at the last pace the kernel showed (seconds per iteration
-        and node, kept across levels and plans: a process re-plans much the same scene); the process's
-        first is one iteration.
-        """
-        from .kernel import runner  # numba's compiled kernel: only a process that plans on it
-
-        s = self.field.settings
-        bounds = np.concatenate([self.lo, self.hi])
-        n = len(path)
-        pace = _Descent.pace
-        batch = FIRST_BATCH if pace is None else _batch_size(BATCH_SECONDS / (pace * n))
-        self.last_fine = None
-        ks = runner.State(level, path, bounds, self.tol, self.min_step, self.max_step(path))
-        recorder: runner.Recorder | None = None
-        while True:
-            budget = s.max_iterations - self.iteration
-            if budget <= 0:
-                if self.cancel is not None and self.cancel():
-                    return "cancelled"
-                return "max_iterations"
-            before = path.copy()
-            t0 = time.perf_counter()
-            snaps, recs, converged = ks.run(path, min(batch, budget))
-            spent = time.perf_counter() - t0
-            cancel = self.cancel
-            if view is not None and len(snaps):  # the full paths and their energies, the batch at once
-                fines = view.many(snaps)
-                if recorder is None:
-                    recorder = runner.Recorder(self.field, view.fine)
-                full = recorder.many(fines)
-            for k, (total, path_e, coll, step, moved) in enumerate(recs.tolist()):
-                if cancel is not None and cancel():
-                    path[:] = snaps[k - 1] if k else before
-                    return "cancelled"
-                self.iteration += 1
-                if view is None:
-                    rec = IterationRecord(self.iteration, total, path_e, coll, step, int(moved))
-                    self.last_record = rec
-                    yield PlanState(self.iteration, snaps[k], rec)
-                else:
-                    L, C, E = full[k, :3].tolist()
-                    rec = self.last_record = IterationRecord(self.iteration, E, L, C, step, int(moved))
-                    yield PlanState(self.iteration, fines[k], rec)
-            if view is not None and len(snaps):
-                self.last_fine = (snaps[-1], fines[-1])  # the level's path now, and the full path it gives
-            if converged:
-                return "converged"
-            if len(snaps):  # the next batch: about BATCH_SECONDS at the pace just measured
-                batch = _batch_size(BATCH_SECONDS * len(snaps) / max(spent, 1e-9))
-                _Descent.pace = max(spent, 1e-9) / (len(snaps) * n)
-
-
-def _batch_size(iterations: float) -> int:
-    return int(min(max(iterations, 1), MAX_BATCH))
 
 
 def variable_step(field: EnergyField, path: Array, halvings: int = 0) -> float:

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..energy import EnergyField
 from ..geometry import Array
-from .layout import FORMS, MODES, PATH_FORMS, Obstacles, Params, obstacles
+from .layout import FORMS, MODES, PATH_FORMS, Obstacles, Params, chunk_nodes, obstacles
 
 
 def comparison_bound(field: EnergyField, n_nodes: int) -> float:
@@ -48,6 +48,11 @@ def obstacle_bounds(field: EnergyField) -> Array:
     return sh.to_scenario_order(eps_c, eps_p) * field.scale  # the support's rescaling (its clip only narrows)
 
 
+def neurons(field: EnergyField) -> int:
+    """The field's first-layer neurons: one per circle, one per polygon edge."""
+    return int(len(field.shapes.radii) + field.shapes.edge_counts.sum())
+
+
 _FIELDS: weakref.WeakKeyDictionary[EnergyField, KernelField] = weakref.WeakKeyDictionary()
 
 
@@ -70,7 +75,8 @@ class KernelField:
         if kf is None:
             if field.base is not None:
                 base = cls.of(field.base)
-                kf = cls(base.ob, base.par._replace(samples=int(field.samples)))
+                samples = int(field.samples)
+                kf = cls(base.ob, base.par._replace(samples=samples, chunk=chunk_nodes(samples, neurons(field))))
             else:
                 kf = cls._build(field)
             _FIELDS[field] = kf
@@ -112,6 +118,7 @@ class KernelField:
             scale=float(field.scale),
             segsum=s.collision_energy == "segments",
             diag2=float(field.diagonal**2),
+            chunk=chunk_nodes(int(field.samples), neurons(field)),
         )
         return cls(obstacles(sh, _reach_table(field, cut_r2)), par)
 

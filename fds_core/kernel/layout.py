@@ -19,6 +19,17 @@ PATH_FORMS = {"normalized": 0, "raw": 1, "map": 2}
 
 #: Nodes of a group evaluated together at most (bounds the scratch memory).
 CHUNK = 256
+#: A sweep's chunk holds at most this many (position, sample, neuron) evaluations, so that a stop asked for
+#: is seen within about that much work (tens of ms), however heavy one node's evaluation is.
+CHUNK_WORK = 2_000_000
+
+
+def chunk_nodes(samples: int, neurons: int) -> int:
+    """The nodes of a sweep's chunk for ``samples`` points per segment and ``neurons`` first-layer neurons."""
+    per_node = 5 * 2 * max(samples, 1) * max(neurons, 1)
+    return int(min(CHUNK, max(1, CHUNK_WORK // per_node)))
+
+
 #: Stop when ten iterations together gained less than ``tolerance``.
 STALL_WINDOW = 10
 
@@ -51,6 +62,7 @@ class Params(NamedTuple):
     scale: float
     segsum: bool  # the segments' means summed ("segments") rather than averaged ("line")
     diag2: float  # the map's diagonal squared
+    chunk: int  # nodes of a group a sweep evaluates together at most (CHUNK, fewer on heavy fields)
 
 
 class Points(NamedTuple):
@@ -106,6 +118,7 @@ class Stage(NamedTuple):
     win: Array  # (STALL_WINDOW + 1,): the last totals, a ring
     seen: Array  # int64 (1,): totals seen so far
     halvings: Array  # (1,): the variable step's halvings so far
+    stop: Array  # int8 (1,): set to 1 from outside to stop; 2 once a stage stopped for it (its state partial)
 
 
 class Scratch(NamedTuple):
@@ -200,4 +213,5 @@ def new_stage(n: int, order: str, bounds: Array, tol: float, rule: StepRule) -> 
         win=np.zeros(STALL_WINDOW + 1),
         seen=np.ones(1, dtype=np.int64),
         halvings=np.zeros(1),
+        stop=np.zeros(1, dtype=np.int8),
     )

@@ -51,6 +51,19 @@ class State:
         _energies(path, kf.ob, kf.par, self.caches, work(kf, n))  # the caches, then the totals: one call
         self.stage.win[0] = self.caches.totals[2]
 
+    def _kept(self) -> tuple[Array, ...]:
+        st, ca = self.stage, self.caches
+        return st.quiet, st.qstep, st.win, st.seen, st.halvings, ca.cache, ca.gnode, ca.dirty, ca.totals
+
+    def save(self) -> tuple[Array, ...]:
+        """A copy of what a batch changes besides the path (the stage's and the caches' arrays)."""
+        return tuple(a.copy() for a in self._kept())
+
+    def restore(self, saved: tuple[Array, ...]) -> None:
+        """Back to :meth:`save`'s copy (a batch stopped partway: ``stage.stop[0] == 2``)."""
+        for a, b in zip(self._kept(), saved, strict=True):
+            a[...] = b
+
     def run(self, path: Array, iterations: int) -> tuple[Array, Array, bool]:
         """Up to ``iterations`` iterations in place: the path after each, their records, whether it converged."""
         n = len(path)

@@ -322,6 +322,9 @@ def _sweep(path: Array, step: float, st: Stage, ob: Obstacles, par: Params, ca: 
                 scr.active[G] = i
                 G += 1
         for c0 in range(0, G, CH):
+            if st.stop[0] != 0:  # asked to stop: the sweep is left partial (the caller restores its state)
+                st.stop[0] = 2
+                return -1
             nodes = scr.active[c0 : min(c0 + CH, G)]
             _springs(path, nodes, step, loc, scr)
             if loc.use_coll:
@@ -334,12 +337,14 @@ def _sweep(path: Array, step: float, st: Stage, ob: Obstacles, par: Params, ca: 
 def _iteration(
     path: Array, step: float, st: Stage, ob: Obstacles, par: Params, ca: Caches, scr: Scratch, wk: Work
 ) -> int:
-    """A sweep, then the exact energies into ``ca.totals``; the number of nodes moved."""
+    """A sweep, then the exact energies into ``ca.totals``; the number of nodes moved (-1: stopped partway)."""
     moved = 0
     for i in range(ca.dirty.shape[0]):
         ca.dirty[i] = 0
     if step > 0.0:
         moved = _sweep(path, step, st, ob, par, ca, scr)
+        if moved < 0:
+            return moved
     _refresh(path, ob, par, ca, wk)
     _totals(path, ca, par, ob.reach.shape[0] > 0)
     return moved
@@ -374,7 +379,7 @@ def _stopped(st: Stage, total: float, moved: int, step: float) -> bool:
 @jit()
 def _scratch(n: int, ob: Obstacles, par: Params) -> Scratch:
     """A sweep's scratch memory for a path of ``n`` nodes (see :class:`Scratch`)."""
-    CH = min(CHUNK, n)
+    CH = min(par.chunk, CHUNK, n)
     line = par.mode == 0
     m = par.samples if line else 1
     size = 4 * CH * (2 * m if line else 1)  # the points of at most four candidates per node
@@ -397,14 +402,21 @@ def _run(path: Array, st: Stage, ob: Obstacles, par: Params, ca: Caches, snaps: 
     """Up to ``len(snaps)`` iterations of one stage, as ``search._Descent.descend`` runs them.
 
     Each leaves its path in ``snaps[k]`` and (total, path, collision; step; moved) in ``recs[k]``.  Returns
-    how many iterations ran and whether the stage converged.
+    how many iterations ran and whether the stage converged.  ``st.stop[0]`` set (from another thread) stops
+    it before the next iteration or between two chunks of a sweep: it becomes 2, and the stage's state (the
+    path, ``st``, ``ca``) is then partial.
     """
     scr = _scratch(path.shape[0], ob, par)
     wk = _work(path.shape[0], par)
     t = ca.totals
     for k in range(snaps.shape[0]):
+        if st.stop[0] != 0:
+            st.stop[0] = 2
+            return k, False
         step = _step(st.rule, t[3], st.halvings[0])
         moved = _iteration(path, step, st, ob, par, ca, scr, wk)
+        if moved < 0:
+            return k, False
         for i in range(path.shape[0]):
             snaps[k, i, 0] = path[i, 0]
             snaps[k, i, 1] = path[i, 1]

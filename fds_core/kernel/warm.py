@@ -34,7 +34,7 @@ def seconds() -> float | None:
 def _params(mode: str) -> Params:
     return Params(
         T=0.5, tau=0.5, unit=1.0, form=0, slope=1.0, weight=1.0, mode=MODES[mode], samples=3, ends=False,
-        cut=math.inf, path_form=0, floor=0.0, scale=1.0, segsum=mode == "segments", diag2=200.0,
+        cut=math.inf, path_form=0, floor=0.0, scale=1.0, segsum=mode == "segments", diag2=200.0, chunk=2,
     )  # fmt: skip
 
 
