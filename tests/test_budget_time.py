@@ -101,3 +101,57 @@ def test_the_budget_is_a_validated_setting() -> None:
         parse_scenario_text(text + ', "planner": {"time_budget": -1}}', source="x.json")
     sc = parse_scenario_text(text + ', "planner": {"time_budget": null}}', source="x.json")
     assert sc.planner.time_budget is None
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_surface_stops_between_chunks(heavy: object, engine: str) -> None:
+    """The landscape's grid asks before each chunk: a stale one is dropped after the chunk under way."""
+    from fds_core import budget, surface
+
+    field = EnergyField(heavy, engine=engine)  # type: ignore[arg-type]
+    asked = {"n": 0}
+
+    def stale() -> bool:
+        asked["n"] += 1
+        return asked["n"] > 2
+
+    with budget.interruptible(stale), pytest.raises(budget.Interrupted):
+        surface.grid(field, 101, 101)
+    assert asked["n"] == 3  # two chunks evaluated, the third not begun
+    with budget.interruptible(lambda: False):
+        assert surface.grid(field, 5, 5)[2].shape == (5, 5)
+
+
+def test_a_new_scenario_and_pause_stop_a_heavy_plan_in_the_visualiser(heavy: object) -> None:
+    """The replanner on the F1 scene: Pause holds it (Step lets exactly one iteration through), and a new
+    scenario ends it: the light one is planned to the end, the heavy one never finishes."""
+    from app.replanner import Replanner, Snapshot
+
+    seen: list[Snapshot] = []
+    cond = threading.Condition()
+
+    def publish(snap: Snapshot) -> None:
+        with cond:
+            seen.append(snap)
+            cond.notify_all()
+
+    def wait_for(pred: object) -> bool:
+        with cond:
+            return cond.wait_for(lambda: any(pred(s) for s in seen), timeout=60)  # type: ignore[operator]
+
+    r = Replanner(publish, rate_hz=1000.0)
+    try:
+        heavy_run = r.submit(heavy.with_planner(time_budget=30.0))  # type: ignore[attr-defined]
+        assert wait_for(lambda s: s.run == heavy_run)
+        r.pause()
+        r.step()
+        assert wait_for(lambda s: s.run == heavy_run and s.iteration >= 1)
+        light = load_scenario("paper-static")
+        light_run = r.submit(light)
+        r.resume()
+        assert wait_for(lambda s: s.run == light_run and s.done)
+        assert r.wait_idle(60)
+        assert not any(s.done for s in seen if s.run == heavy_run)
+        assert max(s.iteration for s in seen if s.run == heavy_run) < 50
+    finally:
+        r.close()

@@ -12,13 +12,14 @@ from .. import budget
 from ..energy import EnergyField
 from ..geometry import Array
 from .density import _density, _energies, _records, _work_numpy
-from .field import KernelField
+from .field import KernelField, neurons
 from .layout import Points, StepRule, Work, caches, new_stage
 from .sweep import _run
 
-#: :func:`point_energy` takes this many points at a time (between two, a stale surface may be dropped), in
-#: blocks of this many neighbours (an obstacle whose support misses a block's box is skipped there).
-GRID_CHUNK = 2048
+#: :func:`point_energy` takes points in chunks of about this many (point, neuron) evaluations, between 16
+#: and 4,096 points (between two chunks, a stale surface may be dropped), in blocks of this many neighbours
+#: (an obstacle whose support misses a block's box is skipped there).
+GRID_WORK = 4_000_000
 GRID_BLOCK = 16
 
 
@@ -107,12 +108,12 @@ def energies(field: EnergyField, path: Array) -> tuple[float, float, float, floa
 
 def point_energy(field: EnergyField, pts: Array) -> Array:
     """``g`` at each of ``pts`` (n, 2) by the kernel (``EnergyField.node_energy``'s values, to rounding), in
-    chunks of :data:`GRID_CHUNK` points, asking :func:`fds_core.budget.checkpoint` between them."""
+    chunks (:data:`GRID_WORK`), asking :func:`fds_core.budget.checkpoint` before each."""
     kf = KernelField.of(field)
     out = np.zeros(len(pts))
     if not kf.has_obstacles or not len(pts):
         return out
-    size = min(GRID_CHUNK, len(pts))
+    size = min(int(np.clip(GRID_WORK // max(neurons(field), 1), 16, 4096)), len(pts))
     p = Points(np.empty(size), np.empty(size), np.empty(size), np.empty(size), np.empty(size))
     for part in budget.chunks(len(pts), size):
         n = part.stop - part.start
