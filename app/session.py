@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import viser
 
+from fds_core import costs, engines
 from fds_core import planners as planner_registry
 from fds_core.dynamics import Simulator, StepRecord, scenario_at, table1_csv
 from fds_core.energy import EnergyField
@@ -153,11 +154,13 @@ class Session:
         ``None`` keeps the current one.
         """
         with self._lock:
-            old = self.scenario
+            old, was = self.scenario, (self.source, self.initial)
             if source is not None:  # a new scenario from outside: Reset comes back to it
                 self.source = source
                 self.initial = new
-            self._apply(new, force=True)
+            if not self._apply(new, force=True):
+                self.source, self.initial = was  # refused: nothing changed
+                return
             self._remember(old, None)
             if reframe or old.bounds != new.bounds:
                 frame_camera(self.client.camera, new)
@@ -233,11 +236,18 @@ class Session:
                 self.compare.submit(self.scenario, warm=False)
 
     def _apply(self, new: Scenario, force: bool = False) -> bool:
-        """``force``: a whole new scenario (preset, upload, reset), planned from its straight line."""
+        """``force``: a whole new scenario (preset, upload, reset), planned from its straight line.  One that
+        would cost more than a session may spend (:func:`fds_core.costs.assess`) is refused with a message."""
         if new == self.scenario and not force:
+            return False
+        cost = costs.assess(new, engines.name())
+        if cost.refuse:
+            self._show_error(f"not planned: {cost.refuse}")
             return False
         self.scenario = new
         self._clear_error()
+        if cost.warn:
+            self._show_error(cost.warn)
         self.obstacles_panel.show(new, moving=any(ob.moving for ob in new.obstacles) if force else None)
         self.planner_panel.sync(new)
         self.scenario_panel.show_name(new, self.source, self.initial)

@@ -1,0 +1,102 @@
+"""What a scenario will cost before it is planned: one iteration's seconds, and the memory a plan holds.
+
+The visualiser asks :func:`assess` for every new scenario (an upload, a preset, an edit): it refuses one
+whose plan would hold more than :data:`SESSION_MEMORY_BYTES`, or whose single iteration would take more than
+:data:`REFUSE_SECONDS` (a third of the visualiser's CPU time budget per plan: fewer than three iterations),
+with a message saying so, and warns, while planning it, when an iteration would take more than
+:data:`WARN_SECONDS`.
+
+The time is numpy's fitted cost (:func:`fds_core.backend.numpy_ms_per_iteration`), divided by
+:data:`KERNEL_SPEEDUP` on the kernel.  Measured on this project's 2-core machine on issue 22's scene (500
+convex 64-vertex polygons, ``support: null``, 40 nodes): numpy 6.3 s per iteration (the fit says 2.9),
+the kernel 0.93 s; on light scenes the kernel is 25–140 times faster, so the factor is the cautious end.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from . import budget
+from .backend import numpy_ms_per_iteration
+from .energy import EnergyField
+from .engines import Engine
+from .kernel.layout import CHUNK, MODES, chunk_nodes
+from .scenario import DEFAULT_TIME_BUDGET, Scenario
+
+#: The kernel's speed-up over numpy's fitted cost that the estimate assumes (see the module's doc).
+KERNEL_SPEEDUP = 3.0
+#: An iteration estimated to take longer than this (seconds) is worth a warning.
+WARN_SECONDS = 0.5
+#: An iteration estimated to take longer than this is refused: a plan could not make three of them.
+REFUSE_SECONDS = DEFAULT_TIME_BUDGET / 3
+#: The memory one session's plan may hold (the kernel's scratch and batches, numpy's chunk, the records).
+SESSION_MEMORY_BYTES = 256 * 2**20
+#: A batch of iterations keeps each one's path twice (the level's and the full one) at most this many.
+_BATCH = 256
+#: Bytes per iteration record kept in a run's history.
+_RECORD_BYTES = 120
+
+
+@dataclass(frozen=True)
+class Cost:
+    """A scenario's estimated cost: seconds per iteration (on ``engine``), bytes held, and what to say."""
+
+    seconds: float
+    memory: int
+    engine: str
+    refuse: str = ""  # why it cannot be planned here ("" when it can)
+    warn: str = ""  # what the user should know while it plans ("" when nothing)
+
+
+def iteration_seconds(scenario: Scenario, engine: Engine) -> float:
+    """One iteration's estimated seconds on ``engine``."""
+    seconds = numpy_ms_per_iteration(scenario) / 1000.0
+    return seconds / KERNEL_SPEEDUP if engine == "numba" else seconds
+
+
+def memory_bytes(scenario: Scenario) -> int:
+    """The bytes a plan of ``scenario`` holds at its peak: numpy's evaluation chunk, or the kernel's scratch
+    memory and batches, whichever is larger, and the run's records."""
+    field = EnergyField(scenario, engine="numpy")
+    s = scenario.planner
+    n = s.nodes
+    sh = field.shapes
+    m = field.samples if MODES[s.collision_energy] == 0 else 1
+    neurons = len(sh.radii) + int(sh.edge_counts.sum())
+    ch = min(chunk_nodes(m, neurons), CHUNK, n)
+    work = 2 * n * m * 5 * 8  # the exact energies' points, and the records' own
+    scratch = 4 * ch * 2 * m * 5 * 8 + ch * (sh.count + sh.normals.shape[0] * sh.normals.shape[1])
+    batches = min(_BATCH, s.max_iterations) * n * 2 * 16
+    return int(max(budget.CHUNK_BYTES, work + scratch + batches) + s.max_iterations * _RECORD_BYTES)
+
+
+def assess(scenario: Scenario, engine: Engine) -> Cost:
+    """What planning ``scenario`` on ``engine`` would cost, and whether the visualiser takes it."""
+    seconds = iteration_seconds(scenario, engine)
+    memory = memory_bytes(scenario)
+    mb = memory / 2**20
+    if memory > SESSION_MEMORY_BYTES:
+        why = (
+            f"too large to plan here: it would hold about {mb:.0f} MB, more than a session's "
+            f"{SESSION_MEMORY_BYTES / 2**20:.0f} MB (fewer nodes, segment_samples or max_iterations)"
+        )
+        return Cost(seconds, memory, engine, refuse=why)
+    if seconds > REFUSE_SECONDS:
+        why = (
+            f"too slow to plan here: one iteration would take about {_secs(seconds)} (more than "
+            f"{REFUSE_SECONDS:.0f} s; fewer obstacles, vertices, nodes or segment_samples, or a support)"
+        )
+        return Cost(seconds, memory, engine, refuse=why)
+    if seconds > WARN_SECONDS:
+        budget_s = scenario.planner.time_budget
+        limit = DEFAULT_TIME_BUDGET if budget_s is None else min(budget_s, DEFAULT_TIME_BUDGET)
+        warn = (
+            f"a heavy scenario: each iteration takes about {_secs(seconds)}; "
+            f"the plan stops after {limit:g} s of CPU (time_budget)"
+        )
+        return Cost(seconds, memory, engine, warn=warn)
+    return Cost(seconds, memory, engine)
+
+
+def _secs(seconds: float) -> str:
+    return f"{seconds:.1f} s" if seconds < 100 else f"{seconds / 60:.0f} min"
