@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fds_core import budget
+from fds_core import budget, engines
 from fds_core.energy import EnergyField
 from fds_core.geometry import path_length
 from fds_core.planners import Planner
@@ -92,6 +92,7 @@ class Replanner:
         self._last_sent = 0.0
         self._pending_warm = True
         self._last_path: np.ndarray | None = None
+        self._last_scenario: Scenario | None = None  # the last one planned
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
@@ -174,6 +175,14 @@ class Replanner:
                     self._busy = False
                     self._cond.notify_all()
 
+    def _kernel_ready(self) -> None:
+        """The kernel has loaded: plan the scenario shown again on it, unless a newer one is on its way."""
+        with self._cond:
+            again = self._last_scenario
+            if self._closed or again is None or self._pending is not None or not engines.loaded():
+                return
+        self.submit(again)
+
     def _stale(self, run: int) -> bool:
         return self._closed or self._run != run
 
@@ -207,7 +216,12 @@ class Replanner:
 
     def _run_plan(self, scenario: Scenario, run: int, warm: np.ndarray | None) -> None:
         t0 = time.perf_counter()
-        field = EnergyField(session_settings(scenario))
+        # The kernel once it is loaded; numpy while it loads or compiles (a first tab gets its path at once),
+        # and this scenario planned again on the kernel when it is ready.
+        field = EnergyField(session_settings(scenario), engine=engines.available())
+        self._last_scenario = scenario
+        if field.engine == "numpy" and engines.loading():
+            engines.load_in_background(then=self._kernel_ready)
         paused_time = 0.0
         publish_time = 0.0  # the view's time, not the planner's
         history: list[IterationRecord] = []

@@ -267,6 +267,8 @@ class Session:
         self.view.show_scenario(snap.scenario, snap.field, force_surface=snap.done)
         self.view.show_path(snap.field, snap.path, snap.initial_path)
         self.run_panel.show(snap, paused=self.replanner.paused, previous=self.latest)
+        if snap.field.engine == "numpy" and engines.loading():  # the first start, numba compiling
+            self.run_panel.readout_md.content += f"\n\n*{LOADING_NOTE}*"
         self.latest = snap  # last: whoever sees it finds the view and readouts already showing it
 
     def _on_failure(self, failure: Failure) -> None:
@@ -459,6 +461,10 @@ class Session:
         if self.error:
             self.error = ""
             self.scenario_panel.show_error("")
+
+
+#: Said under the readouts while a plan runs on numpy because the kernel is still loading or compiling.
+LOADING_NOTE = "loading the fast planner (first start only): planning with numpy meanwhile"
 
 
 def _safe_name(name: str) -> str:

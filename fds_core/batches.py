@@ -73,20 +73,20 @@ def descend(run: Any, level: EnergyField, path: Array, view: Any) -> Generator[P
             if run.over_budget():
                 return "time_budget"
             before, saved = path.copy(), ks.save()
+            ks.stage.stop[0] = 0  # a stop asked for while nothing ran (after the last batch, or while paused)
             t0 = time.perf_counter()
             snaps, recs, converged = ks.run(path, min(batch, left))
             spent = time.perf_counter() - t0
             if ks.stage.stop[0] == 2:  # stopped partway: undo the batch, then end or (after a pause) redo it
                 path[:] = before
                 ks.restore(saved)
-                ks.stage.stop[0] = 0
                 if run.over_budget():
                     return "time_budget"
-                if run.cancel is not None and run.cancel():
-                    return "cancelled"
-                asked = True
+                if run.stop_now():  # still asked (not withdrawn meanwhile): cancel says whether to go on
+                    if run.cancel is not None and run.cancel():
+                        return "cancelled"
+                    asked = True
                 continue
-            ks.stage.stop[0] = 0  # a stop asked for after the batch ended: seen again before the next
             if view is not None and len(snaps):  # the full paths and their energies, the batch at once
                 fines = view.many(snaps)
                 if recorder is None:

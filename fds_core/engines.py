@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Literal
+from collections.abc import Callable
+from typing import ClassVar, Literal
 
 from . import geometry
 from .geometry import Array, Shapes
@@ -48,6 +49,9 @@ class _State:
     lock = threading.RLock()
     load_seconds: float | None = None  # what load() took, once it has run
     kernel: bool | None = None  # the process's default engine once chosen: True the kernel, False numpy
+    loading = False  # the kernel is being imported and loaded or compiled, now
+    background: threading.Thread | None = None  # load_in_background's thread, once started
+    then: ClassVar[list[Callable[[], None]]] = []  # called once the background load has ended
 
 
 def loaded() -> bool:
@@ -107,13 +111,74 @@ def _load_anyway() -> float | None:
         if policy() == "numpy" or not installed():
             return None
         t0 = time.perf_counter()
-        if setup.numba_module() is None:  # numba is there but would not import: numpy
-            return None
-        from .kernel import warm  # imports numba's compiled modules: only a process that plans on them
+        _State.loading = True
+        try:
+            if setup.numba_module() is None:  # numba is there but would not import: numpy
+                return None
+            from .kernel import warm  # imports numba's compiled modules: only a process that plans on them
 
-        warm.warm_up()  # load every function from numba's cache (or compile them) now, not in a plan
+            warm.warm_up()  # load every function from numba's cache (or compile them) now, not in a plan
+        finally:
+            _State.loading = False
         _State.load_seconds = time.perf_counter() - t0
         return _State.load_seconds
+
+
+def loading() -> bool:
+    """Whether the kernel is being loaded (or compiled, the first time) right now."""
+    return _State.loading
+
+
+def available() -> Engine:
+    """The engine a plan may use now without waiting for the kernel: the kernel once loaded; numpy while it
+    loads (the load started here, in the background, if nobody has started it) or where this process plans
+    with numpy.  ``FDS_KERNEL=numba``: the kernel, waiting for it.  The visualiser plans with this, so a first
+    tab on a fresh install gets a path at once while numba compiles (about 25 s of CPU, once)."""
+    if _State.kernel is not None:
+        return "numba" if _State.kernel else "numpy"
+    if policy() == "numba":
+        return resolve(None)
+    if policy() == "numpy" or not installed():
+        return "numpy"
+    load_in_background()
+    return "numpy"
+
+
+def load_in_background(then: Callable[[], None] | None = None) -> None:
+    """Start :func:`load` in a thread of its own, once per process; ``then`` is called when it has ended
+    (at once, here, if it has already)."""
+    call_now = False
+    with _Background.lock:
+        if then is not None:
+            if _Background.ended:
+                call_now = True
+            else:
+                _State.then.append(then)
+        if _State.background is None:
+            _State.loading = _State.kernel is None  # from now: a caller that asks next sees it loading
+            _State.background = threading.Thread(target=_load_then_tell, name="kernel-load", daemon=True)
+            _State.background.start()
+    if call_now and then is not None:
+        then()
+
+
+class _Background:
+    lock = threading.Lock()
+    ended = False
+
+
+def _load_then_tell() -> None:
+    try:
+        load()
+    except Exception:  # numpy plans on; the next plan that asks for the kernel says why
+        pass
+    finally:
+        _State.loading = False
+        with _Background.lock:
+            _Background.ended = True
+            waiting, _State.then = _State.then, []
+        for fn in waiting:
+            fn()
 
 
 def warm_up() -> float:

@@ -54,7 +54,8 @@ def test_an_interrupt_stops_the_iteration_under_way(heavy: object, engine: str) 
 def test_a_paused_iteration_runs_again_after_resume(engine: str) -> None:
     """Pause: the interrupt stops the iteration under way, ``cancel`` blocks until resumed (here: answers
     go on), and the run then makes the same iterations as one never paused."""
-    sc = load_scenario("two-obstacles").with_planner(max_iterations=30, multilevel=False)
+    # heavy enough that an iteration outlasts the kernel's watcher's poll (20 ms), light enough to run twice
+    sc = polygons(60, 64, support=None, max_iterations=3, multilevel=False)
     field = EnergyField(sc, engine=engine)  # type: ignore[arg-type]
     plain = [st.path for st in iterate(field)]
     paused = threading.Event()
