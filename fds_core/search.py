@@ -323,7 +323,7 @@ class _Descent:
         self.level_path: Array = np.empty((0, 2))  # the last level's own path (its nodes; see :meth:`levels`)
         self._level: tuple[EnergyField, float | None] = (field, math.inf)  # its field, and energy once known
         self._level_fields: dict[int, EnergyField] = {}
-        self.last_fine: tuple[Array, Array] | None = None  # see _descend_kernel
+        self.last_fine: tuple[Array, Array] | None = None  # see fds_core.batches.descend
 
     def level_field(self, n: int) -> EnergyField:
         """The field a level of ``n`` nodes searches: the same energy, each segment sampled as finely."""
