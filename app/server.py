@@ -28,7 +28,7 @@ import warnings
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from fds_core import backend
+from fds_core import backend, engines
 from fds_core.inputs import one_line
 from fds_core.scenario import MAX_FILE_BYTES, Scenario
 
@@ -539,7 +539,8 @@ def serve(
         # Handles of closed sessions may still be written to by a planner finishing its iteration: expected now.
         warnings.filterwarnings("ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning)
         closed = app.stop(timeout=STOP_BUDGET / 3)
-        done = _finish_callbacks(t + STOP_BUDGET) and closed
+        # The kernel still loading in the background (the first tabs planned with numpy) would hold up teardown.
+        done = _finish_callbacks(t + STOP_BUDGET) and closed and not engines.loading()
         print(f"FDS Planner stopped ({time.monotonic() - t:.1f} s)", flush=True)
     if not done:
         # Work for clients that are gone is still running: a callback (building a large scenario's GUI, say),
