@@ -111,6 +111,12 @@ class Replanner:
             self._cond.notify_all()
             return self._run
 
+    def supersede(self) -> None:
+        """Stop the run in progress now (between two chunks of its work): a newer scenario is on its way."""
+        with self._cond:
+            self._run += 1
+            self._cond.notify_all()
+
     def pause(self) -> None:
         with self._cond:
             self._paused = True

@@ -236,7 +236,7 @@ def outlines_3d(field: EnergyField, obstacles: Sequence[Obstacle], grid: Grid | 
     if not polys:
         return []
     pts = np.concatenate(polys)
-    g = field.node_energy(pts)
+    g = surface.energy(field, pts)  # on the kernel where it is loaded: 500 outlines are many points
     if grid is not None:
         g = np.maximum(g, _grid_height(*grid, pts))
     z = g * height_scale(field) + 0.006 * b.size

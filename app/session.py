@@ -248,6 +248,9 @@ class Session:
         if cost.refuse:
             self._show_error(f"not planned: {cost.refuse}")
             return False
+        self.replanner.supersede()  # the plan and surface under way stop now, not after the panels' updates
+        if self.compare is not None:
+            self.compare.supersede()
         self.scenario = new
         self._clear_error()
         if cost.warn:

@@ -19,6 +19,16 @@ def on_kernel(field: EnergyField) -> bool:
     return engines.loaded()
 
 
+def energy(field: EnergyField, points: Array) -> Array:
+    """``g`` at each of ``points`` (n, 2): :meth:`EnergyField.node_energy`, on the kernel where it is loaded."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if not on_kernel(field):
+        return field.node_energy(pts)
+    from .kernel import runner  # numba's compiled kernel: only a process that plans on it
+
+    return runner.point_energy(field, pts)
+
+
 def grid(field: EnergyField, nx: int, ny: int) -> tuple[Array, Array, Array]:
     """The collision energy ``g`` on an ``nx`` × ``ny`` grid over the bounds: (X, Y, G), each (ny, nx), the
     values of :meth:`EnergyField.field_grid` (to rounding on the kernel)."""
