@@ -6,7 +6,8 @@ whose plan would hold more than :data:`SESSION_MEMORY_BYTES`, or whose single it
 with a message saying so, and warns, while planning it, when an iteration would take more than
 :data:`WARN_SECONDS`.
 
-The time is numpy's fitted cost (:func:`fds_core.backend.numpy_ms_per_iteration`), divided by
+The time is numpy's fitted cost (:func:`fds_core.backend.numpy_ms_per_iteration`'s, over the field's
+shapes: a map's occupied cells count), divided by
 :data:`KERNEL_SPEEDUP` on the kernel.  Measured on this project's 2-core machine on issue 22's scene (500
 convex 64-vertex polygons, ``support: null``, 40 nodes): numpy 6.3 s per iteration (the fit says 2.9),
 the kernel 0.93 s; on light scenes the kernel is 25–140 times faster, so the factor is the cautious end.
@@ -17,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from . import budget
-from .backend import numpy_ms_per_iteration
+from .backend import NUMPY_MS_PER_ITERATION, NUMPY_MS_PER_NEURON_SAMPLE
 from .energy import EnergyField
 from .engines import Engine
 from .kernel.layout import CHUNK, MODES, chunk_nodes
@@ -50,7 +51,11 @@ class Cost:
 
 def iteration_seconds(scenario: Scenario, engine: Engine) -> float:
     """One iteration's estimated seconds on ``engine``."""
-    seconds = numpy_ms_per_iteration(scenario) / 1000.0
+    field = EnergyField(scenario, engine="numpy")  # its shapes: the obstacles and a map's occupied cells
+    sh = field.shapes
+    neurons = len(sh.radii) + int(sh.edge_counts.sum())
+    ms = NUMPY_MS_PER_ITERATION + NUMPY_MS_PER_NEURON_SAMPLE * scenario.planner.nodes * field.samples * max(neurons, 1)
+    seconds = ms / 1000.0
     return seconds / KERNEL_SPEEDUP if engine == "numba" else seconds
 
 
