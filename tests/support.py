@@ -50,10 +50,11 @@ def expect(cond: Callable[[], object], timeout: float = 30.0, what: str = "condi
 
 
 class Served:
-    """A running app, the lines it logged and its port."""
+    """A running app, the lines it logged (those of sessions opened and closed apart) and its port."""
 
-    def __init__(self, app: App, logs: list[str]) -> None:
+    def __init__(self, app: App, logs: list[str], sessions: list[str] | None = None) -> None:
         self.app, self.logs, self.port = app, logs, app.port
+        self.session_lines = sessions if sessions is not None else []
 
 
 def serve_logged(**policy: object) -> Iterator[Served]:
@@ -66,11 +67,16 @@ def serve_logged(**policy: object) -> Iterator[Served]:
 
     port = free_port()
     logs: list[str] = []
+    sessions: list[str] = []  # the sessions opened and closed, apart: they come as tabs come and go
+
+    def log(line: str) -> None:
+        (sessions if line.startswith("fds: session ") else logs).append(line)
+
     access = AccessPolicy.build("127.0.0.1", port, **policy) if policy else None  # type: ignore[arg-type]
-    app = App(load_scenario("paper-static"), "127.0.0.1", port, access=access, log=logs.append)
+    app = App(load_scenario("paper-static"), "127.0.0.1", port, access=access, log=log)
     app.gate.quiet = 0.0  # every refusal logged: each test checks its own line
     try:
-        yield Served(app, logs)
+        yield Served(app, logs, sessions)
     finally:
         app.stop()
 
