@@ -10,6 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 import trimesh
 
+from fds_core import surface
 from fds_core.energy import EnergyField
 from fds_core.scenario import Obstacle
 
@@ -40,7 +41,7 @@ def height_scale(field: EnergyField) -> float:
 def surface_grid(field: EnergyField) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The energy at the surface mesh's vertices: (X, Y, G), each (ny + 1, nx + 1)."""
     nx, ny = surface_resolution(field)
-    return field.field_grid(nx + 1, ny + 1)
+    return surface.grid(field, nx + 1, ny + 1)  # on the kernel where it is loaded; in bounded memory
 
 
 def surface_mesh(field: EnergyField, grid: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> trimesh.Trimesh:
@@ -128,7 +129,7 @@ def outlines_3d(field: EnergyField, obstacles: Sequence[Obstacle], grid: Grid | 
     if not polys:
         return []
     pts = np.concatenate(polys)
-    g = field.node_energy(pts)
+    g = surface.energy(field, pts)  # on the kernel where it is loaded: 500 outlines are many points
     if grid is not None:
         g = np.maximum(g, grid_height(*grid, pts))
     z = g * height_scale(field) + 0.006 * b.size

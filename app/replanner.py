@@ -23,11 +23,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fds_core import budget, engines
 from fds_core.energy import EnergyField
 from fds_core.geometry import path_length
 from fds_core.planners import Planner
-from fds_core.scenario import Scenario
+from fds_core.scenario import DEFAULT_TIME_BUDGET, Scenario
 from fds_core.search import IterationRecord, iterate
+
+
+def session_settings(scenario: Scenario) -> Scenario:
+    """``scenario`` with its plan's CPU time budget at most the visualiser's, ``DEFAULT_TIME_BUDGET`` (a
+    scenario file may ask for less, not more: one session never holds a core longer than that per plan)."""
+    asked = scenario.planner.time_budget
+    if asked is not None and asked <= DEFAULT_TIME_BUDGET:
+        return scenario
+    return scenario.with_planner(time_budget=DEFAULT_TIME_BUDGET)
 
 
 @dataclass(frozen=True)
@@ -83,6 +93,7 @@ class Replanner:
         self._last_sent = 0.0
         self._pending_warm = True
         self._last_path: np.ndarray | None = None
+        self._last_scenario: Scenario | None = None  # the last one planned
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
@@ -100,6 +111,12 @@ class Replanner:
             self._pending_warm = warm
             self._cond.notify_all()
             return self._run
+
+    def supersede(self) -> None:
+        """Stop the run in progress now (between two chunks of its work): a newer scenario is on its way."""
+        with self._cond:
+            self._run += 1
+            self._cond.notify_all()
 
     def pause(self) -> None:
         with self._cond:
@@ -171,6 +188,14 @@ class Replanner:
                     self._busy = False
                     self._cond.notify_all()
 
+    def _kernel_ready(self) -> None:
+        """The kernel has loaded: plan the scenario shown again on it, unless a newer one is on its way."""
+        with self._cond:
+            again = self._last_scenario
+            if self._closed or again is None or self._pending is not None or not engines.loaded():
+                return
+        self.submit(again)
+
     def _stale(self, run: int) -> bool:
         return self._closed or self._run != run
 
@@ -199,25 +224,52 @@ class Replanner:
         return p.copy() if bool(inside.all()) else None
 
     def _plan(self, scenario: Scenario, run: int, warm: np.ndarray | None = None) -> None:
+        try:  # a newer scenario stops any evaluation between two chunks (fds_core.budget)
+            with budget.interruptible(lambda: self._stale(run)):
+                self._run_plan(scenario, run, warm)
+        except budget.Interrupted:
+            return  # superseded: a newer run will publish
+
+    def _field_for(self, scenario: Scenario) -> EnergyField:
+        """The field to plan ``scenario`` on: the kernel once it is loaded; numpy while it loads or compiles
+        (a first tab gets its path at once), and this scenario planned again on the kernel when it is ready."""
+        field = EnergyField(session_settings(scenario), engine=engines.available())
+        self._last_scenario = scenario
+        if field.engine == "numpy" and engines.loading():
+            engines.load_in_background(then=self._kernel_ready)
+        return field
+
+    def _run_plan(self, scenario: Scenario, run: int, warm: np.ndarray | None) -> None:
         t0 = time.perf_counter()
-        field = EnergyField(scenario)
+        field = self._field_for(scenario)
         paused_time = 0.0
         publish_time = 0.0  # the view's time, not the planner's
         history: list[IterationRecord] = []
         initial: np.ndarray | None = None
 
+        granted = [False]  # the iteration under way was let through while paused (Step)
+
         def cancel() -> bool:
             nonlocal paused_time
+            granted[0] = False
             if self._stale(run):
                 return True
             if self._paused:
                 t = time.perf_counter()
                 ok = self._gate(run)
                 paused_time += time.perf_counter() - t
+                granted[0] = ok and self._paused
                 return not ok
             return False
 
-        for state in self._planner(field, warm, cancel):
+        def interrupt() -> bool:  # asked from any thread, never blocks: Pause, a newer scenario, Close
+            return self._stale(run) or (self._paused and not granted[0])
+
+        if self._planner is iterate:
+            states = iterate(field, warm, cancel, interrupt)
+        else:
+            states = self._planner(field, warm, cancel)
+        for state in states:
             if initial is None:
                 initial = state.path
             if state.done and history and history[-1].iteration == state.iteration:

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import viser
 
+from fds_core import costs, engines
 from fds_core import planners as planner_registry
 from fds_core.dynamics import StepRecord, scenario_at, table1_csv
 from fds_core.energy import EnergyField
@@ -172,11 +173,13 @@ class Session:
         ``None`` keeps the current one.
         """
         with self._lock:
-            old = self.scenario
+            old, was = self.scenario, (self.source, self.initial)
             if source is not None:  # a new scenario from outside: Reset comes back to it
                 self.source = source
                 self.initial = new
-            self._apply(new, force=True)
+            if not self._apply(new, force=True):
+                self.source, self.initial = was  # refused: nothing changed
+                return
             self._remember(old, None)
             if reframe or old.bounds != new.bounds:
                 frame_camera(self.client.camera, new)
@@ -252,11 +255,21 @@ class Session:
                 self.compare.submit(self.scenario, warm=False)
 
     def _apply(self, new: Scenario, force: bool = False) -> bool:
-        """``force``: a whole new scenario (preset, upload, reset), planned from its straight line."""
+        """``force``: a whole new scenario (preset, upload, reset), planned from its straight line.  One that
+        would cost more than a session may spend (:func:`fds_core.costs.assess`) is refused with a message."""
         if new == self.scenario and not force:
             return False
+        cost = costs.assess(new, engines.name())
+        if cost.refuse:
+            self._show_error(f"not planned: {cost.refuse}")
+            return False
+        self.replanner.supersede()  # the plan and surface under way stop now, not after the panels' updates
+        if self.compare is not None:
+            self.compare.supersede()
         self.scenario = new
         self._clear_error()
+        if cost.warn:
+            self._show_error(cost.warn)
         self.obstacles_panel.show(new, moving=any(ob.moving for ob in new.obstacles) if force else None)
         self.planner_panel.sync(new)
         self.draw_panel.show(new)
@@ -282,6 +295,8 @@ class Session:
         self.view.show_scenario(snap.scenario, snap.field, force_surface=snap.done)
         self.view.show_path(snap.field, snap.path)
         self.run_panel.show(snap, paused=self.replanner.paused, previous=self.latest)
+        if snap.field.engine == "numpy" and engines.loading():  # the first start, numba compiling
+            self.run_panel.readout_md.content += f"\n\n*{LOADING_NOTE}*"
         with self._lock:  # not while the overlay is being switched
             other = self.compare_latest
             if snap.done and self.compare is not None and other is not None and other.scenario == snap.scenario:
@@ -503,6 +518,10 @@ class Session:
         if self.error:
             self.error = ""
             self.scenario_panel.show_error("")
+
+
+#: Said under the readouts while a plan runs on numpy because the kernel is still loading or compiling.
+LOADING_NOTE = "loading the fast planner (first start only): planning with numpy meanwhile"
 
 
 def _safe_name(name: str) -> str:

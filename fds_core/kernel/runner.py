@@ -8,12 +8,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import budget
 from ..energy import EnergyField
 from ..geometry import Array
-from .density import _energies, _records, _work_numpy
-from .field import KernelField
-from .layout import StepRule, Work, caches, new_stage
+from .density import _density, _energies, _records, _work_numpy
+from .field import KernelField, neurons
+from .layout import Points, StepRule, Work, caches, new_stage
 from .sweep import _run
+
+#: :func:`point_energy` takes points in chunks of about this many (point, neuron) evaluations, between 16
+#: and 4,096 points (between two chunks, a stale surface may be dropped), in blocks of this many neighbours
+#: (an obstacle whose support misses a block's box is skipped there).
+GRID_WORK = 4_000_000
+GRID_BLOCK = 16
 
 
 def work(kf: KernelField, n: int) -> Work:
@@ -44,6 +51,19 @@ class State:
         self.caches = caches(n)
         _energies(path, kf.ob, kf.par, self.caches, work(kf, n))  # the caches, then the totals: one call
         self.stage.win[0] = self.caches.totals[2]
+
+    def _kept(self) -> tuple[Array, ...]:
+        st, ca = self.stage, self.caches
+        return st.quiet, st.qstep, st.win, st.seen, st.halvings, ca.cache, ca.gnode, ca.dirty, ca.totals
+
+    def save(self) -> tuple[Array, ...]:
+        """A copy of what a batch changes besides the path (the stage's and the caches' arrays)."""
+        return tuple(a.copy() for a in self._kept())
+
+    def restore(self, saved: tuple[Array, ...]) -> None:
+        """Back to :meth:`save`'s copy (a batch stopped partway: ``stage.stop[0] == 2``)."""
+        for a, b in zip(self._kept(), saved, strict=True):
+            a[...] = b
 
     def run(self, path: Array, iterations: int) -> tuple[Array, Array, bool]:
         """Up to ``iterations`` iterations in place: the path after each, their records, whether it converged."""
@@ -84,3 +104,21 @@ def energies(field: EnergyField, path: Array) -> tuple[float, float, float, floa
     _energies(np.ascontiguousarray(path, dtype=np.float64), kf.ob, kf.par, ca, work(kf, n))
     L, C, E, G = ca.totals.tolist()
     return L, C, E, G
+
+
+def point_energy(field: EnergyField, pts: Array) -> Array:
+    """``g`` at each of ``pts`` (n, 2) by the kernel (``EnergyField.node_energy``'s values, to rounding), in
+    chunks (:data:`GRID_WORK`), asking :func:`fds_core.budget.checkpoint` before each."""
+    kf = KernelField.of(field)
+    out = np.zeros(len(pts))
+    if not kf.has_obstacles or not len(pts):
+        return out
+    size = min(int(np.clip(GRID_WORK // max(neurons(field), 1), 16, 4096)), len(pts))
+    p = Points(np.empty(size), np.empty(size), np.empty(size), np.empty(size), np.empty(size))
+    for part in budget.chunks(len(pts), size):
+        n = part.stop - part.start
+        p.x[:n] = pts[part, 0]
+        p.y[:n] = pts[part, 1]
+        _density(p, n, GRID_BLOCK, kf.ob, kf.par, 0.0)
+        out[part] = p.dens[:n]
+    return out

@@ -34,7 +34,7 @@ def seconds() -> float | None:
 def _params(mode: str) -> Params:
     return Params(
         T=0.5, tau=0.5, unit=1.0, form=0, slope=1.0, weight=1.0, mode=MODES[mode], samples=3, ends=False,
-        cut=math.inf, path_form=0, floor=0.0, scale=1.0, segsum=mode == "segments", diag2=200.0,
+        cut=math.inf, path_form=0, floor=0.0, scale=1.0, segsum=mode == "segments", diag2=200.0, chunk=2,
     )  # fmt: skip
 
 
@@ -49,6 +49,7 @@ def _plan_once(ob: Obstacles, par: Params, path: np.ndarray) -> None:
     ca: Caches = caches(n)
     density._refresh(path, ob, par, ca, wk)
     density._totals(path, ca, par, True)
+    density._density(wk.pts, n, 1, ob, par, 0.0)  # a grid's energy (fds_core.surface)
     sweep._run(path.copy(), stage, ob, par, ca, np.empty((2, n, 2)), np.empty((2, 5)))
     density._energies(path, ob, par, caches(n), wk)
     density._records((path + 0.01)[None], path.copy(), ob, par, caches(n), wk, np.empty((1, 4)))
