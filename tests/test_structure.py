@@ -101,11 +101,18 @@ def test_the_core_imports_nothing_of_the_app() -> None:
     assert not bad, sorted(bad)
 
 
-def test_the_kernel_modules_are_small() -> None:
-    for path in sorted((CORE / "kernel").glob("*.py")):
-        text = path.read_text(encoding="utf-8")
-        assert len(text.splitlines()) <= 600, path.name
-        for node in ast.walk(ast.parse(text)):
-            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
-                length = (node.end_lineno or node.lineno) - node.lineno + 1
-                assert length <= 80, f"{path.name}: {node.name} is {length} lines"
+def test_no_module_over_600_lines_and_no_function_over_80() -> None:
+    """The house's sizes, for the library and the visualiser alike: a module one concept, a function one step."""
+    big = []
+    for root in (CORE, CORE.parent / "app"):
+        for path in sorted(root.rglob("*.py")):
+            text = path.read_text(encoding="utf-8")
+            name = path.relative_to(CORE.parent)
+            if len(text.splitlines()) > 600:
+                big.append(f"{name}: {len(text.splitlines())} lines")
+            for node in ast.walk(ast.parse(text)):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    length = (node.end_lineno or node.lineno) - node.lineno + 1
+                    if length > 80:
+                        big.append(f"{name}: {node.name} is {length} lines")
+    assert not big, big
