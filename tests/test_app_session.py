@@ -232,4 +232,6 @@ def test_dynamic_mode_plays_the_simulation_and_offers_table1() -> None:
     finally:
         c.close()
         a.stop()
-    assert wait_for(lambda: not any(t.name.startswith("dynamic-") and t.is_alive() for t in threading.enumerate()))
+    # This app's player ends with it (the module's own app may still hold sessions of its own: a tab once
+    # over its cap joins when a slot frees, so its players are alive until that app stops).
+    assert wait_for(lambda: not s.player.alive)
