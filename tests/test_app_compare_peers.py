@@ -55,10 +55,14 @@ def test_an_ompl_overlay_plans_and_follows_every_edit(app) -> None:
         shapes = compile_shapes(s.scenario.obstacles)
         assert snap.collision_free == bool(segment_clearance(shapes, snap.path[:-1], snap.path[1:]).min() > 0)
         assert snap.collision_free and snap.stop_reason == "exact_solution"
-        assert (
-            RRTCONNECT in s.compare_panel.readout_md.content
-            and "collision-free | yes" in s.compare_panel.readout_md.content
-        )
+
+        # The readout is written once FDS's own plan is done too (the two side by side): wait for it.
+        def readout_row() -> bool:
+            md = s.compare_panel.readout_md.content
+            row = next((r for r in md.splitlines() if r.startswith("| collision-free")), "")
+            return RRTCONNECT in md and row.rstrip().endswith("| yes |")
+
+        assert wait_for(readout_row), s.compare_panel.readout_md.content
         # OMPL answers once: no iteration or step of ours to show (they would read 0).
         assert "| iteration |" not in s.compare_panel.readout_md.content
         assert "| step size |" not in s.compare_panel.readout_md.content

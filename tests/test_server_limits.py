@@ -348,9 +348,11 @@ def test_a_bad_gui_value_is_one_line_and_a_message_in_that_session(served: Serve
             n = len(served.logs)
             s.error = ""
             c.send_raw(encode({"type": "GuiUpdateMessage", "uuid": handle._impl.uuid, "updates": updates}))
-            assert wait_for(lambda: "cannot use" in s.error, 10), s.error
-            assert wait_for(lambda n=n: len(served.logs) == n + 1, 10)
-            assert "GuiUpdateMessage ignored" in served.logs[-1]
+            # app.gui_guard stops the value before viser reads it: a message in this tab, at most one log
+            # line for the client (the dispatch's own "GuiUpdateMessage ignored" line is the fallback).
+            assert wait_for(lambda: "ignored a value for T" in s.error or "cannot use" in s.error, 10), s.error
+            assert len(served.logs) <= n + 1
+            assert not any("Traceback" in line for line in served.logs)
         assert s.scenario == before and closed(c) is None
     finally:
         c.close()
