@@ -132,10 +132,13 @@ def test_the_test_command_leaves_the_running_servers_environment_alone(tmp_path:
         client = WireClient(port)
         try:
             dropdown = client.wait_for(
-                lambda m: m.get("type") == "GuiDropdownMessage" and "rectangle" in m["props"]["options"]
+                # the Preset menu (Draw's shape menu offers "rectangle" too)
+                lambda m: (
+                    m.get("type") == "GuiDropdownMessage"
+                    and {"rectangle", "paper-static"} <= set(m["props"]["options"])
+                )
             )
             client.send({"type": "GuiUpdateMessage", "uuid": dropdown["uuid"], "updates": {"value": "rectangle"}})
-            # viser runs callbacks in a thread pool: the save may overtake the switch, so ask until it has landed
             # viser runs callbacks in a thread pool: the save may overtake the switch, so ask until it has landed
             saved: list[dict[str, Any]] = []
             wait_for(lambda: saved.append(saved_scenario(client)) or saved[-1]["name"] == "rectangle", 60, 0.5)
