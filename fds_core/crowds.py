@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .dynamics import SimulationResult, StepRecord, disc_clearance, robot_speed
+from .dynamics import SimulationResult, SteppedRun, StepRecord, disc_clearance, robot_speed
 from .geometry import box_vertices, compile_shapes
 from .motion import Motion
 from .scenario import Obstacle, Scenario, ScenarioError, revalidate
@@ -111,7 +111,7 @@ def _orca() -> Any:
     return pyrvo
 
 
-class OrcaSimulator:
+class OrcaSimulator(SteppedRun):
     """The dynamic run with ORCA steering the robot (see the module's docstring); the API of
     :class:`fds_core.dynamics.Simulator`."""
 
@@ -143,14 +143,6 @@ class OrcaSimulator:
         self._sim.process_obstacles()
         self.motion = Motion(sc.obstacles)
         self._cells = compile_shapes([], sc.map_boxes()) if sc.map is not None else None
-
-    @property
-    def time(self) -> int:
-        return len(self.result.steps)
-
-    @property
-    def done(self) -> bool:
-        return self.result.reached_goal or self.time >= self.scenario.simulation.max_steps
 
     def step(self) -> StepRecord | None:
         if self.done:

@@ -168,7 +168,23 @@ def robot_speed(sc: Scenario) -> float:
     return sc.simulation.robot_speed if sc.simulation.robot_speed is not None else sc.bounds.size / 20.0
 
 
-class Simulator:
+class SteppedRun:
+    """What a dynamic run answers whoever steers the robot (FDS here, ORCA in :mod:`fds_core.crowds`)."""
+
+    scenario: Scenario
+    result: SimulationResult
+
+    @property
+    def time(self) -> int:
+        """Steps taken so far: the obstacles stand where they are at this time."""
+        return len(self.result.steps)
+
+    @property
+    def done(self) -> bool:
+        return self.result.reached_goal or self.time >= self.scenario.simulation.max_steps
+
+
+class Simulator(SteppedRun):
     """The dynamic run one step at a time (the visualiser plays it; :func:`simulate` runs it through)."""
 
     def __init__(self, sc: Scenario, engine: Engine | None = None) -> None:
@@ -189,15 +205,6 @@ class Simulator:
         """The robot's exact clearance walking ``walked`` during [t0, t0 + 1]: the moving obstacles' swept
         clearance and the map's cells, less its radius (:func:`swept_clearance`)."""
         return disc_clearance(self.scenario, self.motion.swept(t0, walked), self._cells, walked)
-
-    @property
-    def time(self) -> int:
-        """Steps taken so far: the obstacles stand where they are at this time."""
-        return len(self.result.steps)
-
-    @property
-    def done(self) -> bool:
-        return self.result.reached_goal or self.time >= self.scenario.simulation.max_steps
 
     def _plan(self, k: float, robot: Array, warm: Array | None) -> tuple[PlanResult, int, float, list[list[float]]]:
         """The step's plan from ``robot`` at time ``k``: (the plan, its iterations, its initial energy, the
