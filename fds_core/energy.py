@@ -140,7 +140,7 @@ class EnergyField:
         self.radius = float(s.robot_radius)
         self.exact_shapes: Shapes = scenario_shapes(scenario)
         self.shapes: Shapes = grown(self.exact_shapes, self.radius)
-        resolved = s.resolved(self.bounds)
+        resolved = s.resolved(self.bounds, scenario.map.grid.resolution if scenario.map is not None else None)
         self.T = resolved.T
         self.step = resolved.step
         self.l0 = resolved.l0

@@ -212,10 +212,10 @@ def _no_way(field: EnergyField, path: Array) -> str:
     blocked = _blocked_end(field, path)
     if blocked or field.shapes.count == 0:
         return blocked
-    from .roadmap import seed_paths
+    from .maproute import field_seeds
 
     ends = np.asarray(path, dtype=np.float64)[[0, -1]]
-    seeds = seed_paths(field.exact_shapes, field.bounds, ends[0], ends[1], field.T, field.engine, field.radius)
+    seeds = field_seeds(field, ends[0], ends[1])
     return seeds[0].reason if seeds[0].path is None else ""
 
 

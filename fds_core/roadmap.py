@@ -27,6 +27,7 @@ passage is narrower than the finest grid's margin); :func:`seed_paths` then says
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from types import ModuleType
 
@@ -67,6 +68,7 @@ def seed_paths(
     T: float,
     engine: Engine = "numpy",
     radius: float = 0.0,
+    map_stage: Callable[[ModuleType | None], list[Seed] | None] | None = None,
 ) -> list[Seed]:
     """Collision-free polylines from ``start`` to ``goal``, one per margin that finds a distinct one, widest
     margin first (see the module's doc); or a single :class:`Seed` without a path that says why none.
@@ -80,6 +82,8 @@ def seed_paths(
     ``engine``: the field's; on the kernel, the exact tests and the search are its compiled ones (the same
     values to the bit, the same steps).  ``radius``: the robot's; every clearance here is then the disc's
     (the exact distance to ``shapes``, the obstacles themselves, less ``radius``), every margin beyond it.
+    ``map_stage``: on a map, its own search (:func:`fds_core.maproute.map_seeds`, given the kernel's exact
+    geometry or ``None``), asked once the direct segment is blocked; its answer stands unless it is ``None``.
     """
     start = np.asarray(start, dtype=np.float64)
     goal = np.asarray(goal, dtype=np.float64)
@@ -100,6 +104,10 @@ def seed_paths(
         direct = float(segment_clearance(shapes, start[None], goal[None]).min())
     if direct > radius:
         return [Seed(np.stack([start, goal]), "", direct - radius)]
+    if map_stage is not None:
+        on_map = map_stage(compiled)
+        if on_map is not None:
+            return on_map
     for res in RESOLUTIONS:
         cell = bounds.size / res
         floor = 0.75 * cell  # > half the diagonal (0.707 cell): neighbouring free centres see each other
@@ -134,9 +142,10 @@ def same_route(shapes: Shapes, a: Array, b: Array) -> bool:
         mask = np.arange(shapes.vertices.shape[1])[None, :] < shapes.edge_counts[:, None]
         refs.append((shapes.vertices * mask[..., None]).sum(axis=1) / counts[:, None])
     q = np.concatenate(refs)
+    loop = np.concatenate([np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)[::-1]])
+    q = q[np.all((q >= loop.min(axis=0)) & (q <= loop.max(axis=0)), axis=1)]  # the loop winds round no other
     if len(q) == 0:
         return True
-    loop = np.concatenate([np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)[::-1]])
     ang = np.arctan2(loop[None, :, 1] - q[:, None, 1], loop[None, :, 0] - q[:, None, 0])
     turn = np.diff(np.concatenate([ang, ang[:, :1]], axis=1), axis=1)
     turn = (turn + np.pi) % (2 * np.pi) - np.pi

@@ -24,6 +24,7 @@ import numpy as np
 from pydantic import Field, ValidationError, ValidationInfo, model_validator
 
 from .inputs import Bool, Float, InputError, Int, ScenarioError, one_line, read_bounded
+from .maps.scale import map_T
 from .mapscene import MapSpec, default_endpoints, is_map_file
 from .shapes import (
     MAX_COORDINATE,
@@ -164,6 +165,10 @@ class PlannerSettings(_Model):
     global_stage: Bool = Field(
         default=True, description="when the direct pass ends in collision: a roadmap's path seeds FDS again"
     )
+    map_lengths: Literal["cell", "extent"] = Field(
+        default="cell",
+        description="on a map, an automatic T: 0.4 of a map cell (cell) or S/50 as off a map (extent)",
+    )
     cutoff: Float | None = Field(
         default=None,
         ge=1,
@@ -171,11 +176,15 @@ class PlannerSettings(_Model):
         description="leave out of a node's comparison the obstacles saturated beyond cutoff·T there; null: none",
     )
 
-    def resolved(self, bounds: Bounds) -> ResolvedSettings:
-        """The settings with every automatic length filled in from the map."""
+    def resolved(self, bounds: Bounds, cell: float | None = None) -> ResolvedSettings:
+        """The settings with every automatic length filled in from the map: ``cell``, an occupancy map's
+        cell (``None`` without one), sets ``T`` on a map (:mod:`fds_core.maps.scale`)."""
         s = bounds.size
+        T = s / 50.0
+        if cell is not None and self.map_lengths == "cell":
+            T = map_T(cell)
         return ResolvedSettings(
-            T=self.T if self.T is not None else s / 50.0,
+            T=self.T if self.T is not None else T,
             step=self.step if self.step is not None else s / 200.0,
             l0=self.l0 if self.l0 is not None else s / 10.0,
         )

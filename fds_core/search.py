@@ -48,10 +48,11 @@ from .engines import Engine
 from .geometry import Array
 from .kernel.field import keep_masks
 from .kernel.layout import STALL_WINDOW, node_box
+from .maproute import field_seeds
 from .records import IterationRecord
 from .records import record as _record
 from .result import PlanResult, PlanState, collect
-from .roadmap import Seed, resample, seed_paths
+from .roadmap import Seed, resample
 from .scenario import PlannerSettings, Scenario
 
 #: The four directions of eq. (6): j = 0, 1, 2, 3 -> +x, +y, -x, -y.
@@ -175,7 +176,7 @@ def iterate(
         reason = "converged"
     if reason == "converged" and best[2] <= 0 and s.global_stage:
         ends = (current[0], current[-1])
-        seeds = seed_paths(field.exact_shapes, field.bounds, *ends, field.T, field.engine, radius=field.radius)
+        seeds = field_seeds(field, *ends)
         if seeds[0].path is None:
             reason, note = "no_path", seeds[0].reason
         else:
@@ -240,6 +241,10 @@ class _Prolongation:
 #: the paper's node count), and the direct pass ends there if its route is settled in collision.
 ROUTE_NODES = 40
 
+#: A seed with more vertices than the path has nodes is shaped at one node per vertex (:func:`_route_nodes`),
+#: at most this many.
+MAX_ROUTE_NODES = 2000
+
 Candidate = tuple[Array, IterationRecord, float]  # a path, its full record, its exact clearance
 
 
@@ -262,6 +267,7 @@ def _shape_seeds(run: _Descent, seeds: list[Seed], n: int) -> Generator[PlanStat
     ``1/(N − 1)``: at 320 nodes a detour 11 % longer would win.)  Returns why the last pass stopped and
     the shaped path (or its seed, should FDS have left it in collision).
     """
+    n = _route_nodes(run, seeds, n)
     field = run.field
     counts = level_counts(n) if field.settings.multilevel else [n]
     # The route level, or the first level with as many nodes as the longest seed has vertices: a seed's
@@ -294,6 +300,26 @@ def _shape_seeds(run: _Descent, seeds: list[Seed], n: int) -> Generator[PlanStat
         if run.iteration > before and run.last_record is not None:
             shaped = (shaped[0], run.last_record, field.clearance(shaped[0]))
     return reason, shaped if _better(shaped, start) or shaped[2] > 0 else start
+
+
+def _route_nodes(run: _Descent, seeds: list[Seed], n: int) -> int:
+    """The node count the seeds are shaped at: ``n``, or, when a seed has more vertices than that (a route
+    through a maze turns more often than the path has nodes), its vertices' count, so
+    that :func:`~fds_core.roadmap.resample` keeps every corner (evenly spaced nodes would cut them through the
+    walls).  The run's field then becomes the same energy at that count, each segment sampled as densely
+    along the route as the straight line's were (:meth:`EnergyField.for_nodes`)."""
+    vertices = max(len(sd.path) for sd in seeds if sd.path is not None)
+    if vertices <= n:
+        return n
+    field = run.field
+    m = min(vertices, MAX_ROUTE_NODES)
+    route = max(float(np.linalg.norm(np.diff(sd.path, axis=0), axis=1).sum()) for sd in seeds if sd.path is not None)
+    straight = float(np.linalg.norm(seeds[0].path[-1] - seeds[0].path[0])) if seeds[0].path is not None else 0.0
+    stretch = route / straight if straight > 0 else 1.0
+    samples = int(np.clip(math.ceil(field.samples * stretch * (n - 1) / (m - 1)), 1, 256))
+    run.field = field.for_nodes(m, samples)
+    run._level_fields = {}
+    return m
 
 
 class _Descent:

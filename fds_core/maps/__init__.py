@@ -6,7 +6,7 @@ See docs/maps.md for the formats, the world frame and the limits.
 
 from .grid import MAX_CELLS_PER_SIDE, MapError, OccupancyGrid
 from .images import Thresholds
-from .octile import OctilePath, octile_path, octile_path_cells
+from .octile import OctilePath, octile_path, octile_path_cells, octile_search
 from .readers import (
     MAP_PRESET_DIR,
     format_movingai,
@@ -38,6 +38,7 @@ __all__ = [
     "map_presets",
     "octile_path",
     "octile_path_cells",
+    "octile_search",
     "parse_movingai",
     "parse_ros_yaml",
     "read_image_map",

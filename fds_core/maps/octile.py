@@ -113,7 +113,7 @@ def octile_path_cells(
     if blocked[sr, sc] or blocked[tr, tc]:
         return OctilePath(math.inf, [])
     s, t = sr * w + sc, tr * w + tc
-    length, parent = _search(blocked, s, t)
+    length, parent = octile_search(blocked, s, t)
     if not math.isfinite(length):
         return OctilePath(math.inf, [])
     path = [t]
@@ -123,7 +123,9 @@ def octile_path_cells(
     return OctilePath(length * grid.resolution, [(v % w, v // w) for v in path])
 
 
-def _search(blocked: np.ndarray, s: int, t: int) -> tuple[float, np.ndarray]:
+def octile_search(blocked: np.ndarray, s: int, t: int) -> tuple[float, np.ndarray]:
+    """The octile A* over ``blocked`` (H, W) from flat cell ``s`` (``row·W + col``) to ``t``: the length in
+    cells (inf: none) and each reached cell's parent (flat, -1 at the start).  Compiled when numba is there."""
     kernel = _compiled()
     if kernel is None:
         return _astar_py(blocked, s, t)

@@ -1,0 +1,211 @@
+"""The global stage on a map: the map's own cells as the roadmap's grid.
+
+:mod:`fds_core.roadmap` lays a grid of its own over any obstacles (96, then 256 cells along the longer side)
+and calls a cell free when its centre keeps ``0.75`` of a cell from every obstacle.  On an occupancy map that
+grid neither matches the map's cells nor passes a corridor one cell wide (its centre keeps half a cell), and on a
+large map its cells are several map cells wide, so a door of two cells is shut.  A map brings its own grid,
+exact for its obstacles, so on a map the roadmap is that grid (:func:`map_seeds`):
+
+1. for each margin ``m`` (``T``, ``T/2`` and ``0``, beyond the robot radius ``r``), a map cell is free when its
+   centre lies at least ``r + m`` from every occupied cell's square (:func:`~fds_core.maps.clearance_blocked`),
+   its square lies inside the bounds, and it keeps ``r + m`` plus half its diagonal from the scenario's own
+   obstacles (a map may have moving circles beside it);
+2. the start and the goal are joined to the nearest free cell (of the 5 × 5 round their own) they see by a
+   segment whose exact clearance exceeds ``r``;
+3. the octile A* of the maps bench (:func:`fds_core.maps.octile_search`: 8-connected, no corner cut): every
+   move between free centres then keeps the disc ``r + m`` clear of the map's cells;
+4. string pulling with exact segments (:func:`fds_core.roadmap._pull`), each distinct route a seed.
+
+At margin 0 the free cells are the octile optimum's own: with no obstacles beside the map's, bounds that hold
+the map, and radius 0, a pair it does not join has no path (the maps bench's ``connected``), and the stage says
+so at once.  Otherwise a pair it cannot join goes to the generic grid of :mod:`fds_core.roadmap`.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from types import ModuleType
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .geometry import Array, Shapes, compile_shapes, segments_clear
+from .maps import OccupancyGrid, clearance_blocked, octile_search
+from .roadmap import Seed, _clearance, _pull, same_route, seed_paths
+from .scenario import Bounds
+
+if TYPE_CHECKING:
+    from .energy import EnergyField
+
+#: The cells round the start's (and the goal's) own tried for joining it to the grid: ``2·ATTACH + 1`` a side.
+ATTACH = 2
+_BOXES: weakref.WeakKeyDictionary[Shapes, tuple[Array, Array, Array, Array]] = weakref.WeakKeyDictionary()
+
+
+class _Exact:
+    """Exact segment tests against every obstacle, as :func:`fds_core.roadmap._pull` asks them."""
+
+    def __init__(self, shapes: Shapes, compiled: ModuleType | None, radius: float) -> None:
+        self.shapes = shapes
+        self.radius = radius
+        self.compiled = compiled
+        self.exact = compiled.of(shapes) if compiled is not None else None
+
+    def clears(self, a: Array, b: Array, need: float) -> np.ndarray:
+        b = np.ascontiguousarray(np.atleast_2d(b), dtype=np.float64)
+        a_rows = np.ascontiguousarray(np.repeat(np.asarray(a, dtype=np.float64)[None], len(b), axis=0))
+        if self.compiled is not None:
+            return np.asarray(self.compiled.segments_clear(self.exact, a_rows, b, need))
+        return segments_clear(self.shapes, a_rows, b, need)
+
+
+def _near(shapes: Shapes, lo: Array, hi: Array) -> Shapes:
+    """The obstacles whose bounding box meets the box ``lo``–``hi``: a segment inside that box keeps from the
+    others at least its distance to the box's outside, so tests of such segments against a ``need`` up to the
+    box's margin give the same answers on these alone (and a map's thousands of cells are not each visited)."""
+    boxes = _BOXES.get(shapes)
+    if boxes is None:  # once per obstacles
+        c = (shapes.centers - shapes.radii[:, None], shapes.centers + shapes.radii[:, None])
+        boxes = _BOXES[shapes] = (*c, shapes.vertices.min(axis=1), shapes.vertices.max(axis=1))
+    c_lo, c_hi, p_lo, p_hi = boxes
+    keep_c = np.all((c_hi >= lo) & (c_lo <= hi), axis=1)
+    keep_p = np.all((p_hi >= lo) & (p_lo <= hi), axis=1)
+    return Shapes(
+        centers=shapes.centers[keep_c],
+        radii=shapes.radii[keep_c],
+        normals=shapes.normals[keep_p],
+        offsets=shapes.offsets[keep_p],
+        vertices=shapes.vertices[keep_p],
+        edge_counts=shapes.edge_counts[keep_p],
+        circle_index=shapes.circle_index[keep_c],
+        polygon_index=shapes.polygon_index[keep_p],
+    )
+
+
+def _tests(shapes: Shapes, points: Array, reach: float, compiled: ModuleType | None, radius: float) -> _Exact:
+    """Exact tests of segments among ``points`` with a ``need`` below ``reach``, on the obstacles near them."""
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    return _Exact(_near(shapes, pts.min(axis=0) - reach, pts.max(axis=0) + reach), compiled, radius)
+
+
+class _MapCells:
+    """The map's cell centres and what blocks them, beside the map's own occupied cells."""
+
+    def __init__(self, grid: OccupancyGrid, bounds: Bounds, extra: Shapes | None, reach: float) -> None:
+        self.grid = grid
+        h, w, res = grid.height, grid.width, grid.resolution
+        ox, oy = grid.origin
+        self.cx = ox + (np.arange(w) + 0.5) * res  # by column
+        self.cy = oy + (h - 1 - np.arange(h) + 0.5) * res  # by row (row 0 at the top)
+        x0, y0 = ox + np.arange(w) * res, oy + (h - 1 - np.arange(h)) * res
+        tol = 1e-9 * max(bounds.size, res)
+        inside_x = (x0 >= bounds.xmin - tol) & (x0 + res <= bounds.xmax + tol)
+        inside_y = (y0 >= bounds.ymin - tol) & (y0 + res <= bounds.ymax + tol)
+        self.outside = ~(inside_y[:, None] & inside_x[None, :])
+        ex0, ey0, ex1, ey1 = grid.extent
+        self.holds_bounds = ex0 <= bounds.xmin + tol and ey0 <= bounds.ymin + tol
+        self.holds_bounds &= ex1 >= bounds.xmax - tol and ey1 >= bounds.ymax - tol
+        self.extra_clear: Array | None = None
+        if extra is not None and extra.count:
+            up = self.cy[::-1]  # ascending y, as the roadmap's clearance wants it
+            X, Y = np.meshgrid(self.cx, up, indexing="ij")
+            clear = _clearance(extra, self.cx, up, np.stack([X, Y], axis=-1), reach + res)
+            self.extra_clear = clear.T[::-1]  # back to [row, col]
+
+    def blocked(self, need: float) -> np.ndarray:
+        """Cells a disc of radius ``need`` centred on the cell's centre cannot stand in, or that leave the
+        bounds."""
+        out = clearance_blocked(self.grid, need) | self.outside
+        if self.extra_clear is not None:
+            out |= self.extra_clear <= need + 0.5 * math.sqrt(2.0) * self.grid.resolution
+        return out
+
+    def centre(self, v: int) -> Array:
+        row, col = divmod(v, self.grid.width)
+        return np.array([self.cx[col], self.cy[row]])
+
+    def attach(self, p: Array, free: np.ndarray, shapes: Shapes, compiled: ModuleType | None, r: float) -> int | None:
+        """The free cell nearest ``p`` (among the 5 × 5 round its own) that it sees with clearance above the
+        radius, as a flat index, or ``None``."""
+        g = self.grid
+        col = int(np.clip(np.floor((p[0] - g.origin[0]) / g.resolution), 0, g.width - 1))
+        up = int(np.clip(np.floor((p[1] - g.origin[1]) / g.resolution), 0, g.height - 1))
+        row = g.height - 1 - up
+        r0, r1 = max(row - ATTACH, 0), min(row + ATTACH + 1, g.height)
+        c0, c1 = max(col - ATTACH, 0), min(col + ATTACH + 1, g.width)
+        rows, cols = np.nonzero(free[r0:r1, c0:c1])
+        if not len(rows):
+            return None
+        rows, cols = rows + r0, cols + c0
+        pts = np.stack([self.cx[cols], self.cy[rows]], axis=1)
+        d = np.hypot(pts[:, 0] - p[0], pts[:, 1] - p[1])
+        order = np.lexsort((rows * g.width + cols, d))
+        test = _tests(shapes, np.vstack([pts, p[None]]), r + g.resolution, compiled, r)
+        ok = test.clears(p, pts[order], r)
+        hit = np.nonzero(ok)[0]
+        if not len(hit):
+            return None
+        k = order[hit[0]]
+        return int(rows[k] * g.width + cols[k])
+
+
+def map_seeds(
+    grid: OccupancyGrid,
+    shapes: Shapes,
+    extra: Shapes | None,
+    bounds: Bounds,
+    start: Array,
+    goal: Array,
+    T: float,
+    radius: float,
+    compiled: ModuleType | None,
+) -> list[Seed] | None:
+    """The map's seeds (see the module's doc), widest margin first; a single :class:`Seed` without a path
+    when the map's cells show there is none; ``None`` when they cannot tell (the generic grid decides).
+
+    ``shapes``: every obstacle (the scenario's own and the map's rectangles), exact; ``extra``: the scenario's
+    own alone (or ``None``)."""
+    margins = sorted({T, 0.5 * T, 0.0}, reverse=True)
+    cells = _MapCells(grid, bounds, extra, radius + margins[0])
+    found: list[Seed] = []
+    for margin in margins:
+        free = ~cells.blocked(radius + margin)
+        s = cells.attach(start, free, shapes, compiled, radius)
+        t = cells.attach(goal, free, shapes, compiled, radius)
+        if s is None or t is None:
+            continue
+        length, parent = octile_search(~free, s, t)
+        if not math.isfinite(length):
+            continue
+        chain = [t]
+        while chain[-1] != s:
+            chain.append(int(parent[chain[-1]]))
+        points = [start] + [cells.centre(v) for v in reversed(chain)] + [goal]
+        points = [q for i, q in enumerate(points) if i == 0 or not np.array_equal(q, points[i - 1])]
+        test = _tests(shapes, np.array(points), radius + margin + grid.resolution, compiled, radius)
+        poly = _pull(test, points, margin)  # type: ignore[arg-type]
+        if not any(sd.path is not None and same_route(shapes, sd.path, poly) for sd in found):
+            found.append(Seed(poly, "", margin))
+    if found:
+        return found
+    if radius == 0 and cells.extra_clear is None and cells.holds_bounds:
+        return [Seed(None, "no collision-free path: the map's free cells do not join the start to the goal")]
+    return None
+
+
+def field_seeds(field: EnergyField, start: Array, goal: Array) -> list[Seed]:
+    """:func:`~fds_core.roadmap.seed_paths` for a field's scenario: its obstacles, bounds, ``T``, engine and
+    robot radius; on a map, the map's own cells first (:func:`map_seeds`), with the scenario's own obstacles
+    beside the map's."""
+    sc = field.scenario
+    stage = None
+    if sc.map is not None:
+        extra = compile_shapes(sc.obstacles) if sc.obstacles else None
+        grid, shapes, bounds, T, r = sc.map.grid, field.exact_shapes, field.bounds, field.T, field.radius
+        start, goal = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
+
+        def stage(compiled: ModuleType | None) -> list[Seed] | None:
+            return map_seeds(grid, shapes, extra, bounds, start, goal, T, r, compiled)
+
+    return seed_paths(field.exact_shapes, field.bounds, start, goal, field.T, field.engine, field.radius, stage)
