@@ -113,7 +113,9 @@ class PlannerSettings(_Model):
     """
 
     nodes: Int = Field(default=40, ge=2, le=MAX_NODES, description="path nodes, start and goal included")
-    T: Float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="temperature (map units); null: S/50")
+    T: Float | None = Field(
+        default=None, gt=0, le=MAX_COORDINATE, description="temperature (map units); null: S/50 (on a map: map_lengths)"
+    )
     step_mode: StepMode = "variable"
     step: Float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="fixed step λ; null: S/200")
     l0: Float | None = Field(

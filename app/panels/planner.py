@@ -130,7 +130,7 @@ class PlannerPanel:
         range that of this map, widened to hold a value in force beyond it (a loaded file's), so a slider
         never shows another value than the one planned with."""
         p = sc.planner
-        r = p.resolved(sc.bounds)
+        r = p.resolved(sc.bounds, sc.map.grid.resolution if sc.map is not None else None)
         values = {"T": r.T, "step": r.step, "l0": r.l0, "nodes": p.nodes, "collision_weight": p.collision_weight}
         self._in_force = values
         for spec in (_T, *_AFTER_MODE):

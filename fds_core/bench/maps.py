@@ -23,7 +23,9 @@ from typing import Any
 import numpy as np
 
 from .. import peers
+from ..energy import EnergyField
 from ..geometry import path_clearance, path_length, scenario_shapes
+from ..maproute import field_seeds
 from ..maps import OccupancyGrid, clearance_blocked, generate, octile_path_cells
 from ..mapscene import MapSpec
 from ..planners import REGISTRY
@@ -55,11 +57,12 @@ class MapRun:
     success: bool  # collision-free (exact) from start to goal
     stop_reason: str
     ms: float
-    cpu_ms: float  # the process's CPU time over the plan (the machine is shared: wall time waits on others)
+    cpu_ms: float  # the planning thread's CPU time (the machine is shared: wall time waits on others)
     length: float | None
     octile: float | None
     ratio: float | None  # length / octile
     clearance: float | None  # the disc's: the exact distance to the cells less the radius
+    route: float | None = None  # FDS: the global stage's shortest route (its seeds' length), untimed
 
 
 def make_map(kind: str, side: int, seed: int, folder: Path | None = None) -> OccupancyGrid:
@@ -122,9 +125,9 @@ def _judge(sc: Scenario, path: np.ndarray) -> tuple[bool, float | None]:
 
 
 def _run(name: str, side: int, planner: str, k: int, sc: Scenario, octile: float, fn: Callable[[], Any]) -> MapRun:
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0 = time.perf_counter(), time.thread_time()
     r = fn()
-    cpu = (time.process_time() - c0) * 1e3
+    cpu = (time.thread_time() - c0) * 1e3
     ms = getattr(r, "elapsed_ms", None) or (time.perf_counter() - t0) * 1e3
     ok, c = _judge(sc, r.path)
     length = path_length(r.path) if ok else None
@@ -171,6 +174,7 @@ def maps_bench(
             sc = scene(grid, s, g, radius, f"{name}-{k}")
             octile = octile_path_cells(grid, s, g, radius).length
             runs.append(_run(name, side, "fds", k, sc, octile, partial(fds.plan, sc, engine="numba")))
+            runs[-1].route = route_length(sc)
             if ompl and rrt is not None:
                 peer = partial(rrt.plan, sc, budget=RRT_BUDGET_S)
                 runs.append(_run(name, side, "rrtconnect", k, sc, octile, peer))
@@ -190,6 +194,27 @@ def maps_bench(
     }
     out["targets"] = maps_targets(runs)
     out["markdown"] = render(maps_sections(out))
+    return out
+
+
+def route_length(sc: Scenario) -> float | None:
+    """The global stage's shortest route on the scene (:func:`fds_core.maproute.field_seeds`, the kernel's
+    exact tests), as FDS would seed from it; ``None`` when it finds none."""
+    field = EnergyField(sc, engine="numba")
+    seeds = field_seeds(field, np.asarray(sc.start, dtype=np.float64), np.asarray(sc.goal, dtype=np.float64))
+    lengths = [path_length(sd.path) for sd in seeds if sd.path is not None]
+    return min(lengths) if lengths else None
+
+
+def route_ratios(runs: Sequence[MapRun]) -> list[float]:
+    """Per scene: the global stage's route over the shortest known path (the octile optimum and every
+    planner's collision-free path on it)."""
+    out = []
+    for r in runs:
+        if r.planner != "fds" or r.route is None or r.octile is None:
+            continue
+        known = [r.octile] + [o.length for o in runs if (o.map, o.pair) == (r.map, r.pair) and o.length is not None]
+        out.append(r.route / min(known))
     return out
 
 
@@ -246,6 +271,9 @@ def maps_targets(runs: Sequence[MapRun]) -> list[dict[str, Any]]:
         target("length / octile, median", median(ratios), 0.98),
         target("length / octile, worst", max(ratios) if ratios else None, 1.05),
     ]
+    routes = route_ratios(runs)
+    if routes:
+        out.append(target("global stage's route / shortest known, worst", max(routes), 1.10))
     for side, goal in TIME_TARGET_MS.items():
         ms = [r.ms for r in fds if r.side == side]
         if ms:
