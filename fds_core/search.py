@@ -169,7 +169,7 @@ def iterate(
     yield PlanState(0, start_path.copy(), first)
     run = _Descent(field, cancel, TIE_TOLERANCE * max(1.0, abs(first.total)), interrupt)
     current = start_path.copy()
-    reason = yield from run.levels(current)
+    reason = "converged" if _straight_to_roadmap(field, current, path) else (yield from run.levels(current))
     best = (current, run.last_record or first, field.clearance(current))
     note = ""
     if reason == "blocked":
@@ -186,6 +186,17 @@ def iterate(
     if best[2] <= 0 and reason == "converged":
         reason = "in_collision"
     yield PlanState(run.iteration, best[0].copy(), best[1], done=True, stop_reason=reason, clearance=best[2], note=note)
+
+
+def _straight_to_roadmap(field: EnergyField, initial: Array, given: Array | None) -> bool:
+    """Whether the run skips the direct pass for the global stage: on a map, from its own initial path (no
+    warm start), when that crosses a blocked cell.  From a straight line through a map's walls the direct
+    pass ends at the route level still in collision, or on a path the global stage's seeds equal: measured
+    on ``fds bench --maps``'s 32², 64² and 384² maps, skipping it left every length within 0.4 % (the median
+    and the worst unchanged) and halved the median time on 32² and 64² (docs/performance.md)."""
+    if given is not None or not field.settings.global_stage or field.scenario.map is None:
+        return False
+    return field.clearance(initial) <= 0
 
 
 def level_counts(n: int) -> list[int]:
