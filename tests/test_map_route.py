@@ -141,3 +141,31 @@ def test_T_off_a_map_is_unchanged() -> None:
     sc = revalidate({"bounds": {"xmin": 0, "ymin": 0, "xmax": 20, "ymax": 10}, "start": [1, 1], "goal": [19, 9]})
     assert EnergyField(sc, engine="numpy").T == pytest.approx(20 / 50)
     assert math.isclose(sc.planner.resolved(sc.bounds, None).T, 0.4)
+
+
+def test_a_straight_line_through_a_wall_goes_straight_to_the_global_stage() -> None:
+    from fds_core.search import _straight_to_roadmap, straight_path
+
+    sc = _scene(_door(40, 2), (5.5, 30.5), (35.5, 30.5))  # the straight line crosses the wall above the door
+    field = EnergyField(sc, engine="numpy")
+    line = straight_path(np.array(sc.start), np.array(sc.goal), 40)
+    assert _straight_to_roadmap(field, line, None)
+    assert not _straight_to_roadmap(field, line, line)  # a warm start keeps its direct pass
+    assert not _straight_to_roadmap(EnergyField(sc.with_planner(global_stage=False), engine="numpy"), line, None)
+    clear = _scene(_door(40, 2), (5.5, 30.5), (5.5, 5.5))  # beside the wall, not through it
+    assert not _straight_to_roadmap(
+        EnergyField(clear, engine="numpy"), straight_path(np.array(clear.start), np.array(clear.goal), 40), None
+    )
+
+
+def test_the_bench_sets_the_route_against_the_shortest_known_path() -> None:
+    from fds_core.bench.maps import MapRun, route_ratios
+
+    def run(planner: str, length: float | None, route: float | None = None) -> MapRun:
+        return MapRun(
+            "m", 32, planner, 0, 0.0, True, length is not None, "converged", 1.0, 1.0, length, 10.0, None, 0.1, route
+        )
+
+    # The octile optimum 10, RRTConnect's path 9.5: the route of 10.45 is 1.1 × the shortest known.
+    assert route_ratios([run("fds", 9.8, 10.45), run("rrtconnect", 9.5)]) == [pytest.approx(10.45 / 9.5)]
+    assert route_ratios([run("fds", None, None)]) == []
