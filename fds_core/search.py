@@ -48,10 +48,11 @@ from .engines import Engine
 from .geometry import Array
 from .kernel.field import keep_masks
 from .kernel.layout import STALL_WINDOW, node_box
+from .maproute import field_seeds
 from .records import IterationRecord
 from .records import record as _record
 from .result import PlanResult, PlanState, collect
-from .roadmap import Seed, resample, seed_paths
+from .roadmap import Seed, resample
 from .scenario import PlannerSettings, Scenario
 
 #: The four directions of eq. (6): j = 0, 1, 2, 3 -> +x, +y, -x, -y.
@@ -168,14 +169,14 @@ def iterate(
     yield PlanState(0, start_path.copy(), first)
     run = _Descent(field, cancel, TIE_TOLERANCE * max(1.0, abs(first.total)), interrupt)
     current = start_path.copy()
-    reason = yield from run.levels(current)
+    reason = "converged" if _straight_to_roadmap(field, current, path) else (yield from run.levels(current))
     best = (current, run.last_record or first, field.clearance(current))
     note = ""
     if reason == "blocked":
         reason = "converged"
     if reason == "converged" and best[2] <= 0 and s.global_stage:
         ends = (current[0], current[-1])
-        seeds = seed_paths(field.exact_shapes, field.bounds, *ends, field.T, field.engine, radius=field.radius)
+        seeds = field_seeds(field, *ends)
         if seeds[0].path is None:
             reason, note = "no_path", seeds[0].reason
         else:
@@ -185,6 +186,17 @@ def iterate(
     if best[2] <= 0 and reason == "converged":
         reason = "in_collision"
     yield PlanState(run.iteration, best[0].copy(), best[1], done=True, stop_reason=reason, clearance=best[2], note=note)
+
+
+def _straight_to_roadmap(field: EnergyField, initial: Array, given: Array | None) -> bool:
+    """Whether the run skips the direct pass for the global stage: on a map, from its own initial path (no
+    warm start), when that crosses a blocked cell.  From a straight line through a map's walls the direct
+    pass ends at the route level still in collision, or on a path the global stage's seeds equal: measured
+    on ``fds bench --maps``'s 32², 64² and 384² maps, skipping it left every length within 0.4 % (the median
+    and the worst unchanged) and halved the median time on 32² and 64² (docs/performance.md)."""
+    if given is not None or not field.settings.global_stage or field.scenario.map is None:
+        return False
+    return field.clearance(initial) <= 0
 
 
 def level_counts(n: int) -> list[int]:
@@ -240,6 +252,10 @@ class _Prolongation:
 #: the paper's node count), and the direct pass ends there if its route is settled in collision.
 ROUTE_NODES = 40
 
+#: A seed with more vertices than the path has nodes is shaped at one node per vertex (:func:`_route_nodes`),
+#: at most this many.
+MAX_ROUTE_NODES = 2000
+
 Candidate = tuple[Array, IterationRecord, float]  # a path, its full record, its exact clearance
 
 
@@ -262,6 +278,7 @@ def _shape_seeds(run: _Descent, seeds: list[Seed], n: int) -> Generator[PlanStat
     ``1/(N − 1)``: at 320 nodes a detour 11 % longer would win.)  Returns why the last pass stopped and
     the shaped path (or its seed, should FDS have left it in collision).
     """
+    n = _route_nodes(run, seeds, n)
     field = run.field
     counts = level_counts(n) if field.settings.multilevel else [n]
     # The route level, or the first level with as many nodes as the longest seed has vertices: a seed's
@@ -294,6 +311,26 @@ def _shape_seeds(run: _Descent, seeds: list[Seed], n: int) -> Generator[PlanStat
         if run.iteration > before and run.last_record is not None:
             shaped = (shaped[0], run.last_record, field.clearance(shaped[0]))
     return reason, shaped if _better(shaped, start) or shaped[2] > 0 else start
+
+
+def _route_nodes(run: _Descent, seeds: list[Seed], n: int) -> int:
+    """The node count the seeds are shaped at: ``n``, or, when a seed has more vertices than that (a route
+    through a maze turns more often than the path has nodes), its vertices' count, so
+    that :func:`~fds_core.roadmap.resample` keeps every corner (evenly spaced nodes would cut them through the
+    walls).  The run's field then becomes the same energy at that count, each segment sampled as densely
+    along the route as the straight line's were (:meth:`EnergyField.for_nodes`)."""
+    vertices = max(len(sd.path) for sd in seeds if sd.path is not None)
+    if vertices <= n:
+        return n
+    field = run.field
+    m = min(vertices, MAX_ROUTE_NODES)
+    route = max(float(np.linalg.norm(np.diff(sd.path, axis=0), axis=1).sum()) for sd in seeds if sd.path is not None)
+    straight = float(np.linalg.norm(seeds[0].path[-1] - seeds[0].path[0])) if seeds[0].path is not None else 0.0
+    stretch = route / straight if straight > 0 else 1.0
+    samples = int(np.clip(math.ceil(field.samples * stretch * (n - 1) / (m - 1)), 1, 256))
+    run.field = field.for_nodes(m, samples)
+    run._level_fields = {}
+    return m
 
 
 class _Descent:
