@@ -147,7 +147,7 @@ class OrcaSimulator(SteppedRun):
     def step(self) -> StepRecord | None:
         if self.done:
             return None
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         sc, k, sim = self.scenario, self.time, self._sim
         for aid, j in self._moving:  # each obstacle where its script has it, moving as its script says
             d0, d1 = self.motion.at(j, np.array([k, k + 1.0]))
@@ -162,6 +162,7 @@ class OrcaSimulator(SteppedRun):
         sim.set_agent_pref_velocity(self._robot, pref.tolist())
         sim.do_step()
         spent = (time.perf_counter() - t0) * 1000.0  # ORCA's decision; the check below is the bench's
+        cpu = (time.thread_time() - c0) * 1000.0
         p = sim.get_agent_position(self._robot)
         b = sc.bounds
         move = np.array([p.x, p.y]) - self.robot
@@ -190,6 +191,7 @@ class OrcaSimulator(SteppedRun):
             clearance=clearance,
             safe=clearance > 0,
             planning_ms=spent,
+            cpu_ms=cpu,
         )
         self.robot = new
         self.result.steps.append(record)

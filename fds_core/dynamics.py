@@ -8,6 +8,16 @@ changed costs few iterations — then moves along the new plan by
 ``robot_speed`` (arc length), or reaches the goal exactly if it is nearer
 than that, while the obstacles move on to where they are at time ``k + 1``.
 
+With prediction (``simulation.predict``, the default) the robot first looks
+along the paths it has: the straight line to the goal, then the rest of its
+last plan.  The first that, walked at its speed, keeps clear of every moving
+obstacle where that obstacle will be at each moment of the next
+:data:`AHEAD_STEPS` steps (a time-indexed check, :meth:`Motion.clearance_ahead`)
+is walked on without planning (the step records 0 iterations and
+``planned: false``).  Only when neither is clear does it plan, against the
+obstacles predicted along the plan.  This keeps the robot on one route
+instead of switching side at every step, and most steps cost no plan.
+
 Safety is exact geometry, swept between steps: obstacles only translate, so
 in an obstacle's own frame the robot's motion during a step is a polyline
 (breaking where the robot turns a corner of its plan or the obstacle a
@@ -123,6 +133,8 @@ class StepRecord:
     safe: bool
     planning_ms: float
     predicted: list[list[float]] = field(default_factory=list)  # the centres planned against (prediction)
+    planned: bool = True  # False: the robot walked on along a path it had, found clear ahead (prediction)
+    cpu_ms: float = 0.0  # planning_ms in the stepping thread's CPU time
 
 
 @dataclass
@@ -157,6 +169,15 @@ class SimulationResult:
 
 #: How many times a step's plan may be made against the obstacles predicted from its own timing.
 PREDICTION_PASSES = 2
+#: With prediction, a path the robot has already (the straight line to the goal, else the rest of its last
+#: plan) is walked on without planning while, walked at the robot's speed for this many steps, it keeps
+#: clear of every obstacle where it will be then (:meth:`Motion.clearance_ahead`) ...
+AHEAD_STEPS = 30.0
+#: ... by at least this fraction of ``T``.
+AHEAD_MARGIN = 0.25
+#: A plan is made again against its own timing only if, walked, it comes nearer than that within this
+#: many steps (the robot replans at the next step anyway).
+RECHECK_STEPS = 5.0
 
 
 def _clamp(sc: Scenario, p: Array) -> Array:
@@ -200,11 +221,38 @@ class Simulator(SteppedRun):
         self._still = [
             ob.model_copy(update={"velocity": (0.0, 0.0), "waypoints": None, "speed": None}) for ob in sc.obstacles
         ]
+        fixed = [ob for ob in sc.obstacles if not ob.moving]
+        self._fixed = compile_shapes(fixed, sc.map_boxes()) if fixed or sc.map is not None else None
+        self._predicting = sc.simulation.predict and any(self.motion.moving)
+        self._margin = AHEAD_MARGIN * sc.planner.resolved(sc.bounds).T
 
     def _swept(self, t0: float, walked: Array) -> float:
         """The robot's exact clearance walking ``walked`` during [t0, t0 + 1]: the moving obstacles' swept
         clearance and the map's cells, less its radius (:func:`swept_clearance`)."""
         return disc_clearance(self.scenario, self.motion.swept(t0, walked), self._cells, walked)
+
+    def _clear_ahead(self, k: float, path: Array, steps: float) -> float:
+        """How clear the robot keeps walking ``path`` from time ``k`` at its speed for ``steps`` steps: a lower
+        bound against the moving obstacles where they will be (:meth:`Motion.clearance_ahead`), the exact
+        clearance of the whole path against the still ones and the map's cells, less the robot's radius."""
+        best = self.motion.clearance_ahead(k, path, self.speed, steps)
+        if self._fixed is not None:
+            best = min(best, float(segment_clearance(self._fixed, path[:-1], path[1:]).min(initial=math.inf)))
+        return best - self.scenario.planner.robot_radius
+
+    def _walk_on(self, k: float, robot: Array) -> Array | None:
+        """With prediction, the path the robot walks on without planning: the straight line to the goal, else
+        the rest of its last plan, the first that keeps :data:`AHEAD_MARGIN`·T clear for :data:`AHEAD_STEPS`
+        steps (:meth:`_clear_ahead`); ``None``: plan."""
+        if not self._predicting:
+            return None
+        options = [np.array([robot, self.goal])]
+        if self.ahead is not None and len(self.ahead) >= 2:
+            options.append(self.ahead)
+        for path in options:
+            if self._clear_ahead(k, path, AHEAD_STEPS) > self._margin:
+                return path
+        return None
 
     def _plan(self, k: float, robot: Array, warm: Array | None) -> tuple[PlanResult, int, float, list[list[float]]]:
         """The step's plan from ``robot`` at time ``k``: (the plan, its iterations, its initial energy, the
@@ -212,7 +260,8 @@ class Simulator(SteppedRun):
 
         With prediction, each moving obstacle stands where it will be when the robot, walking the warm
         start (or the straight line) at its speed, comes nearest it (:meth:`Motion.predicted`); if the
-        plan's own timing moves any of them by more than ``T``, the plan is made again from itself.
+        plan's own timing moves any of them by more than ``T`` and, walked, it would not keep clear for
+        :data:`RECHECK_STEPS` steps, the plan is made again from itself.
         """
         sc, motion = self.scenario, self.motion
         if not (sc.simulation.predict and any(motion.moving)):
@@ -224,6 +273,8 @@ class Simulator(SteppedRun):
         result = plan(_planning_scene(sc, self._still, shift, robot), path=warm, engine=self.engine)
         iterations, initial = result.iterations, result.initial_energy
         for _ in range(PREDICTION_PASSES - 1):
+            if result.collision_free and self._clear_ahead(k, result.path, RECHECK_STEPS) > 0:
+                break
             again, _ = motion.predicted(k, result.path, self.speed)
             if float(np.linalg.norm(again - shift, axis=1).max()) <= result.settings["T"]:
                 break
@@ -232,58 +283,72 @@ class Simulator(SteppedRun):
             iterations += result.iterations
         return result, iterations, initial, (motion.ref + shift).tolist()
 
-    def step(self) -> StepRecord | None:
-        """Plan, move, record; ``None`` once the goal is reached or the steps run out."""
-        if self.done:
-            return None
-        t0 = time.perf_counter()
-        sc, speed, goal, robot, k = self.scenario, self.speed, self.goal, self.robot, self.time
-        warm = respace(self.ahead, sc.planner.nodes) if self.ahead is not None and len(self.ahead) >= 2 else None
-        result, iterations, initial_energy, ghosts = self._plan(float(k), robot, warm)
+    def _move(self, k: float, robot: Array, path: Array, usable: bool) -> tuple[bool, float, Array, Array]:
+        """The step's move along ``path`` from ``robot`` at time ``k``: (waited, its swept clearance, the
+        polyline walked, the rest of the path)."""
+        sc, speed = self.scenario, self.speed
         # The full step along the plan; if it would touch an obstacle, a shorter one; else wait.  Never
         # follow a plan that has no way through (an obstacle parked on the goal): wait if that is safe.
-        options = [1.0, 0.5, 0.25] if result.collision_free else []
         best: tuple[float, float, Array, Array] | None = None
-        for fraction in options:
-            w, r_ = advance(result.path, fraction * speed)
-            c = self._swept(float(k), w)
+        for fraction in [1.0, 0.5, 0.25] if usable else []:
+            w, r_ = advance(path, fraction * speed)
+            c = self._swept(k, w)
             if best is None or c > best[1]:
                 best = (fraction, c, w, r_)
             if c > 0:
                 break
-        staying = self._swept(float(k), robot[None, :])
+        staying = self._swept(k, robot[None, :])
         if best is None or (best[1] <= 0 and staying > best[1]):
-            waited, clearance, walked, rest = True, staying, robot[None, :], result.path.copy()
+            waited, clearance, walked, rest = True, staying, robot[None, :], path.copy()
         else:
             waited, clearance, walked, rest = False, best[1], best[2], best[3]
         if clearance <= 0:  # cornered: step aside, in whichever of eight directions keeps clearest
             for angle in np.arange(8) * np.pi / 4:
                 to = _clamp(sc, robot + speed * np.array([np.cos(angle), np.sin(angle)]))
                 w = np.array([robot, to])
-                c = self._swept(float(k), w)
+                c = self._swept(k, w)
                 if c > clearance:
-                    waited, clearance, walked, rest = False, c, w, np.vstack([to, result.path[1:]])
+                    waited, clearance, walked, rest = False, c, w, np.vstack([to, path[1:]])
+        return waited, clearance, walked, rest
+
+    def step(self) -> StepRecord | None:
+        """Plan (or, with prediction, walk on along a path found clear ahead), move, record; ``None`` once
+        the goal is reached or the steps run out."""
+        if self.done:
+            return None
+        t0, c0 = time.perf_counter(), time.thread_time()
+        sc, goal, robot, k = self.scenario, self.goal, self.robot, self.time
+        warm = respace(self.ahead, sc.planner.nodes) if self.ahead is not None and len(self.ahead) >= 2 else None
+        on = self._walk_on(float(k), robot)
+        ghosts: list[list[float]] = []
+        if on is not None:
+            path, usable, iterations, initial_energy, final_energy = on, True, 0, 0.0, 0.0
+        else:
+            result, iterations, initial_energy, ghosts = self._plan(float(k), robot, warm)
+            path, usable, final_energy = result.path, result.collision_free, result.final_energy
+        waited, clearance, walked, rest = self._move(float(k), robot, path, usable)
         if not waited:
             robot = walked[-1].copy()
             if len(rest) == 1:  # the plan's end: the goal, exactly
                 robot = goal.copy()
         self.robot = robot
         self.ahead = np.vstack([robot, rest[1:]]) if len(rest) > 1 else np.array([robot, goal])
-        centres = self.motion.centres(k + 1.0).tolist()
         record = StepRecord(
             step=k + 1,
             iterations=iterations,
             initial_energy=initial_energy,
-            final_energy=result.final_energy,
+            final_energy=final_energy,
             robot=robot.tolist(),
-            obstacle_centers=centres,
-            path=result.path.tolist(),
+            obstacle_centers=self.motion.centres(k + 1.0).tolist(),
+            path=np.asarray(path).tolist(),
             walked=np.asarray(walked).tolist(),
             waited=waited,
             clearance=clearance,
             safe=clearance > 0,
             planning_ms=(time.perf_counter() - t0) * 1000.0,
             predicted=ghosts,
+            planned=on is None,
+            cpu_ms=(time.thread_time() - c0) * 1000.0,
         )
         self.result.steps.append(record)
         self.result.reached_goal = bool(np.linalg.norm(goal - robot) == 0)

@@ -88,9 +88,13 @@ def test_simulate_controller_and_prediction_flags() -> None:
     orca = json.loads(_fds("simulate", "paper-dynamic", "--controller", "orca", "--json").stdout)
     assert orca["reached_goal"] and all(s["iterations"] == 0 for s in orca["steps"])
     pred = json.loads(_fds("simulate", "paper-dynamic", "--predict", "--json").stdout)
-    assert all(len(s["predicted"]) == 1 for s in pred["steps"])
+    assert any(s["planned"] for s in pred["steps"])
+    # A planned step records the one obstacle where it planned against it; a step walked on along a path
+    # found clear ahead plans nothing and predicts nothing.
+    assert all(len(s["predicted"]) == (1 if s["planned"] else 0) for s in pred["steps"])
+    assert all(s["iterations"] == 0 for s in pred["steps"] if not s["planned"])
     now = json.loads(_fds("simulate", "paper-dynamic", "--no-predict", "--json").stdout)
-    assert all(s["predicted"] == [] for s in now["steps"])
+    assert all(s["predicted"] == [] and s["planned"] for s in now["steps"]), "the paper's reading plans every step"
     bad = _fds("simulate", "paper-dynamic", "--controller", "rvo")
     assert bad.returncode == 2 and "--controller" in bad.stderr and "Traceback" not in bad.stderr
 

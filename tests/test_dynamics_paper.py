@@ -67,14 +67,14 @@ def test_paper_dynamic_iterations_one_peak_then_declining(paper_run: Any) -> Non
             assert not any(math.isclose(x, floor, abs_tol=1e-15) for x in steps)
 
 
-def _cross_scene(predict: bool) -> Scenario:
+def _cross_scene(predict: bool, y0: float = 0.2) -> Scenario:
     return revalidate(
         {
             "name": "cross",
             "bounds": {"xmin": 0, "xmax": 4, "ymin": 0, "ymax": 4},
             "start": [0, 2],
             "goal": [4, 2],
-            "obstacles": [{"type": "circle", "center": [2.0, 0.2], "radius": 0.3, "velocity": [0.0, 0.1]}],
+            "obstacles": [{"type": "circle", "center": [2.0, y0], "radius": 0.3, "velocity": [0.0, 0.1]}],
             "planner": {"nodes": 24},
             "simulation": {"robot_speed": 0.2, "max_steps": 80, "predict": predict},
         }
@@ -95,11 +95,14 @@ def test_prediction_places_each_obstacle_where_it_is_when_the_robot_comes_neares
 
 
 def test_predicted_runs_record_their_ghosts_and_the_paper_reading_none() -> None:
-    on, off = simulate(_cross_scene(True)), simulate(_cross_scene(False))
+    # Started at y = 1 the obstacle reaches the robot's line (y = 2) just as the robot does (t = 10).
+    on, off = simulate(_cross_scene(True, 1.0)), simulate(_cross_scene(False, 1.0))
     for r in (on, off):
         assert r.reached_goal and all(s.safe for s in r.steps)
-    assert all(len(s.predicted) == 1 for s in on.steps)
-    assert all(s.predicted == [] for s in off.steps)
+    assert on.steps[0].planned, "the straight line meets the obstacle: the first step plans"
+    assert any(s.planned for s in on.steps)
+    assert all(len(s.predicted) == (1 if s.planned else 0) for s in on.steps)
+    assert all(s.predicted == [] and s.planned for s in off.steps)
 
 
 def test_motion_tables_match_the_motion_of_each_obstacle() -> None:

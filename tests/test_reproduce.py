@@ -315,6 +315,9 @@ def test_dynamic_prose_is_true_of_its_table(reproduction: Path) -> None:
         int, _one(r"the same scene (?:reaches|does not reach) the goal in (\d+) steps and (\d+)", md)
     )
     assert (n_other, it_other) == (other["steps"], other["iterations"])
+    if other["planned"] < other["steps"]:  # prediction walks on where a path it has is clear ahead
+        planned, of = map(int, _one(r"it plans at (\d+) of its (\d+) steps", md))
+        assert (planned, of) == (other["planned"], other["steps"])
 
 
 def test_dynamic_section_follows_the_scenario_it_is_given(tmp_path: Path) -> None:

@@ -5,7 +5,9 @@ circles and rectangles shuttling between random points at 0.25–1.5 times its s
 judged by the same exact swept clearance of every step (:meth:`fds_core.motion.Motion.swept`): a run
 succeeds when it reaches the goal with no step touching an obstacle.  Steps are compared with the
 straight walk (the start–goal distance over the robot's speed, rounded up); planning time is per step
-(FDS: the prediction, the plan and the checks that choose the move; ORCA: its velocity update).
+(FDS: the look ahead, the prediction, the plan and the checks that choose the move; ORCA: its velocity
+update), in wall-clock time and in the stepping thread's CPU time; the targets are judged on CPU time,
+which a machine shared with other work disturbs far less.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from .report import Section, render, target
 #: The crowd sizes and the scenes per size of the full table.
 CROWD_COUNTS = (10, 30, 50)
 CROWD_SEEDS = 12
-#: The targets: planning per step at the largest crowd, milliseconds.
+#: The targets: planning per step at the largest crowd, milliseconds of CPU time.
 MEDIAN_MS, P95_MS = 5.0, 25.0
 
 
@@ -44,11 +46,14 @@ def _one(sc: Any, controller: str) -> dict[str, Any]:
         "steps": len(r.steps),
         "straight": straight,
         "ms": [s.planning_ms for s in r.steps],
+        "cpu_ms": [s.cpu_ms for s in r.steps],
+        "planned": sum(s.planned for s in r.steps) if controller == "fds" else None,
     }
 
 
 def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     ms = [x for r in runs for x in r["ms"]]
+    cpu = [x for r in runs for x in r["cpu_ms"]]
     clear = [r["min_clearance"] for r in runs if r["min_clearance"] is not None]
     return clean(
         {
@@ -60,6 +65,8 @@ def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
             "over_straight": median([r["steps"] / r["straight"] for r in runs]),
             "ms_median": float(np.median(ms)) if ms else None,
             "ms_p95": float(np.percentile(ms, 95)) if ms else None,
+            "cpu_median": float(np.median(cpu)) if cpu else None,
+            "cpu_p95": float(np.percentile(cpu, 95)) if cpu else None,
         }
     )
 
@@ -82,7 +89,7 @@ def crowds(progress: Progress = None, counts: Sequence[int] = CROWD_COUNTS, seed
         "seeds": seeds,
         "controllers": controllers,
         "table": table,
-        "runs": [{k: v for k, v in r.items() if k != "ms"} for v in runs.values() for r in v],
+        "runs": [{k: v for k, v in r.items() if k not in ("ms", "cpu_ms")} for v in runs.values() for r in v],
     }
     data["targets"] = _targets(runs, counts, controllers)
     data["markdown"] = render(_sections(data))
@@ -107,8 +114,8 @@ def _targets(runs: dict[str, list[dict[str, Any]]], counts: Sequence[int], contr
             f, o, k = _paired_steps(runs, n)
             out.append(target(f"FDS steps at {n}, median over the {k} scenes ORCA clears", f, o, unit="steps"))
     big = _summary(runs[f"{max(counts)}/fds"])
-    out.append(target(f"FDS planning per step at {max(counts)}, median", big["ms_median"], MEDIAN_MS, unit="ms"))
-    out.append(target(f"FDS planning per step at {max(counts)}, p95", big["ms_p95"], P95_MS, unit="ms"))
+    out.append(target(f"FDS planning per step at {max(counts)}, median (CPU)", big["cpu_median"], MEDIAN_MS, unit="ms"))
+    out.append(target(f"FDS planning per step at {max(counts)}, p95 (CPU)", big["cpu_p95"], P95_MS, unit="ms"))
     return out
 
 
@@ -128,13 +135,16 @@ def _sections(data: dict[str, Any]) -> list[Section]:
                     _fmt(s["over_straight"], ".3f"),
                     _fmt(s["ms_median"], ".2f"),
                     _fmt(s["ms_p95"], ".2f"),
+                    _fmt(s["cpu_median"], ".2f"),
+                    _fmt(s["cpu_p95"], ".2f"),
                 ]
             )
     notes = [
         f"{data['seeds']} generated scenes per crowd size; the same scenes for every controller, every step of"
         " each checked by the same exact swept clearance. Success: the goal reached with no unsafe step."
         " Steps over straight: the run's steps over the straight walk's. Times are per step, pooled over the"
-        " runs, on a machine shared with other work."
+        " runs, on a machine shared with other work: wall-clock (ms) and the stepping thread's CPU time, on"
+        " which the targets are judged."
     ]
     if "orca" not in data["controllers"]:
         notes.append("ORCA is left out: the `peers` extra (PyPI `pyrvo`) is not installed.")
@@ -148,5 +158,7 @@ def _sections(data: dict[str, Any]) -> list[Section]:
         "over straight",
         "ms/step median",
         "ms/step p95",
+        "CPU ms/step median",
+        "CPU ms/step p95",
     ]
-    return [Section(columns=columns, rows=rows, notes=notes, targets=data["targets"], align="llrrrrrrr")]
+    return [Section(columns=columns, rows=rows, notes=notes, targets=data["targets"], align="llrrrrrrrrr")]

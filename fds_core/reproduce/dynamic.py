@@ -248,6 +248,7 @@ def _run_figures(r: Any) -> dict[str, Any]:
         "reached_goal": bool(r.reached_goal),
         "collision_free": bool(all(st.safe for st in r.steps)),
         "min_clearance": float(r.min_clearance),
+        "planned": sum(st.planned for st in r.steps),
     }
 
 
@@ -259,7 +260,13 @@ def _other_sentence(other: Scenario, r: Any) -> str:
     return (
         f"{how} (`simulation.predict: {str(other.simulation.predict).lower()}`) the same scene {end} in"
         f" {f['steps']} steps and {f['iterations']} iterations in all, {safe} (min clearance"
-        f" {f['min_clearance']:.4f})."
+        f" {f['min_clearance']:.4f})"
+        + (
+            f"; it plans at {f['planned']} of its {f['steps']} steps and walks on along a path it has, found"
+            " clear of the obstacle where it will be, at the others."
+            if f["planned"] < f["steps"]
+            else "."
+        )
     )
 
 
