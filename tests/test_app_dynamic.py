@@ -44,6 +44,13 @@ def test_prediction_and_orca_start_the_run_over_with_them(session) -> None:
     assert len(s.player.simulator.result.steps[0].predicted) == 1  # the ghost the plan was made against
     # The step is drawn, ghost included, before its readouts show.
     assert wait_for(lambda: "| time step | 1 |" in s.dynamic_panel.status_md.content)
+    # The next step walks on along that plan, found clear ahead: no plan, no ghost, and the panel says so.
+    s.player.step()
+    assert wait_for(lambda: s.player.simulator.time == 2)
+    second = s.player.simulator.result.steps[1]
+    assert not second.planned and second.predicted == [] and second.iterations == 0
+    assert wait_for(lambda: "no plan: walked on" in s.dynamic_panel.status_md.content)
+    assert wait_for(lambda: "/ — |" in s.dynamic_panel.table_md.content)  # Table 1: none of ours there
     assert s.player.alive
     s._on_dynamic_options("orca", True)
     orca = s.player.simulator

@@ -122,10 +122,13 @@ class DynamicPanel:
         status = "reached the goal" if res.reached_goal else ("waiting" if rec.waited else "moving")
         if not rec.safe:
             status = "**touching an obstacle**"
+        energy = (
+            f"{rec.initial_energy:.4f} → {rec.final_energy:.4f}" if rec.planned else "no plan: walked on, clear ahead"
+        )
         self.status_md.content = (
             f"| | |\n|---|---|\n| time step | {rec.step} |\n| status | {status} |\n"
             f"| robot | ({rec.robot[0]:.3f}, {rec.robot[1]:.3f}) |\n| iterations | {rec.iterations} |\n"
-            f"| energy | {rec.initial_energy:.4f} → {rec.final_energy:.4f} |\n| clearance | {rec.clearance:.4f} |\n"
+            f"| energy | {energy} |\n| clearance | {rec.clearance:.4f} |\n"
             f"| waits | {res.waits} |\n\n*waits*: time steps the robot stood still, because every step along"
             " its plan (the full one, half, a quarter) would have touched an obstacle"
         )
@@ -146,19 +149,25 @@ def _paper(key: str, i: int) -> str:
     return "—" if v is None else (str(v) if key == "iterations" else f"{v:.4f}")
 
 
+def _energy(st: StepRecord, which: str) -> str:
+    """A step's energy for the table; "—" on a step that walked on without a plan (prediction's look-ahead)."""
+    return f"{getattr(st, which):.4f}" if st.planned else "—"
+
+
 def table_markdown(res: SimulationResult, rows: int = 12) -> str:
     """The run's last ``rows`` steps as Table 1; on the paper's own scene, the paper's figures beside ours."""
     steps = res.steps[-rows:]
     if res.scenario != "paper-dynamic":
         head = "| time step | iterations | initial E | final E |\n|---:|---:|---:|---:|\n"
         return head + "\n".join(
-            f"| {st.step} | {st.iterations} | {st.initial_energy:.4f} | {st.final_energy:.4f} |" for st in steps
+            f"| {st.step} | {st.iterations} | {_energy(st, 'initial_energy')} | {_energy(st, 'final_energy')} |"
+            for st in steps
         )
     head = "| step | iterations paper / ours | initial E paper / ours | final E paper / ours |\n|---:|---:|---:|---:|\n"
     body = "\n".join(
         f"| {st.step} | {_paper('iterations', st.step - 1)} / {st.iterations}"
-        f" | {_paper('initial_energy', st.step - 1)} / {st.initial_energy:.4f}"
-        f" | {_paper('final_energy', st.step - 1)} / {st.final_energy:.4f} |"
+        f" | {_paper('initial_energy', st.step - 1)} / {_energy(st, 'initial_energy')}"
+        f" | {_paper('final_energy', st.step - 1)} / {_energy(st, 'final_energy')} |"
         for st in steps
     )
     total = sum(st.iterations for st in res.steps)
