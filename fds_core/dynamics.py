@@ -17,6 +17,9 @@ is walked on without planning (the step records 0 iterations and
 ``planned: false``).  Only when neither is clear does it plan, against the
 obstacles predicted along the plan.  This keeps the robot on one route
 instead of switching side at every step, and most steps cost no plan.
+After choosing its move it also looks :data:`EVADE_STEPS` steps past it: if
+an obstacle would run into it there, whether it walks on or stands, it steps
+aside instead, to whichever clear side step stays clearest.
 
 Safety is exact geometry, swept between steps: obstacles only translate, so
 in an obstacle's own frame the robot's motion during a step is a polyline
@@ -178,6 +181,9 @@ AHEAD_MARGIN = 0.25
 #: A plan is made again against its own timing only if, walked, it comes nearer than that within this
 #: many steps (the robot replans at the next step anyway).
 RECHECK_STEPS = 5.0
+#: With prediction, a move after which the robot would be run into within this many steps, whether it
+#: walks on along its plan or stands, gives way to the side step that keeps it clearest over them.
+EVADE_STEPS = 3.0
 
 
 def _clamp(sc: Scenario, p: Array) -> Array:
@@ -309,7 +315,43 @@ class Simulator(SteppedRun):
                 c = self._swept(k, w)
                 if c > clearance:
                     waited, clearance, walked, rest = False, c, w, np.vstack([to, path[1:]])
+        if self._predicting:
+            waited, clearance, walked, rest = self._evade(k, robot, path, (waited, clearance, walked, rest))
         return waited, clearance, walked, rest
+
+    def _after(self, k: float, walked: Array, rest: Array) -> float:
+        """How clear the robot stays for :data:`EVADE_STEPS` steps after the move ``walked`` during step
+        ``k``: walking on along ``rest`` or standing, whichever keeps clearer (moving obstacles)."""
+        at = walked[-1:]
+        stand = self.motion.clearance_ahead(k + 1.0, at, self.speed, EVADE_STEPS, hold=True)
+        if len(rest) < 2:
+            return stand
+        on = np.vstack([at, rest[1:]])
+        return max(stand, self.motion.clearance_ahead(k + 1.0, on, self.speed, EVADE_STEPS))
+
+    def _evade(
+        self, k: float, robot: Array, path: Array, move: tuple[bool, float, Array, Array]
+    ) -> tuple[bool, float, Array, Array]:
+        """``move``, or a side step if after ``move`` an obstacle would run into the robot within
+        :data:`EVADE_STEPS` steps (:meth:`_after`): of the moves in eight directions, at full and half speed,
+        that keep clear during this step, the one that stays clearest after it (none better: ``move``)."""
+        radius = self.scenario.planner.robot_radius
+        score = self._after(k, move[2], move[3])
+        if move[1] <= 0 or score - radius > 0:
+            return move
+        best = move
+        for reach in (1.0, 0.5):
+            for angle in np.arange(8) * np.pi / 4:
+                to = _clamp(self.scenario, robot + reach * self.speed * np.array([np.cos(angle), np.sin(angle)]))
+                w = np.array([robot, to])
+                c = self._swept(k, w)
+                if c <= 0:
+                    continue
+                rest = np.vstack([to, path[1:]]) if len(path) > 1 else to[None, :]
+                after = self._after(k, w, rest)
+                if after > score:
+                    best, score = (False, c, w, rest), after
+        return best
 
     def step(self) -> StepRecord | None:
         """Plan (or, with prediction, walk on along a path found clear ahead), move, record; ``None`` once

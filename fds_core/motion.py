@@ -190,10 +190,13 @@ class Motion:
         rows = np.arange(len(self.obstacles))
         return d[rows, i], ts[i]
 
-    def clearance_ahead(self, t0: float, path: Array, speed: float, horizon: float, dt: float = 0.25) -> float:
+    def clearance_ahead(
+        self, t0: float, path: Array, speed: float, horizon: float, dt: float = 0.25, hold: bool = False
+    ) -> float:
         """A lower bound on the clearance, to the moving obstacles, of the robot leaving ``path[0]`` at time
-        ``t0`` and walking ``path`` at ``speed`` for ``horizon`` steps (or to its end): each obstacle is
-        taken as its bounding disc where its motion puts it at each moment of the walk.
+        ``t0`` and walking ``path`` at ``speed`` for ``horizon`` steps (or to its end; with ``hold``, then
+        standing there to the horizon): each obstacle is taken as its bounding disc where its motion puts it
+        at each moment of the walk.
 
         The walk is sampled every ``dt`` steps; between two samples robot and obstacle close by at most
         ``dt/2`` times their speeds from the nearer sample, which the bound takes off.  ``inf`` when
@@ -204,7 +207,7 @@ class Motion:
             return math.inf
         path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
         s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-        duration = min(float(s[-1]) / speed, horizon)
+        duration = horizon if hold else min(float(s[-1]) / speed, horizon)
         taus = np.append(np.arange(0.0, duration, dt), duration)
         walk = np.stack([np.interp(taus * speed, s, path[:, 0]), np.interp(taus * speed, s, path[:, 1])], axis=1)
         centres = self.ref[rows, None] + self.shifts(t0 + taus)[rows]  # (m, n, 2)

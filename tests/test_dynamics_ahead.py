@@ -106,3 +106,33 @@ def test_the_paper_reading_plans_every_step() -> None:
     sim = Simulator(sc)
     while (st := sim.step()) is not None:
         assert st.planned and st.predicted == []
+
+
+def test_standing_is_looked_ahead_too() -> None:
+    sc = _circles(crowd_scene(12, 3))
+    m = Motion(sc.obstacles)
+    at = np.array([[5.0, 5.0]])
+    bound = m.clearance_ahead(4.0, at, 0.2, 10.0, hold=True)
+    exact = _walk_clearance_standing(sc, 4.0, at[0], 10.0)
+    assert exact - 0.5 * 0.25 * (0.2 + float(m.top.max())) - 0.01 <= bound <= exact + 1e-9
+    # Without hold a path of no length ends at once: only the moment it starts counts.
+    assert m.clearance_ahead(4.0, at, 0.2, 10.0) >= bound
+
+
+def _walk_clearance_standing(sc: Scenario, t0: float, p: np.ndarray, steps: float, n: int = 400) -> float:
+    best = math.inf
+    for tau in np.linspace(0.0, steps, n):
+        shapes = compile_shapes([obstacle_at(ob, t0 + tau) for ob in sc.obstacles])
+        best = min(best, float(signed_distance(shapes, p[None]).min()))
+    return best
+
+
+@pytest.mark.parametrize(("count", "seed"), [(50, 20), (30, 30)])
+def test_crowds_that_ran_into_a_waiting_robot_are_crossed_safely(count: int, seed: int) -> None:
+    # Without the look past each move, in both the robot stood (its plan had no way through) or walked on
+    # until an obstacle ran into it; looking EVADE_STEPS ahead, it steps aside in time.
+    sc = crowd_scene(count, seed)
+    r = simulate(sc)
+    assert r.reached_goal and all(s.safe for s in r.steps)
+    for k, s in enumerate(r.steps):  # every step again, by the module's own swept check on a fresh Motion
+        assert dynamics.swept_clearance(sc, float(k), np.array(s.walked)) > 0
