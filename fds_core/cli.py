@@ -245,7 +245,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         f"  {'clearance':>9}  note"
     )
     for st in result.steps:
-        note = "waited" if st.waited else ""
+        note = "waited" if st.waited else ("" if st.planned else "walked on, no plan")
         if not st.safe:
             note = (note + " UNSAFE").strip()
         print(

@@ -93,6 +93,8 @@ def test_simulate_controller_and_prediction_flags() -> None:
     # found clear ahead plans nothing and predicts nothing.
     assert all(len(s["predicted"]) == (1 if s["planned"] else 0) for s in pred["steps"])
     assert all(s["iterations"] == 0 for s in pred["steps"] if not s["planned"])
+    table = _fds("simulate", "paper-dynamic", "--predict").stdout
+    assert "walked on, no plan" in table  # the steps that walked on along the first step's plan, clear ahead
     now = json.loads(_fds("simulate", "paper-dynamic", "--no-predict", "--json").stdout)
     assert all(s["predicted"] == [] and s["planned"] for s in now["steps"]), "the paper's reading plans every step"
     bad = _fds("simulate", "paper-dynamic", "--controller", "rvo")
