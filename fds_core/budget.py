@@ -12,15 +12,18 @@ visualiser drops a surface a newer edit has made stale.  The compiled kernel can
 flag between its chunks instead, which :func:`watch`'s thread sets from the same predicate.
 
 Time.  :func:`cpu_clock` measures a thread's CPU seconds, which the planner's ``time_budget`` counts.
+FDS's search keeps its own; :func:`held_to` holds any other planner's states to the same budget (gradient
+descent, the literal loop: the Compare folder runs them beside FDS, on the same session's budget).
 """
 
 from __future__ import annotations
 
 import contextlib
+import copy
 import threading
 import time
 from collections.abc import Callable, Iterator
-from typing import ClassVar
+from typing import ClassVar, Protocol, TypeVar
 
 import numpy as np
 
@@ -78,6 +81,66 @@ def cpu_clock() -> Callable[[], float]:
     except (AttributeError, OSError):  # pragma: no cover - not POSIX: this thread's own clock
         return time.thread_time
     return lambda: time.clock_gettime(clock)
+
+
+class State(Protocol):
+    """What :func:`held_to` needs of a planner's state (:class:`fds_core.result.PlanState` has it)."""
+
+    done: bool
+    stop_reason: str
+
+
+S = TypeVar("S", bound=State)
+
+#: The stop reason of a run that spent its CPU time budget (FDS's, gradient descent's, OMPL's).
+TIME_BUDGET = "time_budget"
+
+
+def held_to(states: Iterator[S], seconds: float | None) -> Iterator[S]:
+    """``states`` (a planner's run, consumed on this thread) held to ``seconds`` of this thread's CPU time.
+
+    Once the run has spent them, the iteration under way stops at its next chunk (:func:`checkpoint`) and
+    the last whole state is yielded again, ``done`` with ``stop_reason`` ``"time_budget"``; a run over budget
+    between two states ends on the later.  The first state (the initial path) is never cut short: a run
+    always has a path.  An outer :func:`interruptible` predicate still stops the run as before (its
+    :class:`Interrupted` passes through).  ``None``: no limit."""
+    if seconds is None:
+        yield from states
+        return
+    cpu = cpu_clock()
+    start = cpu()
+
+    def over() -> bool:
+        return cpu() - start > seconds
+
+    def over_or(outer: Callable[[], bool] | None) -> Callable[[], bool]:
+        return over if outer is None else lambda: over() or bool(outer())
+
+    last: S | None = None
+    while True:
+        try:
+            with interruptible(None if last is None else over_or(getattr(_local, "stop", None))):
+                state = next(states)
+        except StopIteration:
+            return
+        except Interrupted:
+            if last is None or not over():
+                raise
+            yield _ended(last)
+            return
+        if not state.done and over():
+            yield _ended(state)
+            return
+        last = state
+        yield state
+        if state.done:
+            return
+
+
+def _ended(state: S) -> S:
+    out = copy.copy(state)
+    out.done, out.stop_reason = True, TIME_BUDGET
+    return out
 
 
 #: How often the watcher thread asks each watched predicate.

@@ -7,7 +7,8 @@ the total, so the difference is that of the total), all nodes in one array
 operation.  The step ``α`` adapts: it grows by 1.2 after an iteration that
 lowered the energy and halves (the move undone) after one that did not.
 It stops when ten iterations together gain less than ``tolerance``, when
-``α`` becomes negligible, or after ``max_iterations``.  Nodes stay inside the
+``α`` becomes negligible, after ``max_iterations``, or once it has spent
+``time_budget`` CPU seconds.  Nodes stay inside the
 bounds.  Start, initial path and energy are those of the FDS planner, so the
 two are compared on equal terms.
 """
@@ -19,6 +20,7 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
+from . import budget
 from .backend import Engine
 from .energy import EnergyField
 from .geometry import Array
@@ -45,6 +47,12 @@ def gradient(field: EnergyField, path: Array) -> Array:
 def gradient_iterate(
     field: EnergyField, path: Array | None = None, cancel: Callable[[], bool] | None = None
 ) -> Iterator[PlanState]:
+    """Gradient descent's run, a :class:`fds_core.planners.Planner`, held to ``time_budget`` CPU seconds as
+    FDS is (:func:`fds_core.budget.held_to`: ``stop_reason`` ``"time_budget"``, the last whole iteration's path)."""
+    return budget.held_to(_descend(field, path, cancel), field.settings.time_budget)
+
+
+def _descend(field: EnergyField, path: Array | None, cancel: Callable[[], bool] | None) -> Iterator[PlanState]:
     s = field.settings
     path = np.array(initial_path(field, s.nodes) if path is None else path, dtype=np.float64)
     b = field.bounds

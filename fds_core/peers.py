@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .budget import cpu_clock as budget_clock
 from .energy import EnergyField
 from .geometry import (
     Array,
@@ -248,13 +249,16 @@ def ompl_plan(
     seed: int = DEFAULT_SEED,
     cancel: Callable[[], bool] | None = None,
     target_length: float | None = None,
+    time_budget: float | None = None,
 ) -> PeerResult:
     """Plan ``scenario`` with one of OMPL's planners (see the module's docstring).
 
     ``budget`` is in seconds; ``cancel`` is polled while OMPL plans (``stop_reason == "cancelled"``; PRM*
     polls it only once its budget is spent, see :func:`_terminate`); ``target_length`` stops an optimising
-    planner as soon as its path is shorter.  Raises :class:`PeersUnavailable` without OMPL, ``ValueError``
-    (naming the field) for a bad argument.
+    planner as soon as its path is shorter.  ``time_budget`` (CPU seconds of this thread, as FDS's
+    ``planner.time_budget``; ``None``: no limit) stops the solve and the simplifier too: then
+    ``stop_reason == "time_budget"`` and the path is the best found so far.  Raises :class:`PeersUnavailable`
+    without OMPL, ``ValueError`` (naming the field) for a bad argument.
     """
     check_arguments(planner, budget, seed)
     if not available():
@@ -265,24 +269,26 @@ def ompl_plan(
     _set_seed(seed)
     checks = _Checks(scenario)
     run = _Run(scenario, planner, checks, target_length)
+    spent = _cpu_spent(time_budget)
     cancelled = [False]
 
     def stop() -> bool:
         if cancel is not None and cancel():
             cancelled[0] = True
-        return cancelled[0]
+        return cancelled[0] or spent()
 
     status = run.ss.solve(_terminate(planner, t0 + budget, stop))
     solve_ms = (time.perf_counter() - t0) * 1000.0
-    reason = "cancelled" if cancelled[0] else _status_reason(status)
+    reason = "cancelled" if cancelled[0] else "time_budget" if spent() else _status_reason(status)
     simplify_ms = 0.0
     have = bool(run.ss.haveSolutionPath()) and reason != "cancelled"
     if have and planner == "rrtconnect" and reason == "exact_solution":
         t1 = time.perf_counter()
-        # OMPL's fixed round of shortcutting and smoothing (its simplifyMax): no clock in it, so a seed
-        # gives one path whatever the machine's speed.
-        run.ss.simplifySolution(0.0)
+        # OMPL's rounds of shortcutting and smoothing until no round gains (its simplifyMax): no clock in it,
+        # so a seed gives one path whatever the machine's speed; only the CPU time budget ends it sooner.
+        run.ss.simplifySolution(_ob.PlannerTerminationCondition(spent))
         simplify_ms = (time.perf_counter() - t1) * 1000.0
+        reason = "time_budget" if spent() else reason
     path = _reaching_path(scenario, run.ss if have else None)
     iterations = int(run.algorithm.numIterations()) if planner == "bitstar" else None
     states = _vertex_count(run.ss) if planner != "bitstar" else None  # BIT*'s planner data would keep its setup alive
@@ -290,6 +296,7 @@ def ompl_plan(
     facts = {
         "seed": seed,
         "budget_s": budget,
+        "time_budget": time_budget,
         "ompl": ompl_version(),
         "status": status.asString(),
         "solve_ms": solve_ms,
@@ -304,6 +311,15 @@ def ompl_plan(
     }
     del run  # OMPL's objects hold Python callbacks: let them go now
     return _result(scenario, planner, path, reason, elapsed, iterations, facts)
+
+
+def _cpu_spent(seconds: float | None) -> Callable[[], bool]:
+    """Whether this thread has spent ``seconds`` of CPU time from now (``None``: never)."""
+    if seconds is None:
+        return lambda: False
+    cpu = budget_clock()
+    start = cpu()
+    return lambda: cpu() - start > seconds
 
 
 class _Run:
@@ -400,7 +416,8 @@ def _result(
 class OmplPlanner:
     """One of OMPL's planners as a :class:`fds_core.planners.Planner`: it has no iterations to show, so a
     run yields one state, the path it returns.  It plans afresh (``path`` is not read) for ``budget``
-    seconds with ``seed``; ``cancel`` is polled as :func:`ompl_plan` says.
+    seconds with ``seed``; ``cancel`` is polled as :func:`ompl_plan` says, and the run is held to the field's
+    ``time_budget`` CPU seconds, as FDS is (the Compare folder's runs: the session's budget).
     """
 
     name: str
@@ -410,7 +427,14 @@ class OmplPlanner:
     def __call__(
         self, field: EnergyField, path: Array | None = None, cancel: Callable[[], bool] | None = None
     ) -> Iterator[PlanState]:
-        r = ompl_plan(field.scenario, self.name, budget=self.budget, seed=self.seed, cancel=cancel)
+        r = ompl_plan(
+            field.scenario,
+            self.name,
+            budget=self.budget,
+            seed=self.seed,
+            cancel=cancel,
+            time_budget=field.settings.time_budget,
+        )
         yield PlanState(0, r.path, r.history[-1], done=True, stop_reason=r.stop_reason, clearance=r.min_clearance)
 
 

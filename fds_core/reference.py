@@ -27,6 +27,7 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
+from . import budget
 from .energy import EnergyField
 from .geometry import Array
 from .records import IterationRecord
@@ -41,12 +42,17 @@ def reference_iterate(
     """The literal loop, yielding the state after the initial path and after every iteration.
 
     A :class:`fds_core.planners.Planner`: it starts from the straight line, as the paper's loop does, and
-    takes no warm start (``path`` is not read).
+    takes no warm start (``path`` is not read).  It is held to ``time_budget`` CPU seconds as FDS is
+    (:func:`fds_core.budget.held_to`: ``stop_reason`` ``"time_budget"``, the last whole iteration's path).
     """
+    del path  # the literal loop always starts from the straight line
+    return budget.held_to(_loop(field, cancel), field.settings.time_budget)
+
+
+def _loop(field: EnergyField, cancel: Callable[[], bool] | None) -> Iterator[PlanState]:
     s = field.settings
     b = field.bounds
     sc = field.scenario
-    del path  # the literal loop always starts from the straight line
     path = straight_path(np.array(sc.start), np.array(sc.goal), s.nodes)
 
     def state(iteration: int, step: float, moved: int, stop: str = "") -> PlanState:

@@ -1,5 +1,10 @@
 """The Compare folder: another planner's path overlaid on FDS's, planned on every change too, and a table of
-the two side by side, every energy evaluated on the same field."""
+the two side by side, every energy evaluated on the same field.
+
+Every planner here is held to the session's CPU time budget per plan, as FDS is (``planner.time_budget``, at
+most the visualiser's 60 s: :func:`app.replanner.session_settings`): gradient descent and the literal loop by
+:func:`fds_core.budget.held_to`, OMPL's by :func:`fds_core.peers.ompl_plan`'s ``time_budget``.  A run stopped
+there says so in its column (:func:`status`)."""
 
 from __future__ import annotations
 
@@ -9,6 +14,7 @@ import numpy as np
 import viser
 
 from fds_core import peers, planners
+from fds_core.budget import TIME_BUDGET
 from fds_core.energy import EnergyField
 
 from ..replanner import Snapshot
@@ -51,6 +57,17 @@ def energy_on(field: EnergyField, path: np.ndarray, nodes: int) -> float:
     return float(field.total(path))
 
 
+def status(snap: Snapshot) -> str:
+    """A run's status in words: why it stopped (or that it is still planning), with the budget it reached."""
+    reason = snap.stop_reason or "planning"
+    if reason == TIME_BUDGET:
+        spent = snap.field.settings.time_budget
+        return (
+            f"stopped at its CPU time budget ({spent:g} s)" if spent is not None else "stopped at its CPU time budget"
+        )
+    return reason.replace("_", " ")
+
+
 def compare_table(other: Snapshot, name: str, fds: Snapshot | None) -> str:
     """FDS and ``name`` side by side: one column each, one row per figure, the energies on one field."""
     ompl = {p.label for p in planners.REGISTRY.values() if p.ompl}
@@ -62,7 +79,7 @@ def compare_table(other: Snapshot, name: str, fds: Snapshot | None) -> str:
         if snap is None:
             return ["planning…"] + [""] * 6
         return [
-            (snap.stop_reason or "planning").replace("_", " "),
+            status(snap),
             f"{energy_on(field, snap.path, nodes):.4f}",
             f"{snap.path_length:.4f}",
             f"{snap.min_clearance:.4f}",
