@@ -3,10 +3,11 @@
 The Open Motion Planning Library (the optional ``peers`` extra: ``pip install '.[peers]'``) plans in a
 2-D real-vector state space over the scenario's bounds.  A state is valid when its exact signed
 distance to every obstacle exceeds the robot's radius (``planner.robot_radius``, 0 by default), and a
-motion (a straight segment between two states) when the segment's exact clearance
-(:func:`fds_core.geometry.segment_clearance`) exceeds it: OMPL's own motion
-validator samples a segment at a resolution and can clip a corner between samples, this one cannot, so
-"collision-free" means the same for every planner here.
+motion (a straight segment between two states) when the segment's exact clearance exceeds it: OMPL's own
+motion validator samples a segment at a resolution and can clip a corner between samples, this one cannot,
+so "collision-free" means the same for every planner here.  Each peer gets its fastest exact checker
+(:mod:`fds_core.validity`: shapely's STRtree with exact predicates, a few µs a check on a map of thousands
+of cells; numpy's formulas, one obstacle at a time, where shapely is missing).
 
 Four planners, each with a time budget:
 
@@ -36,19 +37,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from . import validity
 from .budget import cpu_clock as budget_clock
 from .energy import EnergyField
-from .geometry import (
-    Array,
-    compile_shapes,
-    path_clearance,
-    path_length,
-    scenario_shapes,
-    segment_clearance,
-    signed_distance,
-)
+from .geometry import Array, path_clearance, path_length
 from .records import IterationRecord
 from .result import PlanResult, PlanState
 from .scenario import Scenario
@@ -69,6 +62,9 @@ DEFAULT_BUDGET_S = 0.2
 DEFAULT_SEED = 1
 MAX_BUDGET_S = 600.0
 INSTALL_HINT = "OMPL's planners need the peers extra: pip install '.[peers]' (or pip install ompl)"
+
+#: The exact validity checks of a run (:mod:`fds_core.validity`: shapely's, or numpy's without shapely).
+Checks = validity.NumpyChecks | validity.ShapelyChecks
 
 #: OMPL's seed generator and log level are process-wide.
 _LOCK = threading.Lock()
@@ -144,57 +140,7 @@ def _set_seed(seed: int) -> None:
             _ou.setLogLevel(level)
 
 
-class _Checks:
-    """Exact validity of states and motions, counted.
-
-    Each obstacle lies in a disc (:meth:`Shapes.bounding_radius`); a state or segment farther from every
-    disc than its radius is valid at once, and only the obstacles whose discs it meets are measured
-    exactly, one compiled obstacle each.
-    """
-
-    def __init__(self, scenario: Scenario) -> None:
-        self.shapes = scenario_shapes(scenario)
-        centres, sizes = scenario.map_boxes()
-        self.each = [compile_shapes([ob]) for ob in scenario.obstacles]
-        self.each += [compile_shapes([], (centres[i : i + 1], sizes[i : i + 1])) for i in range(len(centres))]
-        self.centers = np.array(
-            [sh.polygon_centroids()[0] if len(sh.edge_counts) else sh.centers[0] for sh in self.each]
-        )
-        self.radius = float(scenario.planner.robot_radius)  # valid: the robot's disc keeps clear
-        self.radii = np.array([float(sh.bounding_radius()[0]) for sh in self.each])
-        self.states = 0
-        self.motions = 0
-
-    def _near(self, a: Array, b: Array) -> NDArray[np.int64]:
-        """Indices of the obstacles whose bounding discs the segment a–b meets."""
-        if len(self.radii) == 0:
-            return np.zeros(0, dtype=np.int64)
-        ab = b - a
-        denom = float(ab @ ab)
-        rel = self.centers - a
-        t = np.clip(rel @ ab / denom, 0.0, 1.0) if denom > 0 else np.zeros(len(rel))
-        d = np.linalg.norm(rel - t[:, None] * ab, axis=1)
-        return np.nonzero(d <= self.radii + self.radius)[0].astype(np.int64)
-
-    def state(self, s: Any) -> bool:
-        self.states += 1
-        p = np.array([s[0], s[1]], dtype=np.float64)
-        for i in self._near(p, p):
-            if signed_distance(self.each[i], p[None]).min() <= self.radius:
-                return False
-        return True
-
-    def motion(self, a: Any, b: Any) -> bool:
-        self.motions += 1
-        A = np.array([a[0], a[1]], dtype=np.float64)
-        B = np.array([b[0], b[1]], dtype=np.float64)
-        for i in self._near(A, B):
-            if segment_clearance(self.each[i], A[None], B[None]).min() <= self.radius:
-                return False
-        return True
-
-
-def _motion_validator(si: Any, checks: _Checks) -> Any:
+def _motion_validator(si: Any, checks: Checks) -> Any:
     assert _ob is not None
 
     class ExactMotionValidator(_ob.MotionValidator):  # type: ignore[misc, name-defined]
@@ -267,7 +213,7 @@ def ompl_plan(
     t0 = time.perf_counter()
     _quiet()
     _set_seed(seed)
-    checks = _Checks(scenario)
+    checks = validity.checker(scenario)
     run = _Run(scenario, planner, checks, target_length)
     spent = _cpu_spent(time_budget)
     cancelled = [False]
@@ -304,6 +250,7 @@ def ompl_plan(
         "states": states,
         "state_checks": checks.states,
         "motion_checks": checks.motions,
+        "checker": type(checks).__name__,
         "target_length": target_length,
         "reached_target": bool(
             target_length is not None and reason == "exact_solution" and path_length(path) < target_length
@@ -325,7 +272,7 @@ def _cpu_spent(seconds: float | None) -> Callable[[], bool]:
 class _Run:
     """OMPL's set-up for one plan: the state space over the bounds, the exact checks, the planner."""
 
-    def __init__(self, scenario: Scenario, planner: str, checks: _Checks, target_length: float | None) -> None:
+    def __init__(self, scenario: Scenario, planner: str, checks: Checks, target_length: float | None) -> None:
         assert _ob is not None and _og is not None
         b = scenario.bounds
         space = _ob.RealVectorStateSpace(2)

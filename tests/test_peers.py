@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from support import choices
 
-from fds_core import cli, peers, planners
+from fds_core import cli, peers, planners, validity
 from fds_core.geometry import compile_shapes, path_clearance, segment_clearance, signed_distance
 from fds_core.scenario import load_scenario, preset_names
 from fds_core.scenes import generated_scene
@@ -58,7 +58,7 @@ def test_validity_checks_match_exact_geometry():
     rng = np.random.default_rng(4)
     for seed in range(6):
         sc = generated_scene(seed, size=[10.0, 100.0][seed % 2], obstacles=[5, 30, 80][seed % 3]).scenario
-        checks = peers._Checks(sc)
+        checks = validity.checker(sc)  # the one the peers use (shapely's)
         shapes = compile_shapes(sc.obstacles)
         S = sc.bounds.size
         pts = rng.uniform(0, S, (300, 2))
