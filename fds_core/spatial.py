@@ -23,6 +23,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from . import budget
 from .geometry import Array, Shapes
 
 #: Fewer obstacles than this: no index (a scan of every box costs less than the look-up).
@@ -209,13 +210,16 @@ def sparse_layers(field: Any, pts: Array, index: Index) -> tuple[np.ndarray, Arr
             u = (sh.radii[c] ** 2 - d2) / field.unit**2
         o[is_c] = field._rescale(sigmoid((u - 0.5) / field.tau))
         depth[is_c] = sh.radii[c] - d
-    is_p = ~is_c
-    if is_p.any():
-        q = j[is_p] - nc
-        e = np.einsum("nd,nkd->nk", pts[pt[is_p]], sh.normals[q]) + sh.offsets[q]
+    poly = np.nonzero(~is_c)[0]
+    # In chunks of pairs, each pair's polygon's normals (K, 2) and edge values (K) copied once a chunk: issue 22's
+    # bound on any temporary (fds_core.budget), whatever the number of pairs (an outline of 500 64-gons: ~10^6).
+    for part in budget.chunks(len(poly), budget.rows(sh.normals.shape[1] * 8 * 6)):
+        at = poly[part]
+        q = j[at] - nc
+        e = np.einsum("nd,nkd->nk", pts[pt[at]], sh.normals[q]) + sh.offsets[q]
         u = sigmoid(e / field.T)
-        o[is_p] = field._rescale(sigmoid((u.sum(axis=-1) - field._sigma_o_poly) / field.tau))
-        depth[is_p] = e.min(axis=-1)
+        o[at] = field._rescale(sigmoid((u.sum(axis=-1) - field._sigma_o_poly) / field.tau))
+        depth[at] = e.min(axis=-1)
     return pt, o, depth
 
 
