@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import gc
 import io
 import os
 import signal
@@ -414,6 +415,7 @@ def _close_in_background(session: Session, cid: int) -> threading.Thread:
 
     def close() -> None:
         session.close()
+        gc.collect()  # a session's fields and snapshots sit in reference cycles: free them before the trim
         _trim_heap()
 
     t = threading.Thread(target=close, name=f"close-{cid}", daemon=True)
