@@ -16,6 +16,9 @@ server of their own while another client works (:mod:`soak_findings`): its table
 and settled memory, the other client's ``GET /`` and plan times, the log lines and tracebacks, and the exit
 status of each of the command line's bad inputs.
 
+F1 and F9 (a 580 kB upload's memory, a plan's CPU) are among them (:mod:`soak_heavy`); ``--replay F1,F9``
+replays only those, ``--heavy-budget S`` the CPU time budget their scenarios ask for (0: none, the server's 60 s).
+
 Usage: ``python scripts/soak.py [--seconds 120] [--max-clients 40] [--findings | --only-findings]``.  Bounded:
 it stops by itself after ``--seconds`` plus the other phases (each with its own time limit) and exits 1 if
 anything failed.
@@ -282,6 +285,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--findings", action="store_true", help="then replay issue 22's findings (scripts/soak_findings.py)")
     p.add_argument("--only-findings", action="store_true", help="only replay the findings")
+    p.add_argument("--replay", default="", help="the findings to replay, e.g. F1,F9 (also CLI); default: all")
+    p.add_argument(
+        "--heavy-budget", type=float, default=10.0, help="F1/F9's scenarios ask this CPU time budget (0: none)"
+    )
     args = p.parse_args(argv)
     if not 0 < args.seconds <= 3600:
         p.error("--seconds: between 0 and 3600")
@@ -291,7 +298,8 @@ def main(argv: list[str] | None = None) -> int:
         from soak_findings import Findings
 
         print()
-        status = max(status, Findings(args.scenario).run())
+        only = {w.strip().upper() for w in args.replay.split(",") if w.strip()} or None
+        status = max(status, Findings(args.scenario, only, args.heavy_budget).run())
     return status
 
 

@@ -4,8 +4,9 @@ For each finding: what was sent, the server process's peak and settled resident 
 ``GET /`` median and the time its plan on ``paper-static`` takes after a drag (median and worst), the log lines
 the finding produced (and their most in any minute), and tracebacks written.  The CLI's bad inputs are run as
 subprocesses and their exit statuses counted.  The server here is in this process (the script's clients too),
-so its memory figures include the clients'.  F1 and F9 (the surface's memory, a plan's CPU time) are not
-replayed: their fixes are in the planner's core, and a replay would exhaust this machine.
+so its memory figures include the clients'.  F1 and F9 (the surface's memory, a plan's CPU time) are
+replayed by :mod:`soak_heavy` on the same server, under the same probe.  ``only`` (``--replay F1,F9,CLI``)
+replays some of them.
 
 ``python scripts/soak.py --findings`` runs this alone; ``python scripts/soak_findings.py`` too.
 """
@@ -129,7 +130,11 @@ class Probe:
 
 
 class Findings:
-    def __init__(self, scenario: str = "paper-static") -> None:
+    def __init__(
+        self, scenario: str = "paper-static", only: set[str] | None = None, heavy_budget: float = 10.0
+    ) -> None:
+        self.only = only
+        self.heavy_budget = heavy_budget
         self.logs: list[tuple[float, str]] = []
         self.app = App(
             load_scenario(scenario),
@@ -160,6 +165,8 @@ class Findings:
 
     def replay(self, name: str, sent: str, action: Callable[[], str]) -> None:
         """Run ``action`` (which returns what happened) under the probe and sample memory meanwhile."""
+        if not self.wanted(name):
+            return
         peak = [rss_mb()]
         stop = threading.Event()
 
@@ -202,6 +209,10 @@ class Findings:
             )
         )
         print(_row(self.rows[-1]), flush=True)
+
+    def wanted(self, name: str) -> bool:
+        """Whether ``name`` ("F6/F8": either) is among the findings asked for."""
+        return self.only is None or bool(self.only & set(name.split("/")))
 
     # -- the findings ----------------------------------------------------------------------------------
 
@@ -386,12 +397,17 @@ class Findings:
             self.replay("F6", "unique Hosts for 20 s (8 threads)", self.f6_hosts)
             self.replay("F6/F8", "200 bad GUI values, 200 garbage frames", self.f6_frames)
             self.replay("F10", "a second server on ::1, same port", self.f10_port)
+            if self.wanted("F1") or self.wanted("F9"):
+                from soak_heavy import Heavy
+
+                Heavy(self, self.heavy_budget).run()
             self.probe_client.close()
-            wait_for(lambda: not self.app.sessions, 30)
+            # Settled: every session closed, its planner threads ended and the heap trimmed (app.server's close-).
+            wait_for(lambda: not self.app.sessions and not _session_threads(), 60)
             time.sleep(1.0)
             settled = rss_mb()
             print(f"after: RSS {settled:.0f} MB (idle {idle:.0f} MB)")
-            cli = self.cli()
+            cli = self.cli() if self.wanted("CLI") else []
             print("\n| command | exit | its one line |\n| --- | --- | --- |")
             for label, code, line in cli:
                 print(f"| `{label}` | {code} | {line[:110]} |")
@@ -423,6 +439,11 @@ def _row(r: dict[str, Any]) -> str:
         f" {r['plan']:.0f} ({r['plan_max']:.0f}) | {r['lines']} ({r['per_min']}) | {r['tracebacks']} |"
         f" {r['outcome'][:160]} |"
     )
+
+
+def _session_threads() -> list[str]:
+    """The threads of sessions still alive: planners, dynamic runs and the closers that trim the heap."""
+    return [t.name for t in threading.enumerate() if t.name.split("-")[0] in ("replanner", "dynamic", "close")]
 
 
 def _uuid(m: dict[str, Any]) -> dict[str, str]:
