@@ -133,6 +133,7 @@ class App:
         :class:`app.serverlog.ServerLog` (refusals and client faults counted by kind, sessions opened and
         closed one line each); ``proxies``: whose ``X-Forwarded-For`` names the client in those lines."""
         check_port_free(host, port)
+        _limit_arenas()
         # Compile the planner's kernel (or load it from numba's cache) while the first page loads,
         # not in the first tab's first plan.
         threading.Thread(target=_warm_up_kernel, name="kernel-warm-up", daemon=True).start()
@@ -433,6 +434,21 @@ def _load_malloc_trim() -> Any:
 
 
 _malloc_trim = _load_malloc_trim()
+#: glibc's mallopt parameter for the number of malloc arenas.
+_M_ARENA_MAX = -8
+
+
+def _limit_arenas() -> None:
+    """Two malloc arenas for the whole server (glibc's default: up to eight per core).  Each planning thread
+    would otherwise get one of its own, and what a closed session freed stays scattered over them: after
+    issue 22's F1 and F9 replays the server sat 150 MB above its idle figure (three F1 rounds in one process
+    settled at 305, 376, 393 MB, idle 247), and with two arenas at 292, 306, 306 MB."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").mallopt(_M_ARENA_MAX, 2)
+    except (OSError, AttributeError):  # not glibc: nothing to do
+        pass
 
 
 def _trim_heap() -> None:
