@@ -10,7 +10,7 @@ from fds_core.scenario import MAX_FILE_BYTES, parse_scenario_text
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
 
-from soak_heavy import circles_json, polygons_json  # noqa: E402
+from soak_heavy import circles_json, polygons_json
 
 
 def test_f1s_upload_is_500_convex_64_gons_inside_the_file_cap() -> None:
