@@ -84,3 +84,12 @@ def test_without_obstacles_everything_is_valid() -> None:
     fast = validity.ShapelyChecks(sc)
     assert fast.tree is None and not fast.circles
     assert fast.state((1.0, 1.0)) and fast.motion((0.0, 0.0), (5.0, 5.0))
+
+
+def test_the_peers_plan_with_the_fast_checker() -> None:
+    from fds_core import peers
+
+    if not peers.available():
+        pytest.skip("OMPL (the peers extra) is not installed")
+    r = peers.ompl_plan(load_scenario("paper-static"), "rrtconnect", budget=1.0, seed=1)
+    assert r.info["checker"] == "ShapelyChecks" and r.stop_reason == "exact_solution" and r.collision_free
