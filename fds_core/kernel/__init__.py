@@ -90,7 +90,12 @@ helpers (:func:`_springs`, :func:`_current`, :func:`_move`, :func:`_iteration`) 
 inlined, the per-obstacle ones take only the arrays they read (a circle as three scalars), and
 :func:`_refresh`'s :class:`Work` travels apart from the sweep's :class:`Scratch`.  Measured on
 ``paper-static`` (median ms per plan, runs interleaved on a busy 2-core machine): 2.3–2.5 with positional
-arrays, 3.3–3.6 with the named tuples as first written, 2.8–3.0 now.
+arrays, 3.3–3.6 with the named tuples as first written, 2.8–3.0 then.  Even so, those counts cost ~400 ns
+per block of points (a segment's 6 samples, a single node), several times the arithmetic.  So each compiled
+entry point (:func:`.sweep._run`'s :func:`.sweep._stage`, :func:`.density._refresh`, ``_energies``,
+``_records``, ``_density_in``) takes its arguments :func:`.density.borrowed`: the same arrays without a
+reference count, which no later view or call touches.  The arithmetic is unchanged (every plan's JSON is
+byte-identical), and the kernel's share of a ``paper-static`` plan fell from ~2.0 to ~0.9 ms (load 7–10).
 """
 
 from __future__ import annotations

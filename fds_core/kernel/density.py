@@ -26,6 +26,7 @@ HAVE_NUMBA = numba_module() is not None
 
 
 _i64_as_f64: Any
+borrowed: Any
 if HAVE_NUMBA:
     from numba import types
     from numba.extending import intrinsic
@@ -40,10 +41,44 @@ if HAVE_NUMBA:
 
         return sig, codegen
 
+    from numba.core import cgutils
+
+    def _lower_borrowed(context: Any, builder: Any, ty: Any, val: Any) -> Any:
+        if isinstance(ty, types.Array):
+            ary = cgutils.create_struct_proxy(ty)(context, builder, value=val)
+            ary.meminfo = cgutils.get_null_value(ary.meminfo.type)
+            ary.parent = cgutils.get_null_value(ary.parent.type)
+            return ary._getvalue()
+        if isinstance(ty, types.BaseTuple):
+            for i, item in enumerate(ty.types):  # type: ignore[attr-defined]
+                part = _lower_borrowed(context, builder, item, builder.extract_value(val, i))
+                val = builder.insert_value(val, part, i)
+        return val
+
+    @intrinsic
+    def borrowed(typingctx: Any, x: Any) -> Any:
+        """``x`` (an array, or a named tuple of arrays and scalars, nested), its arrays without a reference.
+
+        numba counts references to an array atomically each time a variable, a view or a call takes it, and
+        in the kernel's short loops (a segment's 6 samples, a single node) those atomic operations cost
+        several times the arithmetic.  A borrowed array has no reference count at all: its data and shape
+        are the same, so every value computed from it is too.  Borrow only what outlives the function
+        that borrows it: a compiled function's arguments, which its caller holds until it returns (never
+        an array the function itself allocates, which would be freed under it).
+        """
+
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return _lower_borrowed(context, builder, signature.args[0], args[0])
+
+        return x(x), codegen
+
 else:  # pragma: no cover
 
     def _i64_as_f64(x: int) -> float:
         return float(np.array([x], dtype=np.int64).view(np.float64)[0])
+
+    def borrowed(x: Any) -> Any:  # type: ignore[no-redef]
+        return x
 
 
 _LOG2E = 1.4426950408889634
@@ -247,10 +282,19 @@ def _density(p: Points, npts: int, block: int, ob: Obstacles, par: Params, slope
     (``reach``) misses a block's box adds exactly nothing there and is skipped (each point still sums its
     obstacles in ascending ``j``; the index, :mod:`fds_core.spatial`, finds them).
     """
+    every = np.full(ob.pn.shape[1], 2, dtype=np.int8)  # every edge's neuron computed (no cutoff)
+    _density_in(p, npts, block, ob, par, slope, every, np.empty(ob.reach.shape[0], dtype=np.int64))
+
+
+@jit()
+def _density_in(
+    p: Points, npts: int, block: int, ob: Obstacles, par: Params, slope: float, every: Any, cand: Any
+) -> None:
+    """:func:`_density` with its scratch given: ``every`` (edge states, all 2) and ``cand`` (one slot per
+    obstacle); its arguments borrowed (:func:`borrowed`)."""
+    p, ob, every, cand = borrowed(p), borrowed(ob), borrowed(every), borrowed(cand)
     for i in range(npts):
         p.dens[i] = 0.0
-    every = np.full(ob.pn.shape[1], 2, dtype=np.int8)
-    cand = np.empty(ob.reach.shape[0], dtype=np.int64)
     for b0 in range(0, npts, block):
         _acc_block(p, b0, min(b0 + block, npts), ob, par, slope, every, cand)
 
@@ -304,6 +348,7 @@ def _path_coef(n: int, par: Params) -> float:
 @jit()
 def _refresh(path: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work) -> None:
     """Recompute, exactly, every cached value ``ca.dirty`` marks (see :class:`Caches`)."""
+    path, ob, ca, wk = borrowed(path), borrowed(ob), borrowed(ca), borrowed(wk)
     n = path.shape[0]
     if ob.reach.shape[0] == 0:
         return
@@ -319,7 +364,7 @@ def _refresh(path: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work) -> N
             p.y[cnt] = path[i, 1]
             cnt += 1
     if cnt:
-        _density(p, cnt, 1, ob, par, 0.0)
+        _density_in(p, cnt, 1, ob, par, 0.0, wk.every, wk.cand)
         for k in range(cnt):
             ca.gnode[idx[k]] = p.dens[k]
     cnt = 0
@@ -333,7 +378,7 @@ def _refresh(path: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work) -> N
                 p.y[cnt] = path[i, 1]
             cnt += 1
     if cnt:
-        _density(p, cnt * m, m, ob, par, par.slope)
+        _density_in(p, cnt * m, m, ob, par, par.slope, wk.every, wk.cand)
         for k in range(cnt):
             ca.cache[idx[k]] = _mean(p.dens, k * m, m)
 
@@ -380,6 +425,7 @@ def _totals(path: Array, ca: Caches, par: Params, has_obstacles: bool) -> None:
 @jit()
 def _energies(path: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work) -> None:
     """Exact (path, collision, total, max(G)) of ``path`` into ``ca.totals`` (every cached value refreshed)."""
+    path, ca = borrowed(path), borrowed(ca)
     for i in range(path.shape[0]):
         ca.dirty[i] = 3
     _refresh(path, ob, par, ca, wk)
@@ -390,6 +436,7 @@ def _energies(path: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work) -> 
 def _records(paths: Array, prev: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work, out: Array) -> None:
     """Exact energies of each of ``paths`` in turn into ``out[k]``, each refreshing only what moved since the
     one before (``prev``, and the caches ``ca``: a :class:`Recorder`'s); ``prev`` ends as the last path."""
+    paths, prev, ca, out = borrowed(paths), borrowed(prev), borrowed(ca), borrowed(out)
     n = prev.shape[0]
     line = par.mode == 0
     has = ob.reach.shape[0] > 0
@@ -410,12 +457,18 @@ def _records(paths: Array, prev: Array, ob: Obstacles, par: Params, ca: Caches, 
 
 
 @jit()
-def _work(n: int, par: Params) -> Work:
+def _work(n: int, ob: Obstacles, par: Params) -> Work:
     """Scratch memory for :func:`_refresh` on a path of ``n`` nodes."""
     m = par.samples if par.mode == 0 else 1
     size = n * m
     pts = Points(np.empty(size), np.empty(size), np.empty(size), np.empty(size), np.empty(size))
-    return Work(pts, np.empty(n, dtype=np.int64), (np.arange(m) + 0.5) / m)
+    return Work(
+        pts,
+        np.empty(n, dtype=np.int64),
+        (np.arange(m) + 0.5) / m,
+        np.full(ob.pn.shape[1], 2, dtype=np.int8),  # every edge's neuron computed (no cutoff)
+        np.empty(ob.reach.shape[0], dtype=np.int64),
+    )
 
 
 #: :func:`_work` run by Python (the Python side's calls): numpy allocates as fast, and a compiled function that

@@ -85,6 +85,8 @@ class Work(NamedTuple):
     pts: Points  # n·m points
     idx: Array  # (n,) int64: the node or segment each refreshed value belongs to
     ts: Array  # (m,): the sample parameters ``(q + 0.5)/m`` along a segment
+    every: Array  # int8 (K,): edge states computing every edge (2), for the densities
+    cand: Array  # int64 (C + P,): the densities' obstacles listed by the index
 
 
 class Caches(NamedTuple):
@@ -138,6 +140,8 @@ class Scratch(NamedTuple):
     keep: Array  # bool (CH, C + P): the obstacles each node keeps (the cutoff)
     estate: Array  # int8 (CH, P, K): each polygon edge's state there (2 computed, 0/1 saturated)
     active: Array  # int64 (n,): the nodes of the current group to evaluate
+    every: Array  # int8 (K,): edge states computing every edge (2), without a cutoff
+    cand: Array  # int64 (C + P,): the obstacles the index lists for a slot
 
 
 class Local(NamedTuple):

@@ -30,6 +30,7 @@ from .density import (
     _spring,
     _totals,
     _work,
+    borrowed,
 )
 from .layout import CHUNK, STALL_WINDOW, Caches, Local, Obstacles, Params, Points, Scratch, Stage, StepRule, Work
 from .setup import jit
@@ -101,10 +102,8 @@ def _eval_slots(scr: Scratch, ns: int, per: int, ob: Obstacles, par: Params) -> 
     for t in range(ns * per):
         p.dens[t] = 0.0
     if par.cut == np.inf:  # no cutoff: every obstacle whose support box meets the slot (edges all computed)
-        every = np.full(ob.pn.shape[1], 2, dtype=np.int8)
-        cand = np.empty(ob.reach.shape[0], dtype=np.int64)
         for sl in range(ns):
-            _acc_block(p, sl * per, (sl + 1) * per, ob, par, par.slope, every, cand)
+            _acc_block(p, sl * per, (sl + 1) * per, ob, par, par.slope, scr.every, scr.cand)
         return
     for j in range(ob.reach.shape[0]):
         s = 0
@@ -395,6 +394,8 @@ def _scratch(n: int, ob: Obstacles, par: Params) -> Scratch:
         np.ones((CH, ob.reach.shape[0]), dtype=np.bool_),
         np.full((CH, ob.pk.shape[0], ob.pn.shape[1]), 2, dtype=np.int8),  # every edge computed
         np.empty(n, dtype=np.int64),
+        np.full(ob.pn.shape[1], 2, dtype=np.int8),
+        np.empty(ob.reach.shape[0], dtype=np.int64),
     )
 
 
@@ -407,8 +408,18 @@ def _run(path: Array, st: Stage, ob: Obstacles, par: Params, ca: Caches, snaps: 
     it before the next iteration or between two chunks of a sweep: it becomes 2, and the stage's state (the
     path, ``st``, ``ca``) is then partial.
     """
-    scr = _scratch(path.shape[0], ob, par)
-    wk = _work(path.shape[0], par)
+    n = path.shape[0]
+    return _stage(path, st, ob, par, ca, snaps, recs, _scratch(n, ob, par), _work(n, ob, par))
+
+
+@jit()
+def _stage(
+    path: Array, st: Stage, ob: Obstacles, par: Params, ca: Caches, snaps: Array, recs: Array, scr: Scratch, wk: Work
+) -> tuple[int, bool]:
+    """:func:`_run` in its scratch memory ``scr`` and ``wk`` (which :func:`_run` holds until this returns), every
+    argument borrowed (:func:`~.density.borrowed`)."""
+    path, st, ob, ca = borrowed(path), borrowed(st), borrowed(ob), borrowed(ca)
+    snaps, recs, scr, wk = borrowed(snaps), borrowed(recs), borrowed(scr), borrowed(wk)
     t = ca.totals
     for k in range(snaps.shape[0]):
         if st.stop[0] != 0:
