@@ -356,6 +356,8 @@ def _refresh(path: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work) -> N
     m = par.samples if line else 1
     p = wk.pts
     idx = wk.idx
+    every = np.full(ob.pn.shape[1], 2, dtype=np.int8)  # _density_in's scratch (it borrows them; they live here)
+    cand = np.empty(ob.reach.shape[0], dtype=np.int64)
     cnt = 0
     for i in range(n):
         if ca.dirty[i] & 1:
@@ -364,7 +366,7 @@ def _refresh(path: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work) -> N
             p.y[cnt] = path[i, 1]
             cnt += 1
     if cnt:
-        _density_in(p, cnt, 1, ob, par, 0.0, wk.every, wk.cand)
+        _density_in(p, cnt, 1, ob, par, 0.0, every, cand)
         for k in range(cnt):
             ca.gnode[idx[k]] = p.dens[k]
     cnt = 0
@@ -378,7 +380,7 @@ def _refresh(path: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work) -> N
                 p.y[cnt] = path[i, 1]
             cnt += 1
     if cnt:
-        _density_in(p, cnt * m, m, ob, par, par.slope, wk.every, wk.cand)
+        _density_in(p, cnt * m, m, ob, par, par.slope, every, cand)
         for k in range(cnt):
             ca.cache[idx[k]] = _mean(p.dens, k * m, m)
 
@@ -457,18 +459,12 @@ def _records(paths: Array, prev: Array, ob: Obstacles, par: Params, ca: Caches, 
 
 
 @jit()
-def _work(n: int, ob: Obstacles, par: Params) -> Work:
+def _work(n: int, par: Params) -> Work:
     """Scratch memory for :func:`_refresh` on a path of ``n`` nodes."""
     m = par.samples if par.mode == 0 else 1
     size = n * m
     pts = Points(np.empty(size), np.empty(size), np.empty(size), np.empty(size), np.empty(size))
-    return Work(
-        pts,
-        np.empty(n, dtype=np.int64),
-        (np.arange(m) + 0.5) / m,
-        np.full(ob.pn.shape[1], 2, dtype=np.int8),  # every edge's neuron computed (no cutoff)
-        np.empty(ob.reach.shape[0], dtype=np.int64),
-    )
+    return Work(pts, np.empty(n, dtype=np.int64), (np.arange(m) + 0.5) / m)
 
 
 #: :func:`_work` run by Python (the Python side's calls): numpy allocates as fast, and a compiled function that

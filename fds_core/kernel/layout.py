@@ -85,8 +85,6 @@ class Work(NamedTuple):
     pts: Points  # n·m points
     idx: Array  # (n,) int64: the node or segment each refreshed value belongs to
     ts: Array  # (m,): the sample parameters ``(q + 0.5)/m`` along a segment
-    every: Array  # int8 (K,): edge states computing every edge (2), for the densities
-    cand: Array  # int64 (C + P,): the densities' obstacles listed by the index
 
 
 class Caches(NamedTuple):

@@ -25,7 +25,7 @@ GRID_BLOCK = 16
 
 def work(kf: KernelField, n: int) -> Work:
     """Scratch memory for :func:`~.density._refresh` on a path of ``n`` nodes."""
-    return _work_numpy(n, kf.ob, kf.par)  # type: ignore[no-any-return]
+    return _work_numpy(n, kf.par)  # type: ignore[no-any-return]
 
 
 class State:

@@ -409,7 +409,7 @@ def _run(path: Array, st: Stage, ob: Obstacles, par: Params, ca: Caches, snaps: 
     path, ``st``, ``ca``) is then partial.
     """
     n = path.shape[0]
-    return _stage(path, st, ob, par, ca, snaps, recs, _scratch(n, ob, par), _work(n, ob, par))
+    return _stage(path, st, ob, par, ca, snaps, recs, _scratch(n, ob, par), _work(n, par))
 
 
 @jit()

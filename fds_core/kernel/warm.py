@@ -45,7 +45,7 @@ def _plan_once(ob: Obstacles, par: Params, path: np.ndarray) -> None:
     )
     stage = new_stage(len(path), "red-black", np.array([0.0, 0.0, 10.0, 10.0]), 1e-12, rule)
     n = len(path)
-    wk = density._work_numpy(n, ob, par)
+    wk = density._work_numpy(n, par)
     ca: Caches = caches(n)
     density._refresh(path, ob, par, ca, wk)
     density._totals(path, ca, par, True)
