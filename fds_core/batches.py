@@ -5,14 +5,15 @@ A batch is sized to take about :data:`BATCH_SECONDS` at the last pace the kernel
 of work (an iteration's nodes × samples per segment × first-layer neurons, kept across levels and plans:
 a process re-plans much the same scenes, and a heavy scene after a light one is not given the light one's
 batch); the process's first batch is one iteration.  While a batch runs, :func:`fds_core.budget.watch`
-sets the kernel's stop flag once the run's ``stop_now`` says so (a cancel, a newer edit, Pause, the CPU
-time budget): the kernel stops before its next chunk of nodes, the batch is undone (path, stage and caches
-as they were before it), and the run ends (``cancelled``, ``time_budget``) or, after a pause, the batch
-runs again.
+(from the level's first batch that needs it, :func:`needs_watcher`) sets the kernel's stop flag once the
+run's ``stop_now`` says so (a cancel, a newer edit, Pause, the CPU time budget): the kernel stops before
+its next chunk of nodes, the batch is undone (path, stage and caches as they were before it), and the run
+ends (``cancelled``, ``time_budget``) or, after a pause, the batch runs again.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Generator
 from typing import Any
@@ -45,6 +46,24 @@ def batch_size(iterations: float) -> int:
     return int(min(max(iterations, 1), MAX_BATCH))
 
 
+def needs_watcher(run: Any, units: float) -> bool:
+    """Whether a batch of ``units`` of work needs :func:`fds_core.budget.watch`'s thread to stop it partway.
+
+    Not when nothing can stop the run (no time budget, no interrupt), nor when only its time budget can and
+    the batch, at the last pace, takes under a quarter of the watcher's poll (:data:`budget.POLL_SECONDS`)
+    and of the budget left: the check between batches then sees the budget spent as soon.  Waking the
+    watcher for every level costs a plan more than its iterations on a busy machine (the thread takes the
+    GIL while the kernel runs, and the planner waits for it back: ``paper-static`` 6.6 ms of wall time
+    against 1.3 ms unwatched, at load 10).  An interrupt (the visualiser's) is always watched.
+    """
+    if not run.watched:
+        return False
+    if run.interrupt is not None or _Pace.value is None:
+        return True
+    left = run.time_budget - (run.cpu() - run.cpu_start)
+    return bool(_Pace.value * units > min(budget.POLL_SECONDS, left) / 4)
+
+
 def descend(run: Any, level: EnergyField, path: Array, view: Any) -> Generator[PlanState, None, str]:
     """``search._Descent.descend`` by the compiled kernel: the same iterations, computed a batch at a time.
 
@@ -63,7 +82,8 @@ def descend(run: Any, level: EnergyField, path: Array, view: Any) -> Generator[P
     ks = runner.State(level, path, bounds, run.tol, run.min_step, run.max_step(path))
     recorder: runner.Recorder | None = None
     asked = False  # cancel was asked, and said go on, for the batch about to run (after a stopped one)
-    with budget.watch(run.stop_now if run.watched else None, ks.stage.stop):
+    with contextlib.ExitStack() as watching:
+        watched = False  # the watcher thread asks stop_now for this level (from its first batch that needs it)
         while True:
             left = s.max_iterations - run.iteration
             if left <= 0:
@@ -72,6 +92,9 @@ def descend(run: Any, level: EnergyField, path: Array, view: Any) -> Generator[P
                 return "max_iterations"
             if run.over_budget():
                 return "time_budget"
+            if not watched and needs_watcher(run, min(batch, left) * units):
+                watching.enter_context(budget.watch(run.stop_now, ks.stage.stop))
+                watched = True
             before, saved = path.copy(), ks.save()
             ks.stage.stop[0] = 0  # a stop asked for while nothing ran (after the last batch, or while paused)
             t0 = time.perf_counter()
