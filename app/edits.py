@@ -13,6 +13,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from fds_core.mapscene import endpoint_problem
 from fds_core.scenario import (
     OBSTACLE_TYPES,
     Obstacle,
@@ -81,10 +82,18 @@ def remove_obstacle(sc: Scenario, i: int) -> Scenario:
 
 
 def move_endpoint(sc: Scenario, which: str, x: float, y: float) -> Scenario:
+    """The start or the goal at (x, y), clamped into the bounds; on a map, refused (ValueError) in an occupied
+    or unknown cell or nearer to one than the robot's radius, naming the cell and where it stays."""
     if which not in ("start", "goal"):
         raise ValueError(which)
+    p = sc.bounds.clamp(x, y)
+    if sc.map is not None:
+        problem = endpoint_problem(sc.map, which, p, sc.planner.robot_radius)
+        if problem is not None:
+            old = getattr(sc, which)
+            raise ValueError(f"{problem}: it stays at ({old[0]:.4g}, {old[1]:.4g})")
     data = sc.model_dump()
-    data[which] = list(sc.bounds.clamp(x, y))
+    data[which] = list(p)
     return revalidate(data)
 
 

@@ -50,6 +50,7 @@ from .landscape import (
     surface_grid,
     surface_mesh,
 )
+from .mapdraw import drape
 
 if TYPE_CHECKING:
     from .replanner import Snapshot
@@ -229,7 +230,9 @@ class SceneView:
     @staticmethod
     def _field_key(field: EnergyField) -> Hashable:
         s = field.settings
-        return (tuple(field.scenario.obstacles), field.bounds, field.T, s.circle_form, s.second_layer, s.energy_units)
+        sc = field.scenario
+        shapes = (tuple(sc.obstacles), sc.map, field.radius)
+        return (*shapes, field.bounds, field.T, s.circle_form, s.second_layer, s.energy_units)
 
     def _update_surface(self, field: EnergyField, force: bool) -> None:
         key = self._field_key(field)
@@ -241,9 +244,10 @@ class SceneView:
             self._surface_pending = field
             return
         self._grid = surface_grid(field)
-        self.scene.add_mesh_trimesh(
-            "/surface", surface_mesh(field, self._grid), cast_shadow=False, receive_shadow=False
-        )
+        mesh = surface_mesh(field, self._grid)
+        if field.scenario.map is not None:  # the map's cells drawn on the landscape, one texture
+            mesh = drape(mesh, field.scenario.map.grid)
+        self.scene.add_mesh_trimesh("/surface", mesh, cast_shadow=False, receive_shadow=False)
         self._surface_key = key
         self._surface_sent = now
         self._surface_pending = None

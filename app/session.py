@@ -34,15 +34,17 @@ from fds_core import planners as planner_registry
 from fds_core.dynamics import StepRecord, scenario_at, table1_csv
 from fds_core.energy import EnergyField
 from fds_core.export import path_csv, path_json
+from fds_core.mapscene import MapHolder
 from fds_core.result import energy_settings, plan_document, scenario_facts
 from fds_core.result import summary as plan_summary
-from fds_core.scenario import Scenario, ScenarioError, load_scenario, parse_scenario_text, preset_names
+from fds_core.scenario import Scenario, ScenarioError, load_scenario, parse_scenario_text, scenario_on_map
 
 from . import gui_guard, viser_adapter
 from .camera import frame_camera
 from .colours import COMPARE_RGB, legend_items
 from .dynamic import DynamicPlayer, Runner
 from .figure import figure_png, map_box
+from .mapload import MapUploads, Waiting, is_map_upload
 from .panels import (
     EXTRA,
     ComparePanel,
@@ -58,6 +60,7 @@ from .panels._common import Edit
 from .panels.boxes import Boxes
 from .panels.draw import DrawPanel
 from .panels.dynamic import show_ghosts
+from .panels.scenario import all_presets
 from .replanner import Failure, Planner, Replanner, Snapshot
 from .scene import SceneView
 
@@ -93,7 +96,7 @@ class Session:
         self.gui = client.gui
         self._lock = threading.RLock()
         self.scenario = scenario
-        self.source = "preset" if scenario.name in preset_names() else "file"
+        self.source = "preset" if scenario.name in all_presets() else "file"
         self.initial = scenario  # what Reset comes back to
         self.undo_stack: deque[Scenario] = deque(maxlen=HISTORY_LIMIT)
         self.redo_stack: deque[Scenario] = deque(maxlen=HISTORY_LIMIT)
@@ -105,6 +108,8 @@ class Session:
         self.compare_latest: Snapshot | None = None
         self.compare_name = ""
         self.dynamic_active = False  # the view shows the dynamic run, not the static plan
+        self.maps = MapHolder()  # the maps this tab uploaded: its own, whatever other tabs load
+        self.map_uploads = MapUploads()
         self.view = SceneView(client.scene)
         self.replanner = Replanner(
             self._on_snapshot, self._on_failure, rate_hz=rate_hz, name=f"replanner-{client.client_id}"
@@ -114,10 +119,16 @@ class Session:
         gui = self.gui
         self.view_panel = ViewPanel(gui, on_camera=self._on_camera, on_save=self._on_save)
         self.draw_panel = DrawPanel(client, self.view_panel.panel, scenario, self.edit, self._show_error)
-        self.scenario_panel = ScenarioPanel(
-            gui, scenario, load_preset=self.load_preset, history=self._on_history, load_file=self.load_file
-        )
         self.boxes = Boxes(self._show_error)
+        self.scenario_panel = ScenarioPanel(
+            gui,
+            scenario,
+            load_preset=self.load_preset,
+            history=self._on_history,
+            load_file=self.load_file,
+            edit=self.edit,
+            boxes=self.boxes,
+        )
         self.planner_panel = PlannerPanel(gui, scenario, self.edit, self.boxes)
         self.run_panel = RunPanel(gui, on_run=self._on_run)
         self.obstacles_panel = ObstaclesPanel(
@@ -193,11 +204,30 @@ class Session:
         self.replace(sc, reframe=True, source="preset")
 
     def load_file(self, f: viser.UploadedFile) -> None:
-        """An uploaded scenario file (a bad one: its message shows, the scenario stays)."""
+        """An uploaded scenario file or map (a bad one: its message shows, the scenario stays)."""
         name = _safe_name(f.name)
+        if is_map_upload(name):
+            self.load_map(name, f.content)
+            return
         try:
             sc = parse_scenario_text(f.content, source=name)
         except ScenarioError as e:
+            self._show_error(f"not loaded: {e}")
+            return
+        self.replace(sc, reframe=True, source=f"file {name}")
+
+    def load_map(self, name: str, content: bytes) -> None:
+        """An uploaded map (:mod:`app.mapload`): a scenario on it, held by this tab, at the robot's radius; a
+        ``map.yaml`` alone waits for its image."""
+        with self._lock:
+            radius = self.scenario.planner.robot_radius
+        try:
+            got = self.map_uploads.read(name, content, self.scenario_panel.maps.image_resolution)
+            if isinstance(got, Waiting):
+                self.scenario_panel.show_note(got.message())
+                return
+            sc = scenario_on_map(self.maps.spec(got), Path(got.source).stem, radius=radius)
+        except ScenarioError as e:  # a MapError is one
             self._show_error(f"not loaded: {e}")
             return
         self.replace(sc, reframe=True, source=f"file {name}")
@@ -245,6 +275,10 @@ class Session:
 
     def _on_drag_end(self) -> None:
         self._last_edit = (None, 0.0)  # the drag is over: the next one is its own undo step
+        for which in ("start", "goal"):  # a drop refused (in an occupied cell): back where the scenario has it
+            gizmo, xy = self.obstacles_panel.gizmos[which], getattr(self.scenario, which)
+            if not np.allclose(gizmo.position[:2], xy, rtol=0.0, atol=1e-9 * self.scenario.bounds.size):
+                gizmo.position = (float(xy[0]), float(xy[1]), 0.0)
         self.view.flush_surface()
 
     def replan_cold(self) -> None:
@@ -314,6 +348,7 @@ class Session:
         self.boxes.close()
         self.replanner.close()
         self.player.close()
+        self.maps.close()
         if self.compare is not None:
             self.compare.close()
 

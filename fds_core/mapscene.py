@@ -32,10 +32,14 @@ from .shapes import MAX_COORDINATE, Array, Point, _Model
 #: The files a map can be read from, by extension.
 MAP_SUFFIXES = (".yaml", ".yml", ".map", ".pgm", ".png")
 IMAGE_SUFFIXES = (".pgm", ".png")
-#: Grids kept in memory: read from files (by name, size and time) and given directly (:meth:`MapSpec.of_grid`).
+#: Grids kept in memory: read from files (by name, size and time), and given directly without an owner
+#: (:meth:`MapSpec.of_grid`), the most recent of each.
 _CACHE_SIZE = 8
 _files: OrderedDict[tuple[Any, ...], tuple[tuple[int, int, int], OccupancyGrid]] = OrderedDict()
-_given: OrderedDict[str, OccupancyGrid] = OrderedDict()
+#: Every grid given directly, by its ``grid:`` name, held weakly: a name resolves while something holds its
+#: grid (a scenario on it, its :class:`MapHolder`, or :data:`_recent`) and not after.
+_given: weakref.WeakValueDictionary[str, OccupancyGrid] = weakref.WeakValueDictionary()
+_recent: OrderedDict[str, OccupancyGrid] = OrderedDict()
 _given_ids = itertools.count(1)
 _boxes: weakref.WeakKeyDictionary[OccupancyGrid, tuple[Array, Array]] = weakref.WeakKeyDictionary()
 #: The prefix of a grid given directly (no file behind it).
@@ -94,11 +98,14 @@ class MapSpec(_Model):
     @field_validator("file")
     @classmethod
     def _resolve(cls, v: str, info: ValidationInfo) -> str:
+        ctx = info.context if isinstance(info.context, dict) else {}
         if v.startswith(GIVEN_PREFIX):
+            holder = ctx.get("maps")
+            if ctx.get("files") is False and not (isinstance(holder, MapHolder) and v in holder):
+                raise ValueError("a scenario sent as text cannot name a map held in memory; load the map itself")
             if v not in _given:
                 raise ValueError(f"{v!r}: no such map in memory (it was given directly and is gone)")
             return v
-        ctx = info.context if isinstance(info.context, dict) else {}
         if ctx.get("files") is False:
             raise ValueError("a scenario sent as text cannot name a map file; load the map itself")
         if not is_map_file(v):
@@ -115,7 +122,9 @@ class MapSpec(_Model):
         if not image and (self.resolution is not None or self.origin is not None):
             raise ValueError("resolution and origin are for a bare image (.pgm, .png); a map file sets its own")
         if self.file.startswith(GIVEN_PREFIX):
-            grid = _given[self.file]
+            grid = _given.get(self.file)
+            if grid is None:
+                raise ValueError(f"{self.file!r}: no such map in memory (it was given directly and is gone)")
             self._grid = grid.with_unknown_free() if self.unknown == "free" else grid
             return self
         res = 1.0 if self.resolution is None else float(self.resolution)
@@ -125,12 +134,13 @@ class MapSpec(_Model):
 
     @classmethod
     def of_grid(cls, grid: OccupancyGrid, unknown: Literal["blocked", "free"] = "blocked") -> MapSpec:
-        """A map given as a grid (read from an upload, generated), kept in memory under a ``grid:`` name.
+        """A map given as a grid (generated, read by a program), kept in memory under a ``grid:`` name.
 
-        The few most recent such grids are kept (see ``_CACHE_SIZE``); a scenario naming one that has gone
-        no longer validates."""
-        name = f"{GIVEN_PREFIX}{next(_given_ids)}:{grid.source}"
-        _remember(_given, name, grid)
+        A scenario on it holds the grid; besides, the few most recent such grids are kept (``_CACHE_SIZE``).
+        A name whose grid has gone no longer validates.  A grid one owner must keep, whatever others give
+        (a browser session's upload), is given through a :class:`MapHolder` instead."""
+        name = _give(grid)
+        _remember(_recent, name, grid)
         return cls(file=name, unknown=unknown)
 
     @property
@@ -154,6 +164,44 @@ class MapSpec(_Model):
             sizes.setflags(write=False)
             boxes = _boxes[grid] = (centres, sizes)
         return boxes
+
+
+def _give(grid: OccupancyGrid) -> str:
+    source = "".join(ch if ch.isprintable() else "?" for ch in grid.source)[:200]
+    name = f"{GIVEN_PREFIX}{next(_given_ids)}:{source}"
+    _given[name] = grid
+    return name
+
+
+class MapHolder:
+    """The grids one owner (a browser session) has given, kept alive until it closes.
+
+    Each owner's grids are its own: no other owner's uploads evict them (as :meth:`MapSpec.of_grid`'s few
+    process-wide places would), and a scenario sent as text names one of them only when it is validated with
+    ``context={"files": False, "maps": holder}`` of the holder that owns it.  It keeps its ``keep`` most
+    recent grids; an older one stays while a scenario (the owner's undo history) still refers to it.
+    :meth:`close` lets them all go."""
+
+    def __init__(self, keep: int = 4) -> None:
+        self._grids: OrderedDict[str, OccupancyGrid] = OrderedDict()
+        self._keep = keep
+
+    def spec(self, grid: OccupancyGrid, unknown: Literal["blocked", "free"] = "blocked") -> MapSpec:
+        """A map on ``grid`` under a ``grid:`` name this holder keeps."""
+        name = _give(grid)
+        self._grids[name] = grid
+        while len(self._grids) > self._keep:
+            self._grids.popitem(last=False)
+        return MapSpec(file=name, unknown=unknown)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._grids
+
+    def __len__(self) -> int:
+        return len(self._grids)
+
+    def close(self) -> None:
+        self._grids.clear()
 
 
 def endpoint_problem(spec: MapSpec, name: str, p: tuple[float, float], radius: float = 0.0) -> str | None:

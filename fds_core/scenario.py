@@ -85,6 +85,7 @@ __all__ = [
     "preset_names",
     "revalidate",
     "scenario_from_map",
+    "scenario_on_map",
     "scenario_schema",
 ]
 
@@ -437,12 +438,20 @@ def scenario_from_map(
         spec = MapSpec.model_validate({"file": os.fspath(path), "unknown": unknown})
     except ValidationError as e:
         raise ScenarioError(format_validation_error(e, "map")) from None
+    return scenario_on_map(spec, Path(path).stem, start, goal, radius)
+
+
+def scenario_on_map(
+    spec: MapSpec, name: str, start: Point | None = None, goal: Point | None = None, radius: float = 0.0
+) -> Scenario:
+    """A scenario named ``name`` on the map ``spec`` (read from a file, or a grid held in memory), as
+    :func:`scenario_from_map` makes one."""
     if start is None or goal is None:
         a, b = default_endpoints(spec, radius)
         start, goal = start or a, goal or b
     g = spec.grid
     data = {
-        "name": one_line(Path(path).stem)[:200],
+        "name": one_line(name)[:200],
         "description": f"the map {one_line(spec.name)}: {g.width} × {g.height} cells of {g.resolution:g}",
         "map": spec,
         "start": [float(start[0]), float(start[1])],

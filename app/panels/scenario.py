@@ -1,5 +1,6 @@
-"""The Scenario folder: the preset menu (a loaded file shows in it by name), undo / redo / reset, the
-file upload, and the error line every bad edit writes to."""
+"""The Scenario folder: the preset menu (the scenario presets and the shipped maps; a loaded file shows in it
+by name), undo / redo / reset, the upload of a scenario or a map, the *Map and robot* sub-folder, and the error
+line every bad edit writes to."""
 
 from __future__ import annotations
 
@@ -7,11 +8,22 @@ from collections.abc import Callable
 
 import viser
 
+from fds_core.maps import map_presets
 from fds_core.scenario import Scenario, preset_names
 
-from ._common import escape, is_user, set_value
+from ..mapload import MAP_UPLOAD_SUFFIXES
+from ._common import EditFn, escape, is_user, set_value
+from .boxes import Boxes
+from .maps import MapControls
 
 HISTORY = ("Undo", "Redo", "Reset")
+#: What the upload button offers in the browser's file chooser.
+ACCEPT = ",".join((".json", *MAP_UPLOAD_SUFFIXES))
+
+
+def all_presets() -> list[str]:
+    """The Preset menu: the scenario presets, then the shipped maps (``office``, ``warehouse``)."""
+    return preset_names() + sorted(map_presets())
 
 
 class ScenarioPanel:
@@ -22,8 +34,10 @@ class ScenarioPanel:
         load_preset: Callable[[str], None],
         history: Callable[[str], None],
         load_file: Callable[[viser.UploadedFile], None],
+        edit: EditFn,
+        boxes: Boxes,
     ) -> None:
-        names = preset_names()
+        names = all_presets()
         with gui.add_folder("Scenario"):
             self.preset_dropdown: viser.GuiDropdownHandle[str] = gui.add_dropdown(
                 "Preset",
@@ -36,12 +50,16 @@ class ScenarioPanel:
                 "Edits", HISTORY, hint="Undo / redo scenario edits"
             )
             self.upload: viser.GuiUploadButtonHandle = gui.add_upload_button(
-                "Load scenario", mime_type="application/json", hint="Upload a scenario JSON file (see fds schema)"
+                "Load scenario or map",
+                mime_type=ACCEPT,
+                hint="A scenario JSON (see fds schema), or a map: a ROS map.yaml and its image (a .zip of both, or"
+                " the YAML then the image), a MovingAI .map, or a PNG/PGM image (at Map and robot's resolution)",
             )
             self.error_md: viser.GuiMarkdownHandle = gui.add_markdown("")
+            self.maps = MapControls(gui, sc, edit, boxes)
 
         def on_preset(event: viser.GuiEvent[viser.GuiDropdownHandle[str]]) -> None:
-            if is_user(event) and event.target.value in preset_names():
+            if is_user(event) and event.target.value in all_presets():
                 load_preset(event.target.value)
 
         self.preset_dropdown.on_update(on_preset)
@@ -50,8 +68,9 @@ class ScenarioPanel:
 
     def show_name(self, sc: Scenario, source: str, initial: Scenario) -> None:
         """The Preset box and the line under it name the scenario shown, wherever it came from
-        (``source``: "preset", or "file NAME")."""
-        names = preset_names()
+        (``source``: "preset", or "file NAME"); the *Map and robot* folder shows its map and radius."""
+        self.maps.show(sc)
+        names = all_presets()
         if source == "preset" and sc.name in names:
             options: tuple[str, ...] = tuple(names)
             value = sc.name
@@ -71,3 +90,7 @@ class ScenarioPanel:
 
     def show_error(self, message: str) -> None:
         self.error_md.content = f"**Error:** {escape(message)}" if message else ""
+
+    def show_note(self, message: str) -> None:
+        """A line where the error shows, that is not one (a map.yaml waiting for its image)."""
+        self.error_md.content = escape(message)
