@@ -344,11 +344,11 @@ class Session:
 
     def close(self) -> None:
         self._closed = True
+        self.maps.close()  # this tab's uploaded grids: gone with it (a plan under way keeps its own)
         gui_guard.forget(self.client.client_id)
         self.boxes.close()
         self.replanner.close()
         self.player.close()
-        self.maps.close()
         if self.compare is not None:
             self.compare.close()
 
