@@ -221,6 +221,7 @@ class Session:
         ``map.yaml`` alone waits for its image."""
         with self._lock:
             radius = self.scenario.planner.robot_radius
+        waiting = self.map_uploads.waiting
         try:
             got = self.map_uploads.read(name, content, self.scenario_panel.maps.image_resolution)
             if isinstance(got, Waiting):
@@ -230,7 +231,8 @@ class Session:
         except ScenarioError as e:  # a MapError is one
             self._show_error(f"not loaded: {e}")
             return
-        self.replace(sc, reframe=True, source=f"file {name}")
+        files = f"{waiting.yaml} and {name}" if waiting is not None and waiting.image == name else name
+        self.replace(sc, reframe=True, source=f"file {files}")
 
     # -- undo / redo ----------------------------------------------------------------
     def _remember(self, old: Scenario, key: Hashable) -> None:

@@ -150,6 +150,7 @@ def test_a_ros_map_as_a_zip_and_as_its_yaml_then_its_image(tab, tmp_path: Path) 
     assert "room.yaml read: now load its image room.pgm" in s.scenario_panel.error_md.content
     upload(s, "room.pgm", ROOM_PGM)
     assert s.error == "" and s.scenario is not zipped and s.scenario.map is not None
+    assert "from file room.yaml and room.pgm" in s.scenario_panel.name_md.content
     np.testing.assert_array_equal(s.scenario.map.grid.occupied, want.occupied)
     assert s.scenario.bounds == zipped.bounds
 
@@ -189,6 +190,7 @@ BAD_UPLOADS = [
     ("big.map", b"x" * (MAX_FILE_BYTES + 1), f"big.map: file is larger than {MAX_FILE_BYTES // 1000} kB"),
     ("huge.pgm", encode_pgm(np.zeros((8, 2100), np.uint8)), "huge.pgm: map is 2100 × 8 cells, larger than 2048"),
     ("plan.docx", b"PK", "plan.docx: not a map file"),
+    ("solid.map", "type octile\nheight 2\nwidth 3\nmap\n@@@\n@@@\n", "solid.map: no free cell for a robot of radius 0"),
 ]
 
 

@@ -10,6 +10,7 @@ cells, so a marker or the path over a few of them does not matter.  Screenshots 
 from __future__ import annotations
 
 import time
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,7 @@ from test_browser_view import dropdown_value, to_screen
 from app.landscape import surface_height
 from app.server import App
 from fds_core.maps import clearance_blocked
+from fds_core.maps.images import encode_pgm
 
 W, H = 1280, 800
 
@@ -147,6 +149,24 @@ def test_a_movingai_map_through_the_upload_button(tab: Page, served: App, tmp_pa
     img = shot(tab, "map-upload.png")
     assert_walls_drawn(s, img, "door.map")
     assert readout(tab, "collision-free") == "yes", "through the door"
+
+
+def test_a_ros_map_zip_through_the_upload_button(tab: Page, served: App, tmp_path: Path) -> None:
+    s = session(served)
+    px = np.full((24, 40), 254, np.uint8)
+    px[:, 18:22] = 0
+    px[10:14, 18:22] = 254  # the door
+    yaml = "image: door.pgm\nresolution: 0.1\norigin: [0, 0, 0]\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"
+    f = tmp_path / "door-ros.zip"
+    with zipfile.ZipFile(f, "w") as z:
+        z.writestr("door.yaml", yaml)
+        z.writestr("door.pgm", encode_pgm(px))
+    tab.locator("input[type=file]").set_input_files(str(f))
+    expect(lambda: s.scenario.map is not None and s.scenario.map.name == "door.pgm", what="the upload")
+    assert s.scenario.map.grid.resolution == 0.1 and s.scenario.bounds.xmax == pytest.approx(4.0)
+    wait_drawn(s, tab)
+    assert "from file door-ros.zip" in tab.inner_text("body")
+    assert_walls_drawn(s, shot(tab, "map-upload-zip.png"), "door-ros.zip")
 
 
 def test_a_bad_map_upload_shows_its_message_and_keeps_the_map(tab: Page, served: App, tmp_path: Path) -> None:
