@@ -20,6 +20,7 @@ import pytest
 from support import expect, need_chromium, open_tab, serving, session, settle, shot
 from test_browser import readout
 from test_browser_view import dropdown_value, to_screen
+from viser import UploadedFile
 
 from app.landscape import surface_height
 from app.server import App
@@ -167,6 +168,28 @@ def test_a_ros_map_zip_through_the_upload_button(tab: Page, served: App, tmp_pat
     wait_drawn(s, tab)
     assert "from file door-ros.zip" in tab.inner_text("body")
     assert_walls_drawn(s, shot(tab, "map-upload-zip.png"), "door-ros.zip")
+
+
+def test_a_start_dragged_into_a_wall_stops_short_and_its_gizmo_comes_back(tab: Page, served: App) -> None:
+    s = session(served)
+    s.load_file(UploadedFile("door.map", DOOR_MAP.encode()))
+    wait_drawn(s, tab)
+    sx, sy = s.scenario.start
+    arm = 0.6 * 0.12 * s.scenario.bounds.size  # a point on the start gizmo's x arrow
+    a = to_screen(s, (sx + arm, sy, 0.0))[0]
+    b = to_screen(s, (20.0 + arm, sy, 0.0))[0]  # the gizmo's centre dropped at x = 20: in the wall
+    tab.mouse.move(*a)
+    tab.mouse.down()
+    for k in range(1, 13):
+        tab.mouse.move(*(a + (b - a) * k / 12))
+    tab.mouse.up()
+    expect(lambda: "is in an occupied cell of door.map" in error_line(tab), what="the refusal")
+    x, y = s.scenario.start
+    assert sx < x < 18.0 and y == pytest.approx(sy, abs=0.05), "moved up to the wall, not into it"
+    gizmo = s.obstacles_panel.gizmos["start"]
+    expect(lambda: np.allclose(gizmo.position[:2], (x, y)), what="the gizmo back at the start")
+    expect(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the plan from there")
+    shot(tab, "map-start-refused.png")
 
 
 def test_a_bad_map_upload_shows_its_message_and_keeps_the_map(tab: Page, served: App, tmp_path: Path) -> None:
