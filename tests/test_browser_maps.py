@@ -117,9 +117,12 @@ def assert_walls_drawn(s: Any, img: np.ndarray, name: str) -> None:
     w_px, f_px = on_screen(s, sample(walls, 60)), on_screen(s, sample(far, 60))
     inside = (w_px[:, 0] > 0) & (w_px[:, 0] < 860) & (w_px[:, 1] > 0) & (w_px[:, 1] < 580)  # left of the panels
     assert inside.mean() > 0.8, f"{name}: the map is in view"
-    dark_walls = (darkness(img, w_px[inside], r=2) < 60).mean()
+    # A wall is drawn near-black from above; where the map-scale T makes it a tall ridge of the energy
+    # surface, its lit sides take the landscape's teal-to-yellow: either way not the floor's purple.
+    w_rgb = np.array([img[int(y), int(x)] for x, y in np.rint(w_px[inside])])
+    walls_drawn = (darkness(img, w_px[inside], r=2) < 60) | (w_rgb[:, 2] <= w_rgb[:, 1] + 40)
     dark_free = (darkness(img, f_px, r=0) < 60).mean()
-    assert dark_walls > 0.7, f"{name}: {dark_walls:.0%} of wall cells drawn near-black"
+    assert walls_drawn.mean() > 0.8, f"{name}: {walls_drawn.mean():.0%} of wall cells drawn as walls"
     assert dark_free < 0.2, f"{name}: {dark_free:.0%} of free cells near-black"
     free_rgb = np.array([img[int(y), int(x)] for x, y in np.rint(f_px)])
     purple = (free_rgb[:, 2] > free_rgb[:, 1] + 40).mean()
