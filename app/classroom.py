@@ -13,7 +13,8 @@ browser.
   reload or a server restart.  It is kept only while the server serves the same default scenario (the
   lesson), so a new lesson starts from its own scenario.
 * **The page** gets ``static/classroom.js``: the token leaves the address bar once the cookie holds it,
-  and a tab that lost its server says so and keeps trying to reconnect.
+  and a tab that lost its server says so and keeps trying to reconnect.  It gets ``static/controls.js`` too:
+  a number box left without a number shows the value in force again, and Delete removes the selected obstacle.
 """
 
 from __future__ import annotations
@@ -51,7 +52,9 @@ SAVE_EVERY = 1.0
 RESTORE_WAIT = 5.0
 #: The largest scenario written to a browser (localStorage holds about 5 MB per site).
 MAX_STORED_BYTES = 1_000_000
-PAGE_SCRIPT_FILE = Path(__file__).resolve().parent.parent / "static" / "classroom.js"
+_STATIC = Path(__file__).resolve().parent.parent / "static"
+#: The page scripts, in this order: the connection and the token; then the number boxes and the Delete key.
+PAGE_SCRIPT_FILES = (_STATIC / "classroom.js", _STATIC / "controls.js")
 _TOKEN_RE = re.compile(r"[A-Za-z0-9._~-]{8,512}")
 _HOST_RE = re.compile(r"[a-z0-9_]([a-z0-9_-]*[a-z0-9_])?(\.[a-z0-9_]([a-z0-9_-]*[a-z0-9_])?)*")
 
@@ -420,14 +423,17 @@ class BrowserStore:
 
 
 class PageScript:
-    """Puts ``static/classroom.js`` into viser's page, ahead of viser's own script."""
+    """Puts ``static/classroom.js`` and ``static/controls.js`` into viser's page, ahead of viser's own script."""
 
     def __init__(self, script: str | None = None) -> None:
         if script is None:
-            try:
-                script = PAGE_SCRIPT_FILE.read_text(encoding="utf-8")
-            except OSError:
-                script = ""
+            parts = []
+            for path in PAGE_SCRIPT_FILES:
+                try:
+                    parts.append(path.read_text(encoding="utf-8"))
+                except OSError:
+                    pass
+            script = "\n".join(parts)
         self.tag = f"<script>{script}</script>".encode() if script else b""
         self._cache: dict[tuple[str, bytes], bytes] = {}
         self._lock = threading.Lock()

@@ -358,3 +358,84 @@ def test_draw_a_rectangle_a_circle_and_a_polygon_then_delete_one(tab: Page, serv
     expect(lambda: "/draw/ground" not in s.client.scene._handle_from_node_name, what="no drawing plane")
     tab.get_by_role("tab", name="View", exact=True).click()
     tab.get_by_role("button", name="Reset view", exact=True).click()
+
+
+# -- 4: a box left without a number (static/controls.js) -----------------------------------------------------
+def box_note(page: Page) -> str:
+    """The note static/controls.js shows under a number box ("" when none shows)."""
+    note = page.locator("#fds-box-note")
+    return note.inner_text() if note.count() and note.is_visible() else ""
+
+
+def test_bad_text_in_a_number_box_shows_the_value_in_force_again(tab: Page, served: Any) -> None:
+    s = session(served)
+    show(s, tab, "paper-static")
+    before, run = s.scenario, s.latest.run
+    box = number_input(tab, "T")
+    box.select_text()
+    box.press_sequentially("abc")  # letters never get into the box: it is left empty
+    assert box.input_value() == "", "the box took none of it"
+    box.press("Enter")
+    expect(lambda: box.input_value() == "0.2", what="the box back at the value in force")
+    assert box_note(tab) == "T: An empty box is not a number: 0.2 is in force (allowed 0.01 … 2)."
+    shot(tab, "box-not-a-number.png")
+    for text in ("", "-", "."):  # emptied, or only a sign or a point, and then left (Tab)
+        box.fill(text)
+        box.press("Tab")
+        expect(lambda: box.input_value() == "0.2", what=f"the box back after {text!r}")
+    assert s.scenario == before and s.latest.run == run, "nothing was sent that changed the scenario"
+    # After a good value, a bad one goes back to the new value in force.
+    set_number(tab, "T", 0.5)
+    expect(lambda: s.scenario.planner.T == 0.5, what="a good value")
+    box.fill("")
+    box.press("Enter")
+    expect(lambda: box.input_value() == "0.5", what="the box at the new value in force")
+    assert "0.5 is in force" in box_note(tab)
+    assert s.scenario.planner.T == 0.5
+    s.edit(lambda sc: edits.set_planner(sc, T=0.2))
+    expect(lambda: box.input_value() == "0.2", what="back to the preset's T")
+
+
+def test_the_delete_key_removes_the_selected_obstacle_but_not_while_typing(tab: Page, served: Any) -> None:
+    s = session(served)
+    show(s, tab, "two-obstacles")
+    n = len(s.scenario.obstacles)
+    tab.get_by_role("tab", name="Draw", exact=True).click()
+    choose(tab, "Selected", f"{n}: {s.scenario.obstacles[-1].type}")
+    expect(lambda: s.draw_panel.selected_index() == n - 1, what="the last obstacle selected")
+    # The menu just used has the focus. Backspace edits its text (it is searchable): nothing is deleted.
+    menu = tab.locator("input:focus")
+    assert "mantine-Select-input" in (menu.get_attribute("class") or ""), "the menu has the focus"
+    tab.keyboard.press("Backspace")
+    tab.wait_for_timeout(300)  # the server's answer to a key, had one been sent, arrives in milliseconds
+    assert len(s.scenario.obstacles) == n, "Backspace in the menu deleted nothing"
+    tab.keyboard.press("Escape")
+    # Typing in a number box: Backspace and Delete edit the box, never the scenario.
+    box = number_input(tab, "T")
+    box.click()
+    box.press("Home")
+    box.press("Backspace")
+    box.press("Delete")  # ".2": the same T
+    assert box.input_value() == ".2", "the keys edited the box"
+    box.press("Tab")
+    tab.wait_for_timeout(300)
+    assert len(s.scenario.obstacles) == n, "typing deleted nothing"
+    # In the menu just used, Delete at the end of its text would change nothing there: it deletes the obstacle.
+    choose(tab, "Selected", f"{n}: {s.scenario.obstacles[-1].type}")
+    expect(lambda: s.draw_panel.selected_index() == n - 1, what="selected again")
+    tab.keyboard.press("Delete")
+    expect(lambda: len(s.scenario.obstacles) == n - 1, what="the selected obstacle deleted by the key")
+    expect(lambda: s.latest.done and s.latest.scenario == s.scenario, what="the re-plan")
+    # Backspace too, with the focus on the page (nothing selected now: the page says so, nothing goes).
+    tab.evaluate("document.activeElement && document.activeElement.blur()")
+    tab.keyboard.press("Backspace")
+    expect(lambda: "nothing is selected" in error_line(tab), what="the message")
+    assert len(s.scenario.obstacles) == n - 1
+    choose(tab, "Selected", "1: " + s.scenario.obstacles[0].type)
+    tab.evaluate("document.activeElement && document.activeElement.blur()")
+    tab.keyboard.press("Backspace")
+    expect(lambda: len(s.scenario.obstacles) == n - 2, what="deleted by Backspace")
+    s.undo()
+    s.undo()
+    expect(lambda: len(s.scenario.obstacles) == n, what="undo brings both back")
+    tab.get_by_role("tab", name="View", exact=True).click()

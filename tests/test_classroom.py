@@ -222,6 +222,7 @@ def test_the_page_carries_the_script_before_viser_s_own() -> None:
             body = gzip.decompress(a.body) if enc == "gzip" else a.body
             head = body[: body.index(b"</head>")]
             assert head.index(b"fds-connection") < head.index(b"<script", head.index(b"</script>"))
+            assert b"fds-box-note" in head[: head.index(b"</script>")], "static/controls.js in the same script"
             assert a.header("content-length") == str(len(a.body))
 
 
