@@ -173,6 +173,18 @@ def _split_list(value: str) -> list[str]:
 
 
 @dataclass(frozen=True)
+class AccessFlags:
+    """The access flags as given on the command line (``--token``, ``--no-token``, ``--allow-origin``,
+    ``--allow-host``, ``--token-file``), before their environment variables fill in what is not given."""
+
+    token: str | None = None
+    no_token: bool = False
+    allow_origins: Sequence[str] = ()
+    allow_hosts: Sequence[str] = ()
+    token_file: str | None = None
+
+
+@dataclass(frozen=True)
 class AccessPolicy:
     """The access settings of one server; :meth:`decide` applies them to a request."""
 
@@ -225,22 +237,15 @@ class AccessPolicy:
 
     @classmethod
     def from_settings(
-        cls,
-        host: str,
-        port: int,
-        *,
-        token: str | None = None,
-        no_token: bool = False,
-        allow_origins: Sequence[str] = (),
-        allow_hosts: Sequence[str] = (),
-        environ: Mapping[str, str] | None = None,
-        token_file: str | None = None,
+        cls, host: str, port: int, flags: AccessFlags = AccessFlags(), environ: Mapping[str, str] | None = None
     ) -> AccessPolicy:
-        """The flags, each falling back on its environment variable: ``FDS_TOKEN`` (or ``FDS_TOKEN_FILE``),
+        """The ``flags``, each falling back on its environment variable: ``FDS_TOKEN`` (or ``FDS_TOKEN_FILE``),
         ``FDS_NO_TOKEN``, ``FDS_ALLOW_ORIGINS`` and ``FDS_ALLOW_HOSTS`` (lists separated by commas or spaces).
 
-        ``token_file`` (``--token-file``): a file holding the token, which, unlike ``--token``, other users of
-        the machine do not see in ``ps``."""
+        ``flags.token_file`` (``--token-file``): a file holding the token, which, unlike ``--token``, other
+        users of the machine do not see in ``ps``."""
+        token, no_token, token_file = flags.token, flags.no_token, flags.token_file
+        allow_origins, allow_hosts = flags.allow_origins, flags.allow_hosts
         env = os.environ if environ is None else environ
         token_field = origin_field = host_field = ""
         if token_file is None and token is None and not no_token and env.get("FDS_TOKEN_FILE"):

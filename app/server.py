@@ -35,7 +35,7 @@ from fds_core.inputs import one_line
 from fds_core.scenario import MAX_FILE_BYTES, Scenario
 
 from . import classroom, viser_adapter
-from .access import AccessPolicy, Gate, _shown, is_wildcard
+from .access import AccessFlags, AccessPolicy, Gate, _shown, is_wildcard
 from .classroom import SettingError, TrustedProxies, address, startup_messages
 from .serverlog import ServerLog
 from .session import Session, _safe_name
@@ -483,7 +483,7 @@ def session_cap(value: str | None, field: str = "FDS_MAX_SESSIONS") -> int:
 
 
 def classroom_settings(
-    max_sessions: int | None, token: str | None, token_file: str | None, no_token: bool, environ: Mapping[str, str]
+    max_sessions: int | None, flags: AccessFlags, environ: Mapping[str, str]
 ) -> tuple[int, dict[str, str], str | None, TrustedProxies]:
     """The cap (``--max-sessions``, else ``FDS_MAX_SESSIONS``), the environment the access settings are read
     from (:func:`app.classroom.access_environment`: the token file made once), the address students open
@@ -496,7 +496,7 @@ def classroom_settings(
             cap = session_cap(environ.get("FDS_MAX_SESSIONS"))
     except ValueError as e:
         raise SettingError(str(e)) from None
-    env = classroom.access_environment(token, token_file, no_token, environ)
+    env = classroom.access_environment(flags.token, flags.token_file, flags.no_token, environ)
     return cap, env, classroom.public_url(env), TrustedProxies(env.get("FDS_TRUSTED_PROXIES", ""))
 
 
@@ -522,17 +522,9 @@ def serve(
     host = host or os.environ.get("FDS_HOST") or DEFAULT_HOST
     try:  # every setting checked before anything starts: one line naming the one that is wrong
         port = port_setting(port)
-        cap, access_env, public, proxies = classroom_settings(max_sessions, token, token_file, no_token, os.environ)
-        policy = AccessPolicy.from_settings(
-            host,
-            port,
-            token=token,
-            no_token=no_token,
-            allow_origins=allow_origins,
-            allow_hosts=allow_hosts,
-            token_file=token_file,
-            environ=access_env,
-        )
+        flags = AccessFlags(token, no_token, tuple(allow_origins), tuple(allow_hosts), token_file)
+        cap, access_env, public, proxies = classroom_settings(max_sessions, flags, os.environ)
+        policy = AccessPolicy.from_settings(host, port, flags, access_env)
     except ValueError as e:  # AccessError and SettingError among them
         print(f"fds: error: {e}", file=sys.stderr)
         return 2

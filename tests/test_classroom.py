@@ -18,7 +18,7 @@ from rawhttp import request
 from support import expect, free_port, serving
 
 from app import classroom
-from app.access import AccessPolicy, Request
+from app.access import AccessFlags, AccessPolicy, Request
 from app.classroom import SettingError, TrustedProxies
 from app.server import DEFAULT_MAX_SESSIONS, App, classroom_settings, startup_messages
 from app.wsclient import RawClient
@@ -33,9 +33,9 @@ TAIL = f"  (planner: {backend.name()}; Ctrl-C to stop)"
 
 
 def test_the_cap_from_the_flag_the_variable_or_the_default() -> None:
-    assert classroom_settings(None, None, None, False, {})[0] == DEFAULT_MAX_SESSIONS
-    assert classroom_settings(None, None, None, False, {"FDS_MAX_SESSIONS": " 30 "})[0] == 30
-    assert classroom_settings(12, None, None, False, {"FDS_MAX_SESSIONS": "30"})[0] == 12  # the flag wins
+    assert classroom_settings(None, AccessFlags(), {})[0] == DEFAULT_MAX_SESSIONS
+    assert classroom_settings(None, AccessFlags(), {"FDS_MAX_SESSIONS": " 30 "})[0] == 30
+    assert classroom_settings(12, AccessFlags(), {"FDS_MAX_SESSIONS": "30"})[0] == 12  # the flag wins
 
 
 @pytest.mark.parametrize(
@@ -52,7 +52,7 @@ def test_the_cap_from_the_flag_the_variable_or_the_default() -> None:
 )
 def test_bad_caps_name_their_field(flag: int | None, env: str, field: str) -> None:
     with pytest.raises(SettingError, match=field):
-        classroom_settings(flag, None, None, False, {"FDS_MAX_SESSIONS": env})
+        classroom_settings(flag, AccessFlags(), {"FDS_MAX_SESSIONS": env})
 
 
 @pytest.mark.parametrize(
@@ -98,7 +98,7 @@ def test_which_token_serves(tmp_path: Path) -> None:
 
     def token(tok: str | None = None, no_token: bool = False, **env: str) -> str | None:
         access_env = classroom.access_environment(tok, None, no_token, {"FDS_TOKEN_FILE": path, **env})
-        return AccessPolicy.from_settings("0.0.0.0", 8080, token=tok, no_token=no_token, environ=access_env).token
+        return AccessPolicy.from_settings("0.0.0.0", 8080, AccessFlags(tok, no_token), access_env).token
 
     kept = token()
     assert kept is not None and kept == Path(path).read_text().strip()

@@ -20,7 +20,7 @@ from rawhttp import Answer, request, websocket
 from support import Served, free_port
 from support import serve_logged as _start
 
-from app.access import AccessError, AccessPolicy, Request, normalize_origin, split_host
+from app.access import AccessError, AccessFlags, AccessPolicy, Request, normalize_origin, split_host
 from app.server import startup_messages
 
 SERVED_FOR = 1.5  # seconds a served websocket is read: the scene arrives well within it
@@ -130,12 +130,12 @@ def test_settings_fall_back_on_the_environment() -> None:
     assert p.token == TOKEN
     assert p.allow_origins == {"https://a.example", "https://b.example"}
     assert p.allow_hosts == {"a", "b"}
-    flags = AccessPolicy.from_settings("127.0.0.1", 8080, allow_hosts=["c"], environ=env)
+    flags = AccessPolicy.from_settings("127.0.0.1", 8080, AccessFlags(allow_hosts=["c"]), env)
     assert flags.allow_hosts == {"c"}  # a flag wins over its variable
     assert AccessPolicy.from_settings("0.0.0.0", 8080, environ={"FDS_NO_TOKEN": "1"}).token is None
     both = {"FDS_TOKEN": TOKEN, "FDS_NO_TOKEN": "1"}
-    assert AccessPolicy.from_settings("0.0.0.0", 8080, no_token=True, environ=both).token is None
-    assert AccessPolicy.from_settings("0.0.0.0", 8080, token="x" * 8, environ=both).token == "x" * 8
+    assert AccessPolicy.from_settings("0.0.0.0", 8080, AccessFlags(no_token=True), both).token is None
+    assert AccessPolicy.from_settings("0.0.0.0", 8080, AccessFlags(token="x" * 8), both).token == "x" * 8
 
 
 @pytest.mark.parametrize(
@@ -153,7 +153,7 @@ def test_settings_fall_back_on_the_environment() -> None:
 )
 def test_bad_settings_name_their_field(kwargs: dict[str, object], env: dict[str, str], field: str) -> None:
     with pytest.raises(AccessError) as e:
-        AccessPolicy.from_settings("127.0.0.1", 8080, environ=env, **kwargs)  # type: ignore[arg-type]
+        AccessPolicy.from_settings("127.0.0.1", 8080, AccessFlags(**kwargs), env)  # type: ignore[arg-type]
     assert field in str(e.value) and "\n" not in str(e.value)
 
 

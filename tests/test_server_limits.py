@@ -20,7 +20,7 @@ from rawhttp import websocket
 from support import Served, free_port, serve_logged, wait_for
 
 from app import viser_adapter
-from app.access import AccessError, AccessPolicy, Request
+from app.access import AccessError, AccessFlags, AccessPolicy, Request
 from app.server import App, PortInUse, check_port_free
 from app.serverlog import ServerLog
 from app.session import Session
@@ -401,15 +401,15 @@ def test_each_port_reads_only_its_own_cookie() -> None:
 def test_the_token_from_a_file(tmp_path: Any) -> None:
     f = tmp_path / "token"
     f.write_text("from-a-file-123\n")
-    policy = AccessPolicy.from_settings("0.0.0.0", 8080, token_file=str(f), environ={})
+    policy = AccessPolicy.from_settings("0.0.0.0", 8080, AccessFlags(token_file=str(f)), {})
     assert policy.token == "from-a-file-123"
     env = {"FDS_TOKEN_FILE": str(f)}
     assert AccessPolicy.from_settings("0.0.0.0", 8080, environ=env).token == "from-a-file-123"
     for bad, needle in (("/dev/zero", "device"), (str(tmp_path), "folder"), (str(tmp_path / "none"), "cannot read")):
         with pytest.raises(AccessError, match=needle):
-            AccessPolicy.from_settings("0.0.0.0", 8080, token_file=bad, environ={})
+            AccessPolicy.from_settings("0.0.0.0", 8080, AccessFlags(token_file=bad), {})
     with pytest.raises(AccessError, match="together"):
-        AccessPolicy.from_settings("0.0.0.0", 8080, token="another-one", token_file=str(f), environ={})
+        AccessPolicy.from_settings("0.0.0.0", 8080, AccessFlags("another-one", token_file=str(f)), {})
 
 
 def test_control_characters_in_a_name_print_escaped_and_a_token_file_serves(tmp_path: Any) -> None:
