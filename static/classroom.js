@@ -22,31 +22,41 @@
     /* an old browser: the token stays in the address bar */
   }
 
+  /** A notice fixed on the page, made on first use and kept (its ``id``, ARIA ``role`` and CSS): this script's
+   * connection banner, and static/controls.js's note under a number box (that script comes after this one). */
+  function notice(id, role, css) {
+    var el = document.getElementById(id);
+    if (el === null && document.body) {
+      el = document.createElement("div");
+      el.id = id;
+      el.setAttribute("role", role);
+      el.style.cssText = css;
+      document.body.appendChild(el);
+    }
+    return el;
+  }
+  window.fdsNotice = notice;
+
   var Native = window.Worker;
   if (typeof Native !== "function") return;
 
-  var banner = null;
+  var BANNER_CSS =
+    "position:fixed;top:0;left:0;right:0;z-index:2147483647;padding:.6em 1em;" +
+    "font:15px system-ui,sans-serif;background:#b3261e;color:#fff;text-align:center;" +
+    "box-shadow:0 2px 6px rgba(0,0,0,.3)";
   var lostAt = 0;
   var pump = null;
   var everConnected = false;
 
   function show(text) {
-    if (!document.body) return;
-    if (banner === null) {
-      banner = document.createElement("div");
-      banner.id = "fds-connection";
-      banner.setAttribute("role", "alert");
-      banner.style.cssText =
-        "position:fixed;top:0;left:0;right:0;z-index:2147483647;padding:.6em 1em;" +
-        "font:15px system-ui,sans-serif;background:#b3261e;color:#fff;text-align:center;" +
-        "box-shadow:0 2px 6px rgba(0,0,0,.3)";
-      document.body.appendChild(banner);
-    }
+    var banner = notice("fds-connection", "alert", BANNER_CSS);
+    if (banner === null) return;
     banner.textContent = text;
     banner.style.display = "block";
   }
 
   function hide() {
+    var banner = document.getElementById("fds-connection");
     if (banner !== null) banner.style.display = "none";
   }
 

@@ -1,5 +1,7 @@
 /* FDS Planner, in viser's page (put there by app/classroom.py beside static/classroom.js).
  *
+ * It comes after static/classroom.js, whose window.fdsNotice makes the note.
+ *
  * 1. Every number box honest.  viser's client sends a number box's value only when its text is a finite
  *    number: an emptied box, "-", "." (letters never get in) are not sent, so the box would stay blank while
  *    the old value stays in force.  When such a box loses focus or takes Enter, its text goes back to the
@@ -20,6 +22,10 @@
   var lastNumber = new WeakMap();
   var note = null;
   var noteTimer = null;
+  var NOTE_CSS =
+    "position:fixed;z-index:2147483646;max-width:22em;padding:.35em .6em;border-radius:4px;" +
+    "font:12px system-ui,sans-serif;background:#fff3cd;color:#3d2c00;border:1px solid #d6b656;" +
+    "box-shadow:0 1px 4px rgba(0,0,0,.25);pointer-events:none";
   var nativeValue = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value");
 
   function isBox(el) {
@@ -45,17 +51,8 @@
   }
 
   function show(box, text) {
-    if (!document.body) return;
-    if (note === null) {
-      note = document.createElement("div");
-      note.id = "fds-box-note";
-      note.setAttribute("role", "status");
-      note.style.cssText =
-        "position:fixed;z-index:2147483646;max-width:22em;padding:.35em .6em;border-radius:4px;" +
-        "font:12px system-ui,sans-serif;background:#fff3cd;color:#3d2c00;border:1px solid #d6b656;" +
-        "box-shadow:0 1px 4px rgba(0,0,0,.25);pointer-events:none";
-      document.body.appendChild(note);
-    }
+    note = window.fdsNotice ? window.fdsNotice("fds-box-note", "status", NOTE_CSS) : null;
+    if (note === null) return;
     var r = box.getBoundingClientRect();
     note.textContent = text;
     note.style.display = "block";
