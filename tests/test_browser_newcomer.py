@@ -394,6 +394,16 @@ def test_bad_text_in_a_number_box_shows_the_value_in_force_again(tab: Page, serv
     assert s.scenario.planner.T == 0.5
     s.edit(lambda sc: edits.set_planner(sc, T=0.2))
     expect(lambda: box.input_value() == "0.2", what="back to the preset's T")
+    # Every number box: an obstacle's x in the Obstacles folder too.
+    open_folder(tab, "Obstacles", "Each obstacle")
+    mid = s.scenario
+    x_box = number_input(tab, "x")
+    x_now = x_box.input_value()
+    x_box.fill("")
+    x_box.press("Tab")
+    expect(lambda: x_box.input_value() == x_now, what="the x box back at the value in force")
+    assert box_note(tab).startswith(f"x: An empty box is not a number: {x_now} is in force (allowed ")
+    assert s.scenario == mid
 
 
 def test_the_delete_key_removes_the_selected_obstacle_but_not_while_typing(tab: Page, served: Any) -> None:
