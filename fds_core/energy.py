@@ -186,9 +186,10 @@ class EnergyField:
     @property
     def support_index(self) -> Index:
         """The index of the support boxes, polygons' with mitred corners (:func:`fds_core.spatial.build_index`),
-        made once: which obstacles can reach a point."""
+        made once: which obstacles can reach a point; :attr:`index_boxes` holds the boxes it was built of."""
         if "_support_index" not in self.__dict__:
             boxes = self._boxes(mitred=True)
+            self.index_boxes: Array | None = boxes
             self._support_index = no_index() if boxes is None else build_index(boxes)
         return self._support_index
 
@@ -408,6 +409,12 @@ class EnergyField:
         """
         m = self.samples
         t = (np.arange(m) + 0.5) / m
+        if keep is None and edge_state is None and self.support_index.geo[3] > 0:  # many obstacles: the index's
+            pts = (A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]).reshape(-1, 2)  # (s·m, 2)
+            sparse = sparse_density(self, pts, self.settings.interior_slope)  # chunks of its own
+            assert sparse is not None
+            mean = sparse.reshape(len(A), m).mean(axis=1) if len(pts) else np.zeros(len(A))
+            return mean if self.settings.collision_energy == "segments" else mean / max(n_nodes - 1, 1)
         mean = np.empty(len(A))
         for part in budget.chunks(len(A), self.point_chunk(m)):  # whole segments, their samples together
             a, b = A[part], B[part]

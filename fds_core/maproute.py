@@ -57,7 +57,10 @@ class _Exact:
         a_rows = np.ascontiguousarray(np.repeat(np.asarray(a, dtype=np.float64)[None], len(b), axis=0))
         if self.compiled is not None:
             return np.asarray(self.compiled.segments_clear(self.exact, a_rows, b, need))
-        return segments_clear(self.shapes, a_rows, b, need)
+        # numpy: the obstacles near these segments alone (the others keep more than ``need``: the same answers)
+        ends = np.concatenate([a_rows[:1], b])
+        pad = need + 1e-9 * (1.0 + float(np.abs(ends).max()) + need)
+        return segments_clear(_near(self.shapes, ends.min(axis=0) - pad, ends.max(axis=0) + pad), a_rows, b, need)
 
 
 def _near(shapes: Shapes, lo: Array, hi: Array) -> Shapes:

@@ -19,10 +19,12 @@ Nothing here imports numba.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from . import budget
 from .geometry import Array, Shapes
 
 #: Fewer obstacles than this: no index (a scan of every box costs less than the look-up).
@@ -184,52 +186,96 @@ def _sigmoid(x: Array) -> Array:
 
 
 def sparse_layers(field: Any, pts: Array, index: Index) -> tuple[np.ndarray, Array, Array]:
-    """Each (point, obstacle) pair the index lists: its point, its second layer's ``o`` (support rescaled)
-    and its depth — the values :meth:`EnergyField._layers` gives that pair, computed the same way; the
-    obstacles are numbered as the kernel's (circles, then polygons).  ``field``: an
-    :class:`~fds_core.energy.EnergyField`."""
-    sigmoid = _sigmoid
+    """Each (point, obstacle) pair the index lists whose box holds the point: its point, its second layer's
+    ``o`` (support rescaled) and its depth — the values :meth:`EnergyField._layers` gives that pair; the
+    obstacles are numbered as the kernel's (circles, then polygons).  A listed obstacle whose box misses the
+    point would add exactly 0 and is left out.  ``field``: an :class:`~fds_core.energy.EnergyField` (its
+    ``index_boxes``, the boxes ``index`` was built of)."""
     sh = field.shapes
     nc = len(sh.radii)
     pt, j = point_pairs(index, pts)
+    box = field.index_boxes
+    px, py = pts[pt, 0], pts[pt, 1]
+    inside = (box[:, 0][j] <= px) & (px <= box[:, 2][j]) & (box[:, 1][j] <= py) & (py <= box[:, 3][j])
+    pt, j, px, py = pt[inside], j[inside], px[inside], py[inside]
+    if nc == 0:  # polygons alone (a map's rectangles): no masks
+        o, depth = _polygon_pairs(field, j, px, py)
+        return pt, o, depth
     o = np.empty(len(pt))
     depth = np.empty(len(pt))
     is_c = j < nc
     if is_c.any():
-        c = j[is_c]
-        diff = pts[pt[is_c]] - sh.centers[c]
-        d2 = (diff**2).sum(axis=-1)
-        d = np.sqrt(d2)
-        form = field.settings.circle_form
-        if form == "boundary":
-            u = sigmoid((sh.radii[c] - d) / field.T)
-        elif form == "literal":
-            u = sh.radii[c] / field.unit - d2 / field.unit**2
-        else:
-            u = (sh.radii[c] ** 2 - d2) / field.unit**2
-        o[is_c] = field._rescale(sigmoid((u - 0.5) / field.tau))
-        depth[is_c] = sh.radii[c] - d
+        o[is_c], depth[is_c] = _circle_pairs(field, j[is_c], px[is_c], py[is_c])
     is_p = ~is_c
     if is_p.any():
-        q = j[is_p] - nc
-        e = np.einsum("nd,nkd->nk", pts[pt[is_p]], sh.normals[q]) + sh.offsets[q]
-        u = sigmoid(e / field.T)
-        o[is_p] = field._rescale(sigmoid((u.sum(axis=-1) - field._sigma_o_poly) / field.tau))
-        depth[is_p] = e.min(axis=-1)
+        o[is_p], depth[is_p] = _polygon_pairs(field, j[is_p] - nc, px[is_p], py[is_p])
     return pt, o, depth
+
+
+def _circle_pairs(field: Any, c: np.ndarray, px: Array, py: Array) -> tuple[Array, Array]:
+    """Circle ``c[i]``'s ``o`` and depth at ``(px[i], py[i])``."""
+    sh = field.shapes
+    d2 = (px - sh.centers[c, 0]) ** 2 + (py - sh.centers[c, 1]) ** 2
+    d = np.sqrt(d2)
+    form = field.settings.circle_form
+    if form == "boundary":
+        u = _sigmoid((sh.radii[c] - d) / field.T)
+    elif form == "literal":
+        u = sh.radii[c] / field.unit - d2 / field.unit**2
+    else:
+        u = (sh.radii[c] ** 2 - d2) / field.unit**2
+    return field._rescale(_sigmoid((u - 0.5) / field.tau)), sh.radii[c] - d
+
+
+def _polygon_pairs(field: Any, q: np.ndarray, px: Array, py: Array) -> tuple[Array, Array]:
+    """Polygon ``q[i]``'s ``o`` and depth at ``(px[i], py[i])``."""
+    sh = field.shapes
+    nx, ny, off = sh.normals[..., 0], sh.normals[..., 1], sh.offsets
+    usum = depth = np.zeros(len(q))
+    for k in range(nx.shape[1]):  # edge by edge (a reduction over a short last axis costs more)
+        e = nx[q, k] * px + ny[q, k] * py + off[q, k]
+        u = _sigmoid(e / field.T)
+        usum, depth = (u, e) if k == 0 else (usum + u, np.minimum(depth, e))
+    return field._rescale(_sigmoid((usum - field._sigma_o_poly) / field.tau)), depth
 
 
 def sparse_density(field: Any, points: Array, slope: float) -> Array | None:
     """``Σ_j o_j + slope·Σ_j ramp_j`` at each point over the obstacles the field's index lists there (the
     others add exactly 0), or ``None`` when the field has no index (few obstacles, or no support).
-    ``field``: an :class:`~fds_core.energy.EnergyField` (its ``support_index``)."""
+    ``field``: an :class:`~fds_core.energy.EnergyField` (its ``support_index``).
+
+    In chunks of whole points whose (point, obstacle) pairs stay within :mod:`fds_core.budget`'s bound (a
+    point's pairs are summed in the same order whatever the chunks, so they change no bit)."""
     index = field.support_index
     if index.geo[3] == 0:
         return None
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    pt, o, depth = sparse_layers(field, pts, index)
-    g: Array = np.bincount(pt, weights=o, minlength=len(pts)).astype(np.float64)
-    if slope > 0:
-        ramp = np.maximum(1.0 + depth / field.T, 0.0)
-        g = g + slope * np.bincount(pt, weights=ramp, minlength=len(pts))
+    g = np.zeros(len(pts))
+    for part in _pair_chunks(index, pts, pair_bytes(field)):
+        p = pts[part]
+        pt, o, depth = sparse_layers(field, p, index)
+        g[part] = np.bincount(pt, weights=o, minlength=len(p))
+        if slope > 0:
+            ramp = np.maximum(1.0 + depth / field.T, 0.0)
+            g[part] += slope * np.bincount(pt, weights=ramp, minlength=len(p))
     return g
+
+
+def pair_bytes(field: Any) -> float:
+    """The widest temporary per (point, obstacle) pair of :func:`sparse_layers`: a polygon's edge values."""
+    return 8.0 * (field.shapes.normals.shape[1] + 4)
+
+
+def _pair_chunks(index: Index, pts: Array, per_pair: float) -> Iterator[slice]:
+    """Slices of whole points, each with at most :func:`budget.rows` pairs (at least one point), asking
+    :func:`budget.checkpoint` before each as :func:`budget.chunks` does."""
+    b = point_buckets(index, pts)
+    cum = np.cumsum(index.start[b + 1] - index.start[b])
+    cap = budget.rows(per_pair)
+    lo = 0
+    while lo < len(pts):
+        budget.checkpoint()
+        before = cum[lo - 1] if lo else 0
+        hi = max(int(np.searchsorted(cum, before + cap, side="right")), lo + 1)
+        yield slice(lo, hi)
+        lo = hi
