@@ -85,7 +85,7 @@ from . import budget, engines
 from .engines import Engine
 from .geometry import Array, Shapes, edge_values, grown, min_width, scenario_shapes
 from .scenario import Bounds, PlannerSettings, Scenario
-from .spatial import Index, build_index, no_index, sparse_density, support_boxes
+from .spatial import INDEX_MIN, Index, build_index, no_index, sparse_density, support_boxes
 
 #: The automatic number of samples per segment stops here; refinement may go further.
 MAX_AUTO_SAMPLES = 32
@@ -190,7 +190,8 @@ class EnergyField:
         if "_support_index" not in self.__dict__:
             boxes = self._boxes(mitred=True)
             self.index_boxes: Array | None = boxes
-            self._support_index = no_index() if boxes is None else build_index(boxes)
+            least = 1 if self.scenario.map is not None else INDEX_MIN  # a map's cells are small: indexed
+            self._support_index = no_index() if boxes is None else build_index(boxes, least)
         return self._support_index
 
     @property

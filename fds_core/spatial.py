@@ -123,12 +123,13 @@ def _ranges(lo: Array, hi: Array, x0: float, inv: float, n: int) -> tuple[np.nda
     return a, b
 
 
-def build_index(boxes: Array) -> Index:
+def build_index(boxes: Array, least: int = INDEX_MIN) -> Index:
     """The index of ``boxes`` (M, 4: x0, y0, x1, y1, obstacle ``j`` in row ``j``); :func:`no_index` for fewer
-    than :data:`INDEX_MIN` boxes or any box unbounded (no support: every obstacle reaches everywhere)."""
+    than ``least`` boxes (:data:`INDEX_MIN`; a map's field asks for one whatever its count) or any box
+    unbounded (no support: every obstacle reaches everywhere)."""
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     M = len(boxes)
-    if M < INDEX_MIN or not np.isfinite(boxes).all():
+    if M < max(least, 1) or not np.isfinite(boxes).all():
         return no_index()
     x0, y0 = float(boxes[:, 0].min()), float(boxes[:, 1].min())
     w = max(float(boxes[:, 2].max()) - x0, 1e-300)

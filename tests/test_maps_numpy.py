@@ -18,7 +18,7 @@ from fds_core.geometry import segments_clear
 from fds_core.maproute import _Exact
 from fds_core.maps import generate
 from fds_core.mapscene import MapSpec
-from fds_core.scenario import revalidate
+from fds_core.scenario import load_scenario, revalidate
 from fds_core.search import initial_path, plan
 
 
@@ -138,3 +138,18 @@ def test_a_maze_plans_collision_free_on_numpy() -> None:
     res = plan(_map_scene(grid, start, goal), engine="numpy")
     assert res.collision_free and res.stop_reason != "no_path"
     assert res.min_clearance >= 0
+
+
+def test_a_map_with_few_rectangles_is_indexed_a_scene_is_not() -> None:
+    occ = np.zeros((10, 10), dtype=bool)
+    occ[2, 1:8] = occ[6, 3:10] = True  # two walls: two rectangles
+    grid = generate.OccupancyGrid(occ, resolution=1.0, source="test")
+    field = EnergyField(_map_scene(grid, (0, 0), (9, 9)), engine="numpy")
+    assert 0 < field.shapes.count < spatial.INDEX_MIN
+    assert field.support_index.geo[3] > 0  # a map's cells: indexed whatever their count
+    plain = load_scenario("two-obstacles")
+    assert EnergyField(plain, engine="numpy").support_index.geo[3] == 0  # off a map: below INDEX_MIN, dense
+    pts = np.random.default_rng(3).uniform(0, 10, (400, 2))
+    o, depth = field._layers(pts)
+    dense = o.sum(axis=-1) + np.maximum(1.0 + depth / field.T, 0.0).sum(axis=-1)
+    np.testing.assert_allclose(field.density(pts), dense, rtol=1e-12, atol=1e-14)
