@@ -164,8 +164,8 @@ def build_index(boxes: Array, least: int = INDEX_MIN) -> Index:
 def point_buckets(index: Index, pts: Array) -> np.ndarray:
     """Each point's bucket (flat index)."""
     x0, y0, inv, nx, ny = index.geo
-    ix, _ = _ranges(pts[:, 0], pts[:, 0], x0, inv, int(nx))
-    iy, _ = _ranges(pts[:, 1], pts[:, 1], y0, inv, int(ny))
+    ix = np.clip(np.floor((pts[:, 0] - x0) * inv), 0, nx - 1).astype(np.int64)  # as _ranges, once a point
+    iy = np.clip(np.floor((pts[:, 1] - y0) * inv), 0, ny - 1).astype(np.int64)
     return iy * int(nx) + ix
 
 
@@ -177,8 +177,8 @@ def point_pairs(index: Index, pts: Array) -> tuple[np.ndarray, np.ndarray]:
     count = hi - lo
     total = int(count.sum())
     pt = np.repeat(np.arange(len(pts), dtype=np.int64), count)
-    offs = np.arange(total, dtype=np.int64) - np.repeat(np.cumsum(count) - count, count)
-    return pt, index.idx[lo[pt] + offs]
+    at = np.arange(total, dtype=np.int64) + np.repeat(lo - (np.cumsum(count) - count), count)  # lo[pt] + rank
+    return pt, index.idx[at]
 
 
 def _sigmoid(x: Array) -> Array:
