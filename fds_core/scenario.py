@@ -167,9 +167,10 @@ class PlannerSettings(_Model):
     global_stage: Bool = Field(
         default=True, description="when the direct pass ends in collision: a roadmap's path seeds FDS again"
     )
-    map_lengths: Literal["cell", "extent"] = Field(
-        default="cell",
-        description="on a map, an automatic T: 0.4 of a map cell (cell) or S/50 as off a map (extent)",
+    map_lengths: Literal["room", "cell", "extent"] = Field(
+        default="room",
+        description="on a map, an automatic T: 0.4 of the room a cell leaves the robot's radius (room: 0.4·(cell"
+        " − 2·radius) below half a cell), 0.4 of a map cell (cell) or S/50 as off a map (extent)",
     )
     cutoff: Float | None = Field(
         default=None,
@@ -180,11 +181,11 @@ class PlannerSettings(_Model):
 
     def resolved(self, bounds: Bounds, cell: float | None = None) -> ResolvedSettings:
         """The settings with every automatic length filled in from the map: ``cell``, an occupancy map's
-        cell (``None`` without one), sets ``T`` on a map (:mod:`fds_core.maps.scale`)."""
+        cell (``None`` without one), sets ``T`` on a map (:mod:`fds_core.maps.scale`, with the robot's radius)."""
         s = bounds.size
         T = s / 50.0
-        if cell is not None and self.map_lengths == "cell":
-            T = map_T(cell)
+        if cell is not None and self.map_lengths != "extent":
+            T = map_T(cell, self.robot_radius, self.map_lengths)
         return ResolvedSettings(
             T=self.T if self.T is not None else T,
             step=self.step if self.step is not None else s / 200.0,

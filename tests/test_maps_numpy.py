@@ -153,3 +153,35 @@ def test_a_map_with_few_rectangles_is_indexed_a_scene_is_not() -> None:
     o, depth = field._layers(pts)
     dense = o.sum(axis=-1) + np.maximum(1.0 + depth / field.T, 0.0).sum(axis=-1)
     np.testing.assert_allclose(field.density(pts), dense, rtol=1e-12, atol=1e-14)
+
+
+def test_T_on_a_map_follows_the_room_the_radius_leaves() -> None:
+    from fds_core.maps.scale import MAP_T_CELLS, ROOM_FLOOR, room
+
+    assert room(1.0, 0.0) == 1.0  # radius 0: the cell itself, as before
+    assert room(1.0, 0.3) == pytest.approx(0.4)  # a one-cell corridor less the robot's width
+    assert room(0.05, 0.015) == pytest.approx(0.02)  # in map units
+    assert room(1.0, 0.8) == pytest.approx(0.4)  # one-cell corridors closed: the two-cell one's room
+    assert room(1.0, 0.5) == pytest.approx(1.0)
+    assert room(1.0, 0.499) == pytest.approx(ROOM_FLOOR)  # never 0
+    occ = np.zeros((12, 12), dtype=bool)
+    occ[5, :9] = True
+    grid = generate.OccupancyGrid(occ, resolution=1.0, source="test")
+    sc = _map_scene(grid, (1, 1), (10, 10), robot_radius=0.3)
+    assert EnergyField(sc, engine="numpy").T == pytest.approx(MAP_T_CELLS * 0.4)
+    # the reading before (0.4 of a cell whatever the radius) stays available; a given T wins
+    assert EnergyField(sc.with_planner(map_lengths="cell"), engine="numpy").T == pytest.approx(MAP_T_CELLS)
+    assert EnergyField(sc.with_planner(T=0.25), engine="numpy").T == 0.25
+    assert EnergyField(sc.with_planner(robot_radius=0.0), engine="numpy").T == pytest.approx(MAP_T_CELLS)
+
+
+def test_an_end_beside_a_wall_at_a_radius_does_not_kink_the_path() -> None:
+    """A 2-cell aisle, the ends in the cells beside its lower wall, at radius 0.3 of a cell: the ends sit 0.2
+    of a cell from the grown wall.  With T = 0.4 of the room the plan runs nearly straight along the aisle."""
+    occ = np.ones((6, 30), dtype=bool)
+    occ[2:4, 1:29] = False  # rows 2 and 3 (from the top) free: an aisle two cells high
+    grid = generate.OccupancyGrid(occ, resolution=1.0, source="test")
+    sc = _map_scene(grid, (1, 3), (28, 3), robot_radius=0.3)
+    res = plan(sc, engine="numpy")
+    assert res.collision_free and res.min_clearance > 0
+    assert res.path_length <= 1.005 * 27.0  # (0.4 of a whole cell: 27.41, the ends kinked toward the middle)
