@@ -185,3 +185,11 @@ def test_an_end_beside_a_wall_at_a_radius_does_not_kink_the_path() -> None:
     res = plan(sc, engine="numpy")
     assert res.collision_free and res.min_clearance > 0
     assert res.path_length <= 1.005 * 27.0  # (0.4 of a whole cell: 27.41, the ends kinked toward the middle)
+
+
+@pytest.mark.parametrize("cell", [0.1, 0.05, 0.3, 1.0])
+def test_a_radius_of_whole_half_cells_leaves_a_whole_cell(cell: float) -> None:
+    from fds_core.maps.scale import room
+
+    for halves in range(1, 9):  # 2r = k·c in exact arithmetic, whatever the rounding of r
+        assert room(cell, halves * cell / 2) == pytest.approx(cell)

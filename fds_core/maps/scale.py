@@ -37,7 +37,7 @@ def room(resolution: float, radius: float = 0.0) -> float:
     ``radius`` fits through, less the disc's width: ``k·c − 2r`` for the least ``k`` with ``k·c > 2r``, and
     at least :data:`ROOM_FLOOR` of a cell (map units)."""
     c, r = float(resolution), max(float(radius), 0.0)
-    k = math.floor(2.0 * r / c) + 1
+    k = math.floor(2.0 * r / c * (1.0 + 1e-9)) + 1  # a radius of whole half cells in rounding: the next room
     return max(k * c - 2.0 * r, ROOM_FLOOR * c)
 
 
