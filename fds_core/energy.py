@@ -85,7 +85,7 @@ from . import budget, engines
 from .engines import Engine
 from .geometry import Array, Shapes, edge_values, grown, min_width, scenario_shapes
 from .scenario import Bounds, PlannerSettings, Scenario
-from .spatial import Index, build_index, no_index, sparse_density, support_boxes
+from .spatial import INDEX_MIN, Index, build_index, no_index, sparse_density, support_boxes
 
 #: The automatic number of samples per segment stops here; refinement may go further.
 MAX_AUTO_SAMPLES = 32
@@ -186,10 +186,12 @@ class EnergyField:
     @property
     def support_index(self) -> Index:
         """The index of the support boxes, polygons' with mitred corners (:func:`fds_core.spatial.build_index`),
-        made once: which obstacles can reach a point."""
+        made once: which obstacles can reach a point; :attr:`index_boxes` holds the boxes it was built of."""
         if "_support_index" not in self.__dict__:
             boxes = self._boxes(mitred=True)
-            self._support_index = no_index() if boxes is None else build_index(boxes)
+            self.index_boxes: Array | None = boxes
+            least = 1 if self.scenario.map is not None else INDEX_MIN  # a map's cells are small: indexed
+            self._support_index = no_index() if boxes is None else build_index(boxes, least)
         return self._support_index
 
     @property
@@ -408,6 +410,12 @@ class EnergyField:
         """
         m = self.samples
         t = (np.arange(m) + 0.5) / m
+        if keep is None and edge_state is None and self.support_index.geo[3] > 0:  # many obstacles: the index's
+            pts = (A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]).reshape(-1, 2)  # (s·m, 2)
+            sparse = sparse_density(self, pts, self.settings.interior_slope)  # chunks of its own
+            assert sparse is not None
+            mean = sparse.reshape(len(A), m).mean(axis=1) if len(pts) else np.zeros(len(A))
+            return mean if self.settings.collision_energy == "segments" else mean / max(n_nodes - 1, 1)
         mean = np.empty(len(A))
         for part in budget.chunks(len(A), self.point_chunk(m)):  # whole segments, their samples together
             a, b = A[part], B[part]
