@@ -17,6 +17,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from . import budget
 from .backend import NUMPY_MS_PER_ITERATION, NUMPY_MS_PER_NEURON_SAMPLE
 from .energy import EnergyField
@@ -49,20 +51,36 @@ class Cost:
     warn: str = ""  # what the user should know while it plans ("" when nothing)
 
 
-def iteration_seconds(scenario: Scenario, engine: Engine) -> float:
-    """One iteration's estimated seconds on ``engine``."""
-    field = EnergyField(scenario, engine="numpy")  # its shapes: the obstacles and a map's occupied cells
+def reach(field: EnergyField) -> int:
+    """The most neurons one of the path's samples can meet: every obstacle's (a circle one, a polygon one per
+    edge) without a spatial index; with one (:attr:`EnergyField.support_index`: a support and at least
+    :data:`~fds_core.spatial.INDEX_MIN` obstacles), the most that any one bucket lists, since a sample sums only
+    its bucket's obstacles (the others add exactly 0).  An upper bound wherever the path goes."""
     sh = field.shapes
-    neurons = len(sh.radii) + int(sh.edge_counts.sum())
-    ms = NUMPY_MS_PER_ITERATION + NUMPY_MS_PER_NEURON_SAMPLE * scenario.planner.nodes * field.samples * max(neurons, 1)
+    neurons = np.concatenate([np.ones(len(sh.radii), dtype=np.int64), sh.edge_counts.astype(np.int64)])
+    index = field.support_index
+    buckets = len(index.start) - 1
+    if index.geo[3] == 0 or not len(index.idx):
+        return max(int(neurons.sum()), 1)
+    owner = np.repeat(np.arange(buckets), np.diff(index.start))
+    listed = np.bincount(owner, weights=neurons[index.idx], minlength=buckets)
+    return max(int(listed.max()), 1)
+
+
+def iteration_seconds(scenario: Scenario, engine: Engine, field: EnergyField | None = None) -> float:
+    """One iteration's estimated seconds on ``engine``: numpy's fitted cost per (sample, neuron) over the
+    path's samples, each meeting at most :func:`reach` neurons.  ``field``: ``scenario``'s numpy field, if
+    already made."""
+    field = field or EnergyField(scenario, engine="numpy")  # its shapes: the obstacles and a map's occupied cells
+    ms = NUMPY_MS_PER_ITERATION + NUMPY_MS_PER_NEURON_SAMPLE * scenario.planner.nodes * field.samples * reach(field)
     seconds = ms / 1000.0
     return seconds / KERNEL_SPEEDUP if engine == "numba" else seconds
 
 
-def memory_bytes(scenario: Scenario) -> int:
+def memory_bytes(scenario: Scenario, field: EnergyField | None = None) -> int:
     """The bytes a plan of ``scenario`` holds at its peak: numpy's evaluation chunk, or the kernel's scratch
-    memory and batches, whichever is larger, and the run's records."""
-    field = EnergyField(scenario, engine="numpy")
+    memory and batches, whichever is larger, and the run's records.  ``field``: as :func:`iteration_seconds`."""
+    field = field or EnergyField(scenario, engine="numpy")
     s = scenario.planner
     n = s.nodes
     sh = field.shapes
@@ -77,8 +95,9 @@ def memory_bytes(scenario: Scenario) -> int:
 
 def assess(scenario: Scenario, engine: Engine) -> Cost:
     """What planning ``scenario`` on ``engine`` would cost, and whether the visualiser takes it."""
-    seconds = iteration_seconds(scenario, engine)
-    memory = memory_bytes(scenario)
+    field = EnergyField(scenario, engine="numpy")  # made once: a large map's index takes a fraction of a second
+    seconds = iteration_seconds(scenario, engine, field)
+    memory = memory_bytes(scenario, field)
     mb = memory / 2**20
     if memory > SESSION_MEMORY_BYTES:
         why = (
