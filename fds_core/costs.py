@@ -6,10 +6,14 @@ whose plan would hold more than :data:`SESSION_MEMORY_BYTES`, or whose single it
 with a message saying so, and warns, while planning it, when an iteration would take more than
 :data:`WARN_SECONDS`.
 
-The time is numpy's fitted cost (:func:`fds_core.backend.numpy_ms_per_iteration`'s, over the field's
-shapes: a map's occupied cells count), divided by
-:data:`KERNEL_SPEEDUP` on the kernel.  Measured on this project's 2-core machine on issue 22's scene (500
-convex 64-vertex polygons, ``support: null``, 40 nodes): numpy 6.3 s per iteration (the fit says 2.9),
+The time is numpy's fitted cost per (sample, neuron) (:func:`fds_core.backend.numpy_ms_per_iteration`'s),
+each of the path's samples counted with the most neurons it can meet (:func:`reach`: every obstacle's
+without a support or on numpy, the fullest bucket's with the kernel's spatial index), divided by
+:data:`KERNEL_SPEEDUP` on the kernel.  Counting every obstacle at every sample refused a 2048² room map
+(110,000 rectangles) at 71 s an iteration where the kernel takes about 1 ms; a sample there meets at most
+20 neurons (docs/robustness.md's table: estimate against measured on six scenes).  A map's global stage, once
+before the first iteration, is not counted.  Measured on this project's 2-core machine on issue 22's scene
+(500 convex 64-vertex polygons, ``support: null``, 40 nodes): numpy 6.3 s per iteration (the fit says 2.9),
 the kernel 0.93 s; on light scenes the kernel is 25–140 times faster, so the factor is the cautious end.
 """
 
@@ -51,17 +55,19 @@ class Cost:
     warn: str = ""  # what the user should know while it plans ("" when nothing)
 
 
-def reach(field: EnergyField) -> int:
-    """The most neurons one of the path's samples can meet: every obstacle's (a circle one, a polygon one per
-    edge) without a spatial index; with one (:attr:`EnergyField.support_index`: a support and at least
-    :data:`~fds_core.spatial.INDEX_MIN` obstacles), the most that any one bucket lists, since a sample sums only
-    its bucket's obstacles (the others add exactly 0).  An upper bound wherever the path goes."""
+def reach(field: EnergyField, engine: Engine = "numba") -> int:
+    """The most neurons one of the path's samples can meet on ``engine``: every obstacle's (a circle one, a
+    polygon one per edge) without a spatial index; with one (:attr:`EnergyField.support_index`: a support and
+    at least :data:`~fds_core.spatial.INDEX_MIN` obstacles), on the kernel, the most that any one bucket
+    lists, since a sample sums only its bucket's obstacles (the others add exactly 0).  An upper bound
+    wherever the path goes.  Numpy's iteration still meets every obstacle (a 256² random map with the index:
+    about 15 s an iteration on numpy, 2 ms on the kernel), so it counts them all."""
     sh = field.shapes
     neurons = np.concatenate([np.ones(len(sh.radii), dtype=np.int64), sh.edge_counts.astype(np.int64)])
-    index = field.support_index
-    buckets = len(index.start) - 1
-    if index.geo[3] == 0 or not len(index.idx):
+    index = field.support_index if engine == "numba" else None
+    if index is None or index.geo[3] == 0 or not len(index.idx):
         return max(int(neurons.sum()), 1)
+    buckets = len(index.start) - 1
     owner = np.repeat(np.arange(buckets), np.diff(index.start))
     listed = np.bincount(owner, weights=neurons[index.idx], minlength=buckets)
     return max(int(listed.max()), 1)
@@ -72,7 +78,8 @@ def iteration_seconds(scenario: Scenario, engine: Engine, field: EnergyField | N
     path's samples, each meeting at most :func:`reach` neurons.  ``field``: ``scenario``'s numpy field, if
     already made."""
     field = field or EnergyField(scenario, engine="numpy")  # its shapes: the obstacles and a map's occupied cells
-    ms = NUMPY_MS_PER_ITERATION + NUMPY_MS_PER_NEURON_SAMPLE * scenario.planner.nodes * field.samples * reach(field)
+    per_sample = NUMPY_MS_PER_NEURON_SAMPLE * reach(field, engine)
+    ms = NUMPY_MS_PER_ITERATION + per_sample * scenario.planner.nodes * field.samples
     seconds = ms / 1000.0
     return seconds / KERNEL_SPEEDUP if engine == "numba" else seconds
 

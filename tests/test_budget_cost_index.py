@@ -43,6 +43,8 @@ def test_an_indexed_map_counts_its_buckets_not_its_obstacles() -> None:
     reach = costs.reach(field)
     assert field.shapes.count > 9000 and reach < 100  # ~9,400 rectangles; a bucket lists a few
     assert costs.iteration_seconds(scene, "numba") * 100 < _dense_seconds(scene)
+    # numpy's iteration still meets every obstacle there (about 15 s an iteration): it keeps the full count
+    assert np.isclose(costs.iteration_seconds(scene, "numpy"), _dense_seconds(scene) * costs.KERNEL_SPEEDUP)
     # an upper bound: no point of the map meets more neurons than the estimate counts
     rng = np.random.default_rng(1)
     x0, y0, x1, y1 = field.bounds.xmin, field.bounds.ymin, field.bounds.xmax, field.bounds.ymax
