@@ -97,15 +97,6 @@ def check_port_free(host: str, port: int) -> None:
             )
 
 
-def _warm_up_kernel() -> None:
-    try:
-        from fds_core import kernel
-
-        kernel.warm_up()
-    except Exception:  # the numpy planner still works; the first plan just compiles or falls back
-        pass
-
-
 #: Seconds an upload may go without a part before it is dropped.
 UPLOAD_STALL_SECONDS = 30.0
 #: How often the server sweeps stalled uploads and writes the log's held-back counts.
@@ -134,9 +125,9 @@ class App:
         closed one line each); ``proxies``: whose ``X-Forwarded-For`` names the client in those lines."""
         check_port_free(host, port)
         _limit_arenas()
-        # Compile the planner's kernel (or load it from numba's cache) while the first page loads,
-        # not in the first tab's first plan.
-        threading.Thread(target=_warm_up_kernel, name="kernel-warm-up", daemon=True).start()
+        # Compile the planner's kernel (in a child process, on an empty cache) or load it from numba's cache
+        # while the first page loads, not in the first tab's first plan.
+        engines.load_in_background()
         self.scenario = scenario
         self.max_sessions = max_sessions
         self.access = access or AccessPolicy.build(host, port)

@@ -18,10 +18,20 @@ kernel; ``numba`` always chooses it; unset or ``auto``, as above.
 Loading imports the kernel's compiled modules (once: a module is never executed again) and runs
 :func:`fds_core.kernel.warm.warm_up`, under a lock; the default stays undecided until the kernel is ready, so
 a planner thread that asks meanwhile waits for it and gets the kernel, never a mixture.
+
+A load in the background (:func:`load_in_background`, the visualiser's) on an empty cache compiles in a child
+process first (:func:`compile_in_child`: the same warm-up, the same ``NUMBA_CACHE_DIR``), so that numba's
+compile does not hold this process's GIL beside the first tab's numpy plan; this process then loads the kernel
+from the cache the child wrote (~0.5 s).  Where the child fails or cannot start, this process compiles as
+before, and says so on stderr.  The child ends when this process does (it reads its stdin to the end).
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -52,6 +62,8 @@ class _State:
     loading = False  # the kernel is being imported and loaded or compiled, now
     background: threading.Thread | None = None  # load_in_background's thread, once started
     then: ClassVar[list[Callable[[], None]]] = []  # called once the background load has ended
+    compiled_by: str | None = None  # "child" once a child process compiled the kernel, "failed" if it did not
+    child: subprocess.Popen[bytes] | None = None  # compile_in_child's process, while it runs
 
 
 def loaded() -> bool:
@@ -87,23 +99,24 @@ def resolve(engine: Engine | None) -> Engine:
     return engine
 
 
-def load() -> float | None:
+def load(elsewhere: bool = False) -> float | None:
     """Load the compiled kernel (import numba, load or compile every function); the seconds it took.
 
     ``None`` when this process plans with numpy: numba missing, ``FDS_KERNEL=numpy``, or numpy chosen
     before (:func:`use_numpy`).  Once per process; thread-safe (a second caller waits for the first).
+    ``elsewhere``: on an empty cache, compile in a child process first (:func:`compile_in_child`).
     """
     with _State.lock:
         if _State.kernel is False:
             return None
         if _State.kernel is True:
             return _State.load_seconds
-        seconds = _load_anyway()
+        seconds = _load_anyway(elsewhere)
         _State.kernel = seconds is not None
         return seconds
 
 
-def _load_anyway() -> float | None:
+def _load_anyway(elsewhere: bool = False) -> float | None:
     """Import and warm the kernel whatever this process's default; ``None`` where numba is not there."""
     with _State.lock:
         if _State.load_seconds is not None:
@@ -113,6 +126,8 @@ def _load_anyway() -> float | None:
         t0 = time.perf_counter()
         _State.loading = True
         try:
+            if elsewhere and not _cache_holds_kernel():
+                _State.compiled_by = compile_in_child()
             if setup.numba_module() is None:  # numba is there but would not import: numpy
                 return None
             from .kernel import warm  # imports numba's compiled modules: only a process that plans on them
@@ -169,7 +184,7 @@ class _Background:
 
 def _load_then_tell() -> None:
     try:
-        load()
+        load(elsewhere=True)
     except Exception:  # numpy plans on; the next plan that asks for the kernel says why
         pass
     finally:
@@ -179,6 +194,77 @@ def _load_then_tell() -> None:
             waiting, _State.then = _State.then, []
         for fn in waiting:
             fn()
+
+
+def _cache_holds_kernel() -> bool:
+    """Whether the cache numba will use holds the kernel: ``NUMBA_CACHE_DIR`` (made writable) when it is set,
+    which numba then uses alone; else :func:`fds_core.kernel.setup.cache_present`'s folders."""
+    base = setup.writable_cache()
+    if not base:
+        return setup.cache_present()
+    dirs = [os.path.join(base, d) for d in setup.listdir(base)]
+    return any(f.split(".")[0] in setup.COMPILED and f.endswith(".nbi") for d in dirs for f in setup.listdir(d))
+
+
+#: What the child process runs: the kernel's warm-up, ended early when its parent ends (its stdin closes).
+CHILD_CODE = """
+import os, sys, threading
+def _parent_gone():
+    while os.read(0, 4096):
+        pass
+    os._exit(3)
+threading.Thread(target=_parent_gone, daemon=True).start()
+from fds_core.kernel import warm
+warm.warm_up()  # numba has written every function's cache file when this returns
+sys.stderr.flush()
+os._exit(0)  # not the interpreter's shutdown, with the thread above blocked in its read
+"""
+#: Seconds the child may take before this process gives up on it and compiles itself.
+CHILD_TIMEOUT = 900.0
+
+
+def compiled_by() -> str | None:
+    """How this process's background load found the kernel compiled: ``"child"`` by a child process,
+    ``"failed"`` where the child failed (this process compiled it), ``None`` where no child was run."""
+    return _State.compiled_by
+
+
+def compile_in_child() -> str:
+    """Compile the kernel into numba's cache in a child process (this interpreter, this environment, the
+    cache made writable first); ``"child"`` when it succeeded, ``"failed"`` (said on stderr) when it did not."""
+    setup.writable_cache()  # the child's NUMBA_CACHE_DIR: the folder this process will load from
+    env = {**os.environ, "FDS_KERNEL": "numba"}
+    src = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (src, env.get("PYTHONPATH")) if p)
+    why = ""
+    try:
+        with tempfile.TemporaryFile() as err:
+            cmd = [sys.executable, "-c", CHILD_CODE]
+            child = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=err, env=env)
+            _State.child = child
+            try:
+                rc = child.wait(timeout=CHILD_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                rc = child.wait()
+                why = f"no result in {CHILD_TIMEOUT:.0f} s"
+            finally:
+                _State.child = None
+                if child.stdin is not None:
+                    child.stdin.close()
+            if rc == 0:
+                return "child"
+            err.seek(0)
+            tail = err.read().decode(errors="replace").strip().splitlines()[-1:]
+            why = why or f"exit status {rc}" + (f": {tail[0][:200]}" if tail else "")
+    except OSError as e:
+        why = f"could not start it: {e}"
+    print(
+        f"FDS Planner: compiling the fast planner in a child process failed ({why}); compiling it in this process",
+        file=sys.stderr,
+        flush=True,
+    )
+    return "failed"
 
 
 def warm_up() -> float:

@@ -9,6 +9,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -43,7 +44,8 @@ wait(lambda d: d["done"] and d["engine"] == "numba", 1200)  # the same scenario,
 later = r.submit(load_scenario("two-obstacles"))
 wait(lambda d: d["run"] == later and d["done"], 120)
 r.close()
-print(json.dumps({"done": [d for d in seen if d["done"]], "first": first, "later": later, "note": LOADING_NOTE}))
+print(json.dumps({"done": [d for d in seen if d["done"]], "first": first, "later": later, "note": LOADING_NOTE,
+                  "by": engines.compiled_by()}))
 """
 
 
@@ -66,3 +68,66 @@ def test_the_first_plan_is_numpy_while_the_kernel_compiles(tmp_path: Path) -> No
     assert later["engine"] == "numba" and not later["loading"]
     assert "loading the fast planner (first start only)" in got["note"]
     assert any(cache.rglob("*.nbi")), "the kernel was compiled into the empty cache"
+    assert got["by"] == "child", "compiled in a child process, not in the planner's"
+
+
+FALLBACK = r"""
+import json, threading
+from fds_core import engines
+engines._cache_holds_kernel = lambda: False  # as on a fresh install, though the kernel loads from the cache
+engines.CHILD_CODE = "raise SystemExit('no compiler here')"
+ended = threading.Event()
+engines.load_in_background(then=ended.set)
+assert ended.wait(600)
+print(json.dumps({"by": engines.compiled_by(), "loaded": engines.loaded()}))
+"""
+
+
+@pytest.mark.skipif(not engines.installed() or engines.policy() == "numpy", reason="numba is not installed")
+def test_a_failed_child_compile_falls_back_to_this_process() -> None:
+    env = {k: v for k, v in os.environ.items() if k != "FDS_KERNEL"}
+    env.update(PYTHONPATH=str(ROOT))
+    out = subprocess.run(
+        [sys.executable, "-c", FALLBACK], cwd=ROOT, env=env, capture_output=True, text=True, timeout=900, check=False
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got == {"by": "failed", "loaded": True}
+    assert "child process failed (exit status 1: no compiler here)" in out.stderr
+
+
+ORPHAN = r"""
+import sys, time
+from fds_core import engines
+engines.load_in_background()
+while engines._State.child is None:
+    time.sleep(0.05)
+print(engines._State.child.pid, flush=True)
+time.sleep(600)
+"""
+
+
+@pytest.mark.skipif(not engines.installed() or engines.policy() == "numpy", reason="numba is not installed")
+def test_the_compiling_child_ends_with_its_parent(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k != "FDS_KERNEL"}
+    env.update(NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT))
+    parent = subprocess.Popen([sys.executable, "-c", ORPHAN], cwd=ROOT, env=env, stdout=subprocess.PIPE, text=True)
+    try:
+        assert parent.stdout is not None
+        pid = int(parent.stdout.readline())
+        parent.kill()  # not even a chance to clean up: the child sees its stdin close
+        parent.wait()
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and _alive(pid):
+            time.sleep(0.1)
+        assert not _alive(pid), "the compiling child outlived the process that started it"
+    finally:
+        parent.kill()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(") ")[-1][0] != "Z"
+    except FileNotFoundError:
+        return False
