@@ -1,7 +1,8 @@
 """A first start on a fresh install (issue 23, item 2): with numba's cache empty the first plan is served by
-numpy at once while the kernel compiles in the background, the scenario is planned again on the kernel when
-it is ready, and later plans use the kernel.  In a subprocess with an empty NUMBA_CACHE_DIR (it compiles the
-kernel: about 25 s of CPU)."""
+numpy at once while the kernel compiles in the background (in a child process, which writes numba's cache),
+the scenario is planned again on the kernel when it is ready, and later plans use the kernel.  In a
+subprocess with an empty NUMBA_CACHE_DIR (it compiles the kernel: about 25 s of CPU).  A child that fails
+leaves the compile to the process itself; one whose parent ends ends too."""
 
 from __future__ import annotations
 
