@@ -147,7 +147,9 @@ def open_tab(browser: Browser, app: App, **context: Any) -> Iterator[Page]:
     ctx = browser.new_context(**context)
     try:
         page = ctx.new_page()
-        page.goto(f"http://127.0.0.1:{app.port}/")
+        # fixedDpr=1 (viser's own URL setting) holds the drawing at the page's resolution: viser's client lowers
+        # it when frames come slowly (a loaded machine), which blurs the labels and text the tests look at.
+        page.goto(f"http://127.0.0.1:{app.port}/?fixedDpr=1")
         page.wait_for_selector("text=collision-free", timeout=60_000)
         expect(lambda: len(app.sessions) == 1, what="a session")
         close = page.locator(".mantine-Notification-closeButton")
