@@ -257,6 +257,10 @@ class App:
             self._starting.add(cid)
 
         def admit() -> None:
+            if self._stopped:  # the server stopped while this tab waited for its thread: nothing to build
+                with self._lock:
+                    self._starting.discard(cid)
+                return
             viser_adapter.mute(self.server, cid, muted=False)
             try:
                 notice.remove()

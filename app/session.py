@@ -115,7 +115,15 @@ class Session:
             self._on_snapshot, self._on_failure, rate_hz=rate_hz, name=f"replanner-{client.client_id}"
         )
         self.player = DynamicPlayer(self._on_dynamic_step, self._show_error, name=f"dynamic-{client.client_id}")
-        # The panels, in the order they show.
+        try:
+            self._build(client, scenario)
+        except BaseException:  # e.g. the tab left, or the server stopped, while its panels were being built
+            self.replanner.close()  # the threads started above must not outlive a session never kept
+            self.player.close()
+            raise
+
+    def _build(self, client: viser.ClientHandle, scenario: Scenario) -> None:
+        """The panels, the camera and the first plan (after the planner's threads: the panels drive them)."""
         gui = self.gui
         self.view_panel = ViewPanel(gui, on_camera=self._on_camera, on_save=self._on_save)
         self.draw_panel = DrawPanel(client, self.view_panel.panel, scenario, self.edit, self._show_error)

@@ -71,6 +71,36 @@ def test_beyond_the_cap_a_client_gets_no_session(app) -> None:
     assert wait_for(lambda: len(app.sessions) == 0)
 
 
+def test_a_session_that_fails_while_being_built_leaves_no_thread_behind(app, monkeypatch) -> None:
+    # As when the server stops while a waiting tab is admitted: the panels cannot be built, and the planner's
+    # threads, started first, must end with the session that was never kept.
+    import app.session as session_module
+
+    tried = threading.Event()
+
+    def no_panel(*args: object, **kwargs: object) -> None:
+        tried.set()
+        raise RuntimeError("Event loop is closed")
+
+    monkeypatch.setattr(session_module, "PlannerPanel", no_panel)
+    before = {t.name for t in threading.enumerate()}
+    c = RawClient(app.port).connect()
+    try:
+        assert tried.wait(30)
+
+        def left() -> list[str]:
+            return [
+                t.name
+                for t in threading.enumerate()
+                if t.is_alive() and t.name not in before and t.name.split("-")[0] in ("replanner", "dynamic")
+            ]
+
+        assert wait_for(lambda: not left()), left()
+        assert not app.sessions
+    finally:
+        c.close()
+
+
 def test_moving_the_obstacle_replans_around_its_new_position(app) -> None:
     c = RawClient(app.port).connect()
     try:
