@@ -425,8 +425,8 @@ def test_the_delete_key_removes_the_selected_obstacle_but_not_while_typing(tab: 
     box.click()
     box.press("Home")
     box.press("Backspace")
-    box.press("Delete")  # ".2": the same T
-    assert box.input_value() == ".2", "the keys edited the box"
+    box.press("Delete")  # ".2": the same T (which the server may echo back as "0.2" meanwhile)
+    assert box.input_value() in (".2", "0.2"), "the keys edited the box, and only in ways that keep T"
     box.press("Tab")
     tab.wait_for_timeout(300)
     assert len(s.scenario.obstacles) == n, "typing deleted nothing"
