@@ -50,8 +50,8 @@ class DynamicPlayer:
             self.controller, self.predict = controller, predict
 
     def _runner(self, scenario: Scenario) -> Runner:
-        if self.predict is not None and self.predict != scenario.simulation.predict:
-            sim = scenario.simulation.model_copy(update={"predict": self.predict})
+        if self.predict is not None and self.predict != bool(scenario.simulation.predict):
+            sim = scenario.simulation.model_copy(update={"predict": "time" if self.predict else False})
             scenario = scenario.model_copy(update={"simulation": sim})
         return OrcaSimulator(scenario) if self.controller == "orca" else Simulator(scenario)
 

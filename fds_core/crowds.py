@@ -45,7 +45,7 @@ def crowd_scene(
     size: float = 10.0,
     speed: float = 0.2,
     max_steps: int = 200,
-    predict: bool = True,
+    predict: bool | str = "time",
 ) -> Scenario:
     """A generated crowd: ``count`` moving circles and rectangles on a ``size`` square, the robot corner to
     corner at ``speed`` per step.  The same arguments give the same scene."""

@@ -52,6 +52,7 @@ from .result import PlanResult
 from .scenario import Obstacle, Scenario, revalidate
 from .search import plan
 from .text import Progress
+from .timing import Timing, node_parameters
 
 
 def scenario_at(sc: Scenario, t: float, start: Array | None = None) -> Scenario:
@@ -136,6 +137,8 @@ class StepRecord:
     safe: bool
     planning_ms: float
     predicted: list[list[float]] = field(default_factory=list)  # the centres planned against (prediction)
+    #: With ``predict: "time"``: where the plan saw the obstacles along it, [obstacle, time, x, y] rows.
+    ghosts: list[list[float]] = field(default_factory=list)
     planned: bool = True  # False: the robot walked on along a path it had, found clear ahead (prediction)
     cpu_ms: float = 0.0  # planning_ms in the stepping thread's CPU time
 
@@ -229,8 +232,9 @@ class Simulator(SteppedRun):
         ]
         fixed = [ob for ob in sc.obstacles if not ob.moving]
         self._fixed = compile_shapes(fixed, sc.map_boxes()) if fixed or sc.map is not None else None
-        self._predicting = sc.simulation.predict and any(self.motion.moving)
+        self._predicting = bool(sc.simulation.predict) and any(self.motion.moving)
         self._margin = AHEAD_MARGIN * sc.planner.resolved(sc.bounds).T
+        self._ghosts: tuple[list[list[float]], list[list[float]]] = ([], [])
 
     def _swept(self, t0: float, walked: Array) -> float:
         """The robot's exact clearance walking ``walked`` during [t0, t0 + 1]: the moving obstacles' swept
@@ -270,11 +274,13 @@ class Simulator(SteppedRun):
         :data:`RECHECK_STEPS` steps, the plan is made again from itself.
         """
         sc, motion = self.scenario, self.motion
-        if not (sc.simulation.predict and any(motion.moving)):
+        if not self._predicting:
             now = motion.shifts(np.array([k]))[:, 0]
             result = plan(_planning_scene(sc, self._still, now, robot), path=warm, engine=self.engine)
             return result, result.iterations, result.initial_energy, []
         guide = warm if warm is not None else np.array([robot, self.goal])
+        if sc.simulation.predict == "time":
+            return self._plan_timed(k, robot, warm, guide)
         shift, _ = motion.predicted(k, guide, self.speed)
         result = plan(_planning_scene(sc, self._still, shift, robot), path=warm, engine=self.engine)
         iterations, initial = result.iterations, result.initial_energy
@@ -288,6 +294,31 @@ class Simulator(SteppedRun):
             result = plan(_planning_scene(sc, self._still, shift, robot), path=result.path, engine=self.engine)
             iterations += result.iterations
         return result, iterations, initial, (motion.ref + shift).tolist()
+
+    def _plan_timed(
+        self, k: float, robot: Array, warm: Array | None, guide: Array
+    ) -> tuple[PlanResult, int, float, list[list[float]]]:
+        """:meth:`_plan` with a time-indexed energy: each moving obstacle seen where it will be when the robot,
+        walking the path at its speed from time ``k``, reaches each part of it (:meth:`Motion.timing`), timed
+        on the warm start (or the straight line); if the plan's own timing moves any of them by more than
+        ``T`` and, walked, it would not keep clear for :data:`RECHECK_STEPS` steps, made again timed on itself."""
+        sc, motion = self.scenario, self.motion
+        now = motion.shifts(np.array([k]))[:, 0]
+        scene = _planning_scene(sc, self._still, now, robot)
+        timing = motion.timing(k, guide, self.speed)
+        result = plan(scene, path=warm, engine=self.engine, timing=timing)
+        iterations, initial = result.iterations, result.initial_energy
+        for _ in range(PREDICTION_PASSES - 1):
+            if result.collision_free and self._clear_ahead(k, result.path, RECHECK_STEPS) > 0:
+                break
+            again = motion.timing(k, result.path, self.speed)
+            if float(np.linalg.norm(again.table - timing.table, axis=-1).max()) <= result.settings["T"]:
+                break
+            timing = again
+            result = plan(scene, path=result.path, engine=self.engine, timing=timing)
+            iterations += result.iterations
+        self._ghosts = ghosts_along(motion, k, now, timing, result.path, self.speed, result.settings["T"])
+        return result, iterations, initial, self._ghosts[0]
 
     def _move(self, k: float, robot: Array, path: Array, usable: bool) -> tuple[bool, float, Array, Array]:
         """The step's move along ``path`` from ``robot`` at time ``k``: (waited, its swept clearance, the
@@ -363,6 +394,7 @@ class Simulator(SteppedRun):
         warm = respace(self.ahead, sc.planner.nodes) if self.ahead is not None and len(self.ahead) >= 2 else None
         on = self._walk_on(float(k), robot)
         ghosts: list[list[float]] = []
+        self._ghosts = ([], [])
         if on is not None:
             path, usable, iterations, initial_energy, final_energy = on, True, 0, 0.0, 0.0
         else:
@@ -389,6 +421,7 @@ class Simulator(SteppedRun):
             safe=clearance > 0,
             planning_ms=(time.perf_counter() - t0) * 1000.0,
             predicted=ghosts,
+            ghosts=self._ghosts[1],
             planned=on is None,
             cpu_ms=(time.thread_time() - c0) * 1000.0,
         )
@@ -396,6 +429,37 @@ class Simulator(SteppedRun):
         self.result.reached_goal = bool(np.linalg.norm(goal - robot) == 0)
         self.result.elapsed_ms += (time.perf_counter() - t0) * 1000.0
         return record
+
+
+#: With ``predict: "time"``, the record keeps at most this many ghosts of an obstacle along the plan, of
+#: those where it comes within :data:`GHOST_NEAR`·T of the robot's place on the plan at that moment.
+GHOSTS_PER_OBSTACLE = 3
+GHOST_NEAR = 6.0
+
+
+def ghosts_along(
+    motion: Motion, k: float, now: Array, timing: Timing, path: Array, speed: float, T: float
+) -> tuple[list[list[float]], list[list[float]]]:
+    """Where a timed plan saw the obstacles: (each one's centre at the node where it comes nearest the robot,
+    as ``predicted``; [obstacle, time, x, y] rows at the nodes' times where it comes near, thinned to
+    :data:`GHOSTS_PER_OBSTACLE` per obstacle)."""
+    n = len(path)
+    u = node_parameters(n)
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    when = k + u * length / speed
+    rows = timing.index
+    centres = (motion.ref + now)[rows][:, None, :] + timing.at(u)  # (V, n, 2)
+    gap = np.linalg.norm(centres - path[None], axis=-1) - motion.reach[rows][:, None]
+    predicted = (motion.ref + now).copy()
+    nearest = gap.argmin(axis=1)
+    predicted[rows] = centres[np.arange(len(rows)), nearest]
+    out: list[list[float]] = []
+    for v, j in enumerate(rows.tolist()):
+        near = np.flatnonzero(gap[v] < GHOST_NEAR * T)
+        if len(near) > GHOSTS_PER_OBSTACLE:
+            near = near[np.linspace(0, len(near) - 1, GHOSTS_PER_OBSTACLE).round().astype(int)]
+        out.extend([float(j), float(when[i]), *centres[v, i].tolist()] for i in near)
+    return predicted.tolist(), out
 
 
 def simulate(sc: Scenario, progress: Progress = None, engine: Engine | None = None) -> SimulationResult:

@@ -71,6 +71,9 @@ instead.
 no: they never move).
 
 Total energy: ``E = L + collision_weight · C``.
+
+Time-indexed (``timing``, ``simulation.predict: "time"``): each moving obstacle's density is taken at the
+point less its displacement when the robot gets there (:mod:`fds_core.timing`); without a timing, as above.
 """
 
 from __future__ import annotations
@@ -86,6 +89,7 @@ from .engines import Engine
 from .geometry import Array, Shapes, edge_values, grown, min_width, scenario_shapes
 from .scenario import Bounds, PlannerSettings, Scenario
 from .spatial import INDEX_MIN, Index, build_index, no_index, sparse_density, support_boxes
+from .timing import Placement, Timing, node_parameters
 
 #: The automatic number of samples per segment stops here; refinement may go further.
 MAX_AUTO_SAMPLES = 32
@@ -127,7 +131,11 @@ class EnergyField:
     """
 
     def __init__(
-        self, scenario: Scenario, settings: PlannerSettings | None = None, engine: Engine | None = None
+        self,
+        scenario: Scenario,
+        settings: PlannerSettings | None = None,
+        engine: Engine | None = None,
+        timing: Timing | None = None,
     ) -> None:
         self._engine = engine
         self._engine_ready = False
@@ -158,6 +166,10 @@ class EnergyField:
         #: The field this one copies for another node count (:meth:`for_nodes`), else ``None``: the same
         #: obstacles and settings but the nodes and the samples per segment.
         self.base: EnergyField | None = None
+        #: The moving obstacles' displacements along the path (:mod:`fds_core.timing`), else ``None``.
+        self.timing = timing if timing is not None and len(timing.index) else None
+        if self.timing is not None:
+            self.placed = Placement.of(self.timing, scenario, self.shapes)
 
     @property
     def engine(self) -> Engine:
@@ -216,7 +228,10 @@ class EnergyField:
         """The robot's exact clearance along the path: :func:`~fds_core.geometry.path_clearance` on the
         obstacles themselves, less the robot's radius (> 0: the disc keeps clear), by the field's engine
         (:func:`fds_core.engines.path_clearance`: the same value to the bit)."""
-        d = engines.path_clearance(self.engine, self.exact_shapes, np.asarray(path, dtype=np.float64))
+        path = np.asarray(path, dtype=np.float64)
+        if self.timing is not None:  # the still ones now, the moving ones where the timing puts them
+            return self.placed.clearance(self.engine, self.timing, path) - self.radius
+        d = engines.path_clearance(self.engine, self.exact_shapes, path)
         return d - self.radius
 
     def for_nodes(self, nodes: int, samples: int | None) -> EnergyField:
@@ -229,19 +244,27 @@ class EnergyField:
         return other
 
     # -- per point -------------------------------------------------------------
-    def _layers(self, points: Array, edge_state: Array | None = None) -> tuple[Array, Array]:
+    def _layers(self, points: Array, edge_state: Array | None = None, u: Array | None = None) -> tuple[Array, Array]:
         """Each obstacle's ``o_j`` and signed depth at each point: two (n, M) arrays.
 
         The depth is exact inside (the distance to the boundary) and, outside a
         polygon, the distance beyond its farthest edge line — a lower bound of
         the true distance, exact off the edges and short of it near a corner.
         ``edge_state`` (n, P, K), from the planner's cutoff: 2 computes an edge
-        neuron, 0 and 1 take it as that value (saturated there).
+        neuron, 0 and 1 take it as that value (saturated there).  ``u`` (n,), with a timing: the points'
+        parameters along the path, each moving obstacle taken where the timing puts it there.
         """
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         sh = self.shapes
         form = self.settings.circle_form
-        d2 = ((pts[:, None, :] - sh.centers[None]) ** 2).sum(axis=-1)  # (n, C)
+        shift = None if self.timing is None or u is None else self.timing.at(u)  # (V, n, 2)
+        if shift is None:
+            d2 = ((pts[:, None, :] - sh.centers[None]) ** 2).sum(axis=-1)  # (n, C)
+        else:
+            rel = pts[:, None, :] - sh.centers[None]
+            for c, r in self.placed.circles:
+                rel[:, c] -= shift[r]
+            d2 = (rel**2).sum(axis=-1)
         d = np.sqrt(d2)
         if form == "boundary":
             u_c = sigmoid((sh.radii[None] - d) / self.T)
@@ -253,10 +276,13 @@ class EnergyField:
         depth_c = sh.radii[None] - d
         if len(sh.edge_counts):
             e = edge_values(sh, pts)  # (n, P, K): signed distance to each edge line
-            u = sigmoid(e / self.T)
+            if shift is not None:  # n·(p − d) + b: the polygon where the timing puts it
+                for q, r in self.placed.polygons:
+                    e[:, q] -= shift[r] @ sh.normals[q].T
+            un = sigmoid(e / self.T)
             if edge_state is not None:
-                u = np.where(edge_state == 2, u, edge_state)
-            o_p = self._rescale(sigmoid((u.sum(axis=-1) - self._sigma_o_poly) / self.tau))
+                un = np.where(edge_state == 2, un, edge_state)
+            o_p = self._rescale(sigmoid((un.sum(axis=-1) - self._sigma_o_poly) / self.tau))
             depth_p = e.min(axis=-1)
         else:
             o_p = depth_p = np.zeros((len(pts), 0))
@@ -280,9 +306,11 @@ class EnergyField:
             out[part] = self._layers(pts[part])[0]
         return out
 
-    def node_energy(self, points: Array) -> Array:
-        """``g`` of eq. (5): the sum over obstacles, at each point: (n,); in chunks of points."""
-        g = sparse_density(self, points, 0.0)  # many obstacles: only those whose support reaches each point
+    def node_energy(self, points: Array, u: Array | None = None) -> Array:
+        """``g`` of eq. (5): the sum over obstacles, at each point: (n,); in chunks of points.  ``u``: the
+        points' parameters along the path (a timing's; none: the moving obstacles where the scene has them)."""
+        timed = self.timing is not None and u is not None
+        g = None if timed else sparse_density(self, points, 0.0)  # many obstacles: those reaching each point
         if g is not None:
             return g
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
@@ -290,19 +318,24 @@ class EnergyField:
         if self.shapes.count == 0:
             return out
         for part in budget.chunks(len(pts), self.point_chunk()):
-            out[part] = self._layers(pts[part])[0].sum(axis=-1)
+            up = None if u is None else np.asarray(u).reshape(-1)[part]
+            out[part] = self._layers(pts[part], None, up)[0].sum(axis=-1)
         return out
 
-    def density(self, points: Array, keep: Array | None = None, edge_state: Array | None = None) -> Array:
+    def density(
+        self, points: Array, keep: Array | None = None, edge_state: Array | None = None, u: Array | None = None
+    ) -> Array:
         """What the planner integrates: ``g`` plus the interior slope: (n,).
 
         ``keep`` (n, M) and ``edge_state`` (n, P, K) apply the planner's
         cutoff (see :mod:`fds_core.kernel`): obstacles not kept are left out.
+        ``u`` (n,): the points' parameters along the path, for a timing.
         """
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if self.shapes.count == 0:
             return np.zeros(len(pts))
-        if keep is None and edge_state is None:  # many obstacles: only those whose support reaches each point
+        timed = self.timing is not None and u is not None
+        if keep is None and edge_state is None and not timed:  # many obstacles: those whose support reaches
             sparse = sparse_density(self, pts, self.settings.interior_slope)
             if sparse is not None:
                 return sparse
@@ -310,12 +343,12 @@ class EnergyField:
         for part in budget.chunks(len(pts), self.point_chunk()):
             k = None if keep is None else keep[part]
             es = None if edge_state is None else edge_state[part]
-            out[part] = self._density(pts[part], k, es)
+            out[part] = self._density(pts[part], k, es, None if u is None else np.asarray(u).reshape(-1)[part])
         return out
 
-    def _density(self, pts: Array, keep: Array | None, edge_state: Array | None) -> Array:
+    def _density(self, pts: Array, keep: Array | None, edge_state: Array | None, u: Array | None = None) -> Array:
         """:meth:`density` of one chunk of points."""
-        o, depth = self._layers(pts, edge_state)
+        o, depth = self._layers(pts, edge_state, u)
         if keep is not None:
             o = np.where(keep, o, 0.0)
         g = o.sum(axis=-1)
@@ -402,15 +435,25 @@ class EnergyField:
         return 1.0 / counted
 
     def _segment_collision(
-        self, A: Array, B: Array, n_nodes: int, keep: Array | None = None, edge_state: Array | None = None
+        self,
+        A: Array,
+        B: Array,
+        n_nodes: int,
+        keep: Array | None = None,
+        edge_state: Array | None = None,
+        ua: Array | None = None,
+        ub: Array | None = None,
     ) -> Array:
         """Each segment's collision term: the mean density over its samples (segments), / n_seg (line): (s,).
 
-        ``keep`` (s, M) and ``edge_state`` (s, P, K), per segment, apply the planner's cutoff.
+        ``keep`` (s, M) and ``edge_state`` (s, P, K), per segment, apply the planner's cutoff; ``ua``, ``ub``
+        (s,) the parameters of its ends along the path, for a timing (its samples' in between).
         """
         m = self.samples
         t = (np.arange(m) + 0.5) / m
-        if keep is None and edge_state is None and self.support_index.geo[3] > 0:  # many obstacles: the index's
+        timed = self.timing is not None and ua is not None and ub is not None
+        us = (ua[:, None] + t[None, :] * (ub - ua)[:, None]) if timed else None  # type: ignore[index,operator]
+        if keep is None and edge_state is None and not timed and self.support_index.geo[3] > 0:  # the index's
             pts = (A[:, None, :] + t[None, :, None] * (B - A)[:, None, :]).reshape(-1, 2)  # (s·m, 2)
             sparse = sparse_density(self, pts, self.settings.interior_slope)  # chunks of its own
             assert sparse is not None
@@ -422,7 +465,8 @@ class EnergyField:
             pts = (a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2)  # (s·m, 2)
             k = None if keep is None else np.repeat(keep[part], m, axis=0)
             es = None if edge_state is None else np.repeat(edge_state[part], m, axis=0)
-            mean[part] = self._density(pts, k, es).reshape(len(a), m).mean(axis=1) if len(pts) else 0.0
+            up = None if us is None else us[part].reshape(-1)
+            mean[part] = self._density(pts, k, es, up).reshape(len(a), m).mean(axis=1) if len(pts) else 0.0
         return mean if self.settings.collision_energy == "segments" else mean / max(n_nodes - 1, 1)
 
     def energies(self, path: Array) -> Energies:
@@ -433,10 +477,14 @@ class EnergyField:
         if self.shapes.count == 0 or n < 2:
             C = 0.0
         elif self.settings.collision_energy in ("segments", "line"):
-            C = float(self._segment_collision(path[:-1], path[1:], n).sum())
+            u = node_parameters(n) if self.timing is not None else None
+            ua, ub = (None, None) if u is None else (u[:-1], u[1:])
+            C = float(self._segment_collision(path[:-1], path[1:], n, None, None, ua, ub).sum())
         else:
-            counted = path if self.settings.endpoints_in_G else path[1:-1]
-            C = self.collision_coefficient(n) * float(self.density(counted).sum()) if len(counted) else 0.0
+            lo, hi = (0, n) if self.settings.endpoints_in_G else (1, n - 1)
+            counted = path[lo:hi]
+            u = node_parameters(n)[lo:hi] if self.timing is not None else None
+            C = self.collision_coefficient(n) * float(self.density(counted, u=u).sum()) if len(counted) else 0.0
         return Energies(total=L + self.settings.collision_weight * C, path=L, collision=C)
 
     def total(self, path: Array) -> float:
@@ -444,10 +492,12 @@ class EnergyField:
 
     def max_G(self, path: Array) -> float:
         """``max(G)`` for the variable step ``l̂ = max(G)·l0``."""
-        counted = path if self.settings.endpoints_in_G else path[1:-1]
+        lo, hi = (0, len(path)) if self.settings.endpoints_in_G else (1, len(path) - 1)
+        counted = path[lo:hi]
         if len(counted) == 0 or self.shapes.count == 0:
             return 0.0
-        return float(self.node_energy(counted).max())
+        u = node_parameters(len(path))[lo:hi] if self.timing is not None else None
+        return float(self.node_energy(counted, u).max())
 
     def local_energy(
         self,
@@ -457,6 +507,7 @@ class EnergyField:
         n_nodes: int,
         keep: Array | None = None,
         edge_state: Array | None = None,
+        nodes: Array | None = None,
     ) -> NDArray[np.float64]:
         """The part of the total energy that depends on a free node at ``q``.
 
@@ -465,7 +516,8 @@ class EnergyField:
         two segments and its own ``g``, so comparing this is comparing totals.
         ``keep`` (..., M) and ``edge_state`` (..., P, K), broadcast against
         ``q``'s leading axes, apply the planner's cutoff (left-out obstacles
-        contribute nothing; see :mod:`fds_core.kernel`).
+        contribute nothing; see :mod:`fds_core.kernel`).  ``nodes``, broadcast against ``q``'s leading axes:
+        each candidate's node index, for a timing (its time is its node's).
         """
         s = self.settings
         q, prev, nxt = np.broadcast_arrays(
@@ -481,15 +533,23 @@ class EnergyField:
             tail = edge_state.shape[-2:]
             esf = np.broadcast_to(edge_state, (*shape, *tail)).reshape(count, *tail)
         e = self.path_coefficient(n_nodes) * (((qf - pf) ** 2).sum(-1) + ((nf - qf) ** 2).sum(-1))
+        uq = None
+        if self.timing is not None and nodes is not None:
+            uq = np.broadcast_to(np.asarray(nodes, dtype=np.float64), shape).reshape(-1) / max(n_nodes - 1, 1)
         if self.shapes.count and s.collision_weight > 0:
             if s.collision_energy in ("segments", "line"):
                 k2 = None if kf is None else np.concatenate([kf, kf])
                 e2 = None if esf is None else np.concatenate([esf, esf])
-                both = self._segment_collision(np.concatenate([pf, qf]), np.concatenate([qf, nf]), n_nodes, k2, e2)
+                ua = ub = None
+                if uq is not None:
+                    du = 1.0 / max(n_nodes - 1, 1)
+                    ua, ub = np.concatenate([uq - du, uq]), np.concatenate([uq, uq + du])
+                A, B = np.concatenate([pf, qf]), np.concatenate([qf, nf])
+                both = self._segment_collision(A, B, n_nodes, k2, e2, ua, ub)
                 m = len(qf)
                 c = both[:m] + both[m:]
             else:
-                c = self.collision_coefficient(n_nodes) * self.density(qf, kf, esf)
+                c = self.collision_coefficient(n_nodes) * self.density(qf, kf, esf, uq)
             e = e + s.collision_weight * c
         return e.reshape(shape)
 

@@ -15,6 +15,7 @@ import numpy as np
 
 from .geometry import Array, compile_shapes, segment_clearance
 from .scenario import Circle, Obstacle
+from .timing import KNOTS, Timing, table
 
 
 def _track(ob: Obstacle) -> tuple[Array, Array] | None:
@@ -189,6 +190,17 @@ class Motion:
         i = np.argmin(((dense[None] - (self.ref[:, None] + d)) ** 2).sum(axis=-1), axis=1)
         rows = np.arange(len(self.obstacles))
         return d[rows, i], ts[i]
+
+    def timing(self, t0: float, path: Array, speed: float) -> Timing:
+        """The moving obstacles along ``path``, walked from ``path[0]`` at time ``t0`` at ``speed``: each one's
+        displacement from where it is at ``t0``, at the times the robot reaches each of :data:`KNOTS` points
+        evenly spaced along the path (a time-indexed energy's table, :mod:`fds_core.timing`)."""
+        path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+        length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+        rows = np.flatnonzero(self.moving).astype(np.int64)
+        ts = t0 + np.linspace(0.0, 1.0, KNOTS) * length / speed
+        track = self.shifts(ts)[rows]
+        return Timing(rows, table(track, self.shifts(np.array([t0]))[rows, 0]))
 
     def clearance_ahead(
         self, t0: float, path: Array, speed: float, horizon: float, dt: float = 0.25, hold: bool = False

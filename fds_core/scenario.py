@@ -18,10 +18,10 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import Field, ValidationError, ValidationInfo, model_validator
+from pydantic import BeforeValidator, Field, ValidationError, ValidationInfo, model_validator
 
 from .inputs import Bool, Float, InputError, Int, ScenarioError, one_line, read_bounded
 from .maps.scale import map_T
@@ -225,16 +225,32 @@ class ResolvedSettings:
     l0: float
 
 
+def _a_prediction(value: Any) -> Any:
+    """``simulation.predict``: "time", "nearest" or false; true (an older scenario's "on") reads as "time"."""
+    if isinstance(value, np.bool_):
+        value = bool(value)
+    if value is True:
+        return "time"
+    if value is False or value in ("time", "nearest"):
+        return value
+    raise ValueError(f'must be "time", "nearest", true or false, not {one_line(repr(value)[:40])}')
+
+
+#: How a dynamic run's plan sees the moving obstacles (:mod:`fds_core.dynamics`).
+Prediction = Annotated[Literal["time", "nearest", False], BeforeValidator(_a_prediction)]
+
+
 class Simulation(_Model):
     """The dynamic run of ``fds simulate`` (paper §3.3)."""
 
     robot_speed: Float | None = Field(default=None, gt=0, le=MAX_COORDINATE, description="units per step; null: S/20")
     max_steps: Int = Field(default=200, ge=1, le=10_000)
     substeps: Int = Field(default=20, ge=1, le=1000, description="samples per step of the swept safety check")
-    predict: Bool = Field(
-        default=True,
-        description="plan against where each moving obstacle will be when the robot reaches it;"
-        " false: where it is now (the paper's reading)",
+    predict: Prediction = Field(
+        default="time",
+        description='how a plan sees the moving obstacles: "time", where each will be when the robot reaches each'
+        ' part of the path (true reads as this); "nearest", each at one position, where it will be when the robot'
+        " comes nearest it; false, where it is now (the paper's reading)",
     )
 
 

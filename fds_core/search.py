@@ -54,6 +54,7 @@ from .records import record as _record
 from .result import PlanResult, PlanState, collect
 from .roadmap import Seed, resample
 from .scenario import PlannerSettings, Scenario
+from .timing import Timing
 
 #: The four directions of eq. (6): j = 0, 1, 2, 3 -> +x, +y, -x, -y.
 DIRECTIONS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
@@ -562,7 +563,8 @@ def _move_chunk(field: EnergyField, path: Array, idx: np.ndarray, step: float, l
         box = node_box(a[:, 0], a[:, 1], b[:, 0], b[:, 1], cand[:, 2, 0], cand[:, 3, 1], cand[:, 0, 0], cand[:, 1, 1])
         k, es = keep_masks(field, *box)
         keep, edge_state = k[:, None, :], es[:, None]
-    e = field.local_energy(allq, prev, nxt, len(path), keep, edge_state)  # (g, 5)
+    nodes = idx[:, None] if field.timing is not None else None  # a timing's: each candidate's time its node's
+    e = field.local_energy(allq, prev, nxt, len(path), keep, edge_state, nodes)  # (g, 5)
     inside = np.all((cand >= lo) & (cand <= hi), axis=-1)
     e_c = np.where(inside, e[:, 1:], np.inf)
     # Each direction in turn must beat the best so far by ``tol`` (as the paper's loop and the kernel).
@@ -585,11 +587,13 @@ def plan(
     cancel: Callable[[], bool] | None = None,
     on_iteration: Callable[[PlanState], None] | None = None,
     engine: Engine | None = None,
+    timing: Timing | None = None,
 ) -> PlanResult:
     """Plan a path for ``scenario`` with the default FDS planner; ``elapsed_ms`` counts planning only.
 
-    ``engine``: ``"numba"`` or ``"numpy"`` (the same decisions); ``None``, the process's default."""
+    ``engine``: ``"numba"`` or ``"numpy"`` (the same decisions); ``None``, the process's default.  ``timing``:
+    the moving obstacles seen where they will be along the path (:mod:`fds_core.timing`)."""
     engine = engines.resolve(engine)  # a first plan may load the kernel here, before the clock starts
     t0 = time.perf_counter()
-    field = EnergyField(scenario, settings, engine)
+    field = EnergyField(scenario, settings, engine, timing)
     return collect(field, iterate(field, path, cancel), t0, "fds", on_iteration)

@@ -108,7 +108,7 @@ class DynamicPanel:
 
     def show_scenario(self, sc: Scenario) -> None:
         """The prediction box follows the scenario's own setting (the paper's scene plans against now)."""
-        set_value(self.predict, sc.simulation.predict)
+        set_value(self.predict, bool(sc.simulation.predict))
 
     def show_playing(self, playing: bool) -> None:
         self.play.label = "Pause" if playing else "Play"

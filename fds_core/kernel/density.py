@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..geometry import Array
-from .layout import Caches, Obstacles, Params, Points, Work, node_box
+from .layout import Caches, Obstacles, Params, Points, Work, new_points, node_box
 from .setup import jit, numba_module
 
 #: Whether the kernel's functions are compiled (numba there and wanted), else plain Python.
@@ -200,7 +200,10 @@ def _circle(ob: Obstacles, c: int) -> tuple[float, float, float]:
 
 @jit(inline="always")
 def _acc_one(p: Points, b0: int, b1: int, ob: Obstacles, par: Params, slope: float, es: Any, j: int, box: Any) -> None:
-    """``p.dens[b0:b1] +=`` obstacle ``j``'s density, if its support box meets ``box`` (the points')."""
+    """``p.dens[b0:b1] +=`` obstacle ``j``'s density, if its support box meets ``box`` (the points'); a timed
+    obstacle is left to :func:`_acc_timed`."""
+    if ob.mflag[j] != 0:
+        return
     x0, y0, x1, y1 = box
     reach = ob.reach
     if reach[j, 1] > x1 or reach[j, 3] < x0 or reach[j, 2] > y1 or reach[j, 4] < y0:
@@ -272,6 +275,43 @@ def _acc_block(p: Points, b0: int, b1: int, ob: Obstacles, par: Params, slope: f
     else:
         for e in range(n):
             _acc_one(p, b0, b1, ob, par, slope, es, cand[e], box)
+    if ob.mov.shape[0] > 0:
+        _acc_timed(p, b0, b1, ob, par, slope, es)
+
+
+@jit()
+def _acc_timed(p: Points, b0: int, b1: int, ob: Obstacles, par: Params, slope: float, es: Any) -> None:
+    """``p.dens[b0:b1] +=`` every timed obstacle's density, each at the points less its displacement at the
+    points' parameters ``p.u`` (its track interpolated, as ``fds_core.timing.Timing.at``): the points in its
+    own frame (``p.mx``, ``p.my``), where it is compiled.  Every edge computed (``es``: all 2); an obstacle
+    whose support box misses the shifted points' box is skipped."""
+    nc = ob.circ.shape[0]
+    tr = ob.track
+    k1 = tr.shape[1] - 1
+    reach = ob.reach
+    q = Points(p.mx, p.my, p.dens, p.su, p.dep, p.u, p.mx, p.my)
+    for v in range(ob.mov.shape[0]):
+        j = ob.mov[v]
+        x0 = y0 = np.inf
+        x1 = y1 = -np.inf
+        for i in range(b0, b1):
+            s = p.u[i] * k1
+            k = int(min(max(math.floor(s), 0.0), k1 - 1.0))
+            f = s - k
+            mx = p.x[i] - (tr[v, k, 0] + f * (tr[v, k + 1, 0] - tr[v, k, 0]))
+            my = p.y[i] - (tr[v, k, 1] + f * (tr[v, k + 1, 1] - tr[v, k, 1]))
+            p.mx[i] = mx
+            p.my[i] = my
+            x0 = min(x0, mx)
+            x1 = max(x1, mx)
+            y0 = min(y0, my)
+            y1 = max(y1, my)
+        if reach[j, 1] > x1 or reach[j, 3] < x0 or reach[j, 2] > y1 or reach[j, 4] < y0:
+            continue
+        if j < nc:
+            _acc_circle(q, b0, b1, _circle(ob, j), par, slope)
+        else:
+            _acc_poly(q, b0, b1, ob, j - nc, par, slope, es)
 
 
 @jit()
@@ -318,6 +358,13 @@ def _put_segment(p: Points, o: int, ts: Array, ax: float, ay: float, bx: float, 
 
 
 @jit(inline="always")
+def _put_u(p: Points, o: int, ts: Array, ua: float, ub: float) -> None:
+    """The parameters ``u`` of points ``o:o + m``: a segment from ``ua`` to ``ub`` sampled at ``ts``."""
+    for q in range(ts.shape[0]):
+        p.u[o + q] = ua + ts[q] * (ub - ua)
+
+
+@jit(inline="always")
 def _spring(coef: float, a: Any, q: Any, b: Any) -> float:
     """Eq. (7)'s share of a node at ``q`` between neighbours ``a`` and ``b``: ``coef·(|q − a|² + |b − q|²)``."""
     x, y = q
@@ -358,12 +405,15 @@ def _refresh(path: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work) -> N
     idx = wk.idx
     every = np.full(ob.pn.shape[1], 2, dtype=np.int8)  # _density_in's scratch (it borrows them; they live here)
     cand = np.empty(ob.reach.shape[0], dtype=np.int64)
+    timed = ob.mov.shape[0] > 0
+    nseg = max(n - 1, 1)
     cnt = 0
     for i in range(n):
         if ca.dirty[i] & 1:
             idx[cnt] = i
             p.x[cnt] = path[i, 0]
             p.y[cnt] = path[i, 1]
+            p.u[cnt] = i / nseg
             cnt += 1
     if cnt:
         _density_in(p, cnt, 1, ob, par, 0.0, every, cand)
@@ -375,9 +425,12 @@ def _refresh(path: Array, ob: Obstacles, par: Params, ca: Caches, wk: Work) -> N
             idx[cnt] = i
             if line:
                 _put_segment(p, cnt * m, wk.ts, path[i, 0], path[i, 1], path[i + 1, 0], path[i + 1, 1])
+                if timed:
+                    _put_u(p, cnt * m, wk.ts, i / nseg, (i + 1) / nseg)
             else:
                 p.x[cnt] = path[i, 0]
                 p.y[cnt] = path[i, 1]
+                p.u[cnt] = i / nseg
             cnt += 1
     if cnt:
         _density_in(p, cnt * m, m, ob, par, par.slope, every, cand)
@@ -458,15 +511,20 @@ def _records(paths: Array, prev: Array, ob: Obstacles, par: Params, ca: Caches, 
             out[k, q] = ca.totals[q]
 
 
+_points = jit(inline="always")(new_points)
+
+
 @jit()
 def _work(n: int, par: Params) -> Work:
     """Scratch memory for :func:`_refresh` on a path of ``n`` nodes."""
     m = par.samples if par.mode == 0 else 1
     size = n * m
-    pts = Points(np.empty(size), np.empty(size), np.empty(size), np.empty(size), np.empty(size))
+    pts = _points(size)
     return Work(pts, np.empty(n, dtype=np.int64), (np.arange(m) + 0.5) / m)
 
 
-#: :func:`_work` run by Python (the Python side's calls): numpy allocates as fast, and a compiled function that
-#: returns a named tuple of arrays pays ~14 µs to box it.
-_work_numpy: Any = getattr(_work, "py_func", _work)
+def _work_numpy(n: int, par: Params) -> Work:
+    """:func:`_work` run by Python (the Python side's calls): numpy allocates as fast, and a compiled function
+    that returns a named tuple of arrays pays ~14 µs to box it."""
+    m = par.samples if par.mode == 0 else 1
+    return Work(new_points(n * m), np.empty(n, dtype=np.int64), (np.arange(m) + 0.5) / m)

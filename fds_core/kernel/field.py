@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import weakref
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -126,7 +127,17 @@ class KernelField:
             diag2=float(field.diagonal**2),
             chunk=chunk_nodes(int(field.samples), neurons(field)),
         )
-        return cls(obstacles(sh, _reach_table(field, cut_r2), field.support_index), par)
+        return cls(obstacles(sh, _reach_table(field, cut_r2), field.support_index, _timed(field)), par)
+
+
+def _timed(field: EnergyField) -> tuple[Any, Array] | None:
+    """The field's timed obstacles as the kernel counts them (``j``: circles, then polygons) and their tracks."""
+    if field.timing is None:
+        return None
+    nc = len(field.shapes.radii)
+    pairs = [(c, r) for c, r in field.placed.circles] + [(nc + q, r) for q, r in field.placed.polygons]
+    mov = np.array([j for j, _ in pairs], dtype=np.int64)
+    return mov, np.ascontiguousarray(field.timing.table[[r for _, r in pairs]])
 
 
 def _reach_table(field: EnergyField, cut_r2: Array) -> Array:
@@ -163,5 +174,11 @@ def keep_masks(field: EnergyField, x0: Array, y0: Array, x1: Array, y1: Array) -
         flat = np.abs(ec) - (np.abs(nx) * hw + np.abs(ny) * hh) >= cut
     es = np.where(flat, np.where(ec < 0.0, 0, 1), 2).astype(np.float64)
     outside = (flat & (ec < 0.0)).any(axis=-1)
-    keep_p = ~(flat.all(axis=-1) & (outside | (slope == 0.0)))
+    keep_p = np.asarray(~(flat.all(axis=-1) & (outside | (slope == 0.0))), dtype=np.bool_)
+    if field.timing is not None:  # a timed obstacle is never left out: the box says nothing of where it will be
+        for c, _ in field.placed.circles:
+            keep_c[:, c] = True
+        for q, _ in field.placed.polygons:
+            keep_p[:, q] = True
+            es[:, q] = 2
     return sh.to_scenario_order(keep_c.astype(np.float64), np.asarray(keep_p, dtype=np.float64)) > 0.5, es

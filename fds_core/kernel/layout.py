@@ -46,6 +46,9 @@ class Obstacles(NamedTuple):
     geo: Array  # (5,): the support boxes' bucket grid, x0, y0, 1/side, nx, ny (nx = 0: none; fds_core.spatial)
     bstart: Array  # int64 (nx·ny + 1,): where each bucket's obstacles start in ``bidx``
     bidx: Array  # int64: each bucket's obstacles (``j``), ascending
+    mov: Array  # int64 (V,): the timed obstacles (``j``): each taken where the path's time puts it (.density)
+    mflag: Array  # int8 (C + P,): 1 for a timed obstacle (the index's and the cutoff's loops leave it out)
+    track: Array  # (V, Kt, 2): each timed obstacle's displacement at ``u = k/(Kt − 1)`` (fds_core.timing)
 
 
 class Params(NamedTuple):
@@ -77,6 +80,9 @@ class Points(NamedTuple):
     dens: Array  # the density there
     su: Array  # a polygon's Σu_k there (working column)
     dep: Array  # a polygon's depth there (working column)
+    u: Array  # the point's parameter along the path (a timed field's; fds_core.timing)
+    mx: Array  # the point in a timed obstacle's frame (working columns)
+    my: Array
 
 
 class Work(NamedTuple):
@@ -153,6 +159,8 @@ class Local(NamedTuple):
     per: int  # points per position: its two segments' samples (2m), or the node itself (1)
     exact: bool  # no cutoff: the current position's terms come from the caches
     use_coll: bool  # there are obstacles, and a weight on them
+    timed: bool  # some obstacles are timed: the points carry their parameter ``u``
+    nseg: float  # segments of the path (``u`` of node i is i/nseg)
     bounds: Array
     tol: float
 
@@ -166,6 +174,20 @@ class Exact(NamedTuple):
     pb: Array  # (P, K): their offsets, ``pn·p + pb >= 0`` inside (+huge for padding)
     pk: Array  # (P,) int64: its edge count
     disc: Array  # (P, 3): its vertex mean x, y and the radius of the disc about it that holds it
+
+
+def new_points(size: int) -> Points:
+    """Scratch :class:`Points` for ``size`` points, their parameters ``u`` 0 (a timed obstacle where it is)."""
+    x, y, dens, su, dep, mx, my = (
+        np.empty(size),
+        np.empty(size),
+        np.empty(size),
+        np.empty(size),
+        np.empty(size),
+        np.empty(size),
+        np.empty(size),
+    )
+    return Points(x, y, dens, su, dep, np.zeros(size), mx, my)
 
 
 def node_box(ax: Any, ay: Any, bx: Any, by: Any, x0: Any, y0: Any, x1: Any, y1: Any) -> tuple[Any, Any, Any, Any]:
@@ -189,11 +211,18 @@ def order_of(n: int, order: str) -> tuple[np.ndarray, np.ndarray]:
     return free, np.arange(len(free) + 1, dtype=np.int64)
 
 
-def obstacles(shapes: Shapes, reach: Array, index: Index | None = None) -> Obstacles:
-    """``shapes`` as the kernel's :class:`Obstacles`, with their ``reach`` table (see :mod:`.field`) and the
-    index of their support boxes (:func:`fds_core.spatial.build_index`; ``None``: none)."""
+def obstacles(
+    shapes: Shapes, reach: Array, index: Index | None = None, timed: tuple[Any, Array] | None = None
+) -> Obstacles:
+    """``shapes`` as the kernel's :class:`Obstacles`, with their ``reach`` table (see :mod:`.field`), the
+    index of their support boxes (:func:`fds_core.spatial.build_index`; ``None``: none) and the timed
+    obstacles (``j`` (V,), track (V, Kt, 2); ``None``: none)."""
     if index is None:
         index = no_index()
+    M = len(shapes.radii) + len(shapes.edge_counts)
+    mov, track = timed if timed is not None else (np.zeros(0, dtype=np.int64), np.zeros((0, 2, 2)))
+    mflag = np.zeros(M, dtype=np.int8)
+    mflag[mov] = 1
     return Obstacles(
         circ=np.ascontiguousarray(np.column_stack([shapes.centers, shapes.radii]).reshape(-1, 3)),
         reach=np.ascontiguousarray(reach),
@@ -203,6 +232,9 @@ def obstacles(shapes: Shapes, reach: Array, index: Index | None = None) -> Obsta
         geo=index.geo,
         bstart=index.start,
         bidx=index.idx,
+        mov=np.ascontiguousarray(mov, dtype=np.int64),
+        mflag=np.ascontiguousarray(mflag),
+        track=np.ascontiguousarray(track, dtype=np.float64),
     )
 
 

@@ -13,7 +13,7 @@ from ..energy import EnergyField
 from ..geometry import Array
 from .density import _density, _energies, _records, _work_numpy
 from .field import KernelField, neurons
-from .layout import Points, StepRule, Work, caches, new_stage
+from .layout import StepRule, Work, caches, new_points, new_stage
 from .sweep import _run
 
 #: :func:`point_energy` takes points in chunks of about this many (point, neuron) evaluations, between 16
@@ -114,7 +114,7 @@ def point_energy(field: EnergyField, pts: Array) -> Array:
     if not kf.has_obstacles or not len(pts):
         return out
     size = min(int(np.clip(GRID_WORK // max(neurons(field), 1), 16, 4096)), len(pts))
-    p = Points(np.empty(size), np.empty(size), np.empty(size), np.empty(size), np.empty(size))
+    p = new_points(size)
     for part in budget.chunks(len(pts), size):
         n = part.stop - part.start
         p.x[:n] = pts[part, 0]

@@ -20,19 +20,22 @@ from .density import (
     _acc_block,
     _acc_circle,
     _acc_poly,
+    _acc_timed,
     _circle,
     _inside,
     _mean,
     _node_box,
     _path_coef,
+    _points,
     _put_segment,
+    _put_u,
     _refresh,
     _spring,
     _totals,
     _work,
     borrowed,
 )
-from .layout import CHUNK, STALL_WINDOW, Caches, Local, Obstacles, Params, Points, Scratch, Stage, StepRule, Work
+from .layout import CHUNK, STALL_WINDOW, Caches, Local, Obstacles, Params, Scratch, Stage, StepRule, Work
 from .setup import jit
 
 
@@ -67,6 +70,8 @@ def _keep(box: Any, ob: Obstacles, par: Params, keep: Any, es: Any) -> None:
             else:
                 es[q, k] = 1
         keep[nc + q] = not (flat and (outside or par.slope == 0.0))
+    for v in range(ob.mov.shape[0]):  # a timed obstacle is integrated apart (_eval_slots), every edge computed
+        keep[ob.mov[v]] = False
 
 
 @jit(inline="always")
@@ -118,17 +123,25 @@ def _eval_slots(scr: Scratch, ns: int, per: int, ob: Obstacles, par: Params) -> 
             else:
                 _acc_poly(p, s * per, s1 * per, ob, j - nc, par, par.slope, scr.estate[k, j - nc])
             s = s1
+    if ob.mov.shape[0] > 0:
+        for sl in range(ns):
+            _acc_timed(p, sl * per, (sl + 1) * per, ob, par, par.slope, scr.every)
 
 
 @jit(inline="always")
-def _put_position(scr: Scratch, loc: Local, o: int, a: Any, q: Any, b: Any) -> None:
-    """The sample points of a node at ``q`` between ``a`` and ``b``: its two segments' (sampled), or ``q``."""
+def _put_position(scr: Scratch, loc: Local, o: int, a: Any, q: Any, b: Any, i: int) -> None:
+    """The sample points of node ``i`` at ``q`` between ``a`` and ``b``: its two segments' (sampled), or ``q``
+    (and, timed, their parameters: the node's time is its own wherever it moves)."""
     if loc.line:
         _put_segment(scr.pts, o, scr.ts, a[0], a[1], q[0], q[1])
         _put_segment(scr.pts, o + loc.m, scr.ts, q[0], q[1], b[0], b[1])
+        if loc.timed:
+            _put_u(scr.pts, o, scr.ts, (i - 1) / loc.nseg, i / loc.nseg)
+            _put_u(scr.pts, o + loc.m, scr.ts, i / loc.nseg, (i + 1) / loc.nseg)
     else:
         scr.pts.x[o] = q[0]
         scr.pts.y[o] = q[1]
+        scr.pts.u[o] = i / loc.nseg
 
 
 @jit(inline="always")
@@ -189,7 +202,7 @@ def _current(path: Array, nodes: Any, ob: Obstacles, par: Params, loc: Local, ca
         b = (path[i + 1, 0], path[i + 1, 1])
         box = _node_box(a[0], a[1], b[0], b[1], scr.qx[k, 3], scr.qy[k, 4], scr.qx[k, 1], scr.qy[k, 2])
         _keep(box, ob, par, scr.keep[k], scr.estate[k])
-        _put_position(scr, loc, k * loc.per, a, (scr.qx[k, 0], scr.qy[k, 0]), b)
+        _put_position(scr, loc, k * loc.per, a, (scr.qx[k, 0], scr.qy[k, 0]), b, i)
         scr.slots[k, 0] = k
         scr.slots[k, 1] = 0
     _eval_slots(scr, C, loc.per, ob, par)
@@ -218,7 +231,7 @@ def _candidates(path: Array, nodes: Any, ob: Obstacles, par: Params, loc: Local,
                 continue
             a = (path[i - 1, 0], path[i - 1, 1])
             b = (path[i + 1, 0], path[i + 1, 1])
-            _put_position(scr, loc, ns * loc.per, a, (x, y), b)
+            _put_position(scr, loc, ns * loc.per, a, (x, y), b, i)
             scr.slots[ns, 0] = k
             scr.slots[ns, 1] = j
             ns += 1
@@ -297,7 +310,10 @@ def _local(n: int, ob: Obstacles, par: Params, st: Stage) -> Local:
     use_coll = ob.reach.shape[0] > 0 and par.weight > 0.0
     per = 2 * m if line else 1
     exact = par.cut == np.inf
-    return Local(_path_coef(n, par), coll_coef, par.weight, line, m, per, exact, use_coll, st.bounds, st.tol)
+    timed = ob.mov.shape[0] > 0
+    return Local(
+        _path_coef(n, par), coll_coef, par.weight, line, m, per, exact, use_coll, timed, float(n_seg), st.bounds, st.tol
+    )
 
 
 @jit()
@@ -384,7 +400,7 @@ def _scratch(n: int, ob: Obstacles, par: Params) -> Scratch:
     m = par.samples if line else 1
     size = 4 * CH * (2 * m if line else 1)  # the points of at most four candidates per node
     return Scratch(
-        Points(np.empty(size), np.empty(size), np.empty(size), np.empty(size), np.empty(size)),
+        _points(size),
         (np.arange(m) + 0.5) / m,
         np.empty((CH, 5)),
         np.empty((CH, 5)),

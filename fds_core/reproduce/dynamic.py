@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -238,7 +239,8 @@ def _reading(sc: Scenario) -> str:
 
 def _other_reading(sc: Scenario) -> Scenario:
     """The scenario with the other reading of the obstacle's motion (prediction on or off)."""
-    return sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"predict": not sc.simulation.predict})})
+    other = "time" if not sc.simulation.predict else False
+    return sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"predict": other})})
 
 
 def _run_figures(r: Any) -> dict[str, Any]:
@@ -258,7 +260,7 @@ def _other_sentence(other: Scenario, r: Any) -> str:
     end = "reaches the goal" if f["reached_goal"] else "does not reach the goal"
     safe = "never touching the obstacle" if f["collision_free"] else "**touching the obstacle**"
     return (
-        f"{how} (`simulation.predict: {str(other.simulation.predict).lower()}`) the same scene {end} in"
+        f"{how} (`simulation.predict: {json.dumps(other.simulation.predict)}`) the same scene {end} in"
         f" {f['steps']} steps and {f['iterations']} iterations in all, {safe} (min clearance"
         f" {f['min_clearance']:.4f})"
         + (
