@@ -305,20 +305,27 @@ class Simulator(SteppedRun):
         sc, motion = self.scenario, self.motion
         now = motion.shifts(np.array([k]))[:, 0]
         scene = _planning_scene(sc, self._still, now, robot)
-        timing = motion.timing(k, guide, self.speed)
+        timing = self._timing(k, guide, now)
         result = plan(scene, path=warm, engine=self.engine, timing=timing)
         iterations, initial = result.iterations, result.initial_energy
         for _ in range(PREDICTION_PASSES - 1):
             if result.collision_free and self._clear_ahead(k, result.path, RECHECK_STEPS) > 0:
                 break
-            again = motion.timing(k, result.path, self.speed)
+            again = self._timing(k, result.path, now)
             if float(np.linalg.norm(again.table - timing.table, axis=-1).max()) <= result.settings["T"]:
                 break
             timing = again
             result = plan(scene, path=result.path, engine=self.engine, timing=timing)
             iterations += result.iterations
-        self._ghosts = ghosts_along(motion, k, now, timing, result.path, self.speed, result.settings["T"])
+        self._ghosts = ghosts_along(motion, k, now, timing, result.path, result.settings["T"])
         return result, iterations, initial, self._ghosts[0]
+
+    def _timing(self, k: float, path: Array, now: Array) -> Timing:
+        """The moving obstacles along ``path`` from time ``k`` (:meth:`Motion.timing`); the global stage's
+        roadmap, should the plan need it, sees each where the robot comes nearest it (:meth:`Motion.predicted`)."""
+        timing = self.motion.timing(k, path, self.speed)
+        shift, _ = self.motion.predicted(k, path, self.speed)
+        return Timing(timing.index, timing.table, (shift - now)[timing.index], timing.span)
 
     def _move(self, k: float, robot: Array, path: Array, usable: bool) -> tuple[bool, float, Array, Array]:
         """The step's move along ``path`` from ``robot`` at time ``k``: (waited, its swept clearance, the
@@ -438,15 +445,13 @@ GHOST_NEAR = 6.0
 
 
 def ghosts_along(
-    motion: Motion, k: float, now: Array, timing: Timing, path: Array, speed: float, T: float
+    motion: Motion, k: float, now: Array, timing: Timing, path: Array, T: float
 ) -> tuple[list[list[float]], list[list[float]]]:
     """Where a timed plan saw the obstacles: (each one's centre at the node where it comes nearest the robot,
     as ``predicted``; [obstacle, time, x, y] rows at the nodes' times where it comes near, thinned to
     :data:`GHOSTS_PER_OBSTACLE` per obstacle)."""
-    n = len(path)
-    u = node_parameters(n)
-    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-    when = k + u * length / speed
+    u = node_parameters(len(path))
+    when = k + u * timing.span
     rows = timing.index
     centres = (motion.ref + now)[rows][:, None, :] + timing.at(u)  # (V, n, 2)
     gap = np.linalg.norm(centres - path[None], axis=-1) - motion.reach[rows][:, None]

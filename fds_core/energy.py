@@ -72,8 +72,7 @@ no: they never move).
 
 Total energy: ``E = L + collision_weight · C``.
 
-Time-indexed (``timing``, ``simulation.predict: "time"``): each moving obstacle's density is taken at the
-point less its displacement when the robot gets there (:mod:`fds_core.timing`); without a timing, as above.
+Time-indexed (``timing``): a moving obstacle's density at the point less its displacement then (:mod:`.timing`).
 """
 
 from __future__ import annotations
@@ -170,6 +169,7 @@ class EnergyField:
         self.timing = timing if timing is not None and len(timing.index) else None
         if self.timing is not None:
             self.placed = Placement.of(self.timing, scenario, self.shapes)
+            self.exact_shapes = self.placed.seen(self.timing, scenario, self.exact_shapes)  # the roadmap's
 
     @property
     def engine(self) -> Engine:

@@ -200,7 +200,7 @@ class Motion:
         rows = np.flatnonzero(self.moving).astype(np.int64)
         ts = t0 + np.linspace(0.0, 1.0, KNOTS) * length / speed
         track = self.shifts(ts)[rows]
-        return Timing(rows, table(track, self.shifts(np.array([t0]))[rows, 0]))
+        return Timing(rows, table(track, self.shifts(np.array([t0]))[rows, 0]), span=length / speed)
 
     def clearance_ahead(
         self, t0: float, path: Array, speed: float, horizon: float, dt: float = 0.25, hold: bool = False

@@ -46,6 +46,10 @@ class Timing:
 
     index: NDArray[np.int64]
     table: Array
+    #: (V, 2) or ``None``: where the global stage's roadmap sees each (its displacement from the scene's).
+    seen: Array | None = None
+    #: The time from ``u = 0`` to ``u = 1`` (steps): the path's length over the robot's speed.
+    span: float = 0.0
 
     def __post_init__(self) -> None:
         if self.table.ndim != 3 or self.table.shape[0] != len(self.index) or self.table.shape[1] < 2:
@@ -109,18 +113,30 @@ class Placement:
 
     @classmethod
     def of(cls, timing: Timing, scenario: Scenario, shapes: Shapes) -> Placement:
-        row = {int(j): r for r, j in enumerate(timing.index)}
         obs = scenario.obstacles
         moving = [obs[int(j)] for j in timing.index]
-        still = [ob for i, ob in enumerate(obs) if i not in row]
+        timed = {int(j) for j in timing.index}
+        still = [ob for i, ob in enumerate(obs) if i not in timed]
+        circle = {int(j): c for c, j in enumerate(shapes.circle_index)}
+        polygon = {int(j): q for q, j in enumerate(shapes.polygon_index)}
         return cls(
-            circles=[(c, row[int(j)]) for c, j in enumerate(shapes.circle_index) if int(j) in row],
-            polygons=[(q, row[int(j)]) for q, j in enumerate(shapes.polygon_index) if int(j) in row],
+            circles=[(circle[int(j)], r) for r, j in enumerate(timing.index) if int(j) in circle],
+            polygons=[(polygon[int(j)], r) for r, j in enumerate(timing.index) if int(j) in polygon],
             still=compile_shapes(still, scenario.map_boxes() if scenario.map is not None else None),
             moving=[compile_shapes([ob]) for ob in moving],
             reach=np.array([float(ob.radius) if isinstance(ob, Circle) else ob.extent() for ob in moving]),
             ref=np.array([ob.reference_point() for ob in moving], dtype=np.float64).reshape(-1, 2),
         )
+
+    def seen(self, timing: Timing, scenario: Scenario, shapes: Shapes) -> Shapes:
+        """Every obstacle's exact shape, the timed ones moved by ``timing.seen``: the global stage's roadmap
+        sees them there (the energy's stay where the scene has them); without it, ``shapes``."""
+        if timing.seen is None:
+            return shapes
+        obs = list(scenario.obstacles)
+        for r, j in enumerate(timing.index.tolist()):
+            obs[j] = obs[j].translated(float(timing.seen[r, 0]), float(timing.seen[r, 1]))
+        return compile_shapes(obs, scenario.map_boxes() if scenario.map is not None else None)
 
     def clearance(self, engine: Engine, timing: Timing, path: Array) -> float:
         """The path's exact clearance: to the still obstacles as they stand, to the moving ones where the

@@ -182,11 +182,18 @@ def table_markdown(res: SimulationResult, rows: int = 12) -> str:
 
 
 def show_ghosts(scene: viser.SceneApi, field: EnergyField, sc: Scenario, rec: StepRecord) -> None:
-    """The obstacles where the plan predicted them (grey outlines); none when it planned against now."""
+    """The obstacles where the plan predicted them (grey outlines); none when it planned against now.
+
+    A time-indexed plan (``predict: "time"``) saw each obstacle at many places along it: a few of them each,
+    where it passes near the plan at the moment the robot gets there (``rec.ghosts``); a plan against one
+    position per obstacle (``"nearest"``) drew that one (``rec.predicted``)."""
     scene.remove_by_name("/dynamic/ghosts")
-    if not rec.predicted:
+    if rec.ghosts:
+        ghosts = [sc.obstacles[int(j)].moved_to(x, y) for j, _, x, y in rec.ghosts]
+    elif rec.predicted:
+        ghosts = [ob.moved_to(*c) for ob, c in zip(sc.obstacles, rec.predicted, strict=True) if ob.moving]
+    else:
         return
-    ghosts = [ob.moved_to(*c) for ob, c in zip(sc.obstacles, rec.predicted, strict=True) if ob.moving]
     for k, pts in enumerate(outlines_3d(field, ghosts, None)):
         scene.add_line_segments(
             f"/dynamic/ghosts/{k}", polyline_segments(pts), colors=GHOST_RGB, thickness=0.003 * field.bounds.size

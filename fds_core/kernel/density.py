@@ -290,8 +290,28 @@ def _acc_timed(p: Points, b0: int, b1: int, ob: Obstacles, par: Params, slope: f
     k1 = tr.shape[1] - 1
     reach = ob.reach
     q = Points(p.mx, p.my, p.dens, p.su, p.dep, p.u, p.mx, p.my)
+    bx0 = by0 = u0 = np.inf
+    bx1 = by1 = u1 = -np.inf
+    for i in range(b0, b1):
+        bx0 = min(bx0, p.x[i])
+        bx1 = max(bx1, p.x[i])
+        by0 = min(by0, p.y[i])
+        by1 = max(by1, p.y[i])
+        u0 = min(u0, p.u[i])
+        u1 = max(u1, p.u[i])
+    ka = int(min(max(math.floor(u0 * k1), 0.0), k1 - 1.0))
+    kb = int(min(max(math.floor(u1 * k1), 0.0), k1 - 1.0)) + 1
     for v in range(ob.mov.shape[0]):
         j = ob.mov[v]
+        dx0 = dy0 = np.inf  # the displacements over the points' knots: the track is linear between them
+        dx1 = dy1 = -np.inf
+        for k in range(ka, kb + 1):
+            dx0 = min(dx0, tr[v, k, 0])
+            dx1 = max(dx1, tr[v, k, 0])
+            dy0 = min(dy0, tr[v, k, 1])
+            dy1 = max(dy1, tr[v, k, 1])
+        if reach[j, 1] > bx1 - dx0 or reach[j, 3] < bx0 - dx1 or reach[j, 2] > by1 - dy0 or reach[j, 4] < by0 - dy1:
+            continue  # its support misses the points wherever its track puts it meanwhile
         x0 = y0 = np.inf
         x1 = y1 = -np.inf
         for i in range(b0, b1):
