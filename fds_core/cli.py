@@ -229,7 +229,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.controller == "orca" and not orca_available():
         raise UsageError("--controller orca: ORCA needs the 'peers' extra (pip install 'fds-planner[peers]': pyrvo)")
     sc = load_scenario(args.scenario)
-    given = (("robot_speed", args.speed), ("max_steps", args.max_steps), ("predict", args.predict))
+    predict = {"time": "time", "nearest": "nearest", "off": False}[args.prediction] if args.prediction else args.predict
+    given = (("robot_speed", args.speed), ("max_steps", args.max_steps), ("predict", predict))
     sim = {k: v for k, v in given if v is not None}
     if sim:
         data = sc.model_dump()
@@ -521,6 +522,13 @@ def _add_simulate(sub: Any) -> None:
         default=None,
         help="plan against where each obstacle will be when the robot reaches it; --no-predict: where it is now"
         " (the paper's reading); default: the scenario's simulation.predict",
+    )
+    p.add_argument(
+        "--prediction",
+        choices=("time", "nearest", "off"),
+        default=None,
+        help="how the plan sees the moving obstacles: time (where each will be when the robot reaches each part of"
+        " the path, --predict), nearest (each at one place: where the robot comes nearest it), off (--no-predict)",
     )
     p.set_defaults(func=cmd_simulate)
 

@@ -168,8 +168,8 @@ class EnergyField:
         #: The moving obstacles' displacements along the path (:mod:`fds_core.timing`), else ``None``.
         self.timing = timing if timing is not None and len(timing.index) else None
         if self.timing is not None:
-            self.placed = Placement.of(self.timing, scenario, self.shapes)
-            self.exact_shapes = self.placed.seen(self.timing, scenario, self.exact_shapes)  # the roadmap's
+            self.placed = Placement.of(self.timing, self.exact_shapes, self.shapes)
+            self.exact_shapes = self.placed.seen(self.timing, self.exact_shapes)  # the roadmap's view
 
     @property
     def engine(self) -> Engine:

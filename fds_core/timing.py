@@ -32,8 +32,7 @@ from numpy.typing import NDArray
 
 from . import engines
 from .engines import Engine
-from .geometry import Array, Shapes, compile_shapes, segment_clearance
-from .scenario import Circle, Scenario
+from .geometry import Array, Shapes, _point_segment_distance, segment_clearance
 
 #: Values of the path's parameter ``u`` at which the moving obstacles' displacements are tabulated.
 KNOTS = 65
@@ -80,22 +79,55 @@ def table(track: Array, now: Array) -> Array:
 def moving_clearance(timing: Timing, shapes: list[Shapes], reach: Array, centres: Array, path: Array) -> float:
     """The path's exact clearance to the moving obstacles where the timing puts them: in each obstacle's own
     frame the robot's walk is the polyline of ``path[i] − d(u_i)`` (exact for a constant velocity), whose
-    exact clearance to the obstacle as compiled (``shapes[v]``, reach ``reach[v]`` about ``centres[v]``,
-    where the scene has it) is measured; obstacles whose bounding disc cannot beat the best are skipped."""
+    exact clearance to the obstacle as compiled (``shapes[v]``, within ``reach[v]`` of ``centres[v]``, where
+    the scene has it) is measured on the segments that can beat the best found: a segment farther from the
+    obstacle's centre than its reach plus the best is left out, and the obstacles are visited nearest first."""
     if not len(timing.index):
         return math.inf
     path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
     rel = path[None] - timing.at(node_parameters(len(path)))  # (V, n, 2)
     if len(path) == 1:
         rel = np.concatenate([rel, rel], axis=1)
-    half = 0.5 * float(np.linalg.norm(np.diff(rel, axis=1), axis=-1).max())
-    bound = np.linalg.norm(rel - centres[:, None, :], axis=-1).min(axis=1) - reach - half
+    A, B = rel[:, :-1], rel[:, 1:]
+    bound = _point_segment_distance(centres[:, None, :], A, B) - reach[:, None]  # (V, n − 1): lower bounds
     best = math.inf
-    for v in np.argsort(bound).tolist():
-        if bound[v] > best:
-            break
-        best = min(best, float(segment_clearance(shapes[v], rel[v, :-1], rel[v, 1:]).min()))
+    for v in np.argsort(bound.min(axis=1)).tolist():
+        near = np.flatnonzero(bound[v] < best)
+        if not len(near):
+            continue
+        best = min(best, float(segment_clearance(shapes[v], A[v, near], B[v, near]).min()))
     return best
+
+
+def subset(shapes: Shapes, keep: NDArray[np.bool_]) -> Shapes:
+    """The obstacles of ``shapes`` that ``keep`` (scenario order) holds, in their order."""
+    rank = np.cumsum(keep) - 1
+    c, q = keep[shapes.circle_index], keep[shapes.polygon_index]
+    return Shapes(
+        centers=shapes.centers[c],
+        radii=shapes.radii[c],
+        normals=shapes.normals[q],
+        offsets=shapes.offsets[q],
+        vertices=shapes.vertices[q],
+        edge_counts=shapes.edge_counts[q],
+        circle_index=rank[shapes.circle_index[c]],
+        polygon_index=rank[shapes.polygon_index[q]],
+    )
+
+
+def shifted(shapes: Shapes, shift: Array) -> Shapes:
+    """``shapes`` with each obstacle translated by ``shift`` (scenario order, (M, 2))."""
+    dc, dq = shift[shapes.circle_index], shift[shapes.polygon_index]
+    return Shapes(
+        centers=shapes.centers + dc,
+        radii=shapes.radii,
+        normals=shapes.normals,
+        offsets=shapes.offsets - (shapes.normals * dq[:, None, :]).sum(axis=-1),  # n·(p − d) + b
+        vertices=shapes.vertices + dq[:, None, :],
+        edge_counts=shapes.edge_counts,
+        circle_index=shapes.circle_index,
+        polygon_index=shapes.polygon_index,
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,31 +144,39 @@ class Placement:
     ref: Array
 
     @classmethod
-    def of(cls, timing: Timing, scenario: Scenario, shapes: Shapes) -> Placement:
-        obs = scenario.obstacles
-        moving = [obs[int(j)] for j in timing.index]
-        timed = {int(j) for j in timing.index}
-        still = [ob for i, ob in enumerate(obs) if i not in timed]
+    def of(cls, timing: Timing, exact: Shapes, shapes: Shapes) -> Placement:
+        """The placement of ``timing``'s obstacles among a field's ``shapes`` (grown) and ``exact`` (its
+        obstacles themselves, in the same order)."""
         circle = {int(j): c for c, j in enumerate(shapes.circle_index)}
         polygon = {int(j): q for q, j in enumerate(shapes.polygon_index)}
+        timed = np.zeros(exact.count, dtype=np.bool_)
+        timed[timing.index] = True
+        centre = exact.to_scenario_order(exact.centers.T, exact.polygon_centroids().T).T
+        radius = exact.bounding_radius()
+        one = np.zeros(exact.count, dtype=np.bool_)
+        moving = []
+        for j in timing.index.tolist():
+            one[j] = True
+            moving.append(subset(exact, one))
+            one[j] = False
         return cls(
             circles=[(circle[int(j)], r) for r, j in enumerate(timing.index) if int(j) in circle],
             polygons=[(polygon[int(j)], r) for r, j in enumerate(timing.index) if int(j) in polygon],
-            still=compile_shapes(still, scenario.map_boxes() if scenario.map is not None else None),
-            moving=[compile_shapes([ob]) for ob in moving],
-            reach=np.array([float(ob.radius) if isinstance(ob, Circle) else ob.extent() for ob in moving]),
-            ref=np.array([ob.reference_point() for ob in moving], dtype=np.float64).reshape(-1, 2),
+            still=subset(exact, ~timed),
+            moving=moving,
+            reach=radius[timing.index],
+            ref=centre[timing.index],
         )
 
-    def seen(self, timing: Timing, scenario: Scenario, shapes: Shapes) -> Shapes:
-        """Every obstacle's exact shape, the timed ones moved by ``timing.seen``: the global stage's roadmap
-        sees them there (the energy's stay where the scene has them); without it, ``shapes``."""
+    def seen(self, timing: Timing, shapes: Shapes) -> Shapes:
+        """The obstacles ``shapes`` (exact, scenario order), the timed ones moved by ``timing.seen``: the
+        global stage's roadmap sees them there (the energy's stay where the scene has them); without it,
+        ``shapes``."""
         if timing.seen is None:
             return shapes
-        obs = list(scenario.obstacles)
-        for r, j in enumerate(timing.index.tolist()):
-            obs[j] = obs[j].translated(float(timing.seen[r, 0]), float(timing.seen[r, 1]))
-        return compile_shapes(obs, scenario.map_boxes() if scenario.map is not None else None)
+        shift = np.zeros((shapes.count, 2))
+        shift[timing.index] = timing.seen
+        return shifted(shapes, shift)
 
     def clearance(self, engine: Engine, timing: Timing, path: Array) -> float:
         """The path's exact clearance: to the still obstacles as they stand, to the moving ones where the

@@ -182,5 +182,16 @@ def test_placement_sorts_the_timed_obstacles_among_circles_and_polygons() -> Non
     sc = _scene(MIXED)
     timing = Motion(sc.obstacles).timing(0.0, _bent(sc), 0.2)  # type: ignore[attr-defined]
     f = EnergyField(sc, None, "numpy", timing)  # type: ignore[arg-type]
-    placed = Placement.of(timing, sc, f.shapes)  # type: ignore[arg-type]
+    placed = Placement.of(timing, f.exact_shapes, f.shapes)
     assert placed.circles == [(0, 0)] and placed.polygons == [(0, 1)] and placed.still.count == 1
+    assert np.allclose(placed.still.centers, [[3, 6]]) and placed.moving[1].count == 1
+    assert np.allclose(placed.ref, [[8, 2], [2, 8]]) and placed.reach[0] == 0.6
+    far = np.array([[0.5, 9.5], [9.5, 0.5]])  # a walk far from both: the clearance against their own shapes
+    exact = [EnergyField(_scene([ob])).exact_shapes for ob in MIXED[:2]]  # type: ignore[arg-type]
+    from fds_core.geometry import segment_clearance
+
+    want = min(
+        float(segment_clearance(e, far[:1] - d[:1], far[1:] - d[1:]).min())
+        for e, d in zip(exact, timing.at(np.array([0.0, 1.0])), strict=True)
+    )
+    assert moving_clearance(timing, placed.moving, placed.reach, placed.ref, far) == pytest.approx(want, rel=1e-12)
