@@ -195,3 +195,33 @@ def test_placement_sorts_the_timed_obstacles_among_circles_and_polygons() -> Non
         for e, d in zip(exact, timing.at(np.array([0.0, 1.0])), strict=True)
     )
     assert moving_clearance(timing, placed.moving, placed.reach, placed.ref, far) == pytest.approx(want, rel=1e-12)
+
+
+class _Scene:
+    """Records what :func:`app.panels.dynamic.show_ghosts` draws."""
+
+    def __init__(self) -> None:
+        self.drawn: list[str] = []
+
+    def remove_by_name(self, name: str) -> None:
+        self.drawn = [d for d in self.drawn if not d.startswith(name)]
+
+    def add_line_segments(self, name: str, *args: object, **kw: object) -> None:
+        self.drawn.append(name)
+
+
+def test_the_browser_draws_a_timed_plans_ghosts_along_it() -> None:
+    from app.panels.dynamic import show_ghosts
+
+    sc = _twice_crossing()
+    sim = Simulator(sc)  # type: ignore[arg-type]
+    st = sim.step()
+    assert st is not None and st.planned and len(st.ghosts) >= 2  # the obstacle seen at several moments
+    scene = _Scene()
+    show_ghosts(scene, EnergyField(sc), sc, st)  # type: ignore[arg-type]
+    assert len(scene.drawn) == len(st.ghosts)
+    nearest = Simulator(sc.model_copy(update={"simulation": sc.simulation.model_copy(update={"predict": "nearest"})}))  # type: ignore[attr-defined]
+    first = nearest.step()
+    assert first is not None and first.ghosts == [] and len(first.predicted) == 1
+    show_ghosts(scene, EnergyField(sc), sc, first)  # type: ignore[arg-type]
+    assert len(scene.drawn) == 1  # one ghost per moving obstacle
