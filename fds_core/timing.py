@@ -25,6 +25,7 @@ turning a waypoint between two knots.  Both engines interpolate the same table.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,7 +77,9 @@ def table(track: Array, now: Array) -> Array:
     return np.ascontiguousarray(track - now[:, None, :])
 
 
-def moving_clearance(timing: Timing, shapes: list[Shapes], reach: Array, centres: Array, path: Array) -> float:
+def moving_clearance(
+    timing: Timing, shapes: Sequence[Shapes] | OneEach, reach: Array, centres: Array, path: Array
+) -> float:
     """The path's exact clearance to the moving obstacles where the timing puts them: in each obstacle's own
     frame the robot's walk is the polyline of ``path[i] − d(u_i)`` (exact for a constant velocity), whose
     exact clearance to the obstacle as compiled (``shapes[v]``, within ``reach[v]`` of ``centres[v]``, where
@@ -130,6 +133,25 @@ def shifted(shapes: Shapes, shift: Array) -> Shapes:
     )
 
 
+class OneEach:
+    """Each of the obstacles ``index`` of ``shapes`` alone, cut out when first asked for (a clearance
+    measures only the few that come near)."""
+
+    def __init__(self, shapes: Shapes, index: NDArray[np.int64]) -> None:
+        self.shapes, self.index = shapes, index
+        self._cut: dict[int, Shapes] = {}
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, v: int) -> Shapes:
+        if v not in self._cut:
+            one = np.zeros(self.shapes.count, dtype=np.bool_)
+            one[self.index[v]] = True
+            self._cut[v] = subset(self.shapes, one)
+        return self._cut[v]
+
+
 @dataclass(frozen=True, eq=False)
 class Placement:
     """A timed field's obstacles sorted for it: the timed circles and polygons among the field's arrays
@@ -139,7 +161,7 @@ class Placement:
     circles: list[tuple[int, int]]
     polygons: list[tuple[int, int]]
     still: Shapes
-    moving: list[Shapes]
+    moving: OneEach
     reach: Array
     ref: Array
 
@@ -153,17 +175,11 @@ class Placement:
         timed[timing.index] = True
         centre = exact.to_scenario_order(exact.centers.T, exact.polygon_centroids().T).T
         radius = exact.bounding_radius()
-        one = np.zeros(exact.count, dtype=np.bool_)
-        moving = []
-        for j in timing.index.tolist():
-            one[j] = True
-            moving.append(subset(exact, one))
-            one[j] = False
         return cls(
             circles=[(circle[int(j)], r) for r, j in enumerate(timing.index) if int(j) in circle],
             polygons=[(polygon[int(j)], r) for r, j in enumerate(timing.index) if int(j) in polygon],
             still=subset(exact, ~timed),
-            moving=moving,
+            moving=OneEach(exact, timing.index),
             reach=radius[timing.index],
             ref=centre[timing.index],
         )
