@@ -184,6 +184,12 @@ AHEAD_MARGIN = 0.25
 #: A plan is made again against its own timing only if, walked, it comes nearer than that within this
 #: many steps (the robot replans at the next step anyway).
 RECHECK_STEPS = 5.0
+#: A time-indexed plan is timed as if the robot walked it at this fraction of its speed: it seldom makes all
+#: of it along a plan (shorter steps, side steps, waits, plans that bend as the crowd moves), and an
+#: obstacle it reaches a little later than a full-speed walk would is one the plan must still avoid.
+#: Measured on 36 crowd scenes of 50 obstacles (seeds 0-35): median steps 77.5 at 1.0 (one unsafe run), 76 at
+#: 0.9 (none); the nearest reading 83.
+TIMING_PACE = 0.9
 #: With prediction, a move after which the robot would be run into within this many steps, whether it
 #: walks on along its plan or stands, gives way to the side step that keeps it clearest over them.
 EVADE_STEPS = 3.0
@@ -322,9 +328,11 @@ class Simulator(SteppedRun):
 
     def _timing(self, k: float, path: Array, now: Array) -> Timing:
         """The moving obstacles along ``path`` from time ``k`` (:meth:`Motion.timing`); the global stage's
-        roadmap, should the plan need it, sees each where the robot comes nearest it (:meth:`Motion.predicted`)."""
-        timing = self.motion.timing(k, path, self.speed)
-        shift, _ = self.motion.predicted(k, path, self.speed)
+        roadmap, should the plan need it, sees each where the robot comes nearest it (:meth:`Motion.predicted`);
+        both at :data:`TIMING_PACE` of the robot's speed."""
+        pace = TIMING_PACE * self.speed
+        timing = self.motion.timing(k, path, pace)
+        shift, _ = self.motion.predicted(k, path, pace)
         return Timing(timing.index, timing.table, (shift - now)[timing.index], timing.span)
 
     def _move(self, k: float, robot: Array, path: Array, usable: bool) -> tuple[bool, float, Array, Array]:
