@@ -188,7 +188,7 @@ RECHECK_STEPS = 5.0
 #: of it along a plan (shorter steps, side steps, waits, plans that bend as the crowd moves), and an
 #: obstacle it reaches a little later than a full-speed walk would is one the plan must still avoid.
 #: Measured on 36 crowd scenes of 50 obstacles (seeds 0-35): median steps 77.5 at 1.0 (one unsafe run), 76 at
-#: 0.9 (none); the nearest reading 83.
+#: 0.9 (none); the nearest reading 83.  (The roadmap's view at 0.9 as well: 76.5, and more steps planning.)
 TIMING_PACE = 0.9
 #: With prediction, a move after which the robot would be run into within this many steps, whether it
 #: walks on along its plan or stands, gives way to the side step that keeps it clearest over them.
@@ -328,11 +328,11 @@ class Simulator(SteppedRun):
 
     def _timing(self, k: float, path: Array, now: Array) -> Timing:
         """The moving obstacles along ``path`` from time ``k`` (:meth:`Motion.timing`); the global stage's
-        roadmap, should the plan need it, sees each where the robot comes nearest it (:meth:`Motion.predicted`);
-        both at :data:`TIMING_PACE` of the robot's speed."""
+        roadmap, should the plan need it, sees each where the robot, at its speed, comes nearest it
+        (:meth:`Motion.predicted`); the energy's timing is at :data:`TIMING_PACE` of that speed."""
         pace = TIMING_PACE * self.speed
         timing = self.motion.timing(k, path, pace)
-        shift, _ = self.motion.predicted(k, path, pace)
+        shift, _ = self.motion.predicted(k, path, self.speed)
         return Timing(timing.index, timing.table, (shift - now)[timing.index], timing.span)
 
     def _move(self, k: float, robot: Array, path: Array, usable: bool) -> tuple[bool, float, Array, Array]:
