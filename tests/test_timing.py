@@ -6,15 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from fds_core import kernel
 from fds_core.dynamics import Simulator, _planning_scene
 from fds_core.energy import EnergyField
-from fds_core.engines import available
 from fds_core.motion import Motion
 from fds_core.scenario import ScenarioError, Simulation, revalidate
 from fds_core.search import plan
 from fds_core.timing import KNOTS, Placement, Timing, moving_clearance, node_parameters
 
-ENGINES = ["numpy"] + (["numba"] if "numba" in available() else [])
+ENGINES = ["numpy"] + (["numba"] if kernel.HAVE_NUMBA else [])  # the kernel's side only where numba is
 
 
 def _scene(obstacles: list[dict], **planner: object) -> object:
@@ -225,3 +225,23 @@ def test_the_browser_draws_a_timed_plans_ghosts_along_it() -> None:
     assert first is not None and first.ghosts == [] and len(first.predicted) == 1
     show_ghosts(scene, EnergyField(sc), sc, first)  # type: ignore[arg-type]
     assert len(scene.drawn) == 1  # one ghost per moving obstacle
+
+
+@pytest.mark.parametrize(
+    "planner",
+    [{"cutoff": 4.0}, {"collision_energy": "mean"}, {"collision_energy": "line", "cutoff": 3.0, "support": None}],
+    ids=["cutoff", "node-mean", "line-no-support"],
+)
+def test_the_engines_plan_alike_under_the_cutoff_and_the_other_energies(planner: dict) -> None:
+    """Timed obstacles are never left out by the cutoff (the node's box says nothing of where they will be),
+    and node energies take their node's time: both engines agree whatever the energy's form."""
+    sc = _scene(MIXED, **planner)
+    path = _bent(sc)
+    timing = Motion(sc.obstacles).timing(0.0, path, 0.2)  # type: ignore[attr-defined]
+    f = EnergyField(sc, None, "numpy", timing)  # type: ignore[arg-type]
+    assert f.energies(path).collision != pytest.approx(EnergyField(sc, None, "numpy").energies(path).collision)  # type: ignore[arg-type]
+    results = [plan(sc, path=path, engine=e, timing=timing) for e in ENGINES]  # type: ignore[arg-type]
+    for r in results[1:]:
+        assert r.iterations == results[0].iterations
+        assert np.allclose(r.path, results[0].path, atol=1e-9)
+        assert r.final_energy == pytest.approx(results[0].final_energy, rel=1e-9)
