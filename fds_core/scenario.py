@@ -237,7 +237,7 @@ def _a_prediction(value: Any) -> Any:
 
 
 #: How a dynamic run's plan sees the moving obstacles (:mod:`fds_core.dynamics`).
-Prediction = Annotated[Literal["time", "nearest", False], BeforeValidator(_a_prediction)]
+Prediction = Annotated[Literal["time", "nearest"] | bool, BeforeValidator(_a_prediction)]  # true reads as "time"
 
 
 class Simulation(_Model):
