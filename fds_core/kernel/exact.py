@@ -149,10 +149,15 @@ def polyline_clearance(ex: Exact, path: Array, floor: float) -> float:
 
 @jit(contract=False)
 def segments_clear(ex: Exact, a: Array, b: Array, need: float) -> Any:
-    """Whether each segment ``a[s]``–``b[s]`` keeps a clearance above ``need`` from every obstacle."""
+    """Whether each segment ``a[s]``–``b[s]`` keeps a clearance above ``need`` from every obstacle.
+
+    A polygon whose bounding disc lies farther than ``need`` cannot decide the answer (the segment keeps
+    more than ``need`` from it), so it is skipped (``known`` just above ``need``): the same answers, and on a
+    map of hundreds of cells' rectangles a test measures only the few beside the segment."""
     out = np.empty(a.shape[0], dtype=np.bool_)
+    known = np.nextafter(need, np.inf)
     for s in range(a.shape[0]):
-        out[s] = segment_clearance_min(ex, a[s, 0], a[s, 1], b[s, 0], b[s, 1], need) > need
+        out[s] = segment_clearance_min(ex, a[s, 0], a[s, 1], b[s, 0], b[s, 1], need, known) > need
     return out
 
 
