@@ -32,7 +32,7 @@ import numpy as np
 
 from .geometry import Array, Shapes, compile_shapes, segments_clear
 from .maps import OccupancyGrid, clearance_blocked, octile_search
-from .roadmap import Seed, _clearance, _pull, same_route, seed_paths
+from .roadmap import TIGHT_SAFETY, Seed, _clearance, _pull, same_route, seed_paths, tighten
 from .scenario import Bounds
 
 if TYPE_CHECKING:
@@ -40,6 +40,7 @@ if TYPE_CHECKING:
 
 #: The cells round the start's (and the goal's) own tried for joining it to the grid: ``2·ATTACH + 1`` a side.
 ATTACH = 2
+TIGHTEN = True
 _BOXES: weakref.WeakKeyDictionary[Shapes, tuple[Array, Array, Array, Array]] = weakref.WeakKeyDictionary()
 
 
@@ -61,6 +62,15 @@ class _Exact:
         ends = np.concatenate([a_rows[:1], b])
         pad = need + 1e-9 * (1.0 + float(np.abs(ends).max()) + need)
         return segments_clear(_near(self.shapes, ends.min(axis=0) - pad, ends.max(axis=0) + pad), a_rows, b, need)
+
+    def pairs(self, a: Array, b: Array, need: float) -> np.ndarray:
+        """Whether each segment ``a[s]``–``b[s]`` keeps a clearance above ``need`` (for :func:`tighten`)."""
+        a, b = np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64)
+        if self.compiled is not None:
+            return np.asarray(self.compiled.segments_clear(self.exact, a, b, need))
+        ends = np.concatenate([a, b])
+        pad = need + 1e-9 * (1.0 + float(np.abs(ends).max()) + need)
+        return segments_clear(_near(self.shapes, ends.min(axis=0) - pad, ends.max(axis=0) + pad), a, b, need)
 
 
 def _near(shapes: Shapes, lo: Array, hi: Array) -> Shapes:
@@ -189,6 +199,8 @@ def map_seeds(
         test = _tests(shapes, np.array(points), radius + margin + grid.resolution, compiled, radius)
         poly = _pull(test, points, margin)  # type: ignore[arg-type]
         if not any(sd.path is not None and same_route(shapes, sd.path, poly) for sd in found):
+            if TIGHTEN:
+                poly = tighten(test, poly, 0.5 * margin + radius + TIGHT_SAFETY * grid.resolution)
             found.append(Seed(poly, "", margin))
     if found:
         return found

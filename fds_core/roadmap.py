@@ -30,6 +30,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from types import ModuleType
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -49,6 +50,12 @@ from .scenario import Bounds
 
 #: Grid cells along the map's longer side: the first try, then the finer last one.
 RESOLUTIONS = (96, 256)
+#: :func:`tighten`: passes at most, bisection steps a slide, the least gain a pass (of the length) to go on,
+#: and the clearance kept beyond a seed's own (a fraction of a cell: a corner is grazed, never touched).
+TIGHT_PASSES = 12
+TIGHT_STEPS = 10
+TIGHT_GAIN = 1e-4
+TIGHT_SAFETY = 1e-3
 
 
 @dataclass(frozen=True)
@@ -187,6 +194,13 @@ class _Grid:
         if not ok.all():  # the grid cannot vouch for these: exact geometry decides
             ok[~ok] = segments_clear(self.shapes, np.repeat(a[None], int((~ok).sum()), axis=0), b[~ok], need)
         return ok
+
+    def pairs(self, a: Array, b: Array, need: float) -> NDArray[np.bool_]:
+        """Whether each segment ``a[s]``–``b[s]`` keeps a clearance above ``need`` (exact)."""
+        a, b = np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64)
+        if self.compiled is not None:
+            return np.asarray(self.compiled.segments_clear(self.exact, a, b, need))
+        return segments_clear(self.shapes, a, b, need)
 
     def segment_lower(self, a: Array, b: Array) -> Array:
         """Lower bounds on the exact clearance of the segments from ``a`` to each row of ``b``, from the grid
@@ -343,6 +357,84 @@ def _pull(grid: _Grid, points: list[Array], margin: float) -> Array:
         out.append(P[lo])
         i = lo
     return np.array(out)
+
+
+class PairTests(Protocol):
+    """Exact segment tests, pair by pair: whether each ``a[s]``–``b[s]`` keeps a clearance above ``need``."""
+
+    def pairs(self, a: Array, b: Array, need: float) -> NDArray[np.bool_]: ...
+
+
+def tighten(test: PairTests, path: Array, need: float) -> Array:
+    """The polyline pulled tight through its turns, every segment's exact clearance kept above ``need``.
+
+    Each pass drops the interior vertices whose neighbours see each other, then slides every other
+    interior vertex (its neighbours held) toward the nearest point of the segment between its neighbours:
+    bisection of the slide for the farthest point both its segments clear (:data:`TIGHT_STEPS` steps).
+    The path through a vertex is never longer than before (the length along a slide is convex and no
+    longer at its end), so passes go on while the path gets shorter by more than :data:`TIGHT_GAIN` of
+    its length, at most :data:`TIGHT_PASSES`; a pass visits only the vertices that moved in the last one
+    or whose neighbours did.  A vertex stops where a segment grazes a corner at ``need``: the any-angle
+    path through a one-cell corridor's turns, which a grid route (cell centres, no corner cut) cannot
+    take.  Every point tested lies in the convex hull of ``path``, so tests made for the obstacles near
+    ``path`` answer for them all.
+    """
+    P = np.array(path, dtype=np.float64)
+    active = np.ones(len(P), dtype=np.bool_)
+    length = _length(P)
+    for _ in range(TIGHT_PASSES):
+        P, active = _drop(test, P, active, need)
+        moved = np.zeros(len(P), dtype=np.bool_)
+        for first in (1, 2):
+            i = np.arange(first, len(P) - 1, 2)
+            i = i[active[i]]
+            if len(i):
+                P[i], moved[i] = _slide(test, P[i - 1], P[i], P[i + 1], need)
+        active = moved.copy()
+        active[1:] |= moved[:-1]
+        active[:-1] |= moved[1:]
+        now = _length(P)
+        if not moved.any() or length - now <= TIGHT_GAIN * now:
+            break
+        length = now
+    return _drop(test, P, np.ones(len(P), dtype=np.bool_), need)[0]
+
+
+def _drop(test: PairTests, P: Array, active: NDArray[np.bool_], need: float) -> tuple[Array, NDArray[np.bool_]]:
+    """``P`` without the active interior vertices whose neighbours see each other (every other one, then
+    the rest's), and which vertices are active after it (a dropped vertex's neighbours become so)."""
+    for first in (1, 2):
+        i = np.arange(first, len(P) - 1, 2)
+        i = i[active[i]]
+        if len(i):
+            gone = i[test.pairs(P[i - 1], P[i + 1], need)]
+            active = active.copy()
+            active[gone - 1] = active[gone + 1] = True
+            keep = np.ones(len(P), dtype=np.bool_)
+            keep[gone] = False
+            P, active = P[keep], active[keep]
+    return P, active
+
+
+def _slide(test: PairTests, a: Array, v: Array, b: Array, need: float) -> tuple[Array, NDArray[np.bool_]]:
+    """Each vertex ``v`` moved toward the nearest point of segment ``a``–``b`` as far as bisection finds both
+    its segments clear (``v`` itself when no step is), and whether it moved."""
+    ab = b - a
+    t = np.einsum("ij,ij->i", v - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    d = a + np.clip(t, 0.0, 1.0)[:, None] * ab - v
+    lo, hi = np.zeros(len(v)), np.ones(len(v))
+    n = len(v)
+    for _ in range(TIGHT_STEPS):
+        mid = 0.5 * (lo + hi)
+        q = v + mid[:, None] * d
+        ok = test.pairs(np.concatenate([a, q]), np.concatenate([q, b]), need)
+        ok = ok[:n] & ok[n:]
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    return v + lo[:, None] * d, lo > 0
+
+
+def _length(P: Array) -> float:
+    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum())
 
 
 def _clear(grid: _Grid, a: Array, b: Array, margin: float) -> bool:
