@@ -14,7 +14,23 @@ exact for its obstacles, so on a map the roadmap is that grid (:func:`map_seeds`
    segment whose exact clearance exceeds ``r``;
 3. the octile A* of the maps bench (:func:`fds_core.maps.octile_search`: 8-connected, no corner cut): every
    move between free centres then keeps the disc ``r + m`` clear of the map's cells;
-4. string pulling with exact segments (:func:`fds_core.roadmap._pull`), each distinct route a seed.
+4. string pulling with exact segments (:func:`fds_core.roadmap._pull`), each distinct route a seed;
+5. the narrowest margin's route pulled tight through its turns (:func:`fds_core.roadmap.tighten`), every
+   segment still clear by what the pull kept (``r + m/2``, and a thousandth of a cell more).
+
+Why 5: octile moves cut no corner, so in a corridor one cell wide the route keeps to the cells' centres, and
+an any-angle path cuts across each turn's corner cell: on ``fds bench --maps``'s 32² maze RRTConnect's paths
+were 0.86–0.91 × the octile optimum, the route 1.000 × (1.21 × the shortest known path).  FDS does not find
+that shortcut from the centres: its shaping of a maze route puts a segment through a one-cell wall (the
+energy of crossing a wall that thin is less than the length saved) and the plan falls back to the seed
+itself.  Pulled tight, the maze's routes are 0.87–0.89 × the octile optimum.  Sliding the route's own
+vertices (bisection toward the chord of their neighbours, with the exact tests the pull uses, batched) rather
+than a search of its own: Theta* on the cells keeps its vertices at cell centres, which is where a one-cell
+corridor's turn already is; a visibility graph over the occupied cells' corners is exact only at radius 0
+(a disc's shortest path wraps arcs round them) and has a corner for every few cells of a large map.  Sliding
+stays in the route A* chose, takes any radius and clearance, and costs a few dozen calls of the kernel's
+tests (0.4–0.7 ms on a 32² random map's route, about 3 ms on the maze's 60 turns).  Only the narrowest margin's
+route: it is the shortest, and each wider one would cost as much again for a seed FDS shapes anyway.
 
 At margin 0 the free cells are the octile optimum's own: with no obstacles beside the map's, bounds that hold
 the map, and radius 0, a pair it does not join has no path (the maps bench's ``connected``), and the stage says
@@ -40,7 +56,6 @@ if TYPE_CHECKING:
 
 #: The cells round the start's (and the goal's) own tried for joining it to the grid: ``2·ATTACH + 1`` a side.
 ATTACH = 2
-TIGHTEN = True
 _BOXES: weakref.WeakKeyDictionary[Shapes, tuple[Array, Array, Array, Array]] = weakref.WeakKeyDictionary()
 
 
@@ -120,6 +135,7 @@ class _MapCells:
         self.holds_bounds = ex0 <= bounds.xmin + tol and ey0 <= bounds.ymin + tol
         self.holds_bounds &= ex1 >= bounds.xmax - tol and ey1 >= bounds.ymax - tol
         self.extra_clear: Array | None = None
+        self._attach_tests: dict[tuple[float, float], _Exact] = {}
         if extra is not None and extra.count:
             up = self.cy[::-1]  # ascending y, as the roadmap's clearance wants it
             X, Y = np.meshgrid(self.cx, up, indexing="ij")
@@ -154,7 +170,11 @@ class _MapCells:
         pts = np.stack([self.cx[cols], self.cy[rows]], axis=1)
         d = np.hypot(pts[:, 0] - p[0], pts[:, 1] - p[1])
         order = np.lexsort((rows * g.width + cols, d))
-        test = _tests(shapes, np.vstack([pts, p[None]]), r + g.resolution, compiled, r)
+        key = (float(p[0]), float(p[1]))
+        test = self._attach_tests.get(key)
+        if test is None:  # the whole block's, once for every margin
+            block = np.array([[self.cx[c0], self.cy[r1 - 1]], [self.cx[c1 - 1], self.cy[r0]], p])
+            test = self._attach_tests[key] = _tests(shapes, block, r + g.resolution, compiled, r)
         ok = test.clears(p, pts[order], r)
         hit = np.nonzero(ok)[0]
         if not len(hit):
@@ -182,6 +202,7 @@ def map_seeds(
     margins = sorted({T, 0.5 * T, 0.0}, reverse=True)
     cells = _MapCells(grid, bounds, extra, radius + margins[0])
     found: list[Seed] = []
+    tests: list[_Exact] = []
     for margin in margins:
         free = ~cells.blocked(radius + margin)
         s = cells.attach(start, free, shapes, compiled, radius)
@@ -199,10 +220,13 @@ def map_seeds(
         test = _tests(shapes, np.array(points), radius + margin + grid.resolution, compiled, radius)
         poly = _pull(test, points, margin)  # type: ignore[arg-type]
         if not any(sd.path is not None and same_route(shapes, sd.path, poly) for sd in found):
-            if TIGHTEN:
-                poly = tighten(test, poly, 0.5 * margin + radius + TIGHT_SAFETY * grid.resolution)
             found.append(Seed(poly, "", margin))
-    if found:
+            tests.append(test)
+    if found:  # the narrowest margin's route pulled tight, at the clearance its pull kept
+        last = found[-1]
+        assert last.path is not None
+        need = 0.5 * last.margin + radius + TIGHT_SAFETY * grid.resolution
+        found[-1] = Seed(tighten(tests[-1], last.path, need), "", last.margin)
         return found
     if radius == 0 and cells.extra_clear is None and cells.holds_bounds:
         return [Seed(None, "no collision-free path: the map's free cells do not join the start to the goal")]

@@ -53,7 +53,7 @@ RESOLUTIONS = (96, 256)
 #: :func:`tighten`: passes at most, bisection steps a slide, the least gain a pass (of the length) to go on,
 #: and the clearance kept beyond a seed's own (a fraction of a cell: a corner is grazed, never touched).
 TIGHT_PASSES = 12
-TIGHT_STEPS = 10
+TIGHT_STEPS = 6
 TIGHT_GAIN = 1e-4
 TIGHT_SAFETY = 1e-3
 
@@ -194,13 +194,6 @@ class _Grid:
         if not ok.all():  # the grid cannot vouch for these: exact geometry decides
             ok[~ok] = segments_clear(self.shapes, np.repeat(a[None], int((~ok).sum()), axis=0), b[~ok], need)
         return ok
-
-    def pairs(self, a: Array, b: Array, need: float) -> NDArray[np.bool_]:
-        """Whether each segment ``a[s]``–``b[s]`` keeps a clearance above ``need`` (exact)."""
-        a, b = np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64)
-        if self.compiled is not None:
-            return np.asarray(self.compiled.segments_clear(self.exact, a, b, need))
-        return segments_clear(self.shapes, a, b, need)
 
     def segment_lower(self, a: Array, b: Array) -> Array:
         """Lower bounds on the exact clearance of the segments from ``a`` to each row of ``b``, from the grid
