@@ -69,14 +69,12 @@ class _Exact:
         self.exact = compiled.of(shapes) if compiled is not None else None
 
     def clears(self, a: Array, b: Array, need: float) -> np.ndarray:
-        b = np.ascontiguousarray(np.atleast_2d(b), dtype=np.float64)
-        a_rows = np.ascontiguousarray(np.repeat(np.asarray(a, dtype=np.float64)[None], len(b), axis=0))
-        if self.compiled is not None:
-            return np.asarray(self.compiled.segments_clear(self.exact, a_rows, b, need))
-        # numpy: the obstacles near these segments alone (the others keep more than ``need``: the same answers)
-        ends = np.concatenate([a_rows[:1], b])
-        pad = need + 1e-9 * (1.0 + float(np.abs(ends).max()) + need)
-        return segments_clear(_near(self.shapes, ends.min(axis=0) - pad, ends.max(axis=0) + pad), a_rows, b, need)
+        b = np.atleast_2d(np.asarray(b, dtype=np.float64))
+        if self.compiled is not None and len(b) == 1:  # the pull's single segment: the kernel's test, no arrays
+            known = math.nextafter(need, math.inf)  # as its segments_clear: the same answer
+            d = self.compiled.segment_clearance_min(self.exact, float(a[0]), float(a[1]), b[0, 0], b[0, 1], need, known)
+            return np.array([d > need])
+        return self.pairs(np.repeat(np.asarray(a, dtype=np.float64)[None], len(b), axis=0), b, need)
 
     def pairs(self, a: Array, b: Array, need: float) -> np.ndarray:
         """Whether each segment ``a[s]``–``b[s]`` keeps a clearance above ``need`` (for :func:`tighten`)."""
