@@ -47,7 +47,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .geometry import Array, Shapes, compile_shapes, segments_clear
-from .maps import OccupancyGrid, clearance_blocked, octile_search
+from .maps import OccupancyGrid, octile_search
+from .maps.rects import blocked_within, square_gaps
 from .roadmap import TIGHT_SAFETY, Seed, _clearance, _pull, same_route, seed_paths, tighten
 from .scenario import Bounds
 
@@ -57,6 +58,8 @@ if TYPE_CHECKING:
 #: The cells round the start's (and the goal's) own tried for joining it to the grid: ``2·ATTACH + 1`` a side.
 ATTACH = 2
 _BOXES: weakref.WeakKeyDictionary[Shapes, tuple[Array, Array, Array, Array]] = weakref.WeakKeyDictionary()
+#: Up to this many obstacles :func:`_near` keeps them all: a test of each costs less than copying a few out.
+NEAR_ALL = 256
 
 
 class _Exact:
@@ -90,6 +93,8 @@ def _near(shapes: Shapes, lo: Array, hi: Array) -> Shapes:
     """The obstacles whose bounding box meets the box ``lo``–``hi``: a segment inside that box keeps from the
     others at least its distance to the box's outside, so tests of such segments against a ``need`` up to the
     box's margin give the same answers on these alone (and a map's thousands of cells are not each visited)."""
+    if shapes.count <= NEAR_ALL:  # the same Shapes, whose exact copy the field has made already
+        return shapes
     boxes = _BOXES.get(shapes)
     if boxes is None:  # once per obstacles
         c = (shapes.centers - shapes.radii[:, None], shapes.centers + shapes.radii[:, None])
@@ -97,6 +102,10 @@ def _near(shapes: Shapes, lo: Array, hi: Array) -> Shapes:
     c_lo, c_hi, p_lo, p_hi = boxes
     keep_c = np.all((c_hi >= lo) & (c_lo <= hi), axis=1)
     keep_p = np.all((p_hi >= lo) & (p_lo <= hi), axis=1)
+    return _subset(shapes, keep_c, keep_p)
+
+
+def _subset(shapes: Shapes, keep_c: np.ndarray, keep_p: np.ndarray) -> Shapes:
     return Shapes(
         centers=shapes.centers[keep_c],
         radii=shapes.radii[keep_c],
@@ -132,6 +141,7 @@ class _MapCells:
         ex0, ey0, ex1, ey1 = grid.extent
         self.holds_bounds = ex0 <= bounds.xmin + tol and ey0 <= bounds.ymin + tol
         self.holds_bounds &= ex1 >= bounds.xmax - tol and ey1 >= bounds.ymax - tol
+        self.gaps = square_gaps(grid, reach)  # once, for every margin up to the widest
         self.extra_clear: Array | None = None
         self._attach_tests: dict[tuple[float, float], _Exact] = {}
         if extra is not None and extra.count:
@@ -143,7 +153,7 @@ class _MapCells:
     def blocked(self, need: float) -> np.ndarray:
         """Cells a disc of radius ``need`` centred on the cell's centre cannot stand in, or that leave the
         bounds."""
-        out = clearance_blocked(self.grid, need) | self.outside
+        out = blocked_within(self.grid, self.gaps, need) | self.outside
         if self.extra_clear is not None:
             out |= self.extra_clear <= need + 0.5 * math.sqrt(2.0) * self.grid.resolution
         return out

@@ -97,3 +97,14 @@ def test_tighten_wraps_a_corner_at_the_clearance_asked(engine: str) -> None:
     assert segment_clearance(shapes, out[:-1], out[1:]).min() > need
     # A path whose ends see each other (0.35 from the square) becomes that segment.
     assert len(tighten(test, np.array([a, [-1.0, 0.0], [-1.0, -1.0], [0.5, -1.0]]), need)) == 2
+
+
+def test_one_pass_of_square_gaps_blocks_the_same_cells_at_every_smaller_radius() -> None:
+    from fds_core.maps import clearance_blocked, generate
+    from fds_core.maps.rects import blocked_within, square_gaps
+
+    grid = generate.random_map(40, 30, 0.2, seed=3)
+    for widest in (0.4, 1.3, 2.7):
+        gaps = square_gaps(grid, widest)
+        for radius in (0.0, 0.2, 0.5, widest * 0.6, widest):
+            assert np.array_equal(blocked_within(grid, gaps, radius), clearance_blocked(grid, radius))

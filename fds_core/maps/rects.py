@@ -122,11 +122,19 @@ def clearance_blocked(grid: OccupancyGrid, radius: float) -> np.ndarray:
     cell's square (the exact Euclidean distance from a point to a square; a disc that only touches a
     square fits).  (H, W) booleans like ``grid.occupied``; the map's outer edge is not an obstacle.
     """
+    return blocked_within(grid, square_gaps(grid, radius), radius)
+
+
+def square_gaps(grid: OccupancyGrid, radius: float) -> np.ndarray | None:
+    """Each cell centre's squared distance (in cells²) to the nearest blocked cell's square, exact where it
+    is below ``radius`` (world units) and at least ``radius²`` elsewhere; ``None`` when nothing is blocked or
+    ``radius`` is 0.  :func:`blocked_within` reads it at any radius up to ``radius`` (the same cells as
+    :func:`clearance_blocked` there), so several radii cost one pass."""
     if not (np.isfinite(radius) and radius >= 0):
         raise MapError(f"radius must be ≥ 0, not {radius}")
     occ = grid.occupied
     if radius == 0 or not occ.any():
-        return occ.copy()
+        return None
     rc = radius / grid.resolution  # in cells
     h, w = occ.shape
     reach = int(np.floor(rc + 0.5)) + 1  # offsets beyond this are ≥ rc away
@@ -144,7 +152,19 @@ def clearance_blocked(grid: OccupancyGrid, radius: float) -> np.ndarray:
         g = (d - 0.5) ** 2
         np.minimum(best[:, d:], gap_v[:, :-d] + g, out=best[:, d:])
         np.minimum(best[:, :-d], gap_v[:, d:] + g, out=best[:, :-d])
-    return occ | (best < rc * rc)
+    return best
+
+
+def blocked_within(grid: OccupancyGrid, gaps: np.ndarray | None, radius: float) -> np.ndarray:
+    """:func:`clearance_blocked` at ``radius`` from :func:`square_gaps` made at that radius or a larger one
+    (offsets it left out are farther than either radius: the same cells)."""
+    if not (np.isfinite(radius) and radius >= 0):
+        raise MapError(f"radius must be ≥ 0, not {radius}")
+    occ = grid.occupied
+    if gaps is None or radius == 0:
+        return occ.copy()
+    rc = radius / grid.resolution
+    return occ | (gaps < rc * rc)
 
 
 def distance_to_blocked(grid: OccupancyGrid, x: float, y: float) -> float:
