@@ -211,20 +211,14 @@ def map_seeds(
     cells = _MapCells(grid, bounds, extra, radius + margins[0])
     found: list[Seed] = []
     tests: list[_Exact] = []
+    points: list[Array] | None = None
+    last_free: np.ndarray | None = None
     for margin in margins:
         free = ~cells.blocked(radius + margin)
-        s = cells.attach(start, free, shapes, compiled, radius)
-        t = cells.attach(goal, free, shapes, compiled, radius)
-        if s is None or t is None:
+        if last_free is None or not np.array_equal(free, last_free):  # else the same cells, the same route
+            points, last_free = _cell_route(cells, free, start, goal, shapes, compiled, radius), free
+        if points is None:
             continue
-        length, parent = octile_search(~free, s, t)
-        if not math.isfinite(length):
-            continue
-        chain = [t]
-        while chain[-1] != s:
-            chain.append(int(parent[chain[-1]]))
-        points = [start] + [cells.centre(v) for v in reversed(chain)] + [goal]
-        points = [q for i, q in enumerate(points) if i == 0 or not np.array_equal(q, points[i - 1])]
         test = _tests(shapes, np.array(points), radius + margin + grid.resolution, compiled, radius)
         poly = _pull(test, points, margin)  # type: ignore[arg-type]
         if not any(sd.path is not None and same_route(shapes, sd.path, poly) for sd in found):
@@ -239,6 +233,25 @@ def map_seeds(
     if radius == 0 and cells.extra_clear is None and cells.holds_bounds:
         return [Seed(None, "no collision-free path: the map's free cells do not join the start to the goal")]
     return None
+
+
+def _cell_route(
+    cells: _MapCells, free: np.ndarray, start: Array, goal: Array, shapes: Shapes, compiled: ModuleType | None, r: float
+) -> list[Array] | None:
+    """The octile A*'s route over the ``free`` cells, from ``start`` to ``goal`` by the cells they join, or
+    ``None``."""
+    s = cells.attach(start, free, shapes, compiled, r)
+    t = cells.attach(goal, free, shapes, compiled, r)
+    if s is None or t is None:
+        return None
+    length, parent = octile_search(~free, s, t)
+    if not math.isfinite(length):
+        return None
+    chain = [t]
+    while chain[-1] != s:
+        chain.append(int(parent[chain[-1]]))
+    points = [start] + [cells.centre(v) for v in reversed(chain)] + [goal]
+    return [q for i, q in enumerate(points) if i == 0 or not np.array_equal(q, points[i - 1])]
 
 
 def field_seeds(field: EnergyField, start: Array, goal: Array) -> list[Seed]:
