@@ -359,7 +359,8 @@ class PairTests(Protocol):
 
 
 def tighten(test: PairTests, path: Array, need: float) -> Array:
-    """The polyline pulled tight through its turns, every segment's exact clearance kept above ``need``.
+    """The polyline pulled tight through its turns: every segment it makes keeps an exact clearance above
+    ``need`` (a segment it leaves as it was keeps what it had).
 
     Each pass drops the interior vertices whose neighbours see each other, then slides every other
     interior vertex (its neighbours held) toward the nearest point of the segment between its neighbours:
