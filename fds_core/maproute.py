@@ -14,7 +14,23 @@ exact for its obstacles, so on a map the roadmap is that grid (:func:`map_seeds`
    segment whose exact clearance exceeds ``r``;
 3. the octile A* of the maps bench (:func:`fds_core.maps.octile_search`: 8-connected, no corner cut): every
    move between free centres then keeps the disc ``r + m`` clear of the map's cells;
-4. string pulling with exact segments (:func:`fds_core.roadmap._pull`), each distinct route a seed.
+4. string pulling with exact segments (:func:`fds_core.roadmap._pull`), each distinct route a seed;
+5. the narrowest margin's route pulled tight through its turns (:func:`fds_core.roadmap.tighten`), every
+   segment still clear by what the pull kept (``r + m/2``, and a thousandth of a cell more).
+
+Why 5: octile moves cut no corner, so in a corridor one cell wide the route keeps to the cells' centres, and
+an any-angle path cuts across each turn's corner cell: on ``fds bench --maps``'s 32² maze RRTConnect's paths
+were 0.86–0.91 × the octile optimum, the route 1.000 × (1.21 × the shortest known path).  FDS does not find
+that shortcut from the centres: its shaping of a maze route puts a segment through a one-cell wall (the
+energy of crossing a wall that thin is less than the length saved) and the plan falls back to the seed
+itself.  Pulled tight, the maze's routes are 0.87–0.89 × the octile optimum.  Sliding the route's own
+vertices (bisection toward the chord of their neighbours, with the exact tests the pull uses, batched) rather
+than a search of its own: Theta* on the cells keeps its vertices at cell centres, which is where a one-cell
+corridor's turn already is; a visibility graph over the occupied cells' corners is exact only at radius 0
+(a disc's shortest path wraps arcs round them) and has a corner for every few cells of a large map.  Sliding
+stays in the route A* chose, takes any radius and clearance, and costs a few dozen calls of the kernel's
+tests (0.4–0.7 ms on a 32² random map's route, about 3 ms on the maze's 60 turns).  Only the narrowest margin's
+route: it is the shortest, and each wider one would cost as much again for a seed FDS shapes anyway.
 
 At margin 0 the free cells are the octile optimum's own: with no obstacles beside the map's, bounds that hold
 the map, and radius 0, a pair it does not join has no path (the maps bench's ``connected``), and the stage says
@@ -31,8 +47,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .geometry import Array, Shapes, compile_shapes, segments_clear
-from .maps import OccupancyGrid, clearance_blocked, octile_search
-from .roadmap import Seed, _clearance, _pull, same_route, seed_paths
+from .maps import OccupancyGrid, octile_search
+from .maps.rects import blocked_within, square_gaps
+from .roadmap import TIGHT_SAFETY, Seed, _clearance, _pull, same_route, seed_paths, tighten
 from .scenario import Bounds
 
 if TYPE_CHECKING:
@@ -41,6 +58,8 @@ if TYPE_CHECKING:
 #: The cells round the start's (and the goal's) own tried for joining it to the grid: ``2·ATTACH + 1`` a side.
 ATTACH = 2
 _BOXES: weakref.WeakKeyDictionary[Shapes, tuple[Array, Array, Array, Array]] = weakref.WeakKeyDictionary()
+#: Up to this many obstacles :func:`_near` keeps them all: a test of each costs less than copying a few out.
+NEAR_ALL = 256
 
 
 class _Exact:
@@ -53,20 +72,29 @@ class _Exact:
         self.exact = compiled.of(shapes) if compiled is not None else None
 
     def clears(self, a: Array, b: Array, need: float) -> np.ndarray:
-        b = np.ascontiguousarray(np.atleast_2d(b), dtype=np.float64)
-        a_rows = np.ascontiguousarray(np.repeat(np.asarray(a, dtype=np.float64)[None], len(b), axis=0))
+        b = np.atleast_2d(np.asarray(b, dtype=np.float64))
+        if self.compiled is not None and len(b) == 1:  # the pull's single segment: the kernel's test, no arrays
+            known = math.nextafter(need, math.inf)  # as its segments_clear: the same answer
+            d = self.compiled.segment_clearance_min(self.exact, float(a[0]), float(a[1]), b[0, 0], b[0, 1], need, known)
+            return np.array([d > need])
+        return self.pairs(np.repeat(np.asarray(a, dtype=np.float64)[None], len(b), axis=0), b, need)
+
+    def pairs(self, a: Array, b: Array, need: float) -> np.ndarray:
+        """Whether each segment ``a[s]``–``b[s]`` keeps a clearance above ``need`` (for :func:`tighten`)."""
+        a, b = np.ascontiguousarray(a, dtype=np.float64), np.ascontiguousarray(b, dtype=np.float64)
         if self.compiled is not None:
-            return np.asarray(self.compiled.segments_clear(self.exact, a_rows, b, need))
-        # numpy: the obstacles near these segments alone (the others keep more than ``need``: the same answers)
-        ends = np.concatenate([a_rows[:1], b])
+            return np.asarray(self.compiled.segments_clear(self.exact, a, b, need))
+        ends = np.concatenate([a, b])
         pad = need + 1e-9 * (1.0 + float(np.abs(ends).max()) + need)
-        return segments_clear(_near(self.shapes, ends.min(axis=0) - pad, ends.max(axis=0) + pad), a_rows, b, need)
+        return segments_clear(_near(self.shapes, ends.min(axis=0) - pad, ends.max(axis=0) + pad), a, b, need)
 
 
 def _near(shapes: Shapes, lo: Array, hi: Array) -> Shapes:
     """The obstacles whose bounding box meets the box ``lo``–``hi``: a segment inside that box keeps from the
     others at least its distance to the box's outside, so tests of such segments against a ``need`` up to the
     box's margin give the same answers on these alone (and a map's thousands of cells are not each visited)."""
+    if shapes.count <= NEAR_ALL:  # the same Shapes, whose exact copy the field has made already
+        return shapes
     boxes = _BOXES.get(shapes)
     if boxes is None:  # once per obstacles
         c = (shapes.centers - shapes.radii[:, None], shapes.centers + shapes.radii[:, None])
@@ -74,6 +102,10 @@ def _near(shapes: Shapes, lo: Array, hi: Array) -> Shapes:
     c_lo, c_hi, p_lo, p_hi = boxes
     keep_c = np.all((c_hi >= lo) & (c_lo <= hi), axis=1)
     keep_p = np.all((p_hi >= lo) & (p_lo <= hi), axis=1)
+    return _subset(shapes, keep_c, keep_p)
+
+
+def _subset(shapes: Shapes, keep_c: np.ndarray, keep_p: np.ndarray) -> Shapes:
     return Shapes(
         centers=shapes.centers[keep_c],
         radii=shapes.radii[keep_c],
@@ -109,7 +141,9 @@ class _MapCells:
         ex0, ey0, ex1, ey1 = grid.extent
         self.holds_bounds = ex0 <= bounds.xmin + tol and ey0 <= bounds.ymin + tol
         self.holds_bounds &= ex1 >= bounds.xmax - tol and ey1 >= bounds.ymax - tol
+        self.gaps = square_gaps(grid, reach)  # once, for every margin up to the widest
         self.extra_clear: Array | None = None
+        self._attach_tests: dict[tuple[float, float], _Exact] = {}
         if extra is not None and extra.count:
             up = self.cy[::-1]  # ascending y, as the roadmap's clearance wants it
             X, Y = np.meshgrid(self.cx, up, indexing="ij")
@@ -119,7 +153,7 @@ class _MapCells:
     def blocked(self, need: float) -> np.ndarray:
         """Cells a disc of radius ``need`` centred on the cell's centre cannot stand in, or that leave the
         bounds."""
-        out = clearance_blocked(self.grid, need) | self.outside
+        out = blocked_within(self.grid, self.gaps, need) | self.outside
         if self.extra_clear is not None:
             out |= self.extra_clear <= need + 0.5 * math.sqrt(2.0) * self.grid.resolution
         return out
@@ -144,7 +178,11 @@ class _MapCells:
         pts = np.stack([self.cx[cols], self.cy[rows]], axis=1)
         d = np.hypot(pts[:, 0] - p[0], pts[:, 1] - p[1])
         order = np.lexsort((rows * g.width + cols, d))
-        test = _tests(shapes, np.vstack([pts, p[None]]), r + g.resolution, compiled, r)
+        key = (float(p[0]), float(p[1]))
+        test = self._attach_tests.get(key)
+        if test is None:  # the whole block's, once for every margin
+            block = np.array([[self.cx[c0], self.cy[r1 - 1]], [self.cx[c1 - 1], self.cy[r0]], p])
+            test = self._attach_tests[key] = _tests(shapes, block, r + g.resolution, compiled, r)
         ok = test.clears(p, pts[order], r)
         hit = np.nonzero(ok)[0]
         if not len(hit):
@@ -172,29 +210,48 @@ def map_seeds(
     margins = sorted({T, 0.5 * T, 0.0}, reverse=True)
     cells = _MapCells(grid, bounds, extra, radius + margins[0])
     found: list[Seed] = []
+    tests: list[_Exact] = []
+    points: list[Array] | None = None
+    last_free: np.ndarray | None = None
     for margin in margins:
         free = ~cells.blocked(radius + margin)
-        s = cells.attach(start, free, shapes, compiled, radius)
-        t = cells.attach(goal, free, shapes, compiled, radius)
-        if s is None or t is None:
+        if last_free is None or not np.array_equal(free, last_free):  # else the same cells, the same route
+            points, last_free = _cell_route(cells, free, start, goal, shapes, compiled, radius), free
+        if points is None:
             continue
-        length, parent = octile_search(~free, s, t)
-        if not math.isfinite(length):
-            continue
-        chain = [t]
-        while chain[-1] != s:
-            chain.append(int(parent[chain[-1]]))
-        points = [start] + [cells.centre(v) for v in reversed(chain)] + [goal]
-        points = [q for i, q in enumerate(points) if i == 0 or not np.array_equal(q, points[i - 1])]
         test = _tests(shapes, np.array(points), radius + margin + grid.resolution, compiled, radius)
         poly = _pull(test, points, margin)  # type: ignore[arg-type]
         if not any(sd.path is not None and same_route(shapes, sd.path, poly) for sd in found):
             found.append(Seed(poly, "", margin))
-    if found:
+            tests.append(test)
+    if found:  # the narrowest margin's route pulled tight, at the clearance its pull kept
+        last = found[-1]
+        assert last.path is not None
+        need = 0.5 * last.margin + radius + TIGHT_SAFETY * grid.resolution
+        found[-1] = Seed(tighten(tests[-1], last.path, need), "", last.margin)
         return found
     if radius == 0 and cells.extra_clear is None and cells.holds_bounds:
         return [Seed(None, "no collision-free path: the map's free cells do not join the start to the goal")]
     return None
+
+
+def _cell_route(
+    cells: _MapCells, free: np.ndarray, start: Array, goal: Array, shapes: Shapes, compiled: ModuleType | None, r: float
+) -> list[Array] | None:
+    """The octile A*'s route over the ``free`` cells, from ``start`` to ``goal`` by the cells they join, or
+    ``None``."""
+    s = cells.attach(start, free, shapes, compiled, r)
+    t = cells.attach(goal, free, shapes, compiled, r)
+    if s is None or t is None:
+        return None
+    length, parent = octile_search(~free, s, t)
+    if not math.isfinite(length):
+        return None
+    chain = [t]
+    while chain[-1] != s:
+        chain.append(int(parent[chain[-1]]))
+    points = [start] + [cells.centre(v) for v in reversed(chain)] + [goal]
+    return [q for i, q in enumerate(points) if i == 0 or not np.array_equal(q, points[i - 1])]
 
 
 def field_seeds(field: EnergyField, start: Array, goal: Array) -> list[Seed]:
