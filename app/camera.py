@@ -1,9 +1,19 @@
 """Framing the map: where a client's camera stands so the whole map shows left of the control panel and
-above the View panel, and the projection that checks it (three.js's perspective camera)."""
+above the View panel, and the projection that checks it (three.js's perspective camera).
+
+Framing is in CSS pixels, the panels' unit.  viser's client reports its canvas in drawing pixels: CSS pixels
+× devicePixelRatio × its adaptive factor (0.75–1, lowered when frames come slowly).  The page's
+``static/view.js`` keeps the window's CSS size in a cookie that the websocket's handshake carries; with the
+first camera report of the same connection it gives the canvas's pixels per CSS pixel (:func:`canvas_scale`),
+which later framings divide the canvas's size by.  The adaptive factor only falls below its value at
+connection (1), so a later framing errs towards a smaller part of the view, never under the panels.
+"""
 
 from __future__ import annotations
 
 import math
+import re
+from dataclasses import dataclass
 
 import numpy as np
 import viser
@@ -11,6 +21,7 @@ from numpy.typing import ArrayLike
 
 from fds_core.scenario import Scenario
 
+from . import viser_adapter
 from .landscape import HEIGHT_FRACTION
 
 #: The control panel's width in pixels (viser's "large" panel), kept clear when framing the map.
@@ -21,6 +32,53 @@ VIEW_PANEL_PX = (400, 195)
 ELEVATION = math.radians(55)
 #: The top-down (2-D) view: straight down, but not exactly, so "up" on screen stays +y.
 TOP_DOWN = math.radians(89.9)
+#: The cookie ``static/view.js`` keeps: ``<width>x<height>@<ratio>``, the window in CSS pixels and the drawing's
+#: pixels per CSS pixel (viser's ``fixedDpr`` when the address sets it, else devicePixelRatio).
+VIEW_COOKIE = "fds_view"
+_VIEW_RE = re.compile(r"(\d{2,5})x(\d{2,5})@(\d{1,2}(?:\.\d{1,6})?)")
+#: How far the canvas's aspect may stray from the window's for the cookie to be this tab's (it is shared
+#: by a browser's tabs, and a tab that reconnects may carry another window's size).
+ASPECT_TOLERANCE = 0.03
+
+
+@dataclass(frozen=True)
+class PageSize:
+    """A browser window as ``static/view.js`` reports it: CSS pixels, and drawing pixels per CSS pixel."""
+
+    width: int
+    height: int
+    ratio: float
+
+
+def parse_page_size(text: str | None) -> PageSize | None:
+    """The cookie's value read, or None when absent or not of its form (100–20000 px a side, ratio 0.25–8)."""
+    m = _VIEW_RE.fullmatch(text or "")
+    if m is None:
+        return None
+    w, h, r = int(m[1]), int(m[2]), float(m[3])
+    if not (100 <= w <= 20000 and 100 <= h <= 20000 and 0.25 <= r <= 8):
+        return None
+    return PageSize(w, h, r)
+
+
+def canvas_scale(page: PageSize | None, image_width: int, image_height: int) -> float:
+    """The canvas's drawing pixels per CSS pixel: measured (the canvas's width over the window's) when the two
+    agree in aspect, else the page's ratio; 1 without a page (a client that is not a browser)."""
+    if page is None:
+        return 1.0
+    if image_width > 0 and image_height > 0:
+        aspect, page_aspect = image_width / image_height, page.width / page.height
+        scale = image_width / page.width
+        if abs(aspect / page_aspect - 1) <= ASPECT_TOLERANCE and 0.2 <= scale <= 8:
+            return scale
+    return page.ratio
+
+
+def client_scale(client: viser.ClientHandle) -> float:
+    """:func:`canvas_scale` of a client at its connection (its handshake's cookie, its first camera report)."""
+    page = parse_page_size(viser_adapter.client_cookie(client, VIEW_COOKIE))
+    cam = client.camera
+    return canvas_scale(page, int(getattr(cam, "image_width", 0) or 0), int(getattr(cam, "image_height", 0) or 0))
 
 
 def project(
@@ -45,7 +103,8 @@ Vec3 = tuple[float, float, float]
 
 
 def camera_pose(sc: Scenario, width: int, height: int, fov: float, elevation: float = ELEVATION) -> tuple[Vec3, Vec3]:
-    """A camera position and aim that show the whole map, its energy peaks included, left of the panel."""
+    """A camera position and aim that show the whole map, its energy peaks included, left of the panel;
+    ``width`` and ``height`` in CSS pixels."""
     b = sc.bounds
     s = b.size
     cx, cy = (b.xmin + b.xmax) / 2, (b.ymin + b.ymax) / 2
@@ -96,11 +155,18 @@ def _vec3(v: np.ndarray) -> Vec3:
     return float(v[0]), float(v[1]), float(v[2])
 
 
-def frame_camera(camera: viser.CameraHandle, sc: Scenario, top_down: bool = False) -> None:
+def css_size(camera: viser.CameraHandle, scale: float = 1.0) -> tuple[int, int]:
+    """A client's canvas in CSS pixels, given its drawing pixels per CSS pixel (1280 × 720 before it reports)."""
+    w, h = int(getattr(camera, "image_width", 0) or 0), int(getattr(camera, "image_height", 0) or 0)
+    if w <= 0 or h <= 0:
+        return 1280, 720
+    return max(1, round(w / scale)), max(1, round(h / scale))
+
+
+def frame_camera(camera: viser.CameraHandle, sc: Scenario, top_down: bool = False, scale: float = 1.0) -> None:
     """Point a client's camera so the whole map is in view left of the control panel, whatever its size
-    (``top_down``: straight down on the map, a 2-D view)."""
-    w = int(getattr(camera, "image_width", 0) or 1280)
-    h = int(getattr(camera, "image_height", 0) or 720)
+    (``top_down``: straight down on the map, a 2-D view; ``scale``: the canvas's pixels per CSS pixel)."""
+    w, h = css_size(camera, scale)
     fov = float(getattr(camera, "fov", 0) or math.radians(75))
     position, look_at = camera_pose(sc, w, h, fov, TOP_DOWN if top_down else ELEVATION)
     camera.up_direction = (0.0, 0.0, 1.0)

@@ -53,8 +53,9 @@ RESTORE_WAIT = 5.0
 #: The largest scenario written to a browser (localStorage holds about 5 MB per site).
 MAX_STORED_BYTES = 1_000_000
 _STATIC = Path(__file__).resolve().parent.parent / "static"
-#: The page scripts, in this order: the connection and the token; then the number boxes and the Delete key.
-PAGE_SCRIPT_FILES = (_STATIC / "classroom.js", _STATIC / "controls.js")
+#: The page scripts, in this order: the connection and the token; then the number boxes and the Delete key;
+#: then the window's size in CSS pixels, for framing the map (a cookie the websocket's handshake carries).
+PAGE_SCRIPT_FILES = (_STATIC / "classroom.js", _STATIC / "controls.js", _STATIC / "view.js")
 _TOKEN_RE = re.compile(r"[A-Za-z0-9._~-]{8,512}")
 _HOST_RE = re.compile(r"[a-z0-9_]([a-z0-9_-]*[a-z0-9_])?(\.[a-z0-9_]([a-z0-9_-]*[a-z0-9_])?)*")
 

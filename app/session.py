@@ -40,7 +40,7 @@ from fds_core.result import summary as plan_summary
 from fds_core.scenario import Scenario, ScenarioError, load_scenario, parse_scenario_text, scenario_on_map
 
 from . import gui_guard, viser_adapter
-from .camera import frame_camera
+from .camera import client_scale, frame_camera
 from .colours import COMPARE_RGB, legend_items
 from .dynamic import DynamicPlayer, Runner
 from .figure import figure_png, map_box
@@ -161,7 +161,8 @@ class Session:
             self.help_md: viser.GuiMarkdownHandle = gui.add_markdown(help_text())
         self.scenario_panel.show_name(scenario, self.source, self.initial)
         gui_guard.watch(client, self._show_error)
-        frame_camera(client.camera, scenario)
+        self.canvas_scale = client_scale(client)  # drawing pixels per CSS pixel, for framing in CSS pixels
+        frame_camera(client.camera, scenario, scale=self.canvas_scale)
         self.player.reset(scenario)
         self.view.show_velocities(scenario)
         self.replanner.submit(scenario)
@@ -201,7 +202,7 @@ class Session:
                 return
             self._remember(old, None)
             if reframe or old.bounds != new.bounds:
-                frame_camera(self.client.camera, new)
+                frame_camera(self.client.camera, new, scale=self.canvas_scale)
 
     def load_preset(self, name: str) -> None:
         try:
@@ -272,7 +273,7 @@ class Session:
             old = self.scenario
             self._apply(target, force=False)
             if old.bounds != target.bounds:
-                frame_camera(self.client.camera, target)
+                frame_camera(self.client.camera, target, scale=self.canvas_scale)
             return True
 
     def _on_history(self, choice: str) -> None:
@@ -525,7 +526,7 @@ class Session:
         if choice == "Save PNG":
             self._save_png()
         else:
-            frame_camera(self.client.camera, self.scenario, top_down=choice == "Top-down")
+            frame_camera(self.client.camera, self.scenario, choice == "Top-down", self.canvas_scale)
 
     def _save_png(self) -> None:
         """The map as the 3-D view shows it, gizmos hidden, cropped to the map, with the colour bar and the

@@ -25,7 +25,8 @@ What this module relies on, in viser 1.1:
   line and a message to that client's session, not a traceback.
 * ``WebsockServer._live_connections``: each client's websocket connection, whose ``protocol.max_message_size``
   is the size limit of its next message (lowered for a muted connection, raised while a render is awaited),
-  and whose address (and handshake's ``X-Forwarded-For``) names the client in the log.
+  and whose address (and handshake's ``X-Forwarded-For``) names the client in the log; its handshake's
+  ``fds_view`` cookie gives the window's size in CSS pixels (reached from ``ClientHandle._viser_server``).
 * ``concurrent.futures.thread._threads_queues``: the thread-pool workers the interpreter joins at exit.
 """
 
@@ -440,6 +441,23 @@ def _uploads(gui: Any) -> dict[str, Any]:
 
 
 # -- a client's connection ----------------------------------------------------------------------------------
+
+
+def client_cookie(client: Any, name: str) -> str | None:
+    """The value of the cookie ``name`` that a client's websocket handshake carried (None without one: a
+    client that is not a browser, or a page without the script that sets it)."""
+    ws = getattr(getattr(client, "_viser_server", None), "_websock_server", None)
+    conn = getattr(ws, "_live_connections", {}).get(getattr(client, "client_id", None))
+    headers = getattr(getattr(conn, "request", None), "headers", None)
+    if headers is None:
+        return None
+    found = None
+    for header in headers.get_all("cookie"):
+        for pair in header.split(";"):
+            key, sep, value = pair.strip().partition("=")
+            if sep and key == name:
+                found = value.strip().strip('"')
+    return found
 
 
 def client_peer(server: viser.ViserServer, client_id: int) -> tuple[str | None, tuple[str, ...]]:

@@ -140,16 +140,17 @@ def chromium() -> Iterator[Browser]:
 
 
 @contextmanager
-def open_tab(browser: Browser, app: App, **context: Any) -> Iterator[Page]:
+def open_tab(browser: Browser, app: App, fixed_dpr: bool = True, **context: Any) -> Iterator[Page]:
     """A tab on ``app``'s page once its first plan shows and its session is open, with the "software
-    WebGL" notice (not part of the view) closed.  ``context``: Playwright's context options."""
+    WebGL" notice (not part of the view) closed.  ``context``: Playwright's context options.  ``fixed_dpr``
+    False: viser draws as it does for a user (at devicePixelRatio, lowered when frames come slowly)."""
     ARTIFACTS.mkdir(exist_ok=True)
     ctx = browser.new_context(**context)
     try:
         page = ctx.new_page()
         # fixedDpr=1 (viser's own URL setting) holds the drawing at the page's resolution: viser's client lowers
         # it when frames come slowly (a loaded machine), which blurs the labels and text the tests look at.
-        page.goto(f"http://127.0.0.1:{app.port}/?fixedDpr=1")
+        page.goto(f"http://127.0.0.1:{app.port}/" + ("?fixedDpr=1" if fixed_dpr else ""))
         page.wait_for_selector("text=collision-free", timeout=60_000)
         expect(lambda: len(app.sessions) == 1, what="a session")
         close = page.locator(".mantine-Notification-closeButton")
