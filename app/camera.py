@@ -7,6 +7,8 @@ Framing is in CSS pixels, the panels' unit.  viser's client reports its canvas i
 first camera report of the same connection it gives the canvas's pixels per CSS pixel (:func:`canvas_scale`),
 which later framings divide the canvas's size by.  The adaptive factor only falls below its value at
 connection (1), so a later framing errs towards a smaller part of the view, never under the panels.
+
+On a map with unknown cells the camera frames the known cells (:func:`app.landscape.drawn_bounds`).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from numpy.typing import ArrayLike
 from fds_core.scenario import Scenario
 
 from . import viser_adapter
-from .landscape import HEIGHT_FRACTION
+from .landscape import HEIGHT_FRACTION, drawn_bounds
 
 #: The control panel's width in pixels (viser's "large" panel), kept clear when framing the map.
 PANEL_PX = 400
@@ -103,9 +105,9 @@ Vec3 = tuple[float, float, float]
 
 
 def camera_pose(sc: Scenario, width: int, height: int, fov: float, elevation: float = ELEVATION) -> tuple[Vec3, Vec3]:
-    """A camera position and aim that show the whole map, its energy peaks included, left of the panel;
-    ``width`` and ``height`` in CSS pixels."""
-    b = sc.bounds
+    """A camera position and aim that show the whole map (its :func:`~app.landscape.drawn_bounds`), its energy
+    peaks included, left of the panel; ``width`` and ``height`` in CSS pixels."""
+    b = drawn_bounds(sc)
     s = b.size
     cx, cy = (b.xmin + b.xmax) / 2, (b.ymin + b.ymax) / 2
     top = HEIGHT_FRACTION * s

@@ -18,7 +18,7 @@ from fds_core.scenario import Scenario
 
 from .camera import project
 from .colours import ENERGY_TICKS, ENERGY_TOP, viridis
-from .landscape import HEIGHT_FRACTION
+from .landscape import HEIGHT_FRACTION, drawn_bounds
 
 #: Margin round the map in the crop, as a fraction of the map's size on screen.
 MARGIN = 0.06
@@ -29,8 +29,9 @@ BAR_PX = 14
 def map_box(
     sc: Scenario, position: ArrayLike, look_at: ArrayLike, fov: float, width: int, height: int
 ) -> tuple[int, int, int, int]:
-    """The map's box on screen (left, top, right, bottom), peaks included, with a margin, inside the image."""
-    b = sc.bounds
+    """The map's box on screen (left, top, right, bottom), peaks included, with a margin, inside the image
+    (a map with unknown cells: its known part, as the view frames it)."""
+    b = drawn_bounds(sc)
     top = HEIGHT_FRACTION * b.size * ENERGY_TOP
     corners = np.array([[x, y, z] for x in (b.xmin, b.xmax) for y in (b.ymin, b.ymax) for z in (0.0, top)])
     px = project(position, look_at, (0.0, 0.0, 1.0), fov, width, height, corners)

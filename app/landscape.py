@@ -1,10 +1,17 @@
 """The energy landscape as geometry: the surface mesh of ``g`` over the map (its resolution, height scale and
 skirt), heights on it, and the obstacles' outlines lifted just above it.  Pure functions of an energy
-field; :mod:`app.scene` sends what they make."""
+field; :mod:`app.scene` sends what they make.
+
+On a map with unknown cells (a SLAM map: mostly unexplored space around the robot's arena) the landscape
+is drawn over the :func:`drawn_bounds` only, the known cells' extent and a margin, and flat and grey where
+the cells are unknown and blocked: the planner still keeps out of them (their energy is the walls'), but a
+tall saturated plateau over most of the map would leave the arena a speck in the middle of the view.
+"""
 
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 
 import numpy as np
@@ -12,7 +19,8 @@ import trimesh
 
 from fds_core import surface
 from fds_core.energy import EnergyField
-from fds_core.scenario import Obstacle
+from fds_core.maps import OccupancyGrid
+from fds_core.scenario import Bounds, Obstacle, Scenario
 
 from .colours import ENERGY_TOP, viridis
 
@@ -22,11 +30,56 @@ SURFACE_MAX_CELLS = 160
 HEIGHT_FRACTION = 0.15
 #: The surface is re-sent at most this often while an obstacle is dragged.
 SURFACE_MIN_INTERVAL = 0.25
+#: Around a map's known cells, the drawn extent reaches this fraction of their extent's longer side further
+#: (and at least :data:`KNOWN_MARGIN_CELLS` cells), so the walls' outer faces show.
+KNOWN_MARGIN = 0.06
+KNOWN_MARGIN_CELLS = 3
+#: The vertex colour of the flat, unknown part of a map (the map's texture greys it further).
+UNKNOWN_RGB = (215, 215, 215)
+
+_known: weakref.WeakKeyDictionary[OccupancyGrid, tuple[float, float, float, float] | None] = weakref.WeakKeyDictionary()
+
+
+def hidden_cells(grid: OccupancyGrid) -> np.ndarray:
+    """The cells drawn flat: unknown and blocked (unknown cells the planner may cross keep their energy)."""
+    return grid.unknown & grid.occupied
+
+
+def known_extent(grid: OccupancyGrid) -> tuple[float, float, float, float] | None:
+    """(x_min, y_min, x_max, y_max) of the cells not :func:`hidden_cells`, with the margin, within the map;
+    None when no cell is hidden (the whole map is drawn) or every cell is."""
+    if grid in _known:
+        return _known[grid]
+    shown = ~hidden_cells(grid)
+    out: tuple[float, float, float, float] | None = None
+    if not shown.all() and shown.any():
+        rows, cols = np.flatnonzero(shown.any(axis=1)), np.flatnonzero(shown.any(axis=0))
+        x0, _, _, y1 = grid.cell_bounds(int(cols[0]), int(rows[0]))
+        _, y0, x1, _ = grid.cell_bounds(int(cols[-1]), int(rows[-1]))
+        m = max(KNOWN_MARGIN * max(x1 - x0, y1 - y0), KNOWN_MARGIN_CELLS * grid.resolution)
+        ex0, ey0, ex1, ey1 = grid.extent
+        out = (max(x0 - m, ex0), max(y0 - m, ey0), min(x1 + m, ex1), min(y1 + m, ey1))
+    _known[grid] = out
+    return out
+
+
+def drawn_bounds(sc: Scenario) -> Bounds:
+    """The part of the map the landscape is drawn over and the camera frames: the bounds, or on a map with
+    unknown cells the known cells' extent (with a margin) within them."""
+    b = sc.bounds
+    extent = known_extent(sc.map.grid) if sc.map is not None else None
+    if extent is None:
+        return b
+    x0, x1 = max(extent[0], b.xmin), min(extent[2], b.xmax)
+    y0, y1 = max(extent[1], b.ymin), min(extent[3], b.ymax)
+    if x1 - x0 < 0.02 * b.size or y1 - y0 < 0.02 * b.size:  # a sliver (or bounds elsewhere): the whole map
+        return b
+    return Bounds.model_construct(xmin=x0, xmax=x1, ymin=y0, ymax=y1)
 
 
 def surface_resolution(field: EnergyField) -> tuple[int, int]:
     """Cells per side: fine enough to show the edge width T, within fixed bounds."""
-    b = field.bounds
+    b = drawn_bounds(field.scenario)
     cell = max(field.T / 2.0, b.size / SURFACE_MAX_CELLS)
     nx = int(np.clip(math.ceil(b.width / cell), SURFACE_MIN_CELLS, SURFACE_MAX_CELLS))
     ny = int(np.clip(math.ceil(b.height / cell), SURFACE_MIN_CELLS, SURFACE_MAX_CELLS))
@@ -34,14 +87,33 @@ def surface_resolution(field: EnergyField) -> tuple[int, int]:
 
 
 def height_scale(field: EnergyField) -> float:
-    """z per unit of energy: a single obstacle's peak (g = 1) stands 15 % of the map's side tall."""
-    return HEIGHT_FRACTION * field.bounds.size
+    """z per unit of energy: a single obstacle's peak (g = 1) stands 15 % of the drawn map's side tall."""
+    return HEIGHT_FRACTION * drawn_bounds(field.scenario).size
 
 
 def surface_grid(field: EnergyField) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The energy at the surface mesh's vertices: (X, Y, G), each (ny + 1, nx + 1)."""
+    """The drawn surface's height at the mesh's vertices, in units of g: (X, Y, G), each (ny + 1, nx + 1):
+    the energy, and 0 over a map's hidden cells."""
     nx, ny = surface_resolution(field)
-    return surface.grid(field, nx + 1, ny + 1)  # on the kernel where it is loaded; in bounded memory
+    b = drawn_bounds(field.scenario)
+    if b == field.bounds:
+        return surface.grid(field, nx + 1, ny + 1)  # on the kernel where it is loaded; in bounded memory
+    X, Y = np.meshgrid(np.linspace(b.xmin, b.xmax, nx + 1), np.linspace(b.ymin, b.ymax, ny + 1))
+    pts = np.stack([X.ravel(), Y.ravel()], axis=1)
+    G = surface.energy(field, pts).reshape(X.shape)
+    return X, Y, np.where(hidden_at(field, pts).reshape(X.shape), 0.0, G)
+
+
+def hidden_at(field: EnergyField, points: np.ndarray) -> np.ndarray:
+    """Whether each point (n, 2) lies in a map's hidden cell (none without a map)."""
+    sc = field.scenario
+    if sc.map is None:
+        return np.zeros(len(points), dtype=bool)
+    grid = sc.map.grid
+    ox, oy = grid.origin
+    col = np.clip(np.floor((points[:, 0] - ox) / grid.resolution).astype(int), 0, grid.width - 1)
+    up = np.clip(np.floor((points[:, 1] - oy) / grid.resolution).astype(int), 0, grid.height - 1)
+    return np.asarray(hidden_cells(grid)[grid.height - 1 - up, col])
 
 
 def surface_mesh(field: EnergyField, grid: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> trimesh.Trimesh:
@@ -53,6 +125,7 @@ def surface_mesh(field: EnergyField, grid: tuple[np.ndarray, np.ndarray, np.ndar
     a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]
     faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
     colors = viridis(G.ravel() / ENERGY_TOP)
+    colors[hidden_at(field, verts[:, :2])] = UNKNOWN_RGB
     verts, faces, colors = _with_skirt(verts, faces, colors, nx + 1, ny + 1)
     rgba = np.concatenate([colors, np.full((len(colors), 1), 255, np.uint8)], axis=1)
     return trimesh.Trimesh(vertices=verts, faces=faces, vertex_colors=rgba, process=False)
@@ -124,7 +197,7 @@ def outlines_3d(field: EnergyField, obstacles: Sequence[Obstacle], grid: Grid | 
     """Every outline, densified to half a surface cell, lifted above the true energy and (given the drawn
     surface's ``grid``) above the mesh too: one energy evaluation for all of them."""
     nx, ny = surface_resolution(field)
-    b = field.bounds
+    b = drawn_bounds(field.scenario)
     polys = [densify(ob.outline(), min(b.width / nx, b.height / ny) / 2) for ob in obstacles]
     if not polys:
         return []

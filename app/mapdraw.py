@@ -3,7 +3,8 @@ per cell.
 
 The texture is the occupancy grid as grey levels — free white, occupied near black, unknown grey — that
 multiplies the surface's viridis vertex colours: free cells keep the landscape's colours, walls show black on
-their energy plateau.  A map larger than :data:`TEXTURE_MAX_SIDE` cells a side is decimated by whole blocks,
+their energy plateau, and unknown cells kept blocked, drawn flat and light grey by :mod:`app.landscape`, a
+mid grey floor round the arena.  A map larger than :data:`TEXTURE_MAX_SIDE` cells a side is decimated by whole blocks,
 a block taking its darkest cell (occupied over unknown over free), so a wall one cell thick still shows.
 The surface itself stays :mod:`app.landscape`'s (at most 161 × 161 vertices whatever the map's size).
 """
@@ -24,7 +25,7 @@ TEXTURE_MAX_SIDE = 1024
 #: Grey levels multiplying the landscape's colours.
 FREE_GREY = 255
 UNKNOWN_FREE_GREY = 200  # unknown cells the planner may cross (the map's unknown: free)
-UNKNOWN_GREY = 110  # unknown cells kept blocked
+UNKNOWN_GREY = 170  # unknown cells kept blocked (flat, on the landscape's light grey: a mid grey floor)
 OCCUPIED_GREY = 30
 
 _textures: weakref.WeakKeyDictionary[OccupancyGrid, tuple[Image.Image, int]] = weakref.WeakKeyDictionary()

@@ -42,6 +42,7 @@ from .colours import (
 from .landscape import (
     SURFACE_MIN_INTERVAL,
     Grid,
+    drawn_bounds,
     grid_height,
     height_scale,
     nice_step,
@@ -71,8 +72,8 @@ def obstacle_name(i: int, ob: Obstacle) -> str:
 
 def far_corner(sc: Scenario) -> tuple[float, float]:
     """The far corner (seen from the default camera, south of the map) farther from the start and the goal:
-    where the height scale stands, clear of both markers."""
-    b = sc.bounds
+    where the height scale stands, clear of both markers (on a map with unknown cells, of its drawn part)."""
+    b = drawn_bounds(sc)
     ends = np.array([sc.start, sc.goal], dtype=np.float64)
 
     def room(c: tuple[float, float]) -> float:
@@ -209,7 +210,7 @@ class SceneView:
 
     def _height_axis(self, field: EnergyField, corner: tuple[float, float]) -> None:
         """A vertical scale at the map's far ``corner``: the landscape's height in units of g."""
-        b = field.bounds
+        b = drawn_bounds(field.scenario)
         hs = height_scale(field)
         x, y = corner
         tick = (0.015 if x == b.xmax else -0.015) * b.size  # outward

@@ -1,26 +1,31 @@
-"""Framing the map (app/camera.py) in CSS pixels whatever the screen's pixel ratio (issue 23)."""
+"""Framing the map (app/camera.py) in CSS pixels whatever the screen's pixel ratio (issue 23), and a SLAM map's
+known cells rather than its whole image, drawn with its unknown cells flat (issue 21, item 5)."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
+import pytest
 import viser
 from support import free_port, wait_for
 from websockets.sync.client import connect
 from websockets.typing import Subprotocol
 
-from app import camera
+from app import camera, landscape
 from app.server import App
 from app.wsclient import camera_message
-from fds_core.scenario import load_scenario
+from fds_core.energy import EnergyField
+from fds_core.scenario import load_scenario, scenario_from_map
 
+TB3 = Path(__file__).parent / "data" / "maps" / "tb3_sandbox.yaml"
 FOV = math.radians(75)
 
 
 def on_screen(sc, pos, look, w: int, h: int, z: float = 0.0) -> np.ndarray:
-    """The map's four corners at height ``z`` on a ``w`` × ``h`` view from ``pos`` towards ``look``."""
-    b = sc.bounds
+    """The drawn map's four corners at height ``z`` on a ``w`` × ``h`` view from ``pos`` towards ``look``."""
+    b = landscape.drawn_bounds(sc)
     corners = np.array([[x, y, z] for x in (b.xmin, b.xmax) for y in (b.ymin, b.ymax)])
     return camera.project(pos, look, (0, 0, 1), FOV, w, h, corners)
 
@@ -86,3 +91,63 @@ def test_a_session_frames_in_css_pixels_from_its_handshakes_cookie() -> None:
     finally:
         ws.close()
         app.stop()
+
+
+# -- a SLAM map -------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def tb3():
+    return scenario_from_map(TB3)
+
+
+def test_a_slam_maps_drawn_part_is_its_known_cells_with_a_margin(tb3) -> None:
+    grid = tb3.map.grid
+    b, d = tb3.bounds, landscape.drawn_bounds(tb3)
+    known = ~(grid.unknown & grid.occupied)
+    rows, cols = np.flatnonzero(known.any(axis=1)), np.flatnonzero(known.any(axis=0))
+    x0, _, _, y1 = grid.cell_bounds(int(cols[0]), int(rows[0]))
+    _, y0, x1, _ = grid.cell_bounds(int(cols[-1]), int(rows[-1]))
+    assert d.xmin < x0 and d.ymin < y0 and d.xmax > x1 and d.ymax > y1, "every known cell drawn"
+    assert d.width < 1.2 * (x1 - x0) and d.height < 1.2 * (y1 - y0), "a margin, not the whole image"
+    assert d.size < 0.4 * b.size
+    # Unknown cells free: nothing hidden, the whole map drawn; a map without unknown cells, and no map, too.
+    free = scenario_from_map(TB3, unknown="free")
+    assert landscape.drawn_bounds(free) == free.bounds
+    for name in ("office", "paper-static"):
+        sc = load_scenario(name)
+        assert landscape.drawn_bounds(sc) is sc.bounds
+
+
+def test_the_default_camera_frames_a_slam_maps_arena(tb3) -> None:
+    whole = scenario_from_map(TB3, unknown="free")  # the same map drawn whole: the framing before
+
+    def share(pos, look) -> float:
+        """The arena's span on screen along the free view's fuller side, as a fraction of that side."""
+        span = np.ptp(on_screen(tb3, pos, look, 1280, 800), axis=0)
+        return float(max(span[0] / (1280 - camera.PANEL_PX), span[1] / (800 - camera.VIEW_PANEL_PX[1])))
+
+    for elevation in (camera.ELEVATION, camera.TOP_DOWN):
+        pos, look = camera.camera_pose(tb3, 1280, 800, FOV, elevation)
+        assert clear_of_the_panels(on_screen(tb3, pos, look, 1280, 800), 1280, 800)
+        assert share(pos, look) > 0.4
+        assert share(pos, look) > 2.5 * share(*camera.camera_pose(whole, 1280, 800, FOV, elevation))
+        for end in (tb3.start, tb3.goal):
+            p = camera.project(pos, look, (0, 0, 1), FOV, 1280, 800, np.array([[*end, 0.0]]))[0]
+            assert 0 < p[0] < 1280 - camera.PANEL_PX and 0 < p[1] < 800 - camera.VIEW_PANEL_PX[1]
+
+
+def test_a_slam_maps_unknown_cells_are_drawn_flat_and_grey_and_the_planner_is_unchanged(tb3) -> None:
+    field = EnergyField(tb3)
+    X, Y, G = landscape.surface_grid(field)
+    pts = np.stack([X.ravel(), Y.ravel()], axis=1)
+    hidden = landscape.hidden_at(field, pts)
+    assert 0.05 < hidden.mean() < 0.9
+    assert (G.ravel()[hidden] == 0).all()
+    true = field.node_energy(pts)
+    assert np.allclose(G.ravel()[~hidden], true[~hidden], rtol=1e-6, atol=1e-9), "elsewhere: the energy"
+    grid = tb3.map.grid
+    assert all(grid.blocked_at(*p) for p in pts[hidden][::50]), "the planner still keeps out of them"
+    mesh = landscape.surface_mesh(field)
+    rgba = np.asarray(mesh.visual.vertex_colors)[: len(pts)]
+    assert (rgba[hidden, :3] == landscape.UNKNOWN_RGB).all()
+    assert np.asarray(mesh.vertices)[: len(pts)][hidden, 2].max() == 0.0
+    assert landscape.height_scale(field) == pytest.approx(landscape.HEIGHT_FRACTION * landscape.drawn_bounds(tb3).size)
