@@ -4,8 +4,9 @@ field; :mod:`app.scene` sends what they make.
 
 On a map with unknown cells (a SLAM map: mostly unexplored space around the robot's arena) the landscape
 is drawn over the :func:`drawn_bounds` only, the known cells' extent and a margin, and flat and grey where
-the cells are unknown and blocked: the planner still keeps out of them (their energy is the walls'), but a
-tall saturated plateau over most of the map would leave the arena a speck in the middle of the view.
+the cells are unknown and blocked: the planner still keeps out of them (the grid and its energy are
+untouched), but a tall saturated plateau over most of the map would leave the arena a speck in the middle
+of the view.
 """
 
 from __future__ import annotations
