@@ -44,7 +44,7 @@ def served() -> Iterator[App]:
 def css_shot(page: Page, name: str) -> np.ndarray:
     """A screenshot in CSS pixels (a Retina page's too), as RGB values (int16)."""
     path = ARTIFACTS / name
-    page.screenshot(path=str(path), scale="css")
+    page.screenshot(path=str(path), scale="css", timeout=90_000)  # a Retina frame in software WebGL is slow
     return np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
 
 
