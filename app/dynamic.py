@@ -14,6 +14,7 @@ from __future__ import annotations
 import threading
 import traceback
 from collections.abc import Callable
+from typing import Literal
 
 from fds_core.crowds import OrcaSimulator
 from fds_core.dynamics import Simulator, StepRecord
@@ -34,7 +35,7 @@ class DynamicPlayer:
         self._cond = threading.Condition()
         self._sim: Runner | None = None
         self.controller = "fds"  # or "orca"
-        self.predict: bool | None = None  # None: the scenario's own simulation.predict
+        self.predict: Literal["time", "nearest"] | bool | None = None  # None: the scenario's simulation.predict
         self._playing = False
         self._steps = 0
         self._rate = 2.0  # steps per second
@@ -42,7 +43,7 @@ class DynamicPlayer:
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
-    def configure(self, controller: str, predict: bool | None) -> None:
+    def configure(self, controller: str, predict: Literal["time", "nearest"] | bool | None) -> None:
         """The options the next :meth:`reset` runs with."""
         if controller not in ("fds", "orca"):
             raise ValueError(f"controller: 'fds' or 'orca', got {controller!r}")
@@ -50,8 +51,8 @@ class DynamicPlayer:
             self.controller, self.predict = controller, predict
 
     def _runner(self, scenario: Scenario) -> Runner:
-        if self.predict is not None and self.predict != bool(scenario.simulation.predict):
-            sim = scenario.simulation.model_copy(update={"predict": "time" if self.predict else False})
+        if self.predict is not None and self.predict != scenario.simulation.predict:
+            sim = scenario.simulation.model_copy(update={"predict": "time" if self.predict is True else self.predict})
             scenario = scenario.model_copy(update={"simulation": sim})
         return OrcaSimulator(scenario) if self.controller == "orca" else Simulator(scenario)
 

@@ -24,7 +24,7 @@ import time
 from collections import deque
 from collections.abc import Hashable
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import viser
@@ -396,7 +396,7 @@ class Session:
             self.player.play()
         self.dynamic_panel.show_playing(self.player.playing)
 
-    def _on_dynamic_options(self, controller: str, predict: bool) -> None:
+    def _on_dynamic_options(self, controller: str, predict: Literal["time", "nearest"] | bool) -> None:
         """The Dynamic folder's controller or prediction changed: the run starts over with them."""
         self.player.configure(controller, predict)
         try:

@@ -26,7 +26,7 @@ def session():
 
 def test_the_paper_scene_plans_against_now_and_shows_table1_beside_the_papers(session) -> None:
     s = session
-    assert s.dynamic_panel.predict.value is False  # the paper's scene reads the obstacle where it is now
+    assert s.dynamic_panel.predict.value == "where they are now"  # the paper's scene: the obstacle where it is now
     s.player.step()
     assert wait_for(lambda: "| 1 | 1 / 1 |" in s.dynamic_panel.table_md.content)
     assert "iterations paper / ours" in s.dynamic_panel.table_md.content
@@ -52,6 +52,12 @@ def test_prediction_and_orca_start_the_run_over_with_them(session) -> None:
     assert wait_for(lambda: "no plan: walked on" in s.dynamic_panel.status_md.content)
     assert wait_for(lambda: "/ — |" in s.dynamic_panel.table_md.content)  # Table 1: none of ours there
     assert s.player.alive
+    s._on_dynamic_options("fds", "nearest")  # the one-position reading: one ghost per obstacle, no track
+    assert s.player.simulator.scenario.simulation.predict == "nearest"
+    s.player.step()
+    assert wait_for(lambda: s.player.simulator.time == 1)
+    first = s.player.simulator.result.steps[0]
+    assert len(first.predicted) == 1 and not first.ghosts
     s._on_dynamic_options("orca", True)
     orca = s.player.simulator
     assert isinstance(orca, OrcaSimulator) and orca.time == 0
@@ -65,5 +71,5 @@ def test_a_crowd_preset_loads_with_its_own_reading(session) -> None:
     s.dynamic_panel.crowd.value = "dense plaza"  # type: ignore[misc]
     s.load_preset("crowd-plaza")
     assert wait_for(lambda: s.scenario.name == "crowd-plaza")
-    assert s.dynamic_panel.predict.value is True and s.player.predict is None
+    assert s.dynamic_panel.predict.value == "along the plan" and s.player.predict is None
     assert s.player.simulator.scenario.name == "crowd-plaza"

@@ -6,6 +6,7 @@ positions the plan was made against, drawn as ghosts."""
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Literal
 
 import numpy as np
 import viser
@@ -25,6 +26,12 @@ CROWD_PRESETS = {
     "dense plaza": "crowd-plaza",
 }
 CONTROLLERS = {"FDS (this planner)": "fds", "ORCA (pyrvo)": "orca"}
+#: How the plan sees the moving obstacles (``simulation.predict``), label -> value.
+PREDICTIONS: dict[str, Literal["time", "nearest"] | bool] = {
+    "along the plan": "time",
+    "at nearest approach": "nearest",
+    "where they are now": False,
+}
 GHOST_RGB = (150, 150, 160)
 
 IDLE = "Press Play or Step to run the robot among the moving obstacles."
@@ -39,18 +46,20 @@ class DynamicPanel:
         on_reset: Callable[[], None],
         on_rate: Callable[[float], None],
         on_download: Callable[[], None],
-        on_options: Callable[[str, bool], None] | None = None,
+        on_options: Callable[[str, Literal["time", "nearest"] | bool], None] | None = None,
         load_preset: Callable[[str], None] | None = None,
     ) -> None:
         with gui.add_folder("Dynamic", expand_by_default=False):
             self.controller: viser.GuiDropdownHandle[str] = gui.add_dropdown(
                 "Controller", tuple(CONTROLLERS), initial_value=next(iter(CONTROLLERS)), hint="Who steers the robot"
             )
-            self.predict: viser.GuiCheckboxHandle = gui.add_checkbox(
-                "Predict obstacles",
-                initial_value=True,
-                hint="Plan against where each obstacle will be when the robot gets there (off: where it is now,"
-                " the paper's reading)",
+            self.predict: viser.GuiDropdownHandle[str] = gui.add_dropdown(
+                "Obstacles seen",
+                tuple(PREDICTIONS),
+                initial_value=next(iter(PREDICTIONS)),
+                hint="How the plan sees the moving obstacles: along the plan (each where it will be when the"
+                " robot reaches each part of the path), at nearest approach (each at one place: where the robot"
+                " comes nearest it), or where they are now (the paper's reading)",
             )
             self.crowd: viser.GuiDropdownHandle[str] = gui.add_dropdown(
                 "Crowd preset", tuple(CROWD_PRESETS), initial_value=next(iter(CROWD_PRESETS))
@@ -99,7 +108,7 @@ class DynamicPanel:
 
             def options(event: viser.GuiEvent) -> None:
                 if event.client is not None:  # a user's change, not the scenario's value set here
-                    on_options(CONTROLLERS[self.controller.value], self.predict.value)
+                    on_options(CONTROLLERS[self.controller.value], PREDICTIONS[self.predict.value])
 
             self.controller.on_update(options)
             self.predict.on_update(options)
@@ -107,8 +116,8 @@ class DynamicPanel:
             self.load_crowd.on_click(lambda _: load_preset(CROWD_PRESETS[self.crowd.value]))
 
     def show_scenario(self, sc: Scenario) -> None:
-        """The prediction box follows the scenario's own setting (the paper's scene plans against now)."""
-        set_value(self.predict, bool(sc.simulation.predict))
+        """The prediction menu follows the scenario's own setting (the paper's scene plans against now)."""
+        set_value(self.predict, next(k for k, v in PREDICTIONS.items() if v == sc.simulation.predict))
 
     def show_playing(self, playing: bool) -> None:
         self.play.label = "Pause" if playing else "Play"
