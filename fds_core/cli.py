@@ -292,6 +292,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
 
     progress = None if args.json else _progress
+    if args.radius and not args.maps:
+        raise UsageError("--radius: the maps bench's robot radius, given with --maps")
     if args.success or args.peers or args.crowds or args.maps:
         parts = _bench_tables(args, progress)
     else:
@@ -349,7 +351,7 @@ def _bench_tables(args: argparse.Namespace, progress: Callable[[str], None] | No
     if args.maps:
         from .bench import maps
 
-        data = maps.maps_bench(progress, quick=args.quick)
+        data = maps.maps_bench(progress, quick=args.quick, radius=args.radius)
         parts.append(bench.Part("maps", "Occupancy maps", data, maps.plot_maps, "bench_maps.png"))
     return parts
 
@@ -502,6 +504,14 @@ def _bench_arguments(p: argparse.ArgumentParser) -> None:
         "--maps",
         action="store_true",
         help="only the maps' table: FDS and RRTConnect on generated occupancy maps against the octile optimum",
+    )
+    p.add_argument(
+        "--radius",
+        type=_radius,
+        default=0.0,
+        metavar="R",
+        help="--maps: the robot's radius in map units (cells on the generated maps, metres on the SLAM map's"
+        " 0.05 m cells; default 0)",
     )
     p.set_defaults(func=cmd_bench)
 

@@ -34,7 +34,12 @@ route: it is the shortest, and each wider one would cost as much again for a see
 
 At margin 0 the free cells are the octile optimum's own: with no obstacles beside the map's, bounds that hold
 the map, and radius 0, a pair it does not join has no path (the maps bench's ``connected``), and the stage says
-so at once.  Otherwise a pair it cannot join goes to the generic grid of :mod:`fds_core.roadmap`.
+so at once.  At a radius the cell centres are not the disc's whole room (a passage a hair wider than the
+disc, aslant, may hold no centre it keeps clear), so the stage says ``no_path`` at once only when no disc can
+join the pair (:func:`~fds_core.maps.disc_can_join`: every cell that could hold the disc, corners cut, leaves
+them apart).  Otherwise a pair it cannot join goes to the generic grid of :mod:`fds_core.roadmap`: on
+``fds bench --maps``'s SLAM map at 0.3 m (6 cells) that grid's clearances over the map's 9,000-odd rectangles
+took 150 of a no_path pair's 160 ms of CPU, now 20 ms.
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .geometry import Array, Shapes, compile_shapes, segments_clear
-from .maps import OccupancyGrid, octile_search
+from .maps import OccupancyGrid, disc_can_join, octile_search
 from .maps.rects import blocked_within, square_gaps
 from .roadmap import TIGHT_SAFETY, Seed, _clearance, _pull, same_route, seed_paths, tighten
 from .scenario import Bounds
@@ -232,7 +237,16 @@ def map_seeds(
         return found
     if radius == 0 and cells.extra_clear is None and cells.holds_bounds:
         return [Seed(None, "no collision-free path: the map's free cells do not join the start to the goal")]
+    if radius > 0 and cells.holds_bounds and not _disc_joins(grid, radius, start, goal):
+        why = f"no collision-free path at robot radius {radius:g}: no way between the map's cells is wide enough"
+        return [Seed(None, why)]
     return None
+
+
+def _disc_joins(grid: OccupancyGrid, radius: float, start: Array, goal: Array) -> bool:
+    """:func:`~fds_core.maps.disc_can_join` for the cells holding ``start`` and ``goal`` (``True``: no claim)."""
+    s, t = grid.cell_of(float(start[0]), float(start[1])), grid.cell_of(float(goal[0]), float(goal[1]))
+    return s is None or t is None or disc_can_join(grid, radius, s, t)
 
 
 def _cell_route(

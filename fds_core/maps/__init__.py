@@ -6,7 +6,7 @@ See docs/maps.md for the formats, the world frame and the limits.
 
 from .grid import MAX_CELLS_PER_SIDE, MapError, OccupancyGrid
 from .images import Thresholds
-from .octile import OctilePath, octile_path, octile_path_cells, octile_search
+from .octile import OctilePath, disc_can_join, octile_path, octile_path_cells, octile_search
 from .readers import (
     MAP_PRESET_DIR,
     format_movingai,
@@ -32,6 +32,7 @@ __all__ = [
     "cells_to_world",
     "clearance_blocked",
     "covers_exactly",
+    "disc_can_join",
     "distance_to_blocked",
     "format_movingai",
     "load_map",

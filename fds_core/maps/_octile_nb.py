@@ -97,3 +97,29 @@ def astar(blocked, start, goal):  # type: ignore[no-untyped-def]
                     hf, hn = hf2, hn2
                 size = _push(hf, hn, size, nv + hv, v)
     return g[goal], parent
+
+
+@numba.njit(cache=True)
+def joined(free, start, goal):  # type: ignore[no-untyped-def]
+    """Whether 8-connected moves over ``free`` (corners cut) lead from flat cell ``start`` to ``goal``."""
+    h, w = free.shape
+    flat = free.ravel()
+    seen = np.zeros(h * w, dtype=np.bool_)
+    todo = np.empty(h * w, dtype=np.int64)
+    todo[0] = start
+    seen[start] = True
+    size = 1
+    while size > 0:
+        size -= 1
+        u = todo[size]
+        if u == goal:
+            return True
+        ur, uc = u // w, u % w
+        for r in range(max(ur - 1, 0), min(ur + 2, h)):
+            for c in range(max(uc - 1, 0), min(uc + 2, w)):
+                v = r * w + c
+                if flat[v] and not seen[v]:
+                    seen[v] = True
+                    todo[size] = v
+                    size += 1
+    return False

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .grid import MapError, OccupancyGrid
-from .rects import clearance_blocked
+from .rects import centre_gaps, clearance_blocked
 
 SQRT2 = math.sqrt(2.0)
 
@@ -131,6 +131,53 @@ def octile_search(blocked: np.ndarray, s: int, t: int) -> tuple[float, np.ndarra
         return _astar_py(blocked, s, t)
     length, parent = kernel(np.ascontiguousarray(blocked, dtype=np.bool_), s, t)
     return float(length), parent
+
+
+def disc_can_join(grid: OccupancyGrid, radius: float, start: tuple[int, int], goal: tuple[int, int]) -> bool:
+    """``False`` only when no path of a disc of ``radius`` > 0 (clearance above it) inside the map joins cells
+    ``start`` and ``goal`` (col, row): they lie apart among the cells some point of which could hold the disc.
+
+    A cell none of whose points could (its centre within ``radius`` of a blocked cell's centre,
+    :func:`~fds_core.maps.rects.centre_gaps`, with 10⁻⁸ of it left to rounding: a disc that only touches
+    is not let through) is dropped; a path moves between the others' squares through their
+    edges and corners, so 8-connected moves, corners cut, over them hold every path.  ``True`` says nothing:
+    the cell centres may still miss a way a disc fits through (a passage a hair wider than the disc, aslant).
+    """
+    if radius <= 0:
+        raise MapError(f"radius must be > 0, not {radius}")
+    gaps = centre_gaps(grid, radius)
+    if gaps is None:
+        return True
+    rc = radius / grid.resolution
+    maybe = ~grid.occupied & (gaps > rc * rc * (1.0 + 1e-8))
+    (sc, sr), (tc, tr) = start, goal
+    if not (maybe[sr, sc] and maybe[tr, tc]):  # rounding at the ends: no claim
+        return True
+    s, t = sr * grid.width + sc, tr * grid.width + tc
+    if _compiled() is None:
+        return _joined_py(maybe, s, t)
+    from . import _octile_nb
+
+    return bool(_octile_nb.joined(np.ascontiguousarray(maybe), s, t))
+
+
+def _joined_py(free: np.ndarray, s: int, t: int) -> bool:
+    """:func:`fds_core.maps._octile_nb.joined` in Python."""
+    w = free.shape[1]
+    seen = free.copy()
+    seen.flat[s] = False
+    todo = [s]
+    while todo:
+        u = todo.pop()
+        if u == t:
+            return True
+        ur, uc = divmod(u, w)
+        r0, c0 = max(ur - 1, 0), max(uc - 1, 0)
+        rows, cols = np.nonzero(seen[r0 : ur + 2, c0 : uc + 2])
+        for r, c in zip((rows + r0).tolist(), (cols + c0).tolist(), strict=True):
+            seen[r, c] = False
+            todo.append(r * w + c)
+    return False
 
 
 _KERNEL: list = []

@@ -130,6 +130,24 @@ def square_gaps(grid: OccupancyGrid, radius: float) -> np.ndarray | None:
     is below ``radius`` (world units) and at least ``radius²`` elsewhere; ``None`` when nothing is blocked or
     ``radius`` is 0.  :func:`blocked_within` reads it at any radius up to ``radius`` (the same cells as
     :func:`clearance_blocked` there), so several radii cost one pass."""
+    return _gaps(grid, radius, 0.5)
+
+
+def centre_gaps(grid: OccupancyGrid, radius: float) -> np.ndarray | None:
+    """Each cell centre's squared distance (in cells²) to the nearest blocked cell's *centre*, exact where it
+    is below ``radius`` (world units), as :func:`square_gaps` is.
+
+    It bounds every point of the cell: the farthest point of a cell's square from another cell's square is one
+    of its corners (the distance to a convex set is convex), and that corner is as far from the square as the
+    two centres are from each other (one cell less on each axis, plus the cell's own width).  So no point of a
+    cell whose centre lies within ``radius`` of a blocked cell's centre keeps a disc of ``radius`` clear: a
+    path of the disc crosses only cells beyond it (:func:`~fds_core.maps.octile.disc_can_join`)."""
+    return _gaps(grid, radius, 0.0)
+
+
+def _gaps(grid: OccupancyGrid, radius: float, half: float) -> np.ndarray | None:
+    """The squared distances of :func:`square_gaps` (``half`` = 0.5: to the squares) or of
+    :func:`centre_gaps` (0: to the centres)."""
     if not (np.isfinite(radius) and radius >= 0):
         raise MapError(f"radius must be ≥ 0, not {radius}")
     occ = grid.occupied
@@ -137,7 +155,7 @@ def square_gaps(grid: OccupancyGrid, radius: float) -> np.ndarray | None:
         return None
     rc = radius / grid.resolution  # in cells
     h, w = occ.shape
-    reach = int(np.floor(rc + 0.5)) + 1  # offsets beyond this are ≥ rc away
+    reach = int(np.floor(rc + half)) + 1  # offsets beyond this are ≥ rc away
     # Per column: the vertical distance (in cells) from each cell to the nearest blocked cell in it.
     big = h + w + reach + 2
     vert = np.where(occ, 0, big).astype(np.int64)
@@ -145,11 +163,11 @@ def square_gaps(grid: OccupancyGrid, radius: float) -> np.ndarray | None:
         np.minimum(vert[i], vert[i - 1] + 1, out=vert[i])
     for i in range(h - 2, -1, -1):
         np.minimum(vert[i], vert[i + 1] + 1, out=vert[i])
-    # A centre dk cells from a square's row (or column) is max(dk − ½, 0) cells from its side.
-    gap_v = np.maximum(vert - 0.5, 0.0) ** 2
+    # A centre dk cells from a square's row (or column) is max(dk − ½, 0) cells from its side, dk from its centre.
+    gap_v = np.maximum(vert - half, 0.0) ** 2
     best = gap_v.copy()
     for d in range(1, min(reach, w - 1) + 1):
-        g = (d - 0.5) ** 2
+        g = (d - half) ** 2
         np.minimum(best[:, d:], gap_v[:, :-d] + g, out=best[:, d:])
         np.minimum(best[:, :-d], gap_v[:, d:] + g, out=best[:, :-d])
     return best
