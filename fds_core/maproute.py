@@ -37,9 +37,12 @@ the map, and radius 0, a pair it does not join has no path (the maps bench's ``c
 so at once.  At a radius the cell centres are not the disc's whole room (a passage a hair wider than the
 disc, aslant, may hold no centre it keeps clear), so the stage says ``no_path`` at once only when no disc can
 join the pair (:func:`~fds_core.maps.disc_can_join`: every cell that could hold the disc, corners cut, leaves
-them apart).  Otherwise a pair it cannot join goes to the generic grid of :mod:`fds_core.roadmap`: on
-``fds bench --maps``'s SLAM map at 0.3 m (6 cells) that grid's clearances over the map's 9,000-odd rectangles
-took 150 of a no_path pair's 160 ms of CPU, now 20 ms.
+them apart).  Otherwise it searches again over the map's cells split :data:`FINER` a side (margin 0, the
+route pulled tight): on ``fds bench --maps``'s SLAM map at 0.3 m (6 cells) one pair the cell centres cannot
+join has a passage 0.3048 m of room a side, aslant, which the generic grid had missed (``no_path``).  Only
+a pair neither finds goes to the generic grid of :mod:`fds_core.roadmap`.  (Its clearances over the SLAM
+map's 9,000-odd rectangles took 150 of a no_path pair's 160 ms of CPU; the pair no disc joins takes 20 ms
+now, the aslant passage's 200, most of it the split map's distances.)
 """
 
 from __future__ import annotations
@@ -52,7 +55,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .geometry import Array, Shapes, compile_shapes, segments_clear
-from .maps import OccupancyGrid, disc_can_join, octile_search
+from .maps import MAX_CELLS_PER_SIDE, OccupancyGrid, disc_can_join, octile_search
 from .maps.rects import blocked_within, square_gaps
 from .roadmap import TIGHT_SAFETY, Seed, _clearance, _pull, same_route, seed_paths, tighten
 from .scenario import Bounds
@@ -65,6 +68,10 @@ ATTACH = 2
 _BOXES: weakref.WeakKeyDictionary[Shapes, tuple[Array, Array, Array, Array]] = weakref.WeakKeyDictionary()
 #: Up to this many obstacles :func:`_near` keeps them all: a test of each costs less than copying a few out.
 NEAR_ALL = 256
+#: At a radius, a pair the map's cell centres cannot join is searched again over cells split this many a side,
+#: while the split map keeps within :data:`FINER_CELLS` cells.
+FINER = 3
+FINER_CELLS = 1_500_000
 
 
 class _Exact:
@@ -240,7 +247,35 @@ def map_seeds(
     if radius > 0 and cells.holds_bounds and not _disc_joins(grid, radius, start, goal):
         why = f"no collision-free path at robot radius {radius:g}: no way between the map's cells is wide enough"
         return [Seed(None, why)]
+    if radius > 0:
+        return _finer_seed(grid, shapes, extra, bounds, start, goal, radius, compiled)
     return None
+
+
+def _finer_seed(
+    grid: OccupancyGrid,
+    shapes: Shapes,
+    extra: Shapes | None,
+    bounds: Bounds,
+    start: Array,
+    goal: Array,
+    radius: float,
+    compiled: ModuleType | None,
+) -> list[Seed] | None:
+    """At a radius, the route over the map's cells split :data:`FINER` a side (margin 0), pulled tight, for a
+    passage whose room no cell centre holds; ``None`` when it finds none or the split map is too large."""
+    f = FINER
+    if max(grid.width, grid.height) * f > MAX_CELLS_PER_SIDE or grid.width * grid.height * f * f > FINER_CELLS:
+        return None
+    fine = OccupancyGrid(np.kron(grid.occupied, np.ones((f, f), dtype=bool)), grid.resolution / f, grid.origin)
+    need = radius + TIGHT_SAFETY * fine.resolution  # every move between the free centres keeps above the radius
+    cells = _MapCells(fine, bounds, extra, need)
+    points = _cell_route(cells, ~cells.blocked(need), start, goal, shapes, compiled, radius)
+    if points is None:
+        return None
+    test = _tests(shapes, np.array(points), radius + grid.resolution, compiled, radius)
+    poly = _pull(test, points, 0.0)  # type: ignore[arg-type]
+    return [Seed(tighten(test, poly, need), "", 0.0)]
 
 
 def _disc_joins(grid: OccupancyGrid, radius: float, start: Array, goal: Array) -> bool:

@@ -101,3 +101,24 @@ def test_bench_radius_is_for_the_maps_bench(capsys: pytest.CaptureFixture[str]) 
     assert main(["bench", "--radius", "0.3"]) == 2
     assert "--radius" in capsys.readouterr().err
     assert main(["bench", "--maps", "--radius", "-1"]) == 2
+
+
+def test_a_door_the_disc_fits_though_no_cell_centre_does_is_planned() -> None:
+    # A 2-cell door in a wall down column 60 of 120: its cells' centres keep 0.5 from its sides, its middle
+    # 1.0; a disc of 0.8 passes only off the cells' centres.  The map stage's cells split three a side find
+    # it; the generic grid's cells (120/256 a side, a centre free 0.35 beyond the radius) did not.
+    occ = np.zeros((120, 120), dtype=bool)
+    occ[:, 60] = True
+    occ[40:42, 60] = False  # rows 40–41 from the top: y 78–80
+    grid = OccupancyGrid(occ, source="door")
+    sc = revalidate(
+        {"name": "t", "map": MapSpec.of_grid(grid), "start": [40.5, 70.5], "goal": [80.5, 90.5],
+         "planner": {"robot_radius": 0.8}}
+    )  # fmt: skip
+    assert not maps.octile_path_cells(grid, (40, 49), (80, 29), 0.8).found
+    assert maps.disc_can_join(grid, 0.8, (40, 49), (80, 29))
+    for engine in ("numpy", "numba"):
+        res = REGISTRY["fds"].plan(sc, engine=engine)
+        assert res.collision_free and res.min_clearance > 0, (engine, res.stop_reason, res.note)
+        through = [p for p in res.path if 60 <= p[0] <= 61]
+        assert through and all(78 < p[1] < 80 for p in through)
