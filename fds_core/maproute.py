@@ -41,7 +41,7 @@ them apart).  Otherwise it searches again over the map's cells split :data:`FINE
 route pulled tight): on ``fds bench --maps``'s SLAM map at 0.3 m (6 cells) one pair the cell centres cannot
 join has a passage 0.3048 m of room a side, aslant, which the generic grid had missed (``no_path``).  Only
 a pair neither finds goes to the generic grid of :mod:`fds_core.roadmap`.  (Its clearances over the SLAM
-map's 9,000-odd rectangles took 150 of a no_path pair's 160 ms of CPU; the pair no disc joins takes 20 ms
+map's 1,483 rectangles took 150 of a no_path pair's 160 ms of CPU; the pair no disc joins takes 20 ms
 now, the aslant passage's 200, most of it the split map's distances.)
 """
 
