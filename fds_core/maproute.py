@@ -37,12 +37,13 @@ the map, and radius 0, a pair it does not join has no path (the maps bench's ``c
 so at once.  At a radius the cell centres are not the disc's whole room (a passage a hair wider than the
 disc, aslant, may hold no centre it keeps clear), so the stage says ``no_path`` at once only when no disc can
 join the pair (:func:`~fds_core.maps.disc_can_join`: every cell that could hold the disc, corners cut, leaves
-them apart).  Otherwise it searches again over the map's cells split :data:`FINER` a side (margin 0, the
-route pulled tight): on ``fds bench --maps``'s SLAM map at 0.3 m (6 cells) one pair the cell centres cannot
-join has a passage 0.3048 m of room a side, aslant, which the generic grid had missed (``no_path``).  Only
-a pair neither finds goes to the generic grid of :mod:`fds_core.roadmap`.  (Its clearances over the SLAM
-map's 1,483 rectangles took 150 of a no_path pair's 160 ms of CPU; the pair no disc joins takes 20 ms
-now, the aslant passage's 200, most of it the split map's distances.)
+them apart).  Otherwise, on a map alone (no obstacles of the scenario's own beside it: a moving one's
+replans should not pay for this), it searches again over the map's cells split :data:`FINER` a side
+(margin 0, the route pulled tight): on ``fds bench --maps``'s SLAM map at 0.3 m (6 cells) one pair the cell
+centres cannot join has a passage 0.3048 m of room a side, aslant, which the generic grid had missed
+(``no_path``).  Only a pair neither finds goes to the generic grid of :mod:`fds_core.roadmap`.  (Its
+clearances over the SLAM map's 1,483 rectangles took 150 of a no_path pair's 160 ms of CPU; the pair no disc
+joins takes 20 ms now, the aslant passage's 250, most of it the split map's distances and A*.)
 """
 
 from __future__ import annotations
@@ -247,15 +248,14 @@ def map_seeds(
     if radius > 0 and cells.holds_bounds and not _disc_joins(grid, radius, start, goal):
         why = f"no collision-free path at robot radius {radius:g}: no way between the map's cells is wide enough"
         return [Seed(None, why)]
-    if radius > 0:
-        return _finer_seed(grid, shapes, extra, bounds, start, goal, radius, compiled)
+    if radius > 0 and extra is None:  # beside moving obstacles a replan does not pay for the split map
+        return _finer_seed(grid, shapes, bounds, start, goal, radius, compiled)
     return None
 
 
 def _finer_seed(
     grid: OccupancyGrid,
     shapes: Shapes,
-    extra: Shapes | None,
     bounds: Bounds,
     start: Array,
     goal: Array,
@@ -263,13 +263,14 @@ def _finer_seed(
     compiled: ModuleType | None,
 ) -> list[Seed] | None:
     """At a radius, the route over the map's cells split :data:`FINER` a side (margin 0), pulled tight, for a
-    passage whose room no cell centre holds; ``None`` when it finds none or the split map is too large."""
+    passage whose room no cell centre holds; ``None`` when it finds none or the split map is too large.  Only
+    on a map alone (no obstacles of the scenario's own beside it)."""
     f = FINER
     if max(grid.width, grid.height) * f > MAX_CELLS_PER_SIDE or grid.width * grid.height * f * f > FINER_CELLS:
         return None
     fine = OccupancyGrid(np.kron(grid.occupied, np.ones((f, f), dtype=bool)), grid.resolution / f, grid.origin)
     need = radius + TIGHT_SAFETY * fine.resolution  # every move between the free centres keeps above the radius
-    cells = _MapCells(fine, bounds, extra, need)
+    cells = _MapCells(fine, bounds, None, need)
     points = _cell_route(cells, ~cells.blocked(need), start, goal, shapes, compiled, radius)
     if points is None:
         return None

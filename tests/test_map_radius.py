@@ -122,3 +122,22 @@ def test_a_door_the_disc_fits_though_no_cell_centre_does_is_planned() -> None:
         assert res.collision_free and res.min_clearance > 0, (engine, res.stop_reason, res.note)
         through = [p for p in res.path if 60 <= p[0] <= 61]
         assert through and all(78 < p[1] < 80 for p in through)
+
+
+def test_beside_the_scenarios_own_obstacles_the_map_is_not_split(monkeypatch: pytest.MonkeyPatch) -> None:
+    from fds_core import maproute
+
+    def no_split(*args: object, **kw: object) -> None:
+        raise AssertionError("the split map was searched")
+
+    occ = np.zeros((120, 120), dtype=bool)
+    occ[:, 60] = True
+    occ[40:42, 60] = False
+    grid = OccupancyGrid(occ, source="door")
+    doc = {"name": "t", "map": MapSpec.of_grid(grid), "start": [40.5, 70.5], "goal": [80.5, 90.5],
+           "planner": {"robot_radius": 0.8}}  # fmt: skip
+    sc = revalidate(doc | {"obstacles": [{"type": "circle", "center": [10, 10], "radius": 1, "velocity": [0, 0.1]}]})
+    monkeypatch.setattr(maproute, "_finer_seed", no_split)
+    REGISTRY["fds"].plan(sc, engine="numba")  # the generic grid decides, as before
+    with pytest.raises(AssertionError, match="split"):
+        REGISTRY["fds"].plan(revalidate(doc), engine="numba")
