@@ -43,6 +43,26 @@ class Shapes:
     def count(self) -> int:
         return len(self.radii) + len(self.edge_counts)
 
+    def take(
+        self,
+        c: NDArray[np.bool_],
+        q: NDArray[np.bool_],
+        circle_index: NDArray[np.int64] | None = None,
+        polygon_index: NDArray[np.int64] | None = None,
+    ) -> Shapes:
+        """The circles ``c`` and polygons ``q`` (masks) of these obstacles, at the scenario positions
+        ``circle_index``/``polygon_index`` (default: the positions they have here)."""
+        return Shapes(
+            centers=self.centers[c],
+            radii=self.radii[c],
+            normals=self.normals[q],
+            offsets=self.offsets[q],
+            vertices=self.vertices[q],
+            edge_counts=self.edge_counts[q],
+            circle_index=self.circle_index[c] if circle_index is None else circle_index,
+            polygon_index=self.polygon_index[q] if polygon_index is None else polygon_index,
+        )
+
     def to_scenario_order(self, circle_part: Array, polygon_part: Array) -> Array:
         """Join per-circle and per-polygon columns (last axis) in scenario order."""
         shape = (*circle_part.shape[:-1], self.count)

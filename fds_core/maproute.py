@@ -115,20 +115,7 @@ def _near(shapes: Shapes, lo: Array, hi: Array) -> Shapes:
     c_lo, c_hi, p_lo, p_hi = boxes
     keep_c = np.all((c_hi >= lo) & (c_lo <= hi), axis=1)
     keep_p = np.all((p_hi >= lo) & (p_lo <= hi), axis=1)
-    return _subset(shapes, keep_c, keep_p)
-
-
-def _subset(shapes: Shapes, keep_c: np.ndarray, keep_p: np.ndarray) -> Shapes:
-    return Shapes(
-        centers=shapes.centers[keep_c],
-        radii=shapes.radii[keep_c],
-        normals=shapes.normals[keep_p],
-        offsets=shapes.offsets[keep_p],
-        vertices=shapes.vertices[keep_p],
-        edge_counts=shapes.edge_counts[keep_p],
-        circle_index=shapes.circle_index[keep_c],
-        polygon_index=shapes.polygon_index[keep_p],
-    )
+    return shapes.take(keep_c, keep_p)
 
 
 def _tests(shapes: Shapes, points: Array, reach: float, compiled: ModuleType | None, radius: float) -> _Exact:

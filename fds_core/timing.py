@@ -106,16 +106,7 @@ def subset(shapes: Shapes, keep: NDArray[np.bool_]) -> Shapes:
     """The obstacles of ``shapes`` that ``keep`` (scenario order) holds, in their order."""
     rank = np.cumsum(keep) - 1
     c, q = keep[shapes.circle_index], keep[shapes.polygon_index]
-    return Shapes(
-        centers=shapes.centers[c],
-        radii=shapes.radii[c],
-        normals=shapes.normals[q],
-        offsets=shapes.offsets[q],
-        vertices=shapes.vertices[q],
-        edge_counts=shapes.edge_counts[q],
-        circle_index=rank[shapes.circle_index[c]],
-        polygon_index=rank[shapes.polygon_index[q]],
-    )
+    return shapes.take(c, q, rank[shapes.circle_index[c]], rank[shapes.polygon_index[q]])
 
 
 def shifted(shapes: Shapes, shift: Array) -> Shapes:

@@ -55,6 +55,18 @@ def scenario(
     return Scenario.model_validate(data)
 
 
+@pytest.fixture(params=["compiled", "python"])
+def octile_engine(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """The maps' octile search both ways: compiled (numba) and in Python."""
+    from fds_core.maps import octile
+
+    if request.param == "python":
+        monkeypatch.setattr(octile, "_compiled", lambda: None)
+    elif octile._compiled() is None:
+        pytest.skip("the compiled search is not in use (numba missing, or FDS_KERNEL=numpy)")
+    return str(request.param)
+
+
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
     """Debian's Chromium for one browser test module (:func:`support.chromium`)."""

@@ -199,3 +199,17 @@ def settle(page: Page, timeout: float = 15.0) -> None:
         if (np.abs(now - last).sum(axis=-1) > 30).mean() < 0.001:
             return
         last = now
+
+
+def serpentine() -> np.ndarray:
+    """An occupancy array of 11 × 11 cells: one-cell walls on rows 1, 3, 5, 7, 9 (from the top), open at
+    alternate ends, so the one way through winds along one-cell corridors."""
+    import numpy as np
+
+    occ = np.zeros((11, 11), dtype=bool)
+    for k, row in enumerate((1, 3, 5, 7, 9)):
+        if k % 2 == 0:
+            occ[row, :10] = True  # open at the right
+        else:
+            occ[row, 1:] = True  # open at the left
+    return occ

@@ -15,20 +15,11 @@ from hypothesis import strategies as st
 
 from fds_core import maps, roadmap
 from fds_core.cli import main
-from fds_core.maps import OccupancyGrid, octile
+from fds_core.maps import OccupancyGrid
 from fds_core.maps.rects import centre_gaps
 from fds_core.mapscene import MapSpec
 from fds_core.planners import REGISTRY
 from fds_core.scenario import revalidate
-
-
-@pytest.fixture(params=["compiled", "python"])
-def engine(request, monkeypatch):  # type: ignore[no-untyped-def]
-    if request.param == "python":
-        monkeypatch.setattr(octile, "_compiled", lambda: None)
-    elif octile._compiled() is None:
-        pytest.skip("the compiled search is not in use (numba missing, or FDS_KERNEL=numpy)")
-    return request.param
 
 
 def _door(door: int, side: int = 30) -> np.ndarray:
@@ -59,7 +50,7 @@ def test_no_point_of_a_cell_the_bound_drops_holds_the_disc(
             assert not occ[cell[1], cell[0]] and gaps[cell[1], cell[0]] > r_cells**2
 
 
-def test_a_door_as_wide_as_the_disc_is_shut_and_a_wider_one_open(engine: str) -> None:
+def test_a_door_as_wide_as_the_disc_is_shut_and_a_wider_one_open(octile_engine: str) -> None:
     g = OccupancyGrid(_door(2))
     s, t = (5, 11), (25, 11)
     assert not maps.disc_can_join(g, 1.0, s, t)  # the disc only touches both sides of a 2-cell door

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from support import serpentine
 
 from fds_core.energy import EnergyField
 from fds_core.geometry import path_clearance, scenario_shapes
@@ -31,14 +32,7 @@ def _scene(occ: np.ndarray, start, goal, res: float = 1.0, **planner) -> object:
 
 
 def _serpentine() -> np.ndarray:
-    """11 × 11 cells; one-cell walls on rows 1, 3, 5, 7, 9 (from the top), open at alternate ends."""
-    occ = np.zeros((11, 11), dtype=bool)
-    for k, row in enumerate((1, 3, 5, 7, 9)):
-        if k % 2 == 0:
-            occ[row, :10] = True  # open at the right
-        else:
-            occ[row, 1:] = True  # open at the left
-    return occ
+    return serpentine()
 
 
 def _door(side: int, door: int | None) -> np.ndarray:

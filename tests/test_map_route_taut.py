@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from support import serpentine
 
 from fds_core.energy import EnergyField
 from fds_core.geometry import compile_shapes, path_clearance, path_length, scenario_shapes, segment_clearance
@@ -39,14 +40,8 @@ def _stairs(steps: int = 5, run: int = 2) -> tuple[np.ndarray, tuple[int, int], 
 
 
 def _serpentine() -> tuple[np.ndarray, tuple[int, int], tuple[int, int]]:
-    """11 × 11 cells; one-cell walls on rows 1, 3, 5, 7, 9 (from the top), open at alternate ends."""
-    occ = np.zeros((11, 11), dtype=bool)
-    for k, row in enumerate((1, 3, 5, 7, 9)):
-        if k % 2 == 0:
-            occ[row, :10] = True  # open at the right
-        else:
-            occ[row, 1:] = True  # open at the left
-    return occ, (0, 0), (0, 10)
+    """The serpentine maze (:func:`support.serpentine`), from its top-left cell to its bottom-left one."""
+    return serpentine(), (0, 0), (0, 10)
 
 
 @pytest.mark.parametrize("maze", [_stairs, _serpentine])

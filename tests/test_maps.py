@@ -263,16 +263,7 @@ def _grid(rows: list[str], res: float = 1.0) -> OccupancyGrid:
     return OccupancyGrid(np.array([[ch == "#" for ch in row] for row in rows]), res)
 
 
-@pytest.fixture(params=["compiled", "python"])
-def engine(request, monkeypatch):  # type: ignore[no-untyped-def]
-    if request.param == "python":
-        monkeypatch.setattr(octile, "_compiled", lambda: None)
-    elif octile._compiled() is None:
-        pytest.skip("the compiled search is not in use (numba missing, or FDS_KERNEL=numpy)")
-    return request.param
-
-
-def test_octile_lengths_by_hand(engine: str) -> None:
+def test_octile_lengths_by_hand(octile_engine: str) -> None:
     open5 = _grid(["....."] * 5, res=0.5)
     p = maps.octile_path_cells(open5, (0, 4), (4, 0))
     assert p.length == pytest.approx(4 * math.sqrt(2) * 0.5) and len(p.cells) == 5
@@ -295,7 +286,7 @@ def test_octile_lengths_by_hand(engine: str) -> None:
     assert p.length == math.inf and p.cells == [] and not p.found
 
 
-def test_octile_radius_by_hand(engine: str) -> None:
+def test_octile_radius_by_hand(octile_engine: str) -> None:
     corridor = _grid(["#...#"] * 6)
     # Column 2's centres are 1.5 from both walls, columns 1 and 3's 0.5.
     p = maps.octile_path_cells(corridor, (1, 0), (3, 5), radius=0.0)
