@@ -1,0 +1,204 @@
+"""``fds serve`` with a timeline of its first tab, for ``scripts/first_tab.py --trace``.
+
+    python scripts/first_tab_trace.py TRACE.jsonl serve --host 127.0.0.1 --port 8123
+
+Runs the ordinary ``fds serve`` after wrapping, in this process only, the places a first tab passes through;
+each writes one JSON line to ``TRACE.jsonl`` with the wall clock (``time.time()``, comparable with the page's
+``performance.timeOrigin + performance.now()``): every HTTP answer (path, bytes, the server's ms), every
+window of websocket messages sent (the messages' types, each one's size on the wire), the session's build,
+its first snapshots, and the kernel's load and compile.  The timestamps cost microseconds; measuring each
+message's size serialises it once more (milliseconds for the landscape's mesh).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import threading
+import time
+from collections.abc import AsyncIterator, Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+_out: Any = None
+_lock = threading.Lock()
+
+
+def log(event: str, **fields: Any) -> None:
+    line = json.dumps({"t": time.time(), "event": event, "thread": threading.current_thread().name, **fields})
+    with _lock:
+        _out.write(line + "\n")
+        _out.flush()
+
+
+def _timed(owner: Any, name: str, event: str, detail: Callable[..., dict[str, Any]] | None = None) -> None:
+    """Wrap ``owner.name`` so that each call logs its start and its end."""
+    inner = getattr(owner, name)
+
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        extra = detail(*args, **kwargs) if detail is not None else {}
+        log(event + ":start", **extra)
+        c0 = time.thread_time()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            log(event + ":end", cpu_ms=(time.thread_time() - c0) * 1000.0, **extra)
+
+    setattr(owner, name, wrapper)
+
+
+def _app_module(name: str) -> Any:
+    """The app's module ``name`` as ``fds serve`` imports it: through the installed package's entry point
+    (``fds_planner.app``) when there is one, else this checkout's ``app``."""
+    import importlib
+
+    try:
+        return importlib.import_module(f"fds_planner.app.{name}")
+    except ImportError:
+        return importlib.import_module(f"app.{name}")
+
+
+def _http() -> None:
+    viser_adapter = _app_module("viser_adapter")
+
+    chain = viser_adapter._chain
+
+    def timed_chain(*args: Any, **kwargs: Any) -> Any:
+        inner = chain(*args, **kwargs)
+
+        def process_request(connection: Any, request: Any) -> Any:
+            t0 = time.time()
+            response = inner(connection, request)
+            if response is None:
+                log("ws:handshake", path=request.path)
+            else:
+                enc = response.headers.get("Content-Encoding", "identity")
+                n = len(response.body or b"")
+                log("http", path=request.path, bytes=n, encoding=enc, ms=(time.time() - t0) * 1000.0)
+            return response
+
+        return process_request
+
+    viser_adapter._chain = timed_chain
+
+
+def _websocket() -> None:
+    import msgspec
+    from viser.infra import _infra
+
+    producer = _infra._message_producer
+
+    def size(message: Any) -> int:
+        buffers: list[memoryview] = []
+        body = msgspec.msgpack.encode(message.as_serializable_dict(buffers))
+        return len(body) + sum(b.nbytes for b in buffers)
+
+    class Buffer:
+        def __init__(self, inner: Any, client_id: int, kind: str) -> None:
+            self._inner, self._client, self._kind = inner, client_id, kind
+
+        @property
+        def done(self) -> bool:
+            return bool(self._inner.done)
+
+        def window_generator(self, *args: Any, **kwargs: Any) -> AsyncIterator[Any]:
+            gen = self._inner.window_generator(*args, **kwargs)
+
+            async def windows() -> AsyncIterator[Any]:
+                try:
+                    async for out in gen:
+                        msgs = [{"type": type(m).__name__, "bytes": size(m)} for m in out]
+                        log("ws:window", client=self._client, buffer=self._kind, messages=msgs)
+                        yield out
+                finally:
+                    await gen.aclose()
+
+            return windows()
+
+    async def traced(websocket: Any, buffer: Any, client_id: int, backlog_done_message: Any = None) -> None:
+        kind = "broadcast" if backlog_done_message is not None else "client"
+        log("ws:producer", client=client_id, buffer=kind)
+        await producer(websocket, Buffer(buffer, client_id, kind), client_id, backlog_done_message)
+
+    _infra._message_producer = traced
+
+
+def _app() -> None:
+    from fds_core import engines
+
+    replanner, server, session = (_app_module(n) for n in ("replanner", "server", "session"))
+
+    _timed(session.Session, "__init__", "session")
+    _timed(session.Session, "_build", "session.build")
+    _timed(server.App, "__init__", "app")
+    _timed(engines, "_load_anyway", "kernel.load")
+    _timed(engines, "compile_in_child", "kernel.child")
+
+    def snap_detail(self: Any, snap: Any) -> dict[str, Any]:
+        return {"done": snap.done, "engine": snap.field.engine, "iteration": snap.iteration, "run": snap.run}
+
+    _timed(session.Session, "_on_snapshot", "snapshot", snap_detail)
+    _timed(replanner.Replanner, "_run_plan", "plan", lambda self, sc, run, warm: {"run": run})
+
+
+def _experiment(what: str) -> None:
+    """``FDS_FIRST_TAB_EXPERIMENT`` (comma-separated): a change to time its share.  ``before``: as the first tab
+    was served before it was timed (``bgload,nonice,noatomic``); ``noshadow``, ``nolights``, ``noenv``: viser's
+    default lights without shadows, without lights, without the environment map; ``nosession``: viser's page
+    alone."""
+    what = what.replace("before", "bgload,nonice,noatomic")
+    server = _app_module("server")
+    init = server.App.__init__
+
+    def patched(self: Any, *args: Any, **kwargs: Any) -> None:
+        init(self, *args, **kwargs)
+        scene = self.server.scene
+        for w in what.split(","):
+            if w == "noshadow":
+                scene.configure_default_lights(True, cast_shadow=False)
+            elif w == "nolights":
+                scene.configure_default_lights(False, cast_shadow=False)
+            elif w == "noenv":
+                scene.configure_environment_map(None)
+
+    if "noatomic" in what.split(","):  # the session's panels sent as they are made, window after window
+        import contextlib
+
+        import viser
+
+        viser.ClientHandle.atomic = lambda self: contextlib.nullcontext()
+    if "nosession" in what.split(","):  # viser's page alone: no session, no scene, no GUI of ours
+        server.App._connect = lambda self, client: None
+    from fds_core import engines
+
+    for w in what.split(","):
+        if w == "nonice":  # the kernel's compile in the child at the server's priority
+            engines.CHILD_CODE = engines.CHILD_CODE.replace(f"os.nice({engines.CHILD_NICE})", "os.nice(0)")
+        elif w == "bgload":  # the kernel loaded from the cache beside the first tab, not before serving
+            engines.load_for_serving = lambda wait=0.0: engines.load_in_background() or engines.loaded()
+
+    server.App.__init__ = patched
+
+
+def main() -> int:
+    global _out
+    trace, argv = sys.argv[1], sys.argv[2:]
+    _out = open(trace, "a", encoding="utf-8")  # open for the process's life
+    log("process")
+    _http()
+    _websocket()
+    _app()
+    import os
+
+    if os.environ.get("FDS_FIRST_TAB_EXPERIMENT"):
+        _experiment(os.environ["FDS_FIRST_TAB_EXPERIMENT"])
+    from fds_core.cli import main as fds
+
+    return fds(argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
