@@ -125,9 +125,9 @@ class App:
         closed one line each); ``proxies``: whose ``X-Forwarded-For`` names the client in those lines."""
         check_port_free(host, port)
         _limit_arenas()
-        # Compile the planner's kernel (in a child process, on an empty cache) or load it from numba's cache
-        # while the first page loads, not in the first tab's first plan.
-        engines.load_in_background()
+        # Load the planner's kernel from numba's cache before the page is served (not beside the first tab), or,
+        # on an empty cache, compile it in a child process while the first tabs plan with numpy.
+        engines.load_for_serving()
         self.scenario = scenario
         self.max_sessions = max_sessions
         self.access = access or AccessPolicy.build(host, port)

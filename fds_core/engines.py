@@ -180,6 +180,30 @@ def load_in_background(then: Callable[[], None] | None = None) -> None:
 class _Background:
     lock = threading.Lock()
     ended = False
+    done = threading.Event()  # set when the background load has ended
+
+
+#: Seconds a server waits, before it serves its page, for the kernel to load from numba's cache.
+CACHED_LOAD_WAIT = 10.0
+
+
+def load_for_serving(wait: float = CACHED_LOAD_WAIT) -> bool:
+    """A server's start: the kernel's load begun in the background (:func:`load_in_background`) and, where
+    numba's cache holds the kernel, waited for, at most ``wait`` seconds, before the server serves its page;
+    whether the kernel is loaded on return.
+
+    Loading from the cache costs about 0.7 s of CPU, most of it holding the GIL: begun beside the first tab, it
+    slowed the page's delivery (0.19 → 0.70 s) and the first plan, which then ran on numpy under the "first start
+    only" note though nothing was compiling.  An empty cache is not waited for: the kernel compiles in a child
+    process (tens of seconds) while the first tabs plan with numpy.  A cache that turns out stale compiles in the
+    background beyond ``wait``, as an empty one would (in this process)."""
+    if policy() == "numpy" or not installed() or _State.kernel is not None:
+        return loaded()
+    cached = _cache_holds_kernel()
+    load_in_background()
+    if cached:
+        _Background.done.wait(wait)
+    return loaded()
 
 
 def _load_then_tell() -> None:
@@ -191,6 +215,7 @@ def _load_then_tell() -> None:
         _State.loading = False
         with _Background.lock:
             _Background.ended = True
+            _Background.done.set()
             waiting, _State.then = _State.then, []
         for fn in waiting:
             fn()
@@ -206,7 +231,11 @@ def _cache_holds_kernel() -> bool:
     return any(f.split(".")[0] in setup.COMPILED and f.endswith(".nbi") for d in dirs for f in setup.listdir(d))
 
 
-#: What the child process runs: the kernel's warm-up, ended early when its parent ends (its stdin closes).
+#: How much the child process lowers its own priority (``os.nice``): on a 2-core machine its compile (about
+#: 25 s of CPU) otherwise takes a core from the browser drawing the first tab and the server planning it.
+CHILD_NICE = 10
+#: What the child process runs: the kernel's warm-up, at a lower priority, ended early when its parent ends
+#: (its stdin closes).
 CHILD_CODE = """
 import os, sys, threading
 def _parent_gone():
@@ -214,11 +243,15 @@ def _parent_gone():
         pass
     os._exit(3)
 threading.Thread(target=_parent_gone, daemon=True).start()
+try:
+    os.nice(CHILD_NICE)  # background work: the browser drawing the first tab and the server come first
+except OSError:
+    pass
 from fds_core.kernel import warm
 warm.warm_up()  # numba has written every function's cache file when this returns
 sys.stderr.flush()
 os._exit(0)  # not the interpreter's shutdown, with the thread above blocked in its read
-"""
+""".replace("CHILD_NICE", str(CHILD_NICE))
 #: Seconds the child may take before this process gives up on it and compiles itself.
 CHILD_TIMEOUT = 900.0
 

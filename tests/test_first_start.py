@@ -132,3 +132,49 @@ def _alive(pid: int) -> bool:
             return f.read().split(") ")[-1][0] != "Z"
     except FileNotFoundError:
         return False
+
+
+SERVING = r"""
+import json, os, sys, time
+from fds_core import engines
+loaded = engines.load_for_serving()
+got = {"loaded": loaded, "loading": engines.loading(), "child_nice": None}
+want = min(19, os.getpriority(os.PRIO_PROCESS, 0) + engines.CHILD_NICE)
+deadline = time.monotonic() + 120
+while sys.argv[1] == "empty" and time.monotonic() < deadline:  # the child lowers its priority as it starts
+    child = engines._State.child
+    if child is not None:
+        try:
+            got["child_nice"] = os.getpriority(os.PRIO_PROCESS, child.pid)
+        except OSError:
+            pass
+        if got["child_nice"] == want:
+            break
+    time.sleep(0.05)
+got["want_nice"] = want
+got["ended"] = engines._Background.done.wait(1200)  # the compile finished: the cache holds the kernel
+got["by"] = engines.compiled_by()
+print(json.dumps(got))
+"""
+
+
+@pytest.mark.skipif(not engines.installed() or engines.policy() == "numpy", reason="numba is not installed")
+def test_a_server_start_waits_for_a_cached_kernel_but_not_for_a_compile(tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k != "FDS_KERNEL"}
+    env.update(NUMBA_CACHE_DIR=str(tmp_path), PYTHONPATH=str(ROOT))
+
+    def start(cache: str) -> dict[str, object]:
+        out = subprocess.run(
+            [sys.executable, "-c", SERVING, cache], cwd=ROOT, env=env, capture_output=True, text=True, timeout=1500
+        )
+        assert out.returncode == 0, out.stderr[-2000:]
+        got: dict[str, object] = json.loads(out.stdout.strip().splitlines()[-1])
+        return got
+
+    first = start("empty")  # a fresh install: the server serves at once while a child compiles, at low priority
+    assert first["loaded"] is False and first["loading"] is True, first
+    assert first["child_nice"] == first["want_nice"], "the compiling child lowered its priority"
+    assert first["ended"] is True and first["by"] == "child"
+    second = start("cached")  # the next start: the kernel loads from numba's cache before anything is served
+    assert second["loaded"] is True and second["loading"] is False, second
+    assert second["by"] is None, "no child compile on a cache that holds the kernel"
