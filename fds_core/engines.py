@@ -19,11 +19,14 @@ Loading imports the kernel's compiled modules (once: a module is never executed 
 :func:`fds_core.kernel.warm.warm_up`, under a lock; the default stays undecided until the kernel is ready, so
 a planner thread that asks meanwhile waits for it and gets the kernel, never a mixture.
 
-A load in the background (:func:`load_in_background`, the visualiser's) on an empty cache compiles in a child
-process first (:func:`compile_in_child`: the same warm-up, the same ``NUMBA_CACHE_DIR``), so that numba's
-compile does not hold this process's GIL beside the first tab's numpy plan; this process then loads the kernel
-from the cache the child wrote (~0.5 s).  Where the child fails or cannot start, this process compiles as
-before, and says so on stderr.  The child ends when this process does (it reads its stdin to the end).
+The visualiser's server starts with :func:`load_for_serving`: where numba's cache holds the kernel it waits for
+the load (about 0.7 s of CPU) before serving its page, so that the load does not share the GIL with the first
+tab; on an empty cache it waits for nothing.  A load in the background (:func:`load_in_background`) on an
+empty cache compiles in a child process first (:func:`compile_in_child`: the same warm-up, the same
+``NUMBA_CACHE_DIR``), so that numba's compile does not hold this process's GIL beside the first tab's numpy
+plan; this process then loads the kernel from the cache the child wrote (~0.5 s).  Where the child fails or
+cannot start, this process compiles as before, and says so on stderr.  The child runs at a lower priority
+(:data:`CHILD_NICE`) and ends when this process does (it reads its stdin to the end).
 """
 
 from __future__ import annotations
