@@ -20,7 +20,9 @@ timing (the HTML's request and response, its long tasks per phase, each message 
 the frames after the paint) beside the server's (the page served, the websocket's handshake, the session
 built, the first plan and its snapshots, every window of messages sent with each message's type and size), on
 one clock.  ``--variant NAME`` (repeatable) interleaves runs of the server changed by ``FDS_FIRST_TAB_EXPERIMENT``
-with runs of it as it is: ``before`` is the first tab as served before it was timed step by step.
+with runs of it as it is: ``before`` is the first tab as served before it was timed step by step;
+``nosession`` is viser's page alone, timed to its websocket's connection (``cpu_s_to_painted`` then counts to
+that moment) and its CPU in the 3 s after (``cpu_s_idle_after``).
 
     python scripts/first_tab.py [--runs 3] [--warm] [--json] [--trace] [--variant before] [--no-screenshot]
 
@@ -240,11 +242,15 @@ def one_run(
             cpu0 = cpu_seconds(proc.pid)
             t0 = time.monotonic()
             page.goto(url, wait_until="commit")
-            done = "() => window.__fdsFirstTab && window.__fdsFirstTab.painted !== null"
+            bare = "nosession" in (env or {}).get("FDS_FIRST_TAB_EXPERIMENT", "")  # viser's page alone: no plan
+            step = "connected" if bare else "painted"
+            done = f"() => window.__fdsFirstTab && window.__fdsFirstTab.{step} !== null"
             page.wait_for_function(done, timeout=TIMEOUT * 1000, polling=50)
             cpu1 = cpu_seconds(proc.pid)
-            if trace:
-                time.sleep(FRAMES_AFTER_S)  # the frames drawn after it, to time one
+            if trace or bare:
+                time.sleep(FRAMES_AFTER_S)  # the frames drawn after it, to time one (viser's idle page: its cost)
+            cpu_idle = cpu_seconds(proc.pid) if bare else cpu1
+            screenshot = screenshot and not bare
             marks = page.evaluate("window.__fdsFirstTab")
             timing = page.evaluate(TIMING)
             # The path on screen: screenshots of the scene until its orange line shows.
@@ -287,6 +293,7 @@ def one_run(
         "screenshot_s": statistics.median(shots) if shots else None,
         "kernel_compiled_by_then": cached,
         "cpu_s_to_painted": {k: round(v - cpu0.get(k, 0.0), 2) for k, v in sorted(cpu1.items())},
+        "cpu_s_idle_after": {k: round(v - cpu1.get(k, 0.0), 2) for k, v in sorted(cpu_idle.items())} if bare else None,
     }
     if trace:
         out["breakdown"] = breakdown(marks, timing, events)
@@ -412,7 +419,7 @@ def summary(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
         group = [r for r in runs if (r["variant"], r["fresh"]) == key]
         row: dict[str, Any] = {"variant": key[0] or "as is", "start": "fresh" if key[1] else "cached"}
         row["loads"] = [round(r["load"], 1) for r in group]
-        row["painted_s"] = [round(r["painted_s"], 2) for r in group]
+        row["painted_s"] = [None if r["painted_s"] is None else round(r["painted_s"], 2) for r in group]
         for name in SUMMARY if "breakdown" in group[0] else ("painted_s",):
             got = [r["breakdown"][name] if name != "painted_s" else r[name] for r in group]
             got = [g for g in got if g is not None]

@@ -146,10 +146,11 @@ def _app() -> None:
 
 def _experiment(what: str) -> None:
     """``FDS_FIRST_TAB_EXPERIMENT`` (comma-separated): a change to time its share.  ``before``: as the first tab
-    was served before it was timed (``bgload,nonice,noatomic``); ``noshadow``, ``nolights``, ``noenv``: viser's
+    was served before it was timed (``bgload,nonice``); ``atomic``: the session's panels in one window of
+    messages (tried, and left: no sooner painted); ``noshadow``, ``nolights``, ``noenv``: viser's
     default lights without shadows, without lights, without the environment map; ``nosession``: viser's page
     alone."""
-    what = what.replace("before", "bgload,nonice,noatomic")
+    what = what.replace("before", "bgload,nonice")
     server = _app_module("server")
     init = server.App.__init__
 
@@ -164,12 +165,15 @@ def _experiment(what: str) -> None:
             elif w == "noenv":
                 scene.configure_environment_map(None)
 
-    if "noatomic" in what.split(","):  # the session's panels sent as they are made, window after window
-        import contextlib
+    if "atomic" in what.split(","):  # tried: the session's panels sent in one window of messages (client.atomic)
+        session = _app_module("session")
+        build = session.Session._build
 
-        import viser
+        def atomic_build(self: Any, client: Any, scenario: Any) -> None:
+            with client.atomic():
+                build(self, client, scenario)
 
-        viser.ClientHandle.atomic = lambda self: contextlib.nullcontext()
+        session.Session._build = atomic_build
     if "nosession" in what.split(","):  # viser's page alone: no session, no scene, no GUI of ours
         server.App._connect = lambda self, client: None
     from fds_core import engines
