@@ -116,8 +116,7 @@ class Session:
         )
         self.player = DynamicPlayer(self._on_dynamic_step, self._show_error, name=f"dynamic-{client.client_id}")
         try:
-            with client.atomic():  # the panels reach the page as one window of messages, not a dozen
-                self._build(client, scenario)
+            self._build(client, scenario)
         except BaseException:  # e.g. the tab left, or the server stopped, while its panels were being built
             self.replanner.close()  # the threads started above must not outlive a session never kept
             self.player.close()
