@@ -234,8 +234,10 @@ def _cache_holds_kernel() -> bool:
     return any(f.split(".")[0] in setup.COMPILED and f.endswith(".nbi") for d in dirs for f in setup.listdir(d))
 
 
-#: How much the child process lowers its own priority (``os.nice``): on a 2-core machine its compile (about
-#: 25 s of CPU) otherwise takes a core from the browser drawing the first tab and the server planning it.
+#: How much the child process lowers its own priority (``os.nice``, and its session's scheduling group's where
+#: Linux has autogroups: a browser runs in a group of its own, which a plain nice would not yield to): on a
+#: 2-core machine its compile (about 25 s of CPU) otherwise takes a core from the browser drawing the first tab
+#: and the server planning it.
 CHILD_NICE = 10
 #: What the child process runs: the kernel's warm-up, at a lower priority, ended early when its parent ends
 #: (its stdin closes).
@@ -248,6 +250,11 @@ def _parent_gone():
 threading.Thread(target=_parent_gone, daemon=True).start()
 try:
     os.nice(CHILD_NICE)  # background work: the browser drawing the first tab and the server come first
+except OSError:
+    pass
+try:  # where Linux groups processes by session for scheduling, the nice above counts only within this session
+    with open("/proc/self/autogroup", "w") as f:
+        f.write("CHILD_NICE")
 except OSError:
     pass
 from fds_core.kernel import warm
@@ -276,7 +283,9 @@ def compile_in_child() -> str:
     try:
         with tempfile.TemporaryFile() as err:
             cmd = [sys.executable, "-c", CHILD_CODE]
-            child = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=err, env=env)
+            child = subprocess.Popen(  # a session of its own: its own scheduling group, at a low priority
+                cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=err, env=env, start_new_session=True
+            )
             _State.child = child
             try:
                 rc = child.wait(timeout=CHILD_TIMEOUT)

@@ -13,9 +13,11 @@ message's size serialises it once more (milliseconds for the landscape's mesh).
 from __future__ import annotations
 
 import json
+import subprocess
 import sys
 import threading
 import time
+import types
 from collections.abc import AsyncIterator, Callable
 from pathlib import Path
 from typing import Any
@@ -179,8 +181,14 @@ def _experiment(what: str) -> None:
     from fds_core import engines
 
     for w in what.split(","):
-        if w == "nonice":  # the kernel's compile in the child at the server's priority
-            engines.CHILD_CODE = engines.CHILD_CODE.replace(f"os.nice({engines.CHILD_NICE})", "os.nice(0)")
+        if w == "nonice":  # the kernel's compile in the child at the server's priority, in the server's session
+            nice = engines.CHILD_NICE
+            code = engines.CHILD_CODE.replace(f"os.nice({nice})", "os.nice(0)")
+            engines.CHILD_CODE = code.replace(f'f.write("{nice}")', 'f.write("0")')
+            popen = subprocess.Popen
+            engines.subprocess = types.SimpleNamespace(  # type: ignore[assignment]
+                **{**vars(subprocess), "Popen": lambda *a, _p=popen, **k: _p(*a, **{**k, "start_new_session": False})}
+            )
         elif w == "bgload":  # the kernel loaded from the cache beside the first tab, not before serving
             engines.load_for_serving = lambda wait=0.0: engines.load_in_background() or engines.loaded()
 
