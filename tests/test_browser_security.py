@@ -41,7 +41,8 @@ def test_the_url_with_the_token_opens_the_visualiser_and_the_cookie_keeps_it(bro
         expect(lambda: len(tokened.app.sessions) == 1, what="a session")
         (cookie,) = [c for c in ctx.cookies() if c["name"].startswith("fds_token")]
         assert cookie["value"] == TOKEN and cookie["httpOnly"] and cookie["sameSite"] == "Strict"
-        assert page.evaluate("document.cookie") == ""  # not readable from scripts
+        # The token is not readable from scripts (the page's own view cookie, fds_view, holds no secret).
+        assert "fds_token" not in page.evaluate("document.cookie")
         # the same browser, the address without the token: the cookie opens it
         again = ctx.new_page()
         again.goto(f"http://127.0.0.1:{tokened.port}/")
