@@ -203,6 +203,9 @@ class App:
         except Exception:
             with self._lock:
                 self._starting.discard(cid)
+                stopping = self._stopped
+            if stopping:  # the server stopped under the build (its event loop closed): nothing to tell anyone
+                return
             raise
         with self._lock:
             self._starting.discard(cid)

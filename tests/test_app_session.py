@@ -101,6 +101,28 @@ def test_a_session_that_fails_while_being_built_leaves_no_thread_behind(app, mon
         c.close()
 
 
+def test_a_build_the_stopping_server_breaks_is_dropped_quietly(app, monkeypatch) -> None:
+    # SIGTERM while a tab's session is being built closes viser's event loop under it: the build fails, and
+    # that is no fault to print as a traceback; a build that fails while the server runs still raises.
+    import app.server as server_module
+
+    class Tab:
+        client_id = 7
+
+    def broken(*args: object) -> None:
+        raise RuntimeError("Event loop is closed")
+
+    monkeypatch.setattr(server_module, "Session", broken)
+    app._starting.add(7)
+    with pytest.raises(RuntimeError):
+        app._open_session(Tab())
+    assert 7 not in app._starting
+    app._starting.add(7)
+    app._stopped = True
+    app._open_session(Tab())  # no exception: the server is stopping
+    assert 7 not in app._starting and not app.sessions
+
+
 def test_moving_the_obstacle_replans_around_its_new_position(app) -> None:
     c = RawClient(app.port).connect()
     try:
