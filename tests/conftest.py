@@ -68,6 +68,15 @@ def octile_engine(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatc
 
 
 @pytest.fixture(scope="module")
+def served() -> Iterator[Any]:
+    """The visualiser on paper-static for a module's browser tests (a module may serve another scene)."""
+    from support import serving
+
+    with serving("paper-static") as app:
+        yield app
+
+
+@pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
     """Debian's Chromium for one browser test module (:func:`support.chromium`)."""
     from support import chromium

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from support import VIEWPORT, expect, need_chromium, open_tab, serving, session, settle, shot
+from support import VIEWPORT, expect, need_chromium, open_tab, session, settle, shot
 
 from app.camera import project
 from app.server import App
@@ -25,12 +25,6 @@ from fds_core.search import plan
 need_chromium()
 
 from playwright.sync_api import Page  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def served() -> Iterator[App]:
-    with serving("paper-static") as app:
-        yield app
 
 
 @pytest.fixture(scope="module")

@@ -10,14 +10,13 @@ Screenshots (in CSS pixels) go to ``test-artifacts/``.
 from __future__ import annotations
 
 import zipfile
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 from PIL import Image
-from support import ARTIFACTS, expect, need_chromium, open_tab, serving, session, settle
+from support import ARTIFACTS, expect, need_chromium, open_tab, session, settle
 from test_browser_maps import wait_drawn
 from test_browser_view import colour_near, show
 
@@ -33,12 +32,6 @@ TB3 = Path(__file__).parent / "data" / "maps" / "tb3_sandbox"
 need_chromium()
 
 from playwright.sync_api import Page  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def served() -> Iterator[App]:
-    with serving("paper-static") as app:
-        yield app
 
 
 def css_shot(page: Page, name: str) -> np.ndarray:

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from support import VIEWPORT, expect, need_chromium, open_tab, serving, shot
+from support import VIEWPORT, expect, need_chromium, open_tab, shot
 
 from app.colours import COMPARE_RGB as COMPARE_COLORS
 from app.server import App
@@ -27,12 +27,6 @@ if not peers.available() and os.environ.get("CI") != "true":
 need_chromium()
 
 from playwright.sync_api import Page  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def served() -> Iterator[App]:
-    with serving("paper-static") as app:
-        yield app
 
 
 @pytest.fixture(scope="module")

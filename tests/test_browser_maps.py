@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from support import expect, need_chromium, open_tab, serving, session, settle, shot
+from support import expect, need_chromium, open_tab, session, settle, shot
 from test_browser import readout
 from test_browser_view import dropdown_value, to_screen
 from viser import UploadedFile
@@ -36,12 +36,6 @@ from playwright.sync_api import Page  # noqa: E402
 # A 40 × 24 MovingAI map: a thick wall (columns 18–21) with a door in rows 10–13, counted from the top.
 ROWS = ["." * 18 + ("." if r in (10, 11, 12, 13) else "@") * 4 + "." * 18 for r in range(24)]
 DOOR_MAP = "type octile\nheight 24\nwidth 40\nmap\n" + "\n".join(ROWS) + "\n"
-
-
-@pytest.fixture(scope="module")
-def served() -> Iterator[App]:
-    with serving("paper-static") as app:
-        yield app
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from support import ARTIFACTS, expect, need_chromium, open_tab, serving, session, settle, shot
+from support import ARTIFACTS, expect, need_chromium, open_tab, session, settle, shot
 from test_browser import number_input, open_folder, set_number
 from test_browser_view import choose, colour_near, drag, framed, show, to_screen
 
@@ -29,12 +29,6 @@ W, H = 1280, 800
 need_chromium()
 
 from playwright.sync_api import Page  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def served() -> Iterator[Any]:
-    with serving("paper-static") as app:
-        yield app
 
 
 @pytest.fixture(scope="module")
