@@ -386,6 +386,11 @@ def test_bad_text_in_a_number_box_shows_the_value_in_force_again(tab: Page, serv
     expect(lambda: box.input_value() == "0.5", what="the box at the new value in force")
     assert "0.5 is in force" in box_note(tab)
     assert s.scenario.planner.T == 0.5
+    # The restore re-sends the value in force (0.5) through the box's own input handling; let that land
+    # before the server's own edit, or it can arrive after it and put 0.5 back (a full run saw this once).
+    box.blur()
+    tab.wait_for_timeout(1500)
+    assert s.scenario.planner.T == 0.5
     s.edit(lambda sc: edits.set_planner(sc, T=0.2))
     expect(lambda: box.input_value() == "0.2", what="back to the preset's T")
     # Every number box: an obstacle's x in the Obstacles folder too.
