@@ -13,7 +13,9 @@ scene (the control panel cropped off) confirm the path's orange line is on scree
 pixels within 40 of ``PATH_LINE_RGB``); a screenshot of the WebGL page takes tens of seconds on a loaded
 machine, so it checks, and does not time (``--no-screenshot`` skips it).  The server is stopped after each run
 (its compile with it).  Each run also gives the CPU seconds Chromium's processes and the server spent from
-opening the page to the painted plan (``cpu_s_to_painted``).
+opening the page to the painted plan (``cpu_s_to_painted``).  Before each run, ``probe_ms``: the CPU
+milliseconds a fixed loop takes, how fast the machine runs then (the load average misses a busy host under this
+virtual machine).
 
 ``--trace`` runs the server through ``scripts/first_tab_trace.py`` and adds ``breakdown``: the page's own
 timing (the HTML's request and response, its long tasks per phase, each message batch its worker hands over,
@@ -412,6 +414,17 @@ SUMMARY = (
 )
 
 
+def probe_ms() -> float:
+    """Milliseconds of this thread's CPU a fixed loop takes (~0.35 s on this project's machine when quiet): how
+    fast the machine runs at that moment.  The load average misses a virtual machine's host being busy, which
+    slows every step of a first tab alike (a run's figures compare with those of runs at a like probe)."""
+    t0 = time.thread_time()
+    s = 0
+    for i in range(2_500_000):
+        s += i * i
+    return (time.thread_time() - t0) * 1000.0
+
+
 def summary(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Medians of each (variant, start) group's steps, its load averages and its CPU seconds by process."""
     rows = []
@@ -419,6 +432,7 @@ def summary(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
         group = [r for r in runs if (r["variant"], r["fresh"]) == key]
         row: dict[str, Any] = {"variant": key[0] or "as is", "start": "fresh" if key[1] else "cached"}
         row["loads"] = [round(r["load"], 1) for r in group]
+        row["probes_ms"] = [round(r["probe_ms"]) for r in group]
         row["painted_s"] = [None if r["painted_s"] is None else round(r["painted_s"], 2) for r in group]
         for name in SUMMARY if "breakdown" in group[0] else ("painted_s",):
             got = [r["breakdown"][name] if name != "painted_s" else r[name] for r in group]
@@ -467,13 +481,14 @@ def main(argv: list[str] | None = None) -> int:
             for k in range(args.runs):
                 for fresh in (True, False) if args.warm else (True,):
                     for variant in variants:
-                        load = os.getloadavg()[0]
+                        load, probe = os.getloadavg()[0], probe_ms()
                         env = {"FDS_FIRST_TAB_EXPERIMENT": variant} if variant else None
                         r = one_run(browser, fresh, trace=trace, screenshot=not args.no_screenshot, env=env)
-                        r["load"], r["variant"] = load, variant
+                        r["load"], r["probe_ms"], r["variant"] = load, probe, variant
                         runs.append(r)
                         if not args.json:
-                            print(f"run {k + 1} {variant or 'as is'} (load {load:.1f}): {json.dumps(r)}", flush=True)
+                            label = f"run {k + 1} {variant or 'as is'} (load {load:.1f}, probe {probe:.0f} ms)"
+                            print(f"{label}: {json.dumps(r)}", flush=True)
         finally:
             browser.close()
     out: dict[str, Any] = {"runs": runs, "summary": summary(runs)}

@@ -147,12 +147,18 @@ def _app() -> None:
 
 
 def _experiment(what: str) -> None:
-    """``FDS_FIRST_TAB_EXPERIMENT`` (comma-separated): a change to time its share.  ``before``: as the first tab
-    was served before it was timed (``bgload,nonice``); ``atomic``: the session's panels in one window of
-    messages (tried, and left: no sooner painted); ``noshadow``, ``nolights``, ``noenv``: viser's
-    default lights without shadows, without lights, without the environment map; ``nosession``: viser's page
+    """``FDS_FIRST_TAB_EXPERIMENT`` (comma-separated): a change to time its share.
+
+    ``before``: the first tab as served before it was timed step by step (``bgload,nonice,shadow,shownfirst``);
+    ``shadow``: viser's default lights casting shadows (as served before); ``shownfirst``: a new tab's gizmos and
+    folders under Run shown from the start (as served before: app.firstpaint); ``nogizmos``: no gizmos at all;
+    ``hiddengizmos``: gizmos made hidden and never shown; ``latefolders``: the folders under Run made hidden and
+    never shown; ``fewpanels``: no Obstacles, Dynamic or Compare folder, and Help empty; ``atomic``: the
+    session's panels in one window of messages (tried, and left: no sooner painted); ``noshadow``, ``nolights``,
+    ``noenv``: viser's default lights without shadows, without lights, without the environment map;
+    ``nosurface``: no landscape mesh; ``coarse``: the landscape at 40 cells a side; ``nosession``: viser's page
     alone."""
-    what = what.replace("before", "bgload,nonice")
+    what = what.replace("before", "bgload,nonice,shadow,shownfirst")
     server = _app_module("server")
     init = server.App.__init__
 
@@ -160,7 +166,9 @@ def _experiment(what: str) -> None:
         init(self, *args, **kwargs)
         scene = self.server.scene
         for w in what.split(","):
-            if w == "noshadow":
+            if w == "shadow":  # viser's default lights, casting shadows (as served before)
+                scene.configure_default_lights(True, cast_shadow=True)
+            elif w == "noshadow":
                 scene.configure_default_lights(True, cast_shadow=False)
             elif w == "nolights":
                 scene.configure_default_lights(False, cast_shadow=False)
@@ -176,6 +184,45 @@ def _experiment(what: str) -> None:
                 build(self, client, scenario)
 
         session.Session._build = atomic_build
+    if "nosurface" in what.split(","):  # no landscape mesh at all: the most a lighter first landscape can win
+        scene = _app_module("scene")
+        scene.SceneView._update_surface = lambda self, field, force: None
+    if "coarse" in what.split(","):  # the landscape at 40 cells a side (a sixteenth of the vertices)
+        landscape = _app_module("landscape")
+        landscape.SURFACE_MAX_CELLS = 40
+
+    class Null:  # stands in for a panel or a handle left out
+        def __getattr__(self, name: str) -> Any:
+            return self
+
+        def __call__(self, *args: Any, **kwargs: Any) -> Any:
+            return self
+
+        def __getitem__(self, i: int) -> float:
+            return 0.0
+
+    if "nogizmos" in what.split(","):  # no gizmo (viser's transform controls) on the obstacles, start and goal
+        obstacles = _app_module("panels.obstacles")
+        obstacles.ObstaclesPanel._gizmo = lambda self, *a, **k: Null()
+    if "shownfirst" in what.split(","):  # the gizmos and the folders under Run shown from the start
+        firstpaint = _app_module("firstpaint")
+        firstpaint.Held.start = lambda self: self._show()
+    if "latefolders" in what.split(","):  # the folders under Run made hidden (never shown: what they cost)
+        viser = __import__("viser")
+        add_folder = viser.GuiApi.add_folder
+        late = {"Obstacles", "Dynamic", "Compare", "Help"}
+        viser.GuiApi.add_folder = lambda self, label, **k: add_folder(
+            self, label, **{**k, "visible": label not in late}
+        )
+    if "hiddengizmos" in what.split(","):  # the gizmos made hidden (never shown: what hiding them costs)
+        viser = __import__("viser")
+        add = viser.SceneApi.add_transform_controls
+        viser.SceneApi.add_transform_controls = lambda self, *a, **k: add(self, *a, **{**k, "visible": False})
+    if "fewpanels" in what.split(","):  # no Obstacles, Dynamic, Compare or Help folder: what the rest costs
+        session = _app_module("session")
+
+        for name in ("ObstaclesPanel", "DynamicPanel", "ComparePanel", "help_text"):
+            setattr(session, name, lambda *a, **k: Null() if a[:1] != () or k else "")
     if "nosession" in what.split(","):  # viser's page alone: no session, no scene, no GUI of ours
         server.App._connect = lambda self, client: None
     from fds_core import engines
