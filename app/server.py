@@ -150,6 +150,10 @@ class App:
         self.host, self.port = host, port
         self.server.gui.configure_theme(show_share_button=False, dark_mode=False, control_width="large")
         self.server.scene.set_up_direction("+z")
+        # No shadow maps: nothing here casts a shadow anyone sees (the landscape neither casts nor takes one,
+        # and viser's grid lies under it), yet in software WebGL each frame's shadow pass and the shadowed
+        # shaders cost a first tab ~0.5 s of the browser's CPU (scripts/first_tab.py, variant noshadow).
+        self.server.scene.configure_default_lights(True, cast_shadow=False)
         self.sessions: dict[int, Session] = {}
         self._starting: set[int] = set()  # clients whose session is being built
         self._gone: set[int] = set()  # ... and who left meanwhile

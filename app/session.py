@@ -44,6 +44,7 @@ from .camera import client_scale, frame_camera
 from .colours import COMPARE_RGB, legend_items
 from .dynamic import DynamicPlayer, Runner
 from .figure import figure_png, map_box
+from .firstpaint import Held
 from .mapload import MapUploads, Waiting, is_map_upload
 from .panels import (
     EXTRA,
@@ -139,8 +140,9 @@ class Session:
         )
         self.planner_panel = PlannerPanel(gui, scenario, self.edit, self.boxes)
         self.run_panel = RunPanel(gui, on_run=self._on_run)
+        # Below Run, the folders (and the gizmos) show just after the first plan is drawn (app.firstpaint).
         self.obstacles_panel = ObstaclesPanel(
-            client, scenario, self.edit, on_drag_end=self._on_drag_end, boxes=self.boxes
+            client, scenario, self.edit, on_drag_end=self._on_drag_end, boxes=self.boxes, held=True
         )
         self.dynamic_panel = DynamicPanel(
             gui,
@@ -151,20 +153,32 @@ class Session:
             on_download=self._download_table,
             on_options=self._on_dynamic_options,
             load_preset=self.load_preset,
+            held=True,
         )
         self.dynamic_panel.show_scenario(scenario)
-        self.compare_panel = ComparePanel(gui, tuple(COMPARE), self.set_compare)
+        self.compare_panel = ComparePanel(gui, tuple(COMPARE), self.set_compare, held=True)
         self.extra_panels = [make(PanelContext(gui, self.edit, self._show_error)) for make in EXTRA]
         for panel in self.extra_panels:
             panel.show_scenario(scenario)
-        with gui.add_folder("Help", expand_by_default=False):
+        with gui.add_folder("Help", expand_by_default=False, visible=False) as help_folder:
             self.help_md: viser.GuiMarkdownHandle = gui.add_markdown(help_text())
+        late = (self.dynamic_panel.outer, self.compare_panel.outer, help_folder)
+
+        def show_late() -> None:
+            self.obstacles_panel.release()
+            for folder in late:
+                folder.visible = True
+
+        # The page answers a render request after drawing what came before it: the plan (app.firstpaint).
+        drawn = lambda timeout: client.get_render(8, 8, timeout=timeout)  # noqa: E731
+        self.held = Held(show_late, drawn, self._lock, name=f"first-paint-{client.client_id}")
         self.scenario_panel.show_name(scenario, self.source, self.initial)
         gui_guard.watch(client, self._show_error)
         self.canvas_scale = client_scale(client)  # drawing pixels per CSS pixel, for framing in CSS pixels
         frame_camera(client.camera, scenario, scale=self.canvas_scale)
         self.player.reset(scenario)
         self.view.show_velocities(scenario)
+        self.held.start()  # before the plan: its snapshots bring the showing forward
         self.replanner.submit(scenario)
 
     # -- edits ------------------------------------------------------------------------
@@ -348,6 +362,8 @@ class Session:
                 self.compare_panel.show(other, self.compare_name, snap)
         for panel in self.extra_panels:
             panel.show_plan(snap)
+        if snap.done:
+            self.held.plan_sent()
         self.latest = snap  # last: whoever sees it finds the view and readouts already showing it
 
     def _on_failure(self, failure: Failure) -> None:
@@ -355,6 +371,7 @@ class Session:
 
     def close(self) -> None:
         self._closed = True
+        self.held.cancel()
         self.maps.close()  # this tab's uploaded grids: gone with it (a plan under way keeps its own)
         gui_guard.forget(self.client.client_id)
         self.boxes.close()

@@ -153,6 +153,8 @@ def open_tab(browser: Browser, app: App, fixed_dpr: bool = True, **context: Any)
         page.goto(f"http://127.0.0.1:{app.port}/" + ("?fixedDpr=1" if fixed_dpr else ""))
         page.wait_for_selector("text=collision-free", timeout=60_000)
         expect(lambda: len(app.sessions) == 1, what="a session")
+        # A new tab's gizmos show just after its first plan (app.panels.obstacles): the tests drag them.
+        expect(lambda: not session(app).obstacles_panel.held, what="the folders and gizmos shown")
         close = page.locator(".mantine-Notification-closeButton")
         if close.count():  # a click event, not a pointer at it: the notice may be sliding in under the panel
             from playwright.sync_api import TimeoutError as PlaywrightTimeout

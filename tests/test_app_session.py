@@ -287,3 +287,62 @@ def test_dynamic_mode_plays_the_simulation_and_offers_table1() -> None:
     # This app's player ends with it (the module's own app may still hold sessions of its own: a tab once
     # over its cap joins when a slot frees, so its players are alive until that app stops).
     assert wait_for(lambda: not s.player.alive)
+
+
+def test_a_tab_is_told_to_light_the_scene_without_shadow_maps(app) -> None:
+    # Nothing in the scene shows a shadow (the landscape neither casts nor takes one), and in software WebGL
+    # the shadow pass cost a first tab ~0.3 s before its path was painted (docs/performance.md).
+    c = WireClient(app.port)
+    try:
+        lights = c.wait_for(lambda m: m.get("type") == "EnableLightsMessage")
+        assert lights["enabled"] is True and lights["cast_shadow"] is False
+        surface = c.wait_for(lambda m: m.get("type") == "GlbMessage" and m.get("name") == "/surface")
+        assert surface["props"]["cast_shadow"] is False and surface["props"]["receive_shadow"] is False
+    finally:
+        c.close()
+
+
+def test_a_new_tab_gets_its_gizmos_and_lower_folders_after_its_first_finished_plan(app) -> None:
+    # In software WebGL they held the path's first paint back ~0.5 s: made hidden, they show once the first
+    # finished plan has been sent (app.firstpaint; docs/performance.md, the first tab).
+    c = WireClient(app.port)
+    try:
+        shown = c.wait_for(
+            lambda m: m.get("type") == "SetSceneNodeVisibilityMessage" and m["name"] == "/gizmos/start" and m["visible"]
+        )
+        sent = c.all()
+        at = next(i for i, m in enumerate(sent) if m is shown)
+        made = {m["name"]: i for i, m in enumerate(sent) if m.get("type") == "TransformControlsMessage"}
+        assert set(made) == {"/gizmos/start", "/gizmos/goal", "/gizmos/obstacle-0"}
+        for name, i in made.items():  # hidden as it is made, and first shown with the others
+            seen = [
+                m["visible"] for m in sent[i:] if m.get("type") == "SetSceneNodeVisibilityMessage" and m["name"] == name
+            ]
+            assert seen[:2] == [False, True], name
+
+        def converged(m: dict) -> bool:
+            return m.get("type") == "GuiUpdateMessage" and "converged" in str(m.get("updates", ""))
+
+        plan_done = [i for i, m in enumerate(sent) if converged(m)]
+        assert plan_done and plan_done[0] < at, "the finished plan's readouts go out before the gizmos show"
+        path = [i for i, m in enumerate(sent) if m.get("name") == "/path/line"]
+        assert path and path[0] < at
+        folders = {m["props"]["label"]: m for m in sent if m.get("type") == "GuiFolderMessage"}
+        for label in ("Obstacles", "Dynamic", "Compare", "Help"):
+            assert folders[label]["props"]["visible"] is False, label
+        for label in ("Scenario", "Planner", "Run"):
+            assert folders[label]["props"]["visible"] is True, label
+        s = next(iter(app.sessions.values()))
+        assert not s.obstacles_panel.held
+        assert all(g.visible for g in s.obstacles_panel.gizmos.values())
+        folder = {"Obstacles": s.obstacles_panel.outer, "Dynamic": s.dynamic_panel.outer}
+        assert wait_for(lambda: all(f.visible for f in (*folder.values(), s.compare_panel.outer)))
+        for label, handle in folder.items():  # the page is told so, after the plan
+            told = [
+                i
+                for i, m in enumerate(c.all())
+                if m.get("type") == "GuiUpdateMessage" and m.get("uuid") == handle._impl.uuid and "visible" in str(m)
+            ]
+            assert told and told[0] > plan_done[0], label
+    finally:
+        c.close()

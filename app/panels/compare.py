@@ -22,8 +22,12 @@ from ._common import escape, is_user
 
 
 class ComparePanel:
-    def __init__(self, gui: viser.GuiApi, choices: Sequence[str], set_compare: Callable[[str], None]) -> None:
-        with gui.add_folder("Compare", expand_by_default=False):
+    def __init__(
+        self, gui: viser.GuiApi, choices: Sequence[str], set_compare: Callable[[str], None], held: bool = False
+    ) -> None:
+        #: Hidden while ``held``, until the session shows it (a new tab's, after its first plan: app.firstpaint).
+        self.outer = gui.add_folder("Compare", expand_by_default=False, visible=not held)
+        with self.outer:
             self.dropdown: viser.GuiDropdownHandle[str] = gui.add_dropdown(
                 "Overlay", ("off", *choices), initial_value="off", hint="Overlay another planner's path"
             )

@@ -48,8 +48,11 @@ class DynamicPanel:
         on_download: Callable[[], None],
         on_options: Callable[[str, Literal["time", "nearest"] | bool], None] | None = None,
         load_preset: Callable[[str], None] | None = None,
+        held: bool = False,
     ) -> None:
-        with gui.add_folder("Dynamic", expand_by_default=False):
+        #: Hidden while ``held``, until the session shows it (a new tab's, after its first plan: app.firstpaint).
+        self.outer = gui.add_folder("Dynamic", expand_by_default=False, visible=not held)
+        with self.outer:
             self.controller: viser.GuiDropdownHandle[str] = gui.add_dropdown(
                 "Controller", tuple(CONTROLLERS), initial_value=next(iter(CONTROLLERS)), hint="Who steers the robot"
             )

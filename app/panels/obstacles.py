@@ -1,6 +1,9 @@
 """The Obstacles folder and the gizmos: an Add button per obstacle type, a folder of sliders per
 obstacle (built from its type's :meth:`~fds_core.scenario.Shape.controls`, nothing per type here), and a
-draggable gizmo on each obstacle, the start and the goal."""
+draggable gizmo on each obstacle, the start and the goal.
+
+A new tab's folder and gizmos are made hidden (``held``) and shown by :meth:`ObstaclesPanel.release` once its
+first plan has been drawn (:mod:`app.firstpaint`)."""
 
 from __future__ import annotations
 
@@ -22,7 +25,13 @@ GIZMO_SCALE = 0.12
 
 class ObstaclesPanel:
     def __init__(
-        self, client: viser.ClientHandle, sc: Scenario, edit: EditFn, on_drag_end: Callable[[], None], boxes: Boxes
+        self,
+        client: viser.ClientHandle,
+        sc: Scenario,
+        edit: EditFn,
+        on_drag_end: Callable[[], None],
+        boxes: Boxes,
+        held: bool = False,
     ) -> None:
         self._gui = client.gui
         self._boxes = boxes
@@ -31,7 +40,8 @@ class ObstaclesPanel:
         self._edit = edit
         self._on_drag_end = on_drag_end
         gui = self._gui
-        with gui.add_folder("Obstacles", expand_by_default=False):
+        self.outer = gui.add_folder("Obstacles", expand_by_default=False, visible=not held)
+        with self.outer:
             self.add: viser.GuiButtonGroupHandle = gui.add_button_group("Add", tuple(OBSTACLE_TYPES))
             self.velocity_toggle: viser.GuiCheckboxHandle = gui.add_checkbox(
                 "Velocities",
@@ -47,6 +57,8 @@ class ObstaclesPanel:
         self._motion: list[viser.GuiSliderHandle[float]] = []  # the sliders the Velocities box shows
         #: "obstacle-i", "start", "goal": kept for the session's life (see :meth:`_rebuild`).
         self.gizmos: dict[str, viser.TransformControlsHandle] = {}
+        #: The folder and gizmos are hidden until :meth:`release` (a new tab's, until its first plan shows).
+        self.held = held
         self._structure: tuple[tuple[str, ...], Bounds] | None = None
         self.show(sc)
 
@@ -67,6 +79,15 @@ class ObstaclesPanel:
         self.place_gizmos(sc)
         _place(self.gizmos["start"], *sc.start)
         _place(self.gizmos["goal"], *sc.goal)
+
+    def release(self) -> None:
+        """Show the folder and the gizmos held hidden: the start's, the goal's and one per obstacle (once)."""
+        if not self.held:
+            return
+        self.held = False
+        self.outer.visible = True
+        for name, g in list(self.gizmos.items()):
+            g.visible = not name.startswith("obstacle-") or int(name.split("-")[1]) < len(self._sc.obstacles)
 
     def hide_gizmos(self) -> list[str]:
         """Hide every gizmo (for a picture of the view); the names of those that showed."""
@@ -200,7 +221,7 @@ class ObstaclesPanel:
         if tuple(map(tuple, g.translation_limits)) != limits:
             g.translation_limits = limits
         _place(g, *xy)
-        g.visible = True
+        g.visible = not self.held
 
     def _gizmo(
         self,
@@ -218,6 +239,7 @@ class ObstaclesPanel:
             translation_limits=limits,
             depth_test=False,
             position=(float(xy[0]), float(xy[1]), 0.0),
+            visible=not self.held,
         )
 
         async def on_update(event: viser.TransformControlsEvent) -> None:

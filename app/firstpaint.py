@@ -1,0 +1,70 @@
+"""A new tab draws its path first: what it does not need to show the plan waits until the browser has drawn it.
+
+In a browser without a GPU (software WebGL, as on this project's shared machines and in many classrooms'
+virtual desktops) a tab's first paint is the browser's work, not the server's: measured with
+``scripts/first_tab.py`` (docs/performance.md, the first tab), viser's gizmos (drei's PivotControls, three
+on the paper's scene) held the path's first paint back ~0.35–0.5 s, and the folders under Run (Obstacles,
+Dynamic, Compare, Help: collapsed, but mounted all the same) ~0.2 s more.  So a session makes them hidden
+and shows them once the browser has drawn the first finished plan: after that plan is sent, the session
+asks the page for a render of a few pixels (viser's ``get_render``), which the page answers in order,
+after the plan's messages, once it has drawn its scene.  A page that does not answer (a script's raw
+websocket) gets them :data:`DRAWN_WAIT_S` after the plan is sent, and a tab whose first plan does not finish
+(paused) :data:`LATEST_S` after its session is built.
+A browser with a GPU answers within tens of milliseconds, so there nothing waits that a user would see.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from contextlib import AbstractContextManager
+
+#: After the session is built, with no finished plan sent.
+LATEST_S = 5.0
+#: After the first finished plan is sent, with no answer from the page.
+DRAWN_WAIT_S = 5.0
+
+
+class Held:
+    """Calls ``show`` once, under ``lock``, in a thread of its own: once :meth:`plan_sent` has been called and
+    ``drawn(timeout)`` has returned (the page has drawn what was sent before; it may raise on a timeout or a
+    page gone), or :data:`LATEST_S` after :meth:`start` with no plan sent; never after :meth:`cancel`."""
+
+    def __init__(
+        self,
+        show: Callable[[], None],
+        drawn: Callable[[float], object],
+        lock: AbstractContextManager[object],
+        name: str,
+    ) -> None:
+        self._show = show
+        self._drawn = drawn
+        self._lock = lock
+        self._name = name
+        self._sent = threading.Event()
+        self._done = False
+
+    def start(self) -> None:
+        threading.Thread(target=self._run, name=self._name, daemon=True).start()
+
+    def plan_sent(self) -> None:
+        """The first finished plan is on its way to the page (later calls change nothing)."""
+        self._sent.set()
+
+    def cancel(self) -> None:
+        """The tab has gone."""
+        with self._lock:
+            self._done = True
+        self._sent.set()
+
+    def _run(self) -> None:
+        if self._sent.wait(LATEST_S) and not self._done:
+            try:
+                self._drawn(DRAWN_WAIT_S)
+            except Exception:  # no answer in time, or the page has gone: show (or not) all the same
+                pass
+        with self._lock:
+            if self._done:
+                return
+            self._done = True
+            self._show()
