@@ -27,8 +27,8 @@ DRAWN_WAIT_S = 5.0
 
 class Held:
     """Calls ``show`` once, under ``lock``, in a thread of its own: once :meth:`plan_sent` has been called and
-    ``drawn(timeout)`` has returned (the page has drawn what was sent before; it may raise on a timeout or a
-    page gone), or :data:`LATEST_S` after :meth:`start` with no plan sent; never after :meth:`cancel`."""
+    ``drawn(timeout)`` has returned (the page has drawn what was sent before) or raised (no answer in time,
+    no frame captured), or :data:`LATEST_S` after :meth:`start` with no plan sent; never after :meth:`cancel`."""
 
     def __init__(
         self,
@@ -61,7 +61,7 @@ class Held:
         if self._sent.wait(LATEST_S) and not self._done:
             try:
                 self._drawn(DRAWN_WAIT_S)
-            except Exception:  # no answer in time, or the page has gone: show (or not) all the same
+            except Exception:  # no answer in time, no frame captured, or the page gone (then cancelled)
                 pass
         with self._lock:
             if self._done:

@@ -5,14 +5,15 @@ from __future__ import annotations
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pytest
 from support import free_port, wait_for
 from viser import UploadedFile
-from wire import WireClient
+from wire import RenderingClient, WireClient, png_bytes
 
-from app import edits
+from app import edits, firstpaint
 from app.server import App, PortInUse
 from app.wsclient import RawClient
 from fds_core.scenario import ScenarioError, load_scenario
@@ -302,9 +303,38 @@ def test_a_tab_is_told_to_light_the_scene_without_shadow_maps(app) -> None:
         c.close()
 
 
-def test_a_new_tab_gets_its_gizmos_and_lower_folders_after_its_first_finished_plan(app) -> None:
+def test_gizmos_and_lower_folders_show_when_the_page_answers_that_it_has_drawn_the_plan(app) -> None:
+    # The page answers a small render request once it has drawn the messages before it: the first plan's.
+    asked: list[float] = []
+
+    def answer(w: int, h: int) -> bytes:
+        asked.append(time.monotonic())
+        s = next(iter(app.sessions.values()))
+        assert s.latest is not None and s.latest.done, "asked after the first finished plan"
+        assert s.obstacles_panel.held and not s.dynamic_panel.outer.visible, "nothing shown before the answer"
+        time.sleep(1.0)  # a slow page's paint
+        return png_bytes(w, h)
+
+    r = RenderingClient(app.port, reply=answer)
+    r.client.connect()
+    try:
+        assert wait_for(lambda: len(app.sessions) == 1)
+        s = next(iter(app.sessions.values()))
+        assert wait_for(lambda: not s.obstacles_panel.held, 10)
+        shown = time.monotonic()
+        assert r.asked == [(8, 8)]
+        assert 1.0 <= shown - asked[0] < firstpaint.DRAWN_WAIT_S - 1.0, "shown on the answer, not the fallback"
+        assert s.dynamic_panel.outer.visible and s.compare_panel.outer.visible
+        assert all(g.visible for g in s.obstacles_panel.gizmos.values())
+    finally:
+        r.client.close()
+
+
+def test_a_new_tab_gets_its_gizmos_and_lower_folders_after_its_first_finished_plan(app, monkeypatch) -> None:
     # In software WebGL they held the path's first paint back ~0.5 s: made hidden, they show once the first
-    # finished plan has been sent (app.firstpaint; docs/performance.md, the first tab).
+    # finished plan has been drawn (app.firstpaint; docs/performance.md, the first tab).  This client never
+    # answers the page's render request, so they show a moment later all the same.
+    monkeypatch.setattr(firstpaint, "DRAWN_WAIT_S", 1.0)
     c = WireClient(app.port)
     try:
         shown = c.wait_for(

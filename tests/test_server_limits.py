@@ -6,18 +6,18 @@ polled with a deadline.  ``tests/test_limits.py`` holds the input side (files, n
 
 from __future__ import annotations
 
-import io
 import socket
 import threading
 from collections.abc import Iterator
 from typing import Any
 
-import msgspec
 import numpy as np
 import pytest
 from conftest import assert_usage_error
 from rawhttp import websocket
 from support import Served, free_port, serve_logged, wait_for
+from wire import RenderingClient, encode
+from wire import png_bytes as _png
 
 from app import viser_adapter
 from app.access import AccessError, AccessFlags, AccessPolicy, Request
@@ -26,10 +26,6 @@ from app.serverlog import ServerLog
 from app.session import Session
 from app.wsclient import RawClient, camera_message
 from fds_core.scenario import MAX_FILE_BYTES, load_scenario
-
-
-def encode(message: object) -> bytes:
-    return msgspec.msgpack.encode(message)
 
 
 def new_session(app: App, known: set[int], timeout: float = 30.0) -> Session:
@@ -201,14 +197,6 @@ def test_a_full_server_decodes_nothing_from_the_tab_it_turns_away_and_lets_it_in
 # -- Save PNG: the size asked of the browser is clamped, a render bomb is refused (F3) ------------------------
 
 
-def _png(width: int, height: int) -> bytes:
-    from PIL import Image
-
-    buf = io.BytesIO()
-    Image.new("RGBA", (width, height), (200, 100, 50, 255)).save(buf, format="PNG")
-    return buf.getvalue()
-
-
 def _bomb_header(width: int, height: int) -> bytes:
     """A PNG's signature and header declaring ``width`` x ``height`` (no pixel data: never decoded here)."""
     import struct
@@ -217,22 +205,6 @@ def _bomb_header(width: int, height: int) -> bytes:
     ihdr = struct.pack(">IIBBBBB", width, height, 8, 6, 0, 0, 0)
     chunk = b"IHDR" + ihdr
     return b"\x89PNG\r\n\x1a\n" + struct.pack(">I", len(ihdr)) + chunk + struct.pack(">I", zlib.crc32(chunk))
-
-
-class RenderingClient:
-    """A raw client that answers the server's render requests with ``reply(width, height)``'s bytes."""
-
-    def __init__(self, port: int, reply: Any) -> None:
-        self.asked: list[tuple[int, int]] = []
-        self.reply = reply
-        self.client = RawClient(port, on_messages=self._on)
-
-    def _on(self, messages: list[dict[str, Any]]) -> None:
-        for m in messages:
-            if m.get("type") == "GetRenderRequestMessage":
-                self.asked.append((m["width"], m["height"]))
-                answer = {"type": "GetRenderResponseMessage", "payload": self.reply(m["width"], m["height"])}
-                self.client.send_raw(encode({**answer, "render_uuid": m["render_uuid"]}))
 
 
 def test_save_png_asks_at_most_4096_a_side_whatever_the_canvas_declares(served: Served) -> None:
@@ -253,7 +225,8 @@ def test_save_png_asks_at_most_4096_a_side_whatever_the_canvas_declares(served: 
         t = threading.Thread(target=s._save_png, daemon=True)
         t.start()
         t.join(60)
-        assert r.asked == [(4096, 2048)], r.asked
+        # (8, 8): the request the page answers once it has drawn its first plan (app.firstpaint).
+        assert [a for a in r.asked if a != (8, 8)] == [(4096, 2048)], r.asked
         assert downloads and s.error == "", s.error
     finally:
         r.client.close()

@@ -4,6 +4,7 @@ tab, or that use a message as a marker that the server got that far."""
 
 from __future__ import annotations
 
+import io
 import threading
 from collections.abc import Callable
 from typing import Any
@@ -14,7 +15,7 @@ import zstandard
 from websockets.sync.client import connect
 from websockets.typing import Subprotocol
 
-from app.wsclient import camera_message
+from app.wsclient import RawClient, camera_message
 
 Message = dict[str, Any]
 
@@ -69,3 +70,31 @@ class WireClient:
     def close(self) -> None:
         self.ws.close()
         self.reader.join(timeout=5)
+
+
+def encode(message: object) -> bytes:
+    return msgspec.msgpack.encode(message)
+
+
+def png_bytes(width: int, height: int) -> bytes:
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.new("RGBA", (width, height), (200, 100, 50, 255)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+class RenderingClient:
+    """A raw client that answers the server's render requests with ``reply(width, height)``'s bytes."""
+
+    def __init__(self, port: int, reply: Any) -> None:
+        self.asked: list[tuple[int, int]] = []
+        self.reply = reply
+        self.client = RawClient(port, on_messages=self._on)
+
+    def _on(self, messages: list[dict[str, Any]]) -> None:
+        for m in messages:
+            if m.get("type") == "GetRenderRequestMessage":
+                self.asked.append((m["width"], m["height"]))
+                answer = {"type": "GetRenderResponseMessage", "payload": self.reply(m["width"], m["height"])}
+                self.client.send_raw(encode({**answer, "render_uuid": m["render_uuid"]}))
