@@ -19,6 +19,8 @@ import threading
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 
+import viser
+
 #: After the session is built, with no finished plan sent.
 LATEST_S = 5.0
 #: After the first finished plan is sent, with no answer from the page.
@@ -27,25 +29,22 @@ DRAWN_WAIT_S = 5.0
 
 class Held:
     """Calls ``show`` once, under ``lock``, in a thread of its own: once :meth:`plan_sent` has been called and
-    ``drawn(timeout)`` has returned (the page has drawn what was sent before) or raised (no answer in time,
-    no frame captured), or :data:`LATEST_S` after :meth:`start` with no plan sent; never after :meth:`cancel`."""
+    ``client``'s page has answered a render request sent after it (it has drawn what came before) or not
+    answered in :data:`DRAWN_WAIT_S`, or :data:`LATEST_S` after :meth:`start` with no plan sent; never after
+    :meth:`cancel`."""
 
     def __init__(
-        self,
-        show: Callable[[], None],
-        drawn: Callable[[float], object],
-        lock: AbstractContextManager[object],
-        name: str,
+        self, client: viser.ClientHandle, show: Callable[[], None], lock: AbstractContextManager[object]
     ) -> None:
+        self._client = client
         self._show = show
-        self._drawn = drawn
         self._lock = lock
-        self._name = name
         self._sent = threading.Event()
         self._done = False
 
     def start(self) -> None:
-        threading.Thread(target=self._run, name=self._name, daemon=True).start()
+        name = f"first-paint-{self._client.client_id}"
+        threading.Thread(target=self._run, name=name, daemon=True).start()
 
     def plan_sent(self) -> None:
         """The first finished plan is on its way to the page (later calls change nothing)."""
@@ -60,7 +59,7 @@ class Held:
     def _run(self) -> None:
         if self._sent.wait(LATEST_S) and not self._done:
             try:
-                self._drawn(DRAWN_WAIT_S)
+                self._client.get_render(8, 8, timeout=DRAWN_WAIT_S)  # a few pixels: nothing to speak of to draw
             except Exception:  # no answer in time, no frame captured, or the page gone (then cancelled)
                 pass
         with self._lock:

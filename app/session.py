@@ -169,16 +169,14 @@ class Session:
             for folder in late:
                 folder.visible = True
 
-        # The page answers a render request after drawing what came before it: the plan (app.firstpaint).
-        drawn = lambda timeout: client.get_render(8, 8, timeout=timeout)  # noqa: E731
-        self.held = Held(show_late, drawn, self._lock, name=f"first-paint-{client.client_id}")
+        self.first_paint = Held(client, show_late, self._lock)
         self.scenario_panel.show_name(scenario, self.source, self.initial)
         gui_guard.watch(client, self._show_error)
         self.canvas_scale = client_scale(client)  # drawing pixels per CSS pixel, for framing in CSS pixels
         frame_camera(client.camera, scenario, scale=self.canvas_scale)
         self.player.reset(scenario)
         self.view.show_velocities(scenario)
-        self.held.start()  # before the plan: its snapshots bring the showing forward
+        self.first_paint.start()  # before the plan: its snapshots bring the showing forward
         self.replanner.submit(scenario)
 
     # -- edits ------------------------------------------------------------------------
@@ -363,7 +361,7 @@ class Session:
         for panel in self.extra_panels:
             panel.show_plan(snap)
         if snap.done:
-            self.held.plan_sent()
+            self.first_paint.plan_sent()
         self.latest = snap  # last: whoever sees it finds the view and readouts already showing it
 
     def _on_failure(self, failure: Failure) -> None:
@@ -371,7 +369,7 @@ class Session:
 
     def close(self) -> None:
         self._closed = True
-        self.held.cancel()
+        self.first_paint.cancel()
         self.maps.close()  # this tab's uploaded grids: gone with it (a plan under way keeps its own)
         gui_guard.forget(self.client.client_id)
         self.boxes.close()
