@@ -303,7 +303,7 @@ def test_a_tab_is_told_to_light_the_scene_without_shadow_maps(app) -> None:
         c.close()
 
 
-def test_gizmos_and_lower_folders_show_when_the_page_answers_that_it_has_drawn_the_plan(app) -> None:
+def test_gizmos_and_lower_folders_show_when_the_page_answers_that_it_has_drawn_the_plan(app, monkeypatch) -> None:
     # The page answers a small render request once it has drawn the messages before it: the first plan's.
     asked: list[float] = []
 
@@ -315,6 +315,7 @@ def test_gizmos_and_lower_folders_show_when_the_page_answers_that_it_has_drawn_t
         time.sleep(1.0)  # a slow page's paint
         return png_bytes(w, h)
 
+    monkeypatch.setattr(firstpaint, "DRAWN_WAIT_S", 5.0)  # longer than this page's answer takes
     r = RenderingClient(app.port, reply=answer)
     r.client.connect()
     try:
@@ -333,8 +334,7 @@ def test_gizmos_and_lower_folders_show_when_the_page_answers_that_it_has_drawn_t
 def test_a_new_tab_gets_its_gizmos_and_lower_folders_after_its_first_finished_plan(app, monkeypatch) -> None:
     # In software WebGL they held the path's first paint back ~0.5 s: made hidden, they show once the first
     # finished plan has been drawn (app.firstpaint; docs/performance.md, the first tab).  This client never
-    # answers the page's render request, so they show a moment later all the same.
-    monkeypatch.setattr(firstpaint, "DRAWN_WAIT_S", 1.0)
+    # answers the page's render request, so they show DRAWN_WAIT_S later all the same.
     c = WireClient(app.port)
     try:
         shown = c.wait_for(
